@@ -1,0 +1,174 @@
+"""The household link model: how rooms, furniture and objects go together.
+
+One type serves three users: the household generator samples houses from it, the planner's
+hallucination completes partially observed graphs with it, and the domain-prior baseline scores
+leaves with it. It is either fitted from a set of houses (``prophec_msgs_py.statistics``) or read from
+the project's own generator tables (``LinkModel.default()``, the embedded default).
+
+All distributions are conditional probability tables stored as nested mappings
+``{given: {outcome: probability}}``; every row sums to 1 (checked by ``validate``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+#: Tolerance when checking that a probability row sums to one.
+ROW_SUM_TOLERANCE = 1e-6
+
+#: Name of the embedded generator tables inside this package.
+DEFAULT_TABLES_RESOURCE = "household_tables.json"
+
+Table = Mapping[str, Mapping[str, float]]
+
+
+class LinkModelError(ValueError):
+    """A link model is malformed; the message names the table and row."""
+
+
+@dataclass(frozen=True)
+class LinkModel:
+    """Conditional tables describing households.
+
+    - ``room_count``: P(number of rooms in a house), keys are decimal strings ("5").
+    - ``room_type``: P(room type) for a room drawn from a house (used for the first room).
+    - ``room_adjacency``: P(neighbour room type | room type) for a doorway leaving a room.
+    - ``furniture_count``: per room type, P(number of furniture pieces), keys decimal strings.
+    - ``furniture_given_room``: P(furniture type | room type) for one furniture piece.
+    - ``object_given_furniture``: P(object type | furniture type) for one object on that furniture.
+    - ``object_given_room``: P(object type | room type) for one object anywhere in that room.
+    - ``direct_in_room``: P(object lies directly in a room, not on furniture | object type).
+    """
+
+    room_count: Mapping[str, float]
+    room_type: Mapping[str, float]
+    room_adjacency: Table
+    furniture_count: Table
+    furniture_given_room: Table
+    object_given_furniture: Table
+    object_given_room: Table
+    direct_in_room: Mapping[str, float]
+    source: str = "unspecified"
+
+    # -- checks ----------------------------------------------------------------------------------
+
+    def validate(self) -> LinkModel:
+        """Raise ``LinkModelError`` unless every distribution is a proper probability row."""
+        _check_row("room_count", self.room_count)
+        _check_row("room_type", self.room_type)
+        for key in self.room_count:
+            if not key.isdigit():
+                raise LinkModelError(f"room_count: key {key!r} is not a whole number")
+        for name in (
+            "room_adjacency",
+            "furniture_count",
+            "furniture_given_room",
+            "object_given_furniture",
+            "object_given_room",
+        ):
+            table: Table = getattr(self, name)
+            for given, row in table.items():
+                _check_row(f"{name}[{given!r}]", row)
+        for obj, p in self.direct_in_room.items():
+            if not (isinstance(p, (int, float)) and math.isfinite(p) and 0.0 <= p <= 1.0):
+                raise LinkModelError(f"direct_in_room[{obj!r}]: {p!r} is not a probability")
+        return self
+
+    # -- look-ups used by the planner ------------------------------------------------------------
+
+    @property
+    def room_types(self) -> tuple[str, ...]:
+        return tuple(self.room_type)
+
+    @property
+    def furniture_types(self) -> tuple[str, ...]:
+        return tuple(sorted({f for row in self.furniture_given_room.values() for f in row}))
+
+    @property
+    def object_types(self) -> tuple[str, ...]:
+        return tuple(sorted({o for row in self.object_given_room.values() for o in row}))
+
+    def max_rooms(self) -> int:
+        return max(int(k) for k, p in self.room_count.items() if p > 0)
+
+    # -- serialisation ---------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": "prophec-link-model/1",
+            "source": self.source,
+            "room_count": dict(self.room_count),
+            "room_type": dict(self.room_type),
+            "room_adjacency": {k: dict(v) for k, v in self.room_adjacency.items()},
+            "furniture_count": {k: dict(v) for k, v in self.furniture_count.items()},
+            "furniture_given_room": {k: dict(v) for k, v in self.furniture_given_room.items()},
+            "object_given_furniture": {k: dict(v) for k, v in self.object_given_furniture.items()},
+            "object_given_room": {k: dict(v) for k, v in self.object_given_room.items()},
+            "direct_in_room": dict(self.direct_in_room),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> LinkModel:
+        if data.get("format") != "prophec-link-model/1":
+            raise LinkModelError(f"format: {data.get('format')!r} is not 'prophec-link-model/1'")
+        try:
+            model = cls(
+                room_count=dict(data["room_count"]),
+                room_type=dict(data["room_type"]),
+                room_adjacency={k: dict(v) for k, v in data["room_adjacency"].items()},
+                furniture_count={k: dict(v) for k, v in data["furniture_count"].items()},
+                furniture_given_room={k: dict(v) for k, v in data["furniture_given_room"].items()},
+                object_given_furniture={k: dict(v) for k, v in data["object_given_furniture"].items()},
+                object_given_room={k: dict(v) for k, v in data["object_given_room"].items()},
+                direct_in_room=dict(data["direct_in_room"]),
+                source=str(data.get("source", "unspecified")),
+            )
+        except KeyError as err:
+            raise LinkModelError(f"missing table {err.args[0]!r}") from None
+        except (AttributeError, TypeError) as err:
+            raise LinkModelError(f"malformed table: {err}") from None
+        return model.validate()
+
+    @classmethod
+    def load(cls, path: str | Path) -> LinkModel:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except OSError as err:
+            raise LinkModelError(f"cannot read link model {path}: {err.strerror}") from None
+        except json.JSONDecodeError as err:
+            raise LinkModelError(f"link model {path} is not JSON: {err}") from None
+        return cls.from_dict(data)
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1, sort_keys=True), encoding="utf-8")
+
+    @classmethod
+    def default(cls) -> LinkModel:
+        """The project's own household generator tables (embedded default world)."""
+        from prophec_msgs_py.household_tables import default_link_model
+
+        return default_link_model()
+
+
+def _check_row(name: str, row: Mapping[str, float]) -> None:
+    if not row:
+        raise LinkModelError(f"{name}: empty distribution")
+    total = 0.0
+    for key, p in row.items():
+        if not isinstance(p, (int, float)) or isinstance(p, bool) or not math.isfinite(p) or p < 0:
+            raise LinkModelError(f"{name}[{key!r}]: {p!r} is not a non-negative finite number")
+        total += p
+    if abs(total - 1.0) > ROW_SUM_TOLERANCE:
+        raise LinkModelError(f"{name}: probabilities sum to {total:.9f}, not 1")
+
+
+def load_resource_json(name: str) -> Any:
+    """Read a JSON data file shipped inside this package."""
+    return json.loads(resources.files("prophec_msgs_py").joinpath(name).read_text(encoding="utf-8"))

@@ -1,0 +1,100 @@
+"""Search vocabulary shared by planner, world, nodes and the wire contract.
+
+The planner parameters live here, once, because they travel inside the search request: the
+planner node, the episode runner and the evaluation all build a ``PlannerConfig`` and nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from enum import Enum
+
+
+class Method(str, Enum):
+    """Search methods: PROPHE-C with a prior, and the paper's baselines."""
+
+    RANDOM = "random"
+    GREEDY_DOMAIN = "greedy_domain"
+    GREEDY_LANG_SM = "greedy_lang_sm"
+    GREEDY_LANG_MD = "greedy_lang_md"
+    PROPHEC_SM = "prophec_sm"
+    PROPHEC_MD = "prophec_md"
+    PROPHEC_DOMAIN = "prophec_domain"
+
+
+class Scenario(str, Enum):
+    """What the robot knows at the start (the paper's two scenarios)."""
+
+    FULLY_KNOWN = "fully_known"  # every room and furniture piece known; objects unknown
+    PARTIALLY_OBSERVED = "partially_observed"  # only the start room, its furniture and doorways
+
+
+class EpisodeState(str, Enum):
+    """Episode status state machine: requested -> searching -> found | exhausted | failed."""
+
+    REQUESTED = "requested"
+    SEARCHING = "searching"
+    FOUND = "found"
+    EXHAUSTED = "exhausted"
+    FAILED = "failed"
+
+    @property
+    def terminal(self) -> bool:
+        return self in (EpisodeState.FOUND, EpisodeState.EXHAUSTED, EpisodeState.FAILED)
+
+
+class ConfigError(ValueError):
+    """A planner parameter is out of range; the message names it."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """PROPHE-C and baseline parameters (defaults from the paper where it gives them).
+
+    Attributes:
+        horizon: leaves per sampled trajectory, n (paper: 3).
+        trajectories: sampled trajectories per hallucinated graph, m (paper: 50).
+        hallucinations: hallucinated complete graphs per decision, g (paper: 10).
+        eta_per_m: weight of travelled distance against belief in a trajectory's value, 1/metre.
+        temperature: softmax temperature applied to similarity scores (dimensionless).
+        similarity_scale: factor applied to similarities before the softmax (the reference code used
+            10 on absolute cosine values).
+        max_rooms: hallucination stops adding rooms beyond this many rooms in the house.
+        max_furniture_per_room: hallucinated furniture per unexplored room, at most.
+        max_decisions: an episode fails after this many decisions.
+        seed: master seed; each decision derives its own streams from it.
+    """
+
+    horizon: int = 3
+    trajectories: int = 50
+    hallucinations: int = 10
+    eta_per_m: float = 0.02
+    temperature: float = 1.0
+    similarity_scale: float = 10.0
+    max_rooms: int = 6
+    max_furniture_per_room: int = 6
+    max_decisions: int = 200
+    seed: int = 0
+
+    def validate(self) -> PlannerConfig:
+        positive_ints = ("horizon", "trajectories", "hallucinations", "max_rooms", "max_decisions")
+        for name in positive_ints:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"{name}: {value!r} must be a whole number >= 1")
+        if not isinstance(self.max_furniture_per_room, int) or self.max_furniture_per_room < 0:
+            raise ConfigError(f"max_furniture_per_room: {self.max_furniture_per_room!r} must be a whole number >= 0")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
+            raise ConfigError(f"seed: {self.seed!r} must be a whole number in [0, 2^63)")
+        for name in ("eta_per_m", "similarity_scale"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ConfigError(f"{name}: {value!r} must be a finite number >= 0")
+        if not math.isfinite(self.temperature) or self.temperature <= 0:
+            raise ConfigError(f"temperature: {self.temperature!r} must be a finite number > 0")
+        return self
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))

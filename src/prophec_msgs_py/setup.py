@@ -1,0 +1,31 @@
+"""ament_python package prophec_msgs_py: Shared scene-graph model, link model and the versioned JSON message contract of prophec."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "prophec_msgs_py"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["*.json", "py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="prophec maintainers",
+    maintainer_email="maintainers@prophec.invalid",
+    description="Shared scene-graph model, link model and the versioned JSON message contract of prophec.",
+    license="MIT",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "house_info = prophec_msgs_py.house_info:main",
+        ],
+    },
+)

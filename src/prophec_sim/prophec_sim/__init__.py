@@ -1,0 +1,1 @@
+"""Household world: generator, partial observability, A* navigation, episode runner, sim/executor nodes."""

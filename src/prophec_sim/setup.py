@@ -1,0 +1,31 @@
+"""ament_python package prophec_sim: Household world for prophec: generator, data-set loader, partial observability, A* navigation, episode runner and the household sim and executor nodes."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "prophec_sim"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["*.json", "py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="prophec maintainers",
+    maintainer_email="maintainers@prophec.invalid",
+    description="Household world for prophec: generator, data-set loader, partial observability, A* navigation, episode runner and the household sim and executor nodes.",
+    license="MIT",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+
+        ],
+    },
+)
