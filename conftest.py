@@ -1,0 +1,25 @@
+"""Shared pytest fixtures for every package's tests."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent
+#: Where the shared data set sits beside a checkout (the CI clone gets a copy of shared/ beside it).
+DEFAULT_DATASET_DIR = ROOT.parent / "shared" / "data" / "houses"
+
+
+def dataset_path() -> Path:
+    """The data-set folder: $PROPHEC_DATASET, else ../shared/data/houses beside the checkout."""
+    return Path(os.environ.get("PROPHEC_DATASET", DEFAULT_DATASET_DIR))
+
+
+@pytest.fixture(scope="session")
+def dataset_dir() -> Path:
+    path = dataset_path()
+    if not (path / "house_0000.json").is_file():
+        pytest.skip(f"data set not found at {path} (set PROPHEC_DATASET to its folder)")
+    return path
