@@ -25,7 +25,8 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-
+            "planner = prophec_planner.planner_node:main",
+            "planner_benchmark = prophec_planner.benchmark:main",
         ],
     },
 )

@@ -25,7 +25,11 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-
+            "household_sim = prophec_sim.sim_node:main",
+            "executor = prophec_sim.executor_node:main",
+            "prophec_episode = prophec_sim.episode:main",
+            "prophec_demo = prophec_sim.demo:main",
+            "navigation_benchmark = prophec_sim.navigation_benchmark:main",
         ],
     },
 )

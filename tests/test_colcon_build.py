@@ -1,0 +1,89 @@
+"""The colcon workspace builds and its installed executables start, as `ros2 run` would find them."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("prophec_msgs_py", "prophec_planner", "prophec_sim")
+COLCON = Path(sys.executable).with_name("colcon")
+#: colcon build of three ament_python packages takes ~5 s here; allow for a loaded machine.
+BUILD_TIMEOUT_S = 240
+RUN_TIMEOUT_S = 60
+
+
+@pytest.fixture(scope="module")
+def install_base(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    if not COLCON.exists():
+        pytest.fail(f"colcon not found next to {sys.executable}: run the set-up (make setup)")
+    work = tmp_path_factory.mktemp("colcon")
+    result = subprocess.run(
+        [
+            str(COLCON),
+            "build",
+            "--base-paths",
+            str(ROOT / "ros2_ws" / "src"),
+            "--build-base",
+            str(work / "build"),
+            "--install-base",
+            str(work / "install"),
+            "--symlink-install",
+        ],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=BUILD_TIMEOUT_S,
+    )
+    assert result.returncode == 0, f"colcon build failed:\n{result.stdout}\n{result.stderr}"
+    for pkg in PACKAGES:
+        assert f"Finished <<< {pkg}" in result.stdout
+    return work / "install"
+
+
+def test_workspace_links_the_three_packages() -> None:
+    for pkg in PACKAGES:
+        link = ROOT / "ros2_ws" / "src" / pkg
+        assert link.is_symlink() and not os.path.isabs(os.readlink(link)), f"{link} must be a relative symlink"
+        assert (link / "package.xml").is_file()
+        assert (link / "resource" / pkg).is_file()
+
+
+def test_ament_index_and_scripts_installed(install_base: Path) -> None:
+    for pkg in PACKAGES:
+        marker = install_base / pkg / "share" / "ament_index" / "resource_index" / "packages" / pkg
+        assert marker.exists(), f"ament index marker missing for {pkg}"
+        assert (install_base / pkg / "share" / pkg / "package.xml").exists()
+    assert (install_base / "prophec_msgs_py" / "lib" / "prophec_msgs_py" / "house_info").exists()
+
+
+def _ros2_run(install_base: Path, pkg: str, executable: str, *args: str) -> subprocess.CompletedProcess[str]:
+    """What `ros2 run pkg exe` does: find the package prefix in the ament index, run lib/<pkg>/<exe>."""
+    setup = install_base / "setup.bash"
+    script = (
+        f'source "{setup}" && '
+        f"prefix=$(python3 -c \"import ament_index_python as a; print(a.get_package_prefix('{pkg}'))\") && "
+        f'exec "$prefix/lib/{pkg}/{executable}" "$@"'
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT_", "COLCON_"))}
+    env["PATH"] = f"{Path(sys.executable).parent}:{env.get('PATH', '')}"
+    return subprocess.run(
+        ["bash", "-c", script, "ros2run", *args],
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+        env=env,
+    )
+
+
+def test_installed_executable_starts(install_base: Path) -> None:
+    if shutil.which("bash") is None:
+        pytest.skip("bash is needed to source setup.bash")
+    result = _ros2_run(install_base, "prophec_msgs_py", "house_info", "--help")
+    assert result.returncode == 0, result.stderr
+    assert "usage" in result.stdout.lower()
