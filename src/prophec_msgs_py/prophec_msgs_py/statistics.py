@@ -1,0 +1,188 @@
+"""Fit a ``LinkModel`` (how rooms, furniture and objects go together) from a set of houses.
+
+Works on any ``House`` values (data-set or generated), so the generator can be checked against the
+data set by fitting both and comparing tables.
+
+Counting rules:
+
+- ``room_count``: number of room nodes per house.
+- ``room_type``: over all rooms of all houses.
+- ``room_adjacency``: every ``adjacent`` edge counts in both directions (a doorway seen from each of
+  its rooms); two rooms sharing several doorways count once, as the edge is listed once.
+- ``furniture_count``: per room type, the number of furniture pieces in each such room (0 included).
+- ``furniture_given_room``: every furniture piece, by the type of its room.
+- ``object_given_furniture``: every object on a furniture piece, by the furniture type.
+- ``object_given_room``: every object in a room, on its furniture or directly in it.
+- ``direct_in_room``: per object type, the share of its objects that hang directly from a room.
+
+Smoothing (decided here, documented once): the data come from a procedural generator whose zeros
+are structural (milk is only ever put in a fridge), so maximum-likelihood tables are already the
+"sensible" support. A tiny add-k pseudo-count, ``DEFAULT_PSEUDO_COUNT`` = 0.01 of one observation,
+is added to the five categorical *type* tables (``room_type``, ``room_adjacency``,
+``furniture_given_room``, ``object_given_furniture``, ``object_given_room``) over the vocabulary
+of that layer *observed anywhere in the fitted houses* (so garage, wrench, drill, toolbox, which never
+occur, get no entry at all). That keeps every log finite for the domain prior while an unseen pair
+stays below about 1e-4 (0.01 / a row total in the hundreds), so the hallucination practically never
+samples one. Count distributions and ``direct_in_room`` are not smoothed: they are pmfs over
+observed counts and Bernoulli shares, where a pseudo-count would only invent values.
+A given type with no observations at all gets no row (chairs hold no objects in this data set, so
+``object_given_furniture`` has no ``chair`` row): consumers read a missing row as "holds nothing".
+Pass ``smoothing=0`` for the plain maximum-likelihood tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from collections import Counter, defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+from prophec_msgs_py.house import House
+from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.scene_graph import NodeClass, Relation
+
+LOG = logging.getLogger(__name__)
+
+#: Add-k pseudo-count (in observations) for the categorical type tables; see the module docstring.
+DEFAULT_PSEUDO_COUNT = 0.01
+
+
+class StatisticsError(ValueError):
+    """Fitting is impossible (no houses, a negative pseudo-count)."""
+
+
+def fit_link_model(
+    houses: Iterable[House], smoothing: float = DEFAULT_PSEUDO_COUNT, source: str = "fitted"
+) -> LinkModel:
+    """Count the houses' structure and return a validated ``LinkModel``."""
+    if not (isinstance(smoothing, (int, float)) and math.isfinite(smoothing) and smoothing >= 0):
+        raise StatisticsError(f"smoothing: {smoothing!r} must be a finite number >= 0")
+    room_count: Counter[str] = Counter()
+    room_type: Counter[str] = Counter()
+    adjacency: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    furniture_count: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    furniture_given_room: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    object_given_furniture: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    object_given_room: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    objects_total: Counter[str] = Counter()
+    objects_direct: Counter[str] = Counter()
+    houses_seen = 0
+
+    for house in houses:
+        houses_seen += 1
+        graph = house.graph
+        nodes = graph.nodes
+        rooms = graph.of_class(NodeClass.ROOM)
+        room_count[str(len(rooms))] += 1
+        for room in rooms:
+            room_type[room.label] += 1
+            pieces = 0
+            for child in graph.children(room.id):
+                if nodes[child].node_class is NodeClass.FURNITURE:
+                    pieces += 1
+                    furniture_given_room[room.label][nodes[child].label] += 1
+            furniture_count[room.label][str(pieces)] += 1
+        for edge in graph.edges:
+            if edge.relation is Relation.ADJACENT:
+                a, b = nodes[edge.source].label, nodes[edge.target].label
+                adjacency[a][b] += 1
+                adjacency[b][a] += 1
+        for obj in graph.of_class(NodeClass.OBJECT):
+            parent_id = graph.parent(obj.id)
+            objects_total[obj.label] += 1
+            if parent_id is None:
+                LOG.warning("%s: object %s has no parent; ignored in the room tables", house.id, obj.id)
+                continue
+            parent = nodes[parent_id]
+            if parent.node_class is NodeClass.FURNITURE:
+                object_given_furniture[parent.label][obj.label] += 1
+            elif parent.node_class is NodeClass.ROOM:
+                objects_direct[obj.label] += 1
+            room_id = graph.room_of(obj.id)
+            if room_id is not None:
+                object_given_room[nodes[room_id].label][obj.label] += 1
+
+    if houses_seen == 0:
+        raise StatisticsError("no houses to fit a link model from")
+
+    room_vocabulary = sorted(room_type)
+    furniture_vocabulary = sorted({f for row in furniture_given_room.values() for f in row})
+    object_vocabulary = sorted(objects_total)
+    model = LinkModel(
+        room_count=_normalise(room_count, sorted(room_count, key=int), 0.0),
+        room_type=_normalise(room_type, room_vocabulary, smoothing),
+        room_adjacency=_table(adjacency, room_vocabulary, smoothing),
+        furniture_count={k: _normalise(v, sorted(v, key=int), 0.0) for k, v in sorted(furniture_count.items())},
+        furniture_given_room=_table(furniture_given_room, furniture_vocabulary, smoothing),
+        object_given_furniture=_table(object_given_furniture, object_vocabulary, smoothing),
+        object_given_room=_table(object_given_room, object_vocabulary, smoothing),
+        direct_in_room={o: objects_direct[o] / objects_total[o] for o in object_vocabulary},
+        source=source,
+    )
+    LOG.info("fitted link model from %d houses (pseudo-count %g): %s", houses_seen, smoothing, source)
+    return model.validate()
+
+
+def _normalise(counts: Mapping[str, int], vocabulary: Sequence[str], smoothing: float) -> dict[str, float]:
+    """Add-``smoothing`` normalisation of one row over ``vocabulary`` (keys in vocabulary order)."""
+    total = sum(counts.get(v, 0) for v in vocabulary) + smoothing * len(vocabulary)
+    return {v: (counts.get(v, 0) + smoothing) / total for v in vocabulary}
+
+
+def _table(
+    rows: Mapping[str, Mapping[str, int]], vocabulary: Sequence[str], smoothing: float
+) -> dict[str, dict[str, float]]:
+    """Rows with at least one observation, each normalised over the layer vocabulary.
+
+    With no smoothing a row keeps only its observed outcomes (no explicit zeros).
+    """
+    table: dict[str, dict[str, float]] = {}
+    for given in sorted(rows):
+        row = rows[given]
+        if sum(row.values()) == 0:
+            continue
+        outcomes = vocabulary if smoothing > 0 else sorted(row)
+        table[given] = _normalise(row, outcomes, smoothing)
+    return table
+
+
+def fit_link_model_from_dir(dataset_dir: str | Path, smoothing: float = DEFAULT_PSEUDO_COUNT) -> LinkModel:
+    """Fit from every house of a data-set directory (``prophec_msgs_py.dataset`` format)."""
+    from prophec_msgs_py.dataset import iter_houses, list_houses
+
+    count = len(list_houses(dataset_dir))
+    source = f"fitted:{Path(dataset_dir).resolve().name} ({count} houses, pseudo-count {smoothing:g})"
+    return fit_link_model(iter_houses(dataset_dir), smoothing=smoothing, source=source)
+
+
+def save_fitted_model(dataset_dir: str | Path, out_path: str | Path, smoothing: float = DEFAULT_PSEUDO_COUNT) -> LinkModel:
+    """Fit from a data-set directory and write the model JSON (``LinkModel.save`` format)."""
+    model = fit_link_model_from_dir(dataset_dir, smoothing=smoothing)
+    model.save(out_path)
+    LOG.info("wrote %s", out_path)
+    return model
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m prophec_msgs_py.statistics --dataset DIR --out model.json``: fit and save."""
+    from prophec_msgs_py.dataset import DatasetError
+
+    parser = argparse.ArgumentParser(description="Fit the household link model from the data set.")
+    parser.add_argument("--dataset", required=True, help="data-set directory (house_NNNN.json + PNG)")
+    parser.add_argument("--out", required=True, help="where to write the link-model JSON")
+    parser.add_argument("--smoothing", type=float, default=DEFAULT_PSEUDO_COUNT, help="add-k pseudo-count")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        save_fitted_model(args.dataset, args.out, smoothing=args.smoothing)
+    except (DatasetError, StatisticsError, OSError) as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 2
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

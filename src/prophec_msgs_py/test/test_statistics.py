@@ -1,0 +1,197 @@
+"""Link-model fitting: exact counts on a hand-built house, and sanity of the tables fitted from the data set."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from prophec_msgs_py.dataset import iter_houses
+from prophec_msgs_py.house import House
+from prophec_msgs_py.link_model import ROW_SUM_TOLERANCE, LinkModel
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
+from prophec_msgs_py.statistics import (
+    DEFAULT_PSEUDO_COUNT,
+    StatisticsError,
+    fit_link_model,
+    fit_link_model_from_dir,
+    main,
+)
+
+#: Largest probability an unseen (smoothing-only) pair may get in the data-set fit.
+UNSEEN_MAX = 1e-3
+#: Largest change smoothing may make to an observed probability (k * vocabulary / smallest row total).
+SEEN_SHIFT_MAX = 0.02
+
+
+def _tiny_house(house_id: str = "tiny") -> House:
+    """kitchen (fridge with 2 milk, a counter_top with a cup) -- bathroom (toilet, a painting on the wall)."""
+    def node(nid: str, cls: NodeClass, label: str) -> Node:
+        return Node(nid, cls, label, (0.0, 0.0))
+
+    nodes = [
+        node("house", NodeClass.BUILDING, "house"),
+        node("kitchen0", NodeClass.ROOM, "kitchen"),
+        node("bathroom0", NodeClass.ROOM, "bathroom"),
+        node("fridge0", NodeClass.FURNITURE, "fridge"),
+        node("counter_top0", NodeClass.FURNITURE, "counter_top"),
+        node("toilet0", NodeClass.FURNITURE, "toilet"),
+        node("milk0", NodeClass.OBJECT, "milk"),
+        node("milk1", NodeClass.OBJECT, "milk"),
+        node("cup0", NodeClass.OBJECT, "cup"),
+        node("painting0", NodeClass.OBJECT, "painting"),
+    ]
+    c = Relation.CONTAINS
+    edges = [
+        Edge("house", "kitchen0", c),
+        Edge("house", "bathroom0", c),
+        Edge("kitchen0", "bathroom0", Relation.ADJACENT),
+        Edge("kitchen0", "fridge0", c),
+        Edge("kitchen0", "counter_top0", c),
+        Edge("bathroom0", "toilet0", c),
+        Edge("fridge0", "counter_top0", Relation.NEAR),
+        Edge("fridge0", "milk0", c),
+        Edge("fridge0", "milk1", c),
+        Edge("counter_top0", "cup0", c),
+        Edge("bathroom0", "painting0", c),
+    ]
+    grid = OccupancyGrid(np.zeros((2, 2), dtype=bool), 0.02)
+    return House(house_id, SceneGraph(nodes, edges), grid, source="test")
+
+
+def test_exact_counts_without_smoothing() -> None:
+    model = fit_link_model([_tiny_house()], smoothing=0.0, source="tiny")
+    assert model.source == "tiny"
+    assert model.room_count == {"2": 1.0}
+    assert model.room_type == {"bathroom": 0.5, "kitchen": 0.5}
+    assert model.room_adjacency == {"bathroom": {"kitchen": 1.0}, "kitchen": {"bathroom": 1.0}}
+    assert model.furniture_count == {"bathroom": {"1": 1.0}, "kitchen": {"2": 1.0}}
+    assert model.furniture_given_room == {"bathroom": {"toilet": 1.0}, "kitchen": {"counter_top": 0.5, "fridge": 0.5}}
+    # the toilet holds nothing: no row rather than an invented one
+    assert model.object_given_furniture == {"counter_top": {"cup": 1.0}, "fridge": {"milk": 1.0}}
+    assert model.object_given_room["kitchen"] == pytest.approx({"cup": 1 / 3, "milk": 2 / 3})
+    assert model.object_given_room["bathroom"] == {"painting": 1.0}
+    assert model.direct_in_room == {"cup": 0.0, "milk": 0.0, "painting": 1.0}
+
+
+def test_add_k_smoothing_over_the_observed_vocabulary() -> None:
+    k = 0.5
+    model = fit_link_model([_tiny_house()], smoothing=k)
+    fridge = model.object_given_furniture["fridge"]
+    assert set(fridge) == {"cup", "milk", "painting"}  # layer vocabulary, nothing never seen
+    assert fridge["milk"] == pytest.approx((2 + k) / (2 + 3 * k))
+    assert fridge["cup"] == pytest.approx(k / (2 + 3 * k))
+    assert model.furniture_given_room["bathroom"]["fridge"] == pytest.approx(k / (1 + 3 * k))
+    # counts and direct-in-room shares are never smoothed
+    assert model.room_count == {"2": 1.0}
+    assert model.direct_in_room["painting"] == 1.0
+    model.validate()
+
+
+def test_bad_fits_are_refused() -> None:
+    with pytest.raises(StatisticsError):
+        fit_link_model([])
+    for bad in (-0.1, math.nan, math.inf):
+        with pytest.raises(StatisticsError):
+            fit_link_model([_tiny_house()], smoothing=bad)
+
+
+# -- the data set -----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def houses(dataset_dir: Path) -> list[House]:
+    return list(iter_houses(dataset_dir))
+
+
+@pytest.fixture(scope="module")
+def fitted(houses: list[House]) -> LinkModel:
+    return fit_link_model(houses, source="test")
+
+
+@pytest.fixture(scope="module")
+def fitted_ml(houses: list[House]) -> LinkModel:
+    return fit_link_model(houses, smoothing=0.0, source="test")
+
+
+def _rows(model: LinkModel) -> list[dict[str, float]]:
+    rows = [dict(model.room_count), dict(model.room_type)]
+    for table in (
+        model.room_adjacency,
+        model.furniture_count,
+        model.furniture_given_room,
+        model.object_given_furniture,
+        model.object_given_room,
+    ):
+        rows.extend(dict(r) for r in table.values())
+    return rows
+
+
+@pytest.mark.dataset
+def test_every_distribution_sums_to_one(fitted: LinkModel, fitted_ml: LinkModel) -> None:
+    for model in (fitted, fitted_ml):
+        model.validate()
+        for row in _rows(model):
+            assert abs(sum(row.values()) - 1.0) < ROW_SUM_TOLERANCE
+            assert all(p >= 0 for p in row.values())
+        assert LinkModel.from_dict(model.to_dict()).to_dict() == model.to_dict()
+
+
+@pytest.mark.dataset
+def test_rooms(fitted: LinkModel) -> None:
+    counts = {int(k): p for k, p in fitted.room_count.items() if p > 0}
+    assert min(counts) >= 2 and max(counts) <= 6
+    assert fitted.max_rooms() == 6
+    # every house has a living room: 700 of 3166 rooms
+    assert fitted.room_type["living_room"] == pytest.approx(700 / 3166, abs=1e-4)
+    assert fitted.room_type.get("garage", 0.0) < UNSEEN_MAX
+    assert "garage" not in fitted.room_adjacency
+    assert len(fitted.room_types) == 8
+    # a pantry opens mostly onto the kitchen
+    pantry = fitted.room_adjacency["pantry"]
+    assert max(pantry, key=pantry.get) == "kitchen"
+
+
+@pytest.mark.dataset
+def test_furniture_and_objects(fitted: LinkModel, fitted_ml: LinkModel) -> None:
+    bathroom = fitted.furniture_given_room["bathroom"]
+    assert "toilet" in sorted(bathroom, key=bathroom.get, reverse=True)[:2]
+    assert fitted.object_given_furniture["fridge"]["milk"] > 0.3
+    assert fitted.object_given_furniture["bed"]["milk"] < UNSEEN_MAX
+    assert "milk" not in fitted_ml.object_given_furniture["bed"]
+    kitchen = fitted.object_given_room["kitchen"]["milk"]
+    assert all(kitchen > row.get("milk", 0.0) for room, row in fitted.object_given_room.items() if room != "kitchen")
+    assert fitted.direct_in_room["painting"] == 1.0 and fitted.direct_in_room["milk"] == 0.0
+    assert "chair" not in fitted.object_given_furniture  # chairs never hold objects here
+    assert len(fitted.object_types) == 37 and len(fitted.furniture_types) == 20
+    # smoothing only lifts unseen pairs a little
+    for table in ("furniture_given_room", "object_given_furniture", "object_given_room"):
+        smoothed, plain = getattr(fitted, table), getattr(fitted_ml, table)
+        for given, row in smoothed.items():
+            for outcome, p in row.items():
+                if outcome not in plain[given]:
+                    assert 0 < p < UNSEEN_MAX
+                else:
+                    assert p == pytest.approx(plain[given][outcome], abs=SEEN_SHIFT_MAX)
+
+
+@pytest.mark.dataset
+def test_fit_from_dir_and_save_cli(dataset_dir: Path, tmp_path: Path) -> None:
+    folder = tmp_path / "two"
+    folder.mkdir()
+    for number in (0, 7):
+        for suffix in ("json", "png"):
+            name = f"house_{number:04d}.{suffix}"
+            shutil.copyfile(dataset_dir / name, folder / name)
+    from_dir = fit_link_model_from_dir(folder)
+    assert "2 houses" in from_dir.source and f"{DEFAULT_PSEUDO_COUNT:g}" in from_dir.source
+    direct = fit_link_model(list(iter_houses(folder)), source=from_dir.source)
+    assert from_dir.to_dict() == direct.to_dict()
+    out = tmp_path / "model.json"
+    assert main(["--dataset", str(folder), "--out", str(out)]) == 0
+    assert LinkModel.load(out).to_dict() == from_dir.to_dict()
+    assert main(["--dataset", str(tmp_path / "missing"), "--out", str(out)]) == 2
