@@ -73,7 +73,7 @@ class PlannerConfig:
     temperature: float = 1.0
     similarity_scale: float = 10.0
     max_rooms: int = 6
-    max_furniture_per_room: int = 6
+    max_furniture_per_room: int = 8
     max_decisions: int = 200
     seed: int = 0
 

@@ -1,0 +1,1170 @@
+"""The versioned JSON message contract of prophec (payloads of ``std_msgs/String.data``).
+
+Every payload is one JSON object with a ``"schema": "prophec/<name>/<version>"`` field and the fields
+of exactly one frozen dataclass below. Why JSON in a String rather than custom .msg types: the three
+packages are ament_python only (no rosidl build step), bags stay readable without our type
+definitions, and one codec serves ROS topics, bag verification and offline tools alike.
+
+Each message declares its fields once, as annotated dataclass fields; a small generic walker derives
+the decoder and encoder from the type hints (str, int, float, bool, enums, ``tuple[X, ...]``,
+fixed tuples such as points, ``X | None``, nested dataclasses, ``Mapping[str, X]``), so there is no
+per-message parsing code and no if/elif ladder on schema strings: ``MESSAGE_TYPES`` maps schema ids
+to classes. Per-message semantic checks (duplicate node ids, edges to unknown nodes, probabilities
+summing to one, ...) live in each class's ``_check`` hook.
+
+Decoding is strict and bounded, because these payloads cross process boundaries and are replayed
+from bags: a size limit before anything else, a linear-time nesting pre-scan before ``json.loads``
+(so a payload of 100 000 ``[`` cannot reach the parser's recursion), only finite numbers (the
+``NaN``/``Infinity`` tokens and overflowing literals such as ``1e999`` are rejected), ints are ints
+(``true`` is not 1), no unknown or duplicated keys, no unknown schema versions. Every fault raises
+``MessageError`` whose message names the field path, e.g.
+``scene_graph_update.nodes[3].class: 'rooom' is not one of building, room, furniture, object``.
+
+Wire-optional fields: every field is required on the wire, except fields typed ``X | None`` whose
+default is ``None`` (``Node.approach``, ``SearchRequest.start_room``, ...); those may be omitted and
+then decode as ``None``. ``encode`` always writes every field, in declaration order, ``schema`` first,
+compact separators: the byte form is stable (the golden tests pin it).
+"""
+
+from __future__ import annotations
+
+import collections.abc
+import json
+import logging
+import math
+import numbers
+import operator
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import MISSING, dataclass, fields, is_dataclass
+from enum import Enum
+from types import MappingProxyType, NoneType, UnionType
+from typing import Annotated, Any, ClassVar, Protocol, TypeVar, Union, get_args, get_origin, get_type_hints, overload
+
+import numpy as np
+
+from prophec_msgs_py.scene_graph import MAP_FRAME, Edge, Node, NodeClass, Point, SceneGraph, SceneGraphError
+from prophec_msgs_py.search import ConfigError, EpisodeState, Method, PlannerConfig, Scenario
+
+logger = logging.getLogger(__name__)
+
+# -- limits ---------------------------------------------------------------------------------------
+
+#: Schema id prefix and the one wire version every message currently has.
+SCHEMA_PREFIX = "prophec"
+SCHEMA_VERSION = 1
+
+#: Largest accepted payload, in UTF-8 bytes (checked before parsing).
+MAX_PAYLOAD_BYTES = 8 * 1024 * 1024
+#: Most nodes in one scene-graph update (a synthetic 100-room / 2 000-leaf building uses ~2 100).
+MAX_NODES = 20_000
+#: Most edges in one scene-graph update (furniture ``near`` edges are cliques per room).
+MAX_EDGES = 100_000
+#: Deepest JSON nesting of arrays/objects (the deepest message needs 5: update/nodes/node/contour/point).
+MAX_DEPTH = 16
+#: Longest free-text string (reasons, topics), in characters.
+MAX_STRING_LENGTH = 4096
+#: Longest id (node ids, episode ids, house ids, node names), in characters.
+MAX_ID_LENGTH = 256
+#: Longest label (node type words, search targets), in characters.
+MAX_LABEL_LENGTH = 256
+#: Most vertices in a room contour, and most doorway points of a room (data set: at most 69 / 7).
+MAX_POLYGON_POINTS = 4096
+#: Most items in other sequences (revealed ids, first actions, best values, belief entries).
+MAX_ITEMS = MAX_NODES
+#: Longest payload excerpt an ``ErrorReport`` carries, in characters.
+MAX_EXCERPT_CHARS = 512
+#: How much of an offending value an error message quotes, in characters (keeps errors bounded).
+MAX_QUOTED_CHARS = 80
+#: |sum(belief) - 1| allowed in a ``LeafGoal`` (float summation over thousands of leaves).
+BELIEF_SUM_TOLERANCE = 1e-6
+#: Range of every wire integer unless a field says otherwise (what a ROS int64 holds).
+INT64_MIN = -(2**63)
+INT64_MAX = 2**63 - 1
+
+
+class MessageError(ValueError):
+    """A payload or message is invalid. ``path`` names the field (``leaf_goal.belief['r1']``)."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        super().__init__(f"{path}: {reason}")
+        self.path = path
+        self.reason = reason
+
+
+class SequenceGapError(MessageError):
+    """A scene-graph delta does not follow the last applied update: request a snapshot."""
+
+    def __init__(self, path: str, reason: str, expected_seq: int | None, received_seq: int) -> None:
+        super().__init__(path, reason)
+        self.expected_seq = expected_seq
+        self.received_seq = received_seq
+
+
+# -- field constraints carried in Annotated hints -------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Length:
+    """Allowed length of a string (characters), sequence or mapping (items)."""
+
+    min: int
+    max: int
+    limit_name: str
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Allowed closed range of a number; ``None`` leaves a side open."""
+
+    low: float | None = None
+    high: float | None = None
+
+
+_TEXT = Length(0, MAX_STRING_LENGTH, "MAX_STRING_LENGTH")
+_ITEMS = Length(0, MAX_ITEMS, "MAX_ITEMS")
+_INT64 = Bounds(INT64_MIN, INT64_MAX)
+
+Id = Annotated[str, Length(1, MAX_ID_LENGTH, "MAX_ID_LENGTH")]
+#: An id that may be empty (``SceneGraphUpdate.episode_id`` outside an episode).
+MaybeId = Annotated[str, Length(0, MAX_ID_LENGTH, "MAX_ID_LENGTH")]
+Label = Annotated[str, Length(1, MAX_LABEL_LENGTH, "MAX_LABEL_LENGTH")]
+Text = Annotated[str, _TEXT]
+Count = Annotated[int, Bounds(0, INT64_MAX)]
+Seed = Annotated[int, Bounds(0, INT64_MAX)]
+Seconds = Annotated[float, Bounds(0.0, None)]
+Metres = Annotated[float, Bounds(0.0, None)]
+Probability = Annotated[float, Bounds(0.0, 1.0)]
+_PolygonPoints = Annotated[tuple[Point, ...], Length(0, MAX_POLYGON_POINTS, "MAX_POLYGON_POINTS")]
+
+#: Field overrides for types defined elsewhere (attribute -> (wire name, hint)): the scene-graph
+#: types keep their plain hints, the wire adds id/length limits and names ``node_class`` ``class``.
+_FOREIGN_FIELDS: Mapping[type, Mapping[str, tuple[str, Any]]] = MappingProxyType(
+    {
+        Node: MappingProxyType(
+            {
+                "id": ("id", Id),
+                "node_class": ("class", NodeClass),
+                "label": ("label", Label),
+                "contour": ("contour", _PolygonPoints),
+                "doorways": ("doorways", _PolygonPoints),
+            }
+        ),
+        Edge: MappingProxyType({"source": ("source", Id), "target": ("target", Id)}),
+    }
+)
+
+
+# -- internal fault: carries a relative path outwards, cheap when nothing fails -------------------
+
+
+class _Fault(Exception):
+    """Raised inside the walker; containers prepend their path segment while it propagates."""
+
+    def __init__(self, reason: str, path: str = "") -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.path = path
+
+    def within(self, segment: str) -> _Fault:
+        self.path = segment + self.path
+        return self
+
+
+class _NonFinite:
+    """What ``json.loads`` yields for the ``NaN``/``Infinity`` tokens: rejected with a path later."""
+
+    __slots__ = ("token",)
+
+    def __init__(self, token: str) -> None:
+        self.token = token
+
+
+class _DuplicateKeys(dict):  # type: ignore[type-arg]
+    """A JSON object that repeated a key (json.loads would silently keep the last one)."""
+
+    duplicate: str = ""
+
+
+def _object_from_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    obj = dict(pairs)
+    if len(obj) == len(pairs):
+        return obj
+    seen: set[str] = set()
+    marked = _DuplicateKeys(obj)
+    for key, _ in pairs:
+        if key in seen:
+            marked.duplicate = key
+            break
+        seen.add(key)
+    return marked
+
+
+def _clip(text: str) -> str:
+    return text if len(text) <= MAX_QUOTED_CHARS else text[: MAX_QUOTED_CHARS - 3] + "..."
+
+
+def _show(value: object) -> str:
+    """A bounded description of a decoded JSON value for error messages."""
+    if value is None:
+        return "null"
+    if isinstance(value, _NonFinite):
+        return value.token
+    if type(value) is bool:
+        return "true" if value else "false"
+    if type(value) is int:
+        return _clip(repr(value)) if value.bit_length() <= 64 else f"an integer of {value.bit_length()} bits"
+    if type(value) is float:
+        return repr(value)
+    if type(value) is str:
+        return f"a string {_clip(repr(value))}"
+    if isinstance(value, list):
+        return f"an array of {len(value)} items"
+    if isinstance(value, dict):
+        return "an object"
+    return _clip(f"a {type(value).__name__} {value!r}")
+
+
+def _segment_for_key(key: str) -> str:
+    return f".{key}" if key.isidentifier() and len(key) <= MAX_QUOTED_CHARS else f"[{_clip(repr(key))}]"
+
+
+# -- decoder compilation --------------------------------------------------------------------------
+
+Decoder = Callable[[Any], Any]
+Encoder = Callable[[Any], Any]
+_DECODERS: dict[Any, Decoder] = {}
+_ENCODERS: dict[Any, Encoder] = {}
+
+
+@dataclass(frozen=True)
+class _FieldSpec:
+    attr: str
+    wire: str
+    hint: Any
+    required: bool
+
+
+_FIELD_SPECS: dict[type, tuple[_FieldSpec, ...]] = {}
+
+
+def _field_specs(cls: type) -> tuple[_FieldSpec, ...]:
+    specs = _FIELD_SPECS.get(cls)
+    if specs is None:
+        hints = get_type_hints(cls, include_extras=True)
+        overrides = _FOREIGN_FIELDS.get(cls, {})
+        built = []
+        for f in fields(cls):
+            wire, hint = overrides.get(f.name, (f.name, hints[f.name]))
+            optional = f.default is None and _admits_none(hint)
+            has_default = f.default is not MISSING or f.default_factory is not MISSING
+            built.append(_FieldSpec(f.name, wire, hint, required=not (optional and has_default)))
+        specs = _FIELD_SPECS[cls] = tuple(built)
+    return specs
+
+
+def _strip_annotated(hint: Any) -> tuple[Any, Length | None, Bounds | None]:
+    length = bounds = None
+    if get_origin(hint) is Annotated:
+        hint, *meta = get_args(hint)
+        for item in meta:
+            if isinstance(item, Length):
+                length = item
+            elif isinstance(item, Bounds):
+                bounds = item
+    return hint, length, bounds
+
+
+def _admits_none(hint: Any) -> bool:
+    base, _, _ = _strip_annotated(hint)
+    return get_origin(base) in (Union, UnionType) and NoneType in get_args(base)
+
+
+def _decoder(hint: Any) -> Decoder:
+    decoder = _DECODERS.get(hint)
+    if decoder is None:
+        decoder = _DECODERS[hint] = _compile_decoder(hint)
+    return decoder
+
+
+def _compile_decoder(hint: Any) -> Decoder:
+    base, length, bounds = _strip_annotated(hint)
+    origin = get_origin(base)
+    if base is str:
+        return _str_decoder(length or _TEXT)
+    if base is bool:
+        return _bool_decoder
+    if base is int:
+        return _int_decoder(bounds or _INT64)
+    if base is float:
+        return _float_decoder(bounds or Bounds())
+    if isinstance(base, type) and issubclass(base, Enum):
+        return _enum_decoder(base)
+    if origin in (Union, UnionType):
+        members = [a for a in get_args(base) if a is not NoneType]
+        if len(members) != 1:
+            raise TypeError(f"unsupported union {base!r}: only X | None")
+        return _optional_decoder(_decoder(members[0]))
+    if origin is tuple:
+        args = get_args(base)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return _sequence_decoder(_decoder(args[0]), length or _ITEMS)
+        return _fixed_tuple_decoder(tuple(_decoder(a) for a in args))
+    if origin in (collections.abc.Mapping, dict):
+        key_hint, value_hint = get_args(base)
+        return _mapping_decoder(_decoder(key_hint), _decoder(value_hint), length or _ITEMS)
+    if isinstance(base, type) and is_dataclass(base):
+        return _dataclass_decoder(base)
+    raise TypeError(f"unsupported type hint {hint!r}")
+
+
+def _str_decoder(length: Length) -> Decoder:
+    def decode_str(value: Any) -> str:
+        if type(value) is not str:
+            raise _Fault(f"expected a string, got {_show(value)}")
+        if len(value) < length.min:
+            raise _Fault("must not be empty" if length.min == 1 else f"shorter than {length.min} characters")
+        if len(value) > length.max:
+            raise _Fault(f"{len(value)} characters exceed {length.limit_name}={length.max}")
+        return value
+
+    return decode_str
+
+
+def _bool_decoder(value: Any) -> bool:
+    if type(value) is not bool:
+        raise _Fault(f"expected true or false, got {_show(value)}")
+    return value
+
+
+def _check_bounds(value: float, bounds: Bounds) -> None:
+    if (bounds.low is not None and value < bounds.low) or (bounds.high is not None and value > bounds.high):
+        low = "-inf" if bounds.low is None else repr(bounds.low)
+        high = "inf" if bounds.high is None else repr(bounds.high)
+        raise _Fault(f"{_show(value)} is out of range [{low}, {high}]")
+
+
+def _int_decoder(bounds: Bounds) -> Decoder:
+    def decode_int(value: Any) -> int:
+        if type(value) is not int:
+            raise _Fault(f"expected an integer, got {_show(value)}")
+        _check_bounds(value, bounds)
+        return value
+
+    return decode_int
+
+
+def _float_decoder(bounds: Bounds) -> Decoder:
+    def decode_float(value: Any) -> float:
+        kind = type(value)
+        if kind is not float:
+            if isinstance(value, _NonFinite):
+                raise _Fault(f"{value.token} is not a finite number")
+            if kind is not int:
+                raise _Fault(f"expected a number, got {_show(value)}")
+            try:
+                value = float(value)
+            except OverflowError:
+                raise _Fault(f"{_show(value)} is too large for a float") from None
+        if not math.isfinite(value):
+            raise _Fault(f"{value!r} is not a finite number (overflowing literals count as infinite)")
+        _check_bounds(value, bounds)
+        return value
+
+    return decode_float
+
+
+def _enum_decoder(enum: type[Enum]) -> Decoder:
+    members = {m.value: m for m in enum}
+    choices = ", ".join(str(v) for v in members)
+
+    def decode_enum(value: Any) -> Enum:
+        try:
+            return members[value]
+        except (KeyError, TypeError):
+            pass
+        if type(value) is str:
+            raise _Fault(f"{_clip(repr(value))} is not one of {choices}")
+        raise _Fault(f"expected one of {choices}, got {_show(value)}")
+
+    return decode_enum
+
+
+def _optional_decoder(inner: Decoder) -> Decoder:
+    def decode_optional(value: Any) -> Any:
+        return None if value is None else inner(value)
+
+    return decode_optional
+
+
+def _sequence_decoder(item: Decoder, length: Length) -> Decoder:
+    def decode_sequence(value: Any) -> tuple[Any, ...]:
+        if type(value) is not list:
+            raise _Fault(f"expected an array, got {_show(value)}")
+        if len(value) > length.max:
+            raise _Fault(f"{len(value)} items exceed {length.limit_name}={length.max}")
+        if len(value) < length.min:
+            raise _Fault(f"{len(value)} items, at least {length.min} needed")
+        out = []
+        index = 0
+        try:
+            for index, element in enumerate(value):
+                out.append(item(element))
+        except _Fault as fault:
+            raise fault.within(f"[{index}]") from None
+        return tuple(out)
+
+    return decode_sequence
+
+
+def _fixed_tuple_decoder(items: tuple[Decoder, ...]) -> Decoder:
+    size = len(items)
+
+    def decode_fixed(value: Any) -> tuple[Any, ...]:
+        if type(value) is not list or len(value) != size:
+            raise _Fault(f"expected an array of {size} items, got {_show(value)}")
+        out = []
+        index = 0
+        try:
+            for index, (dec, element) in enumerate(zip(items, value)):
+                out.append(dec(element))
+        except _Fault as fault:
+            raise fault.within(f"[{index}]") from None
+        return tuple(out)
+
+    return decode_fixed
+
+
+def _mapping_decoder(key: Decoder, item: Decoder, length: Length) -> Decoder:
+    def decode_mapping(value: Any) -> Mapping[Any, Any]:
+        if not isinstance(value, dict):
+            raise _Fault(f"expected an object, got {_show(value)}")
+        if type(value) is _DuplicateKeys:
+            raise _Fault("duplicate key", _segment_for_key(value.duplicate))
+        if len(value) > length.max:
+            raise _Fault(f"{len(value)} entries exceed {length.limit_name}={length.max}")
+        out = {}
+        for k, v in value.items():
+            try:
+                out[key(k)] = item(v)
+            except _Fault as fault:
+                raise fault.within(f"[{_clip(repr(k))}]") from None
+        return MappingProxyType(out)
+
+    return decode_mapping
+
+
+#: Semantic checks for dataclasses defined elsewhere, run after a value is built.
+_POST_DECODE: dict[type, Callable[[Any], None]] = {}
+
+
+def _dataclass_decoder(cls: type) -> Decoder:
+    specs = _field_specs(cls)
+    decoders = [(spec, _decoder(spec.hint)) for spec in specs]
+    allowed = {spec.wire for spec in specs}
+    reserved = {"schema"} if issubclass(cls, Message) else set()
+    expected = ", ".join(spec.wire for spec in specs)
+    post = _POST_DECODE.get(cls)
+    check = cls._check if issubclass(cls, Message) else None
+
+    def decode_dataclass(value: Any) -> Any:
+        if not isinstance(value, dict):
+            raise _Fault(f"expected an object, got {_show(value)}")
+        if type(value) is _DuplicateKeys:
+            raise _Fault("duplicate key", _segment_for_key(value.duplicate))
+        for key in value:
+            if key not in allowed and key not in reserved:
+                raise _Fault(f"unknown field (expected {expected})", _segment_for_key(str(key)))
+        kwargs = {}
+        for spec, decode in decoders:
+            if spec.wire in value:
+                try:
+                    kwargs[spec.attr] = decode(value[spec.wire])
+                except _Fault as fault:
+                    raise fault.within(f".{spec.wire}") from None
+            elif spec.required:
+                raise _Fault("missing required field", f".{spec.wire}")
+        try:
+            obj = cls(**kwargs)
+        except (ValueError, TypeError) as exc:  # SceneGraphError and friends from __post_init__
+            raise _Fault(str(exc)) from None
+        if post is not None:
+            post(obj)
+        if check is not None:
+            check(obj)
+        return obj
+
+    return decode_dataclass
+
+
+def _check_planner_config(config: PlannerConfig) -> None:
+    """Run ``PlannerConfig.validate`` and point its ``ConfigError`` at the offending field."""
+    try:
+        config.validate()
+    except ConfigError as exc:
+        name, sep, reason = str(exc).partition(": ")
+        if sep and name in PlannerConfig.field_names():
+            raise _Fault(reason, f".{name}") from None
+        raise _Fault(str(exc)) from None
+
+
+_POST_DECODE[PlannerConfig] = _check_planner_config
+
+
+# -- encoder compilation (typed values -> JSON-ready values) --------------------------------------
+
+
+def _encoder(hint: Any) -> Encoder:
+    encoder = _ENCODERS.get(hint)
+    if encoder is None:
+        encoder = _ENCODERS[hint] = _compile_encoder(hint)
+    return encoder
+
+
+def _same(value: Any) -> Any:
+    return value
+
+
+def _encode_int(value: Any) -> Any:
+    # numpy integers become ints; bools and floats pass through so validation names them.
+    if type(value) is int or isinstance(value, (bool, float)):
+        return value
+    return operator.index(value) if hasattr(value, "__index__") else value
+
+
+def _encode_float(value: Any) -> Any:
+    return float(value) if isinstance(value, numbers.Real) and not isinstance(value, bool) else value
+
+
+def _compile_encoder(hint: Any) -> Encoder:
+    base, _, _ = _strip_annotated(hint)
+    origin = get_origin(base)
+    if base in (str, bool):
+        return _same
+    if base is int:
+        return _encode_int
+    if base is float:
+        return _encode_float
+    if isinstance(base, type) and issubclass(base, Enum):
+        return lambda value: value.value if isinstance(value, Enum) else value
+    if origin in (Union, UnionType):
+        (member,) = [a for a in get_args(base) if a is not NoneType]
+        inner = _encoder(member)
+        return lambda value: None if value is None else inner(value)
+    if origin is tuple:
+        args = get_args(base)
+        if len(args) == 2 and args[1] is Ellipsis:
+            item = _encoder(args[0])
+            return lambda value: [item(v) for v in value]
+        items = tuple(_encoder(a) for a in args)
+        return lambda value: [enc(v) for enc, v in zip(items, value)]
+    if origin in (collections.abc.Mapping, dict):
+        key_enc, value_enc = (_encoder(a) for a in get_args(base))
+        return lambda value: {key_enc(k): value_enc(v) for k, v in value.items()}
+    if isinstance(base, type) and is_dataclass(base):
+        pairs = [(spec.attr, spec.wire, _encoder(spec.hint)) for spec in _field_specs(base)]
+        return lambda value: {wire: enc(getattr(value, attr)) for attr, wire, enc in pairs}
+    raise TypeError(f"unsupported type hint {hint!r}")
+
+
+# -- message base and registry --------------------------------------------------------------------
+
+
+class Message:
+    """Base of every wire message: a frozen dataclass with a registered schema name."""
+
+    NAME: ClassVar[str] = ""
+    VERSION: ClassVar[int] = SCHEMA_VERSION
+
+    @classmethod
+    def schema_id(cls) -> str:
+        return f"{SCHEMA_PREFIX}/{cls.NAME}/{cls.VERSION}"
+
+    @property
+    def schema(self) -> str:
+        return self.schema_id()
+
+    def _check(self) -> None:
+        """Semantic checks beyond the field types; raise ``_Fault(reason, relative_path)``."""
+
+    def summary(self) -> str:
+        """One-line human summary for logs (without the schema name)."""
+        return ""
+
+
+M = TypeVar("M", bound=Message)
+
+_BY_NAME: dict[str, type[Message]] = {}
+#: Schema id (``prophec/leaf_goal/1``) -> message class; read-only.
+_BY_SCHEMA: dict[str, type[Message]] = {}
+MESSAGE_TYPES: Mapping[str, type[Message]] = MappingProxyType(_BY_SCHEMA)
+
+
+def _register(name: str) -> Callable[[type[M]], type[M]]:
+    def register(cls: type[M]) -> type[M]:
+        if name in _BY_NAME:
+            raise TypeError(f"message name {name!r} registered twice")
+        cls.NAME = name
+        _BY_NAME[name] = cls
+        _BY_SCHEMA[cls.schema_id()] = cls
+        return cls
+
+    return register
+
+
+# -- the messages ---------------------------------------------------------------------------------
+
+
+class UpdateKind(str, Enum):
+    """A snapshot replaces the receiver's graph; a delta adds/updates nodes and adds edges."""
+
+    SNAPSHOT = "snapshot"
+    DELTA = "delta"
+
+
+@_register("scene_graph_update")
+@dataclass(frozen=True, kw_only=True)
+class SceneGraphUpdate(Message):
+    """The observed scene graph, whole (snapshot) or as a change (delta).
+
+    ``seq`` increases by one per update of a publisher, so a receiver detects lost deltas and asks for
+    a snapshot (``SnapshotRequest``). ``nodes`` are full node records (added or updated by id),
+    ``edges`` are added. Deltas never remove anything: observations only add knowledge.
+    """
+
+    kind: UpdateKind
+    seq: Count
+    house_id: Id
+    episode_id: MaybeId = ""
+    frame_id: Id = MAP_FRAME
+    nodes: Annotated[tuple[Node, ...], Length(0, MAX_NODES, "MAX_NODES")] = ()
+    edges: Annotated[tuple[Edge, ...], Length(0, MAX_EDGES, "MAX_EDGES")] = ()
+
+    def _check(self) -> None:
+        if self.frame_id != MAP_FRAME:
+            raise _Fault(f"{_clip(repr(self.frame_id))} is not {MAP_FRAME!r}", ".frame_id")
+        first_at: dict[str, int] = {}
+        for i, node in enumerate(self.nodes):
+            if node.id in first_at:
+                raise _Fault(f"duplicate node id {node.id!r} (first at nodes[{first_at[node.id]}])", f".nodes[{i}].id")
+            first_at[node.id] = i
+        edge_at: dict[tuple[str, str, Any], int] = {}
+        snapshot = self.kind is UpdateKind.SNAPSHOT
+        for i, edge in enumerate(self.edges):
+            key = edge.key
+            if key in edge_at:
+                raise _Fault(f"duplicate edge (first at edges[{edge_at[key]}])", f".edges[{i}]")
+            edge_at[key] = i
+            if snapshot and (edge.source not in first_at or edge.target not in first_at):
+                end = "source" if edge.source not in first_at else "target"
+                node_id = getattr(edge, end)
+                raise _Fault(f"unknown node {node_id!r} (a snapshot's edges join its own nodes)", f".edges[{i}].{end}")
+        if snapshot:
+            try:
+                SceneGraph(self.nodes, self.edges)
+            except SceneGraphError as exc:
+                raise _Fault(str(exc)) from None
+
+    def to_graph(self) -> SceneGraph:
+        """The graph a snapshot describes (a delta needs a base: ``apply_update``)."""
+        if self.kind is not UpdateKind.SNAPSHOT:
+            raise MessageError(f"{self.NAME}.kind", "only a snapshot converts to a graph on its own")
+        try:
+            return SceneGraph(self.nodes, self.edges)
+        except SceneGraphError as exc:
+            raise MessageError(self.NAME, str(exc)) from None
+
+    def summary(self) -> str:
+        return (
+            f"{self.kind.value} seq={self.seq} house={self.house_id} episode={self.episode_id or '-'}: "
+            f"{len(self.nodes)} nodes, {len(self.edges)} edges"
+        )
+
+
+@_register("search_request")
+@dataclass(frozen=True, kw_only=True)
+class SearchRequest(Message):
+    """Start an episode: find an object of type ``target`` with ``method`` in ``scenario``.
+
+    ``start_room`` None lets the simulator choose (seeded); ``planner`` travels whole so the
+    planner node, the episode runner and bag replays use identical parameters.
+    """
+
+    episode_id: Id
+    target: Label
+    method: Method
+    scenario: Scenario
+    start_room: Id | None = None
+    planner: PlannerConfig = PlannerConfig()
+
+    def summary(self) -> str:
+        return (
+            f"episode={self.episode_id} target={self.target!r} method={self.method.value} "
+            f"scenario={self.scenario.value} start_room={self.start_room or '-'} seed={self.planner.seed}"
+        )
+
+
+class DecisionLike(Protocol):
+    """What ``LeafGoal.from_decision`` reads (``prophec_planner.planner.Decision`` fits)."""
+
+    leaf: str
+    method: Method
+    belief: Mapping[str, float]
+    first_actions: tuple[str, ...]
+    best_values: tuple[float, ...]
+    planning_time_s: float
+    seed: int
+
+
+@_register("leaf_goal")
+@dataclass(frozen=True, kw_only=True)
+class LeafGoal(Message):
+    """The planner's decision: go check container ``node_id``, standing at ``position`` (metres, map).
+
+    The evidence fields record why (belief over the candidate leaves, PROPHE-C's first action and best
+    value per hallucinated graph, the decision's seed) so a bag replays and audits every decision.
+    """
+
+    episode_id: Id
+    decision_index: Count
+    node_id: Id
+    position: Point
+    method: Method
+    belief: Annotated[Mapping[Id, Probability], Length(0, MAX_ITEMS, "MAX_ITEMS")]
+    first_actions: tuple[Id, ...] = ()
+    best_values: tuple[float, ...] = ()
+    planning_time_s: Seconds = 0.0
+    seed: Seed = 0
+
+    def _check(self) -> None:
+        if self.belief:
+            total = math.fsum(self.belief.values())
+            if abs(total - 1.0) > BELIEF_SUM_TOLERANCE:
+                raise _Fault(f"probabilities sum to {total!r}, not 1 (tolerance {BELIEF_SUM_TOLERANCE})", ".belief")
+            if self.node_id not in self.belief:
+                raise _Fault(f"{self.node_id!r} is not among the belief's leaves", ".node_id")
+        if len(self.first_actions) != len(self.best_values):
+            raise _Fault(
+                f"{len(self.best_values)} values for {len(self.first_actions)} first actions (one per hallucination)",
+                ".best_values",
+            )
+
+    @classmethod
+    def from_decision(
+        cls, decision: DecisionLike, *, episode_id: str, decision_index: int, position: Point
+    ) -> LeafGoal:
+        """Wrap a planner decision; ``position`` is the leaf's stand point (``Node.stand_point``)."""
+        return cls(
+            episode_id=episode_id,
+            decision_index=decision_index,
+            node_id=decision.leaf,
+            position=(float(position[0]), float(position[1])),
+            method=decision.method,
+            belief=MappingProxyType({k: float(v) for k, v in decision.belief.items()}),
+            first_actions=tuple(decision.first_actions),
+            best_values=tuple(float(v) for v in decision.best_values),
+            planning_time_s=float(decision.planning_time_s),
+            seed=int(decision.seed),
+        )
+
+    def summary(self) -> str:
+        p = self.belief.get(self.node_id)
+        belief = f" p={p:.3f}" if p is not None else ""
+        return (
+            f"episode={self.episode_id} #{self.decision_index} -> {self.node_id} at "
+            f"({self.position[0]:.2f}, {self.position[1]:.2f}) [{self.method.value}{belief}, "
+            f"{self.planning_time_s * 1e3:.1f} ms]"
+        )
+
+
+@_register("arrival")
+@dataclass(frozen=True, kw_only=True)
+class Arrival(Message):
+    """Executor -> simulator: the robot reached the stand point of goal ``node_id`` (or could not).
+
+    ``path_length_m`` is the distance driven for this goal (finite; 0 when nothing was driven);
+    ``reason`` says why when ``reached`` is false. The simulator answers with an ``Observation``.
+    """
+
+    episode_id: Id
+    decision_index: Count
+    node_id: Id
+    path_length_m: Metres = 0.0
+    reached: bool = True
+    reason: Text = ""
+
+    def _check(self) -> None:
+        if not self.reached and not self.reason:
+            raise _Fault("must say why the goal was not reached", ".reason")
+
+    def summary(self) -> str:
+        outcome = "reached" if self.reached else f"NOT reached ({self.reason})"
+        return f"episode={self.episode_id} #{self.decision_index} {self.node_id} {outcome} after {self.path_length_m:.2f} m"
+
+
+@_register("observation")
+@dataclass(frozen=True, kw_only=True)
+class Observation(Message):
+    """What happened at a leaf goal: reached or not, found or not, which nodes it revealed.
+
+    ``node_reached`` is the goal's node id. ``reached`` is false when the goal was unreachable
+    (``reason`` says why; nothing is observed then, so ``found`` is false). ``path_length_m`` is the
+    distance travelled for this goal. ``graph_seq`` is the ``seq`` of the scene-graph update that
+    carries this check's reveal (for an unreached goal: the publisher's current seq), so a receiver
+    waits until its graph includes it before planning the next decision.
+    """
+
+    episode_id: Id
+    decision_index: Count
+    node_reached: Id
+    found: bool
+    revealed_node_ids: tuple[Id, ...] = ()
+    path_length_m: Metres = 0.0
+    reached: bool = True
+    reason: Text = ""
+    graph_seq: Count = 0
+
+    def _check(self) -> None:
+        if not self.reached:
+            if self.found:
+                raise _Fault("an unreached goal cannot have found the target", ".found")
+            if not self.reason:
+                raise _Fault("must say why the goal was not reached", ".reason")
+
+    def summary(self) -> str:
+        outcome = ("FOUND" if self.found else "not found") if self.reached else f"UNREACHED ({self.reason})"
+        return (
+            f"episode={self.episode_id} #{self.decision_index} at {self.node_reached}: {outcome}, "
+            f"{len(self.revealed_node_ids)} revealed, {self.path_length_m:.2f} m, graph seq {self.graph_seq}"
+        )
+
+
+@_register("episode_status")
+@dataclass(frozen=True, kw_only=True)
+class EpisodeStatus(Message):
+    """Episode state machine updates; ``found_at`` is set exactly when ``state`` is found.
+
+    ``stamp_s`` (optional) is the publisher's clock in seconds.
+    """
+
+    episode_id: Id
+    state: EpisodeState
+    reason: Text = ""
+    decisions: Count = 0
+    found_at: Id | None = None
+    stamp_s: Seconds | None = None
+
+    def _check(self) -> None:
+        if self.state is EpisodeState.FOUND and self.found_at is None:
+            raise _Fault("state found needs the node id where the target was found", ".found_at")
+        if self.state is not EpisodeState.FOUND and self.found_at is not None:
+            raise _Fault(f"must be null unless state is found (state is {self.state.value})", ".found_at")
+
+    def summary(self) -> str:
+        where = f" at {self.found_at}" if self.found_at else ""
+        why = f" ({self.reason})" if self.reason else ""
+        return f"episode={self.episode_id} {self.state.value}{where} after {self.decisions} decisions{why}"
+
+
+@_register("error_report")
+@dataclass(frozen=True, kw_only=True)
+class ErrorReport(Message):
+    """A node rejected input on ``topic``: published on the diagnostics topic, bounded in size."""
+
+    node: Id
+    topic: Id
+    reason: Text
+    excerpt: Annotated[str, Length(0, MAX_EXCERPT_CHARS, "MAX_EXCERPT_CHARS")] = ""
+
+    @classmethod
+    def about(cls, node: str, topic: str, error: BaseException | str, payload: str | bytes = "") -> ErrorReport:
+        """Build a report from a rejected payload, cutting reason and excerpt to their limits."""
+        if isinstance(payload, (bytes, bytearray)):
+            # 4 bytes per character at most in UTF-8: enough bytes for a full-length excerpt.
+            payload = bytes(payload[: 4 * MAX_EXCERPT_CHARS]).decode("utf-8", errors="replace")
+        return cls(node=node, topic=topic, reason=_cut(str(error), MAX_STRING_LENGTH), excerpt=_cut(payload, MAX_EXCERPT_CHARS))
+
+    def summary(self) -> str:
+        return f"{self.node} rejected input on {self.topic}: {_clip(self.reason)}"
+
+
+def _cut(text: str, limit: int) -> str:
+    """``text`` shortened to ``limit`` characters, made safe to encode (lone surrogates replaced)."""
+    text = text[:limit]
+    return text.encode("utf-8", errors="replace").decode("utf-8")
+
+
+@_register("snapshot_request")
+@dataclass(frozen=True, kw_only=True)
+class SnapshotRequest(Message):
+    """A receiver that detected a sequence gap (or just started) asks the simulator for a snapshot."""
+
+    requester: Id
+    reason: Text = ""
+
+    def summary(self) -> str:
+        return f"from {self.requester}: {self.reason or '-'}"
+
+
+# -- encode / decode ------------------------------------------------------------------------------
+
+_SCHEMA_RE = re.compile(r"([a-z][a-z0-9_]*)/([0-9]{1,9})")
+#: Every byte that is not a bracket: deleted before the nesting count (bytes.translate, C speed).
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
+_STRING_RE = re.compile(rb'"[^"]*"')
+
+
+def _nesting_depth(data: bytes) -> int:
+    """Deepest array/object nesting of a JSON text, in linear time, without parsing it.
+
+    Escaped backslashes are removed pairwise, then escaped quotes, so every remaining quote
+    delimits a string; strings are dropped, then the brackets are counted. UTF-8 continuation bytes
+    never equal an ASCII byte, so working on bytes is exact. For invalid JSON the count may be off,
+    which is harmless: ``json.loads`` rejects it next.
+    """
+    if b"\\" in data:
+        data = data.replace(b"\\\\", b"").replace(b'\\"', b"")
+    brackets = _STRING_RE.sub(b"", data).translate(None, _NOT_BRACKETS)
+    if not brackets:
+        return 0
+    codes = np.frombuffer(brackets, dtype=np.uint8)
+    steps = np.where((codes == ord("[")) | (codes == ord("{")), 1, -1).astype(np.int32)
+    return int(np.cumsum(steps).max())
+
+
+def _parse(payload: str | bytes | bytearray) -> Any:
+    """Size, encoding and nesting checks, then ``json.loads`` with non-finite tokens marked."""
+    if isinstance(payload, str):
+        if len(payload) > MAX_PAYLOAD_BYTES:
+            raise MessageError("payload", f"more than MAX_PAYLOAD_BYTES={MAX_PAYLOAD_BYTES} bytes")
+        try:
+            data = payload.encode("utf-8")
+        except UnicodeEncodeError as exc:
+            raise MessageError("payload", f"not encodable as UTF-8 at character {exc.start} ({exc.reason})") from None
+        text = payload
+    elif isinstance(payload, (bytes, bytearray)):
+        data = bytes(payload)
+        text = None
+    else:
+        raise MessageError("payload", f"expected str or bytes, got {type(payload).__name__}")
+    if len(data) > MAX_PAYLOAD_BYTES:
+        raise MessageError("payload", f"{len(data)} bytes exceed MAX_PAYLOAD_BYTES={MAX_PAYLOAD_BYTES}")
+    if text is None:
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise MessageError("payload", f"not valid UTF-8 at byte {exc.start} ({exc.reason})") from None
+    depth = _nesting_depth(data)
+    if depth > MAX_DEPTH:
+        raise MessageError("payload", f"JSON nesting depth {depth} exceeds MAX_DEPTH={MAX_DEPTH}")
+    try:
+        return json.loads(text, parse_constant=_NonFinite, object_pairs_hook=_object_from_pairs)
+    except json.JSONDecodeError as exc:
+        raise MessageError("payload", f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except (ValueError, RecursionError) as exc:  # e.g. integer literals beyond Python's digit limit
+        raise MessageError("payload", f"invalid JSON: {_clip(str(exc))}") from None
+
+
+def _message_class(data: Any) -> type[Message]:
+    if not isinstance(data, dict):
+        raise MessageError("payload", f"expected a JSON object, got {_show(data)}")
+    if "schema" not in data:
+        raise MessageError("payload.schema", "missing required field")
+    schema = data["schema"]
+    if type(schema) is not str:
+        raise MessageError("payload.schema", f"expected a string, got {_show(schema)}")
+    prefix, _, rest = schema.partition("/")
+    match = _SCHEMA_RE.fullmatch(rest) if prefix == SCHEMA_PREFIX else None
+    if match is None:
+        raise MessageError("payload.schema", f"{_clip(repr(schema))} is not of the form '{SCHEMA_PREFIX}/<name>/<version>'")
+    name, version = match.group(1), int(match.group(2))
+    cls = _BY_NAME.get(name)
+    if cls is None:
+        raise MessageError("payload.schema", f"unknown message {name!r} (known: {', '.join(sorted(_BY_NAME))})")
+    if version != cls.VERSION:
+        raise MessageError(
+            f"{name}.schema",
+            f"unsupported version {version} of {SCHEMA_PREFIX}/{name} (supported: {cls.VERSION}, i.e. {cls.schema_id()!r})",
+        )
+    return cls
+
+
+def _decode_as(cls: type[M], data: Any) -> M:
+    try:
+        return _decoder(cls)(data)  # type: ignore[no-any-return]
+    except _Fault as fault:
+        raise MessageError(f"{cls.NAME}{fault.path}", fault.reason) from None
+
+
+@overload
+def decode(text: str | bytes, expected: type[M]) -> M: ...
+@overload
+def decode(text: str | bytes, expected: None = None) -> Message: ...
+
+
+def decode(text: str | bytes, expected: type[Message] | None = None) -> Message:
+    """Parse and validate one payload; ``expected`` rejects any other message type.
+
+    Raises ``MessageError`` (only) naming the field path and the reason.
+    """
+    if expected is not None and _BY_NAME.get(getattr(expected, "NAME", "")) is not expected:
+        raise MessageError("expected", f"{expected!r} is not a registered message type")
+    data = _parse(text)
+    cls = _message_class(data)
+    if expected is not None and cls is not expected:
+        raise MessageError("payload.schema", f"expected {expected.schema_id()!r}, got {cls.schema_id()!r}")
+    return _decode_as(cls, data)
+
+
+def to_wire(msg: Message) -> dict[str, Any]:
+    """The JSON-ready dict of ``msg`` (schema first, then fields in declaration order), unvalidated."""
+    cls = type(msg)
+    if _BY_NAME.get(getattr(cls, "NAME", "")) is not cls:
+        raise MessageError("message", f"{cls.__name__} is not a registered message type")
+    try:
+        return {"schema": cls.schema_id(), **_encoder(cls)(msg)}
+    except (TypeError, AttributeError, ValueError) as exc:
+        raise MessageError(cls.NAME, f"cannot encode: {_clip(str(exc))}") from None
+
+
+def encode(msg: Message, *, validate: bool = True) -> str:
+    """Compact, stable JSON text of ``msg``.
+
+    With ``validate`` (default) the message is first checked exactly as ``decode`` would check it,
+    so nothing invalid is ever published; raises ``MessageError`` naming the field.
+    """
+    wire = to_wire(msg)
+    if validate:
+        _decode_as(type(msg), wire)
+    try:
+        text = json.dumps(wire, ensure_ascii=False, allow_nan=False, separators=(",", ":"))
+    except (TypeError, ValueError) as exc:
+        raise MessageError(msg.NAME, f"cannot encode: {_clip(str(exc))}") from None
+    size = len(text.encode("utf-8", errors="replace"))
+    if size > MAX_PAYLOAD_BYTES:
+        raise MessageError(msg.NAME, f"encoded size {size} bytes exceeds MAX_PAYLOAD_BYTES={MAX_PAYLOAD_BYTES}")
+    return text
+
+
+def describe(msg: Message) -> str:
+    """One-line human summary for logs, e.g. ``leaf_goal episode=e1 #2 -> sofa0 at (1.20, 3.40) ...``."""
+    return f"{msg.NAME} {msg.summary()}"
+
+
+# -- scene-graph conversions and the receiver side ------------------------------------------------
+
+
+def snapshot_of(graph: SceneGraph, seq: int, house_id: str, episode_id: str = "") -> SceneGraphUpdate:
+    """A snapshot carrying every node and edge of ``graph``."""
+    return SceneGraphUpdate(
+        kind=UpdateKind.SNAPSHOT, seq=seq, house_id=house_id, episode_id=episode_id,
+        nodes=tuple(graph), edges=graph.edges,
+    )
+
+
+def delta_between(old: SceneGraph, new: SceneGraph, seq: int, house_id: str, episode_id: str = "") -> SceneGraphUpdate:
+    """The delta that turns ``old`` into ``new``: nodes added or changed, edges added.
+
+    Deltas cannot remove; a removed node or edge raises ``MessageError`` (send a snapshot instead).
+    """
+    old_nodes = old.nodes
+    for node_id in old_nodes:
+        if node_id not in new:
+            raise MessageError("delta_between", f"node {node_id!r} was removed; deltas only add or update (send a snapshot)")
+    new_keys = {edge.key for edge in new.edges}
+    old_keys = set()
+    for edge in old.edges:
+        old_keys.add(edge.key)
+        if edge.key not in new_keys:
+            raise MessageError("delta_between", f"edge {edge.key!r} was removed; deltas only add (send a snapshot)")
+    nodes = tuple(node for node in new if old_nodes.get(node.id) != node)
+    edges = tuple(edge for edge in new.edges if edge.key not in old_keys)
+    return SceneGraphUpdate(
+        kind=UpdateKind.DELTA, seq=seq, house_id=house_id, episode_id=episode_id, nodes=nodes, edges=edges
+    )
+
+
+def apply_update(graph: SceneGraph | None, update: SceneGraphUpdate) -> SceneGraph:
+    """The graph after ``update`` (ignores ``seq``; ``SceneGraphReceiver`` orders updates).
+
+    A snapshot replaces ``graph``; a delta needs a base graph and every edge end must be in the delta
+    or in ``graph``. Raises ``MessageError`` naming the edge; ``graph`` itself is never modified.
+    """
+    if update.kind is UpdateKind.SNAPSHOT:
+        return update.to_graph()
+    if graph is None:
+        raise MessageError(f"{update.NAME}.kind", "a delta needs a base graph (no snapshot applied yet)")
+    delta_ids = {node.id for node in update.nodes}
+    for i, edge in enumerate(update.edges):
+        for end in ("source", "target"):
+            node_id = getattr(edge, end)
+            if node_id not in delta_ids and node_id not in graph:
+                raise MessageError(
+                    f"{update.NAME}.edges[{i}].{end}", f"unknown node {node_id!r} (neither in this delta nor in the graph)"
+                )
+    try:
+        return graph.with_changes(update.nodes, update.edges)
+    except SceneGraphError as exc:
+        raise MessageError(update.NAME, str(exc)) from None
+
+
+class SceneGraphReceiver:
+    """Receiver-side state: the current graph and the last applied ``seq``.
+
+    Rules: a snapshot always applies and resets the sequence (it is self-contained, and a restarted
+    publisher starts again at 0). A delta applies only when its ``seq`` is ``last_seq + 1`` and its
+    house and episode match the last snapshot's. A delta with ``seq <= last_seq`` is a duplicate or
+    late redelivery: it is ignored (counted in ``ignored``) and the current graph is returned. A gap
+    raises ``SequenceGapError`` and sets ``needs_snapshot``; every rejection leaves the state unchanged.
+    """
+
+    def __init__(self) -> None:
+        self._graph: SceneGraph | None = None
+        self._last_seq: int | None = None
+        self._house_id = ""
+        self._episode_id = ""
+        self._needs_snapshot = True
+        self.ignored = 0
+
+    @property
+    def graph(self) -> SceneGraph | None:
+        return self._graph
+
+    @property
+    def last_seq(self) -> int | None:
+        return self._last_seq
+
+    @property
+    def needs_snapshot(self) -> bool:
+        """True before the first snapshot and after a detected gap."""
+        return self._needs_snapshot
+
+    def apply(self, update: SceneGraphUpdate) -> SceneGraph:
+        if update.kind is UpdateKind.SNAPSHOT:
+            graph = apply_update(None, update)
+            self._graph, self._last_seq = graph, update.seq
+            self._house_id, self._episode_id = update.house_id, update.episode_id
+            self._needs_snapshot = False
+            return graph
+        if self._graph is None or self._last_seq is None:
+            self._needs_snapshot = True
+            raise SequenceGapError(f"{update.NAME}.seq", f"delta {update.seq} before any snapshot", None, update.seq)
+        if update.seq <= self._last_seq:
+            self.ignored += 1
+            logger.debug("ignoring stale delta seq=%d (last applied %d)", update.seq, self._last_seq)
+            return self._graph
+        if update.seq != self._last_seq + 1:
+            self._needs_snapshot = True
+            raise SequenceGapError(
+                f"{update.NAME}.seq",
+                f"gap: expected {self._last_seq + 1}, got {update.seq} (request a snapshot)",
+                self._last_seq + 1,
+                update.seq,
+            )
+        for name, mine in (("house_id", self._house_id), ("episode_id", self._episode_id)):
+            theirs = getattr(update, name)
+            if theirs != mine:
+                raise MessageError(f"{update.NAME}.{name}", f"{theirs!r} does not match the snapshot's {mine!r}")
+        graph = apply_update(self._graph, update)
+        self._graph, self._last_seq = graph, update.seq
+        return graph
