@@ -37,7 +37,7 @@ class LinkModel:
     """Conditional tables describing households.
 
     - ``room_count``: P(number of rooms in a house), keys are decimal strings ("5").
-    - ``room_type``: P(room type) for a room drawn from a house (used for the first room).
+    - ``room_type``: P(room type) of a room, the share over all rooms of all houses.
     - ``room_adjacency``: P(neighbour room type | room type) for a doorway leaving a room.
     - ``furniture_count``: per room type, P(number of furniture pieces), keys decimal strings.
     - ``furniture_given_room``: P(furniture type | room type) for one furniture piece.
