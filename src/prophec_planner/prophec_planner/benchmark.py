@@ -1,0 +1,251 @@
+"""Planning-time benchmark of PROPHE-C: milliseconds per decision, median and 95th percentile.
+
+Episodes run through ``prophec_sim.world.World`` (the robot checks each chosen leaf, the observed
+graph grows as in a real search) on data-set houses in both scenarios and on synthetic large
+buildings generated here with a fixed seed (grids of rooms joined by doorways, furniture in near
+cliques, as in the data set). Decisions are timed with the prior already loaded and warmed (one
+untimed decision first), which is what an episode runner sees after its first decision. Targets
+with the paper's parameters (g=10, m=50, n=3): median < 5 ms on data-set houses, < 50 ms at about
+36 rooms / 150 furniture, < 250 ms at 100 rooms / 2,000 leaves.
+
+Run: ``python -m prophec_planner.benchmark [--dataset DIR] [--prior domain] [--decisions 200]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import resource
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from prophec_msgs_py.house import House
+from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
+from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_planner.planner import NoCandidateLeaves, ProphecPlanner, SearchState
+
+LOG = logging.getLogger(__name__)
+
+#: Where the shared data set lives on the development machines.
+DEFAULT_DATASET_DIR = Path("/work/shared/data/houses")
+#: Distance between neighbouring room centres of a synthetic building (metres; data set: ~6.8 m).
+SYNTHETIC_ROOM_SPACING_M = 6.5
+#: Furniture of a synthetic room lies within this distance of the room centre (metres).
+SYNTHETIC_FURNITURE_RADIUS_M = 2.8
+#: Share of extra doorways (beyond a spanning tree) between neighbouring synthetic rooms.
+SYNTHETIC_EXTRA_DOOR_SHARE = 0.3
+#: Objects per synthetic furniture piece (so targets exist; they are never planned over).
+SYNTHETIC_OBJECTS_PER_FURNITURE = 1
+#: Fixed seed of the synthetic buildings.
+SYNTHETIC_SEED = 20230
+
+PRIOR_METHOD = {"domain": Method.PROPHEC_DOMAIN, "spacy_sm": Method.PROPHEC_SM, "spacy_md": Method.PROPHEC_MD,
+                "uniform": Method.PROPHEC_DOMAIN}
+
+
+@dataclass
+class Timings:
+    name: str
+    times_s: list[float]
+    leaves: list[int]
+
+    def row(self) -> str:
+        if not self.times_s:
+            return f"{self.name:<44} (no decisions)"
+        ms = np.array(self.times_s) * 1e3
+        return (
+            f"{self.name:<44} n={ms.size:<5d} median {np.median(ms):8.2f} ms   p95 {np.percentile(ms, 95):8.2f} ms"
+            f"   max {ms.max():8.2f} ms   leaves median {int(np.median(self.leaves))}"
+        )
+
+
+def synthetic_building(rooms: int, furniture: int, link_model: LinkModel, seed: int = SYNTHETIC_SEED) -> House:
+    """A grid of ``rooms`` rooms (spanning tree of doorways plus extra ones) with ``furniture`` pieces."""
+    rng = np.random.default_rng(seed)
+    side = math.ceil(math.sqrt(rooms))
+    cells = [(i // side, i % side) for i in range(rooms)]
+    room_types = list(link_model.room_type)
+    type_p = np.array([link_model.room_type[t] for t in room_types])
+    nodes = [Node("building", NodeClass.BUILDING, "house", (0.0, 0.0))]
+    edges: list[Edge] = []
+    room_ids = []
+    for i, (r, c) in enumerate(cells):
+        rid = f"room{i}"
+        room_ids.append(rid)
+        label = room_types[int(rng.choice(len(room_types), p=type_p))]
+        centre = (c * SYNTHETIC_ROOM_SPACING_M, r * SYNTHETIC_ROOM_SPACING_M)
+        half = SYNTHETIC_ROOM_SPACING_M / 2 - 0.2
+        contour = tuple((centre[0] + dx, centre[1] + dy) for dx, dy in ((-half, -half), (half, -half), (half, half), (-half, half)))
+        nodes.append(Node(rid, NodeClass.ROOM, label, centre, contour=contour, doorways=(centre,)))
+        edges.append(Edge("building", rid, Relation.CONTAINS))
+    index = {cell: i for i, cell in enumerate(cells)}
+    neighbours = [(index[a], index[b]) for a in cells for b in ((a[0] + 1, a[1]), (a[0], a[1] + 1)) if b in index]
+    order = rng.permutation(len(neighbours))
+    parent = list(range(rooms))
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for k in order.tolist():
+        a, b = neighbours[k]
+        ra, rb = find(a), find(b)
+        if ra != rb or rng.random() < SYNTHETIC_EXTRA_DOOR_SHARE:
+            parent[ra] = rb
+            edges.append(Edge(room_ids[a], room_ids[b], Relation.ADJACENT))
+    counts = np.full(rooms, furniture // rooms)
+    counts[: furniture % rooms] += 1
+    object_types = link_model.object_types
+    for i, rid in enumerate(room_ids):
+        label = nodes[i + 1].label
+        row = link_model.furniture_given_room.get(label) or {"table": 1.0}
+        kinds, p = list(row), np.array(list(row.values()))
+        members = []
+        for j in range(int(counts[i])):
+            fid = f"{rid}_f{j}"
+            radius = SYNTHETIC_FURNITURE_RADIUS_M * math.sqrt(rng.random())
+            angle = 2 * math.pi * rng.random()
+            centre = nodes[i + 1].position
+            position = (centre[0] + radius * math.cos(angle), centre[1] + radius * math.sin(angle))
+            nodes.append(Node(fid, NodeClass.FURNITURE, kinds[int(rng.choice(len(kinds), p=p / p.sum()))], position))
+            edges.append(Edge(rid, fid, Relation.CONTAINS))
+            members.append(fid)
+            for k in range(SYNTHETIC_OBJECTS_PER_FURNITURE):
+                oid = f"{fid}_o{k}"
+                nodes.append(Node(oid, NodeClass.OBJECT, object_types[int(rng.integers(len(object_types)))], position))
+                edges.append(Edge(fid, oid, Relation.CONTAINS))
+        edges.extend(Edge(a, b, Relation.NEAR) for x, a in enumerate(members) for b in members[x + 1 :])
+    grid = OccupancyGrid(np.zeros((1, 1), dtype=bool), 1.0)
+    return House(f"synthetic_{rooms}r_{furniture}f", SceneGraph(nodes, edges), grid, f"benchmark:seed={seed}")
+
+
+def episodes(
+    houses: Iterator[House], scenario: Scenario, planner_factory, decisions: int, seed: int, name: str,
+    max_per_episode: int | None = None,
+) -> Timings:
+    """Run episodes until ``decisions`` decisions were timed (the first of each planner is a warm-up)."""
+    from prophec_sim.world import World
+
+    timings = Timings(name, [], [])
+    rng = np.random.default_rng(seed)
+    for house in houses:
+        rooms = house.rooms()
+        objects = house.object_types()
+        if not rooms or not objects:
+            continue
+        start = rooms[int(rng.integers(len(rooms)))]
+        target = objects[int(rng.integers(len(objects)))]
+        world = World(house, scenario, start, target)
+        planner = planner_factory()
+        tried: set[str] = set()
+        warm = True
+        index = 0
+        while not world.found and (max_per_episode is None or index < max_per_episode):
+            state = SearchState(world.observed, world.robot_node, target, frozenset(tried), index)
+            try:
+                decision = planner.decide(state)
+            except NoCandidateLeaves:
+                break
+            if warm:
+                warm = False  # first decision: scoring vocabularies, building caches
+            else:
+                timings.times_s.append(decision.planning_time_s)
+                timings.leaves.append(len(decision.belief))
+            world.check(decision.leaf)
+            tried.add(decision.leaf)
+            index += 1
+            if len(timings.times_s) >= decisions:
+                return timings
+    return timings
+
+
+def dataset_houses(directory: Path, limit: int) -> Iterator[House]:
+    from prophec_msgs_py.dataset import list_houses, load_house
+
+    for k, path in enumerate(list_houses(directory)):
+        if k >= limit:
+            return
+        yield load_house(path, dataset_dir=directory)
+
+
+def repeat(house: House) -> Iterator[House]:
+    while True:
+        yield house
+
+
+def rss_mb() -> tuple[float, float]:
+    """(current RSS from psutil, peak RSS from getrusage), MiB."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+    try:
+        import psutil
+
+        current = psutil.Process().memory_info().rss / 2**20
+    except ImportError:
+        current = float("nan")
+    return current, peak
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", type=Path, default=DEFAULT_DATASET_DIR, help="data-set folder (house_*.json)")
+    parser.add_argument("--prior", choices=sorted(PRIOR_METHOD), default="domain")
+    parser.add_argument("--decisions", type=int, default=200, help="timed decisions per configuration")
+    parser.add_argument("--houses", type=int, default=200, help="data-set houses to draw episodes from, at most")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--skip-large", action="store_true", help="skip the 100-room building")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+
+    from prophec_planner.priors import make_prior
+
+    link_model = LinkModel.default()
+    config = PlannerConfig(seed=args.seed)
+    prior = make_prior(args.prior, link_model, config.similarity_scale)
+    method = PRIOR_METHOD[args.prior]
+
+    def factory() -> ProphecPlanner:
+        return ProphecPlanner(method, config, prior, link_model)
+
+    print(f"PROPHE-C planning time, prior={args.prior}, g={config.hallucinations} m={config.trajectories} "
+          f"n={config.horizon} eta={config.eta_per_m}/m")
+    started = time.perf_counter()
+    results: list[Timings] = []
+    if (args.dataset / "house_0000.json").is_file():
+        try:
+            import prophec_msgs_py.dataset  # noqa: F401
+        except ImportError:
+            print("data-set loader prophec_msgs_py.dataset not available: skipping data-set houses")
+        else:
+            for scenario in Scenario:
+                houses = dataset_houses(args.dataset, args.houses)
+                results.append(episodes(houses, scenario, factory, args.decisions, args.seed, f"data set, {scenario.value}"))
+                print(results[-1].row(), flush=True)
+    else:
+        print(f"no data set at {args.dataset}: skipping data-set houses")
+    sizes = [(36, 150)] + ([] if args.skip_large else [(100, 2000)])
+    for rooms, furniture in sizes:
+        house = synthetic_building(rooms, furniture, link_model)
+        budget = args.decisions if rooms < 100 else max(10, args.decisions // 5)
+        for scenario in Scenario:
+            name = f"synthetic {rooms} rooms/{furniture} furniture, {scenario.value}"
+            results.append(
+                episodes(repeat(house), scenario, factory, budget, args.seed, name, max_per_episode=budget + 1)
+            )
+            print(results[-1].row(), flush=True)
+    current, peak = rss_mb()
+    print(f"RSS now {current:.0f} MiB, peak {peak:.0f} MiB; wall time {time.perf_counter() - started:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,381 @@
+"""Hallucination: complete a partially observed scene graph into a plausible full household.
+
+PROPHE-C plans over sampled completions of what the robot has seen. A completion adds, by sampling
+the household ``LinkModel``:
+
+- furniture in every *frontier* room (a known room whose contents were never observed: unexplored,
+  no known children, no known doorways): count from ``furniture_count[room type]`` (capped by
+  ``PlannerConfig.max_furniture_per_room``), types from ``furniture_given_room[room type]``;
+- rooms beyond the frontier (unexplored rooms lead to further rooms): the house's room count is drawn
+  from ``room_count`` conditioned on being at least the known room count and at most
+  ``PlannerConfig.max_rooms``; each extra room hangs off a uniformly chosen frontier or earlier
+  hallucinated room, with its type from ``room_adjacency[parent type]``, and gets furniture too.
+
+Speed is the point of the representation: a ``Completion`` is a handful of arrays (no SceneGraph,
+no copies of the observed graph). Every hallucinated node hangs, through a tree of hallucinated
+rooms, off exactly one known frontier room, its *anchor*; ``offset`` is its path length from the
+anchor along the tree. Distances to everything else are therefore the anchor's distance plus the
+offset, which is exact for tree-attached additions (``rollout.PointSet`` does the arithmetic).
+Hallucinated furniture of one room is mutually ``near`` (a clique, like the data set), so two pieces
+of one room are at their straight-line distance.
+
+Positions are sampled near the node a hallucinated node hangs off, with distances measured on the
+data set (houses 0-199, 0.02 m per pixel): furniture lies uniformly in a disc around its room's
+position, rooms at a fixed offset from their parent room in a uniformly random direction.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from bisect import bisect_right
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
+from prophec_msgs_py.search import PlannerConfig
+
+LOG = logging.getLogger(__name__)
+
+#: Radius (metres) of the disc around a room's position in which hallucinated furniture is placed.
+#: Data set: furniture-to-room-centroid distance median 3.1 m (10th-90th percentile 1.8-5.1 m); a
+#: uniform disc of 4.5 m has a mean distance of 3.0 m.
+FURNITURE_RADIUS_M = 4.5
+
+#: Distance (metres) from a room to a hallucinated room hanging off it. Data set: adjacent room
+#: centroids are 6.8 m apart (median; 10th-90th percentile 4.8-8.3 m).
+ROOM_OFFSET_M = 6.5
+
+
+class HallucinationError(ValueError):
+    """Bad input to the hallucination (shapes, counts); the message names it."""
+
+
+def _cdf(probabilities: np.ndarray) -> np.ndarray:
+    """Cumulative sums with the last entry exactly 1 (an inverse-CDF draw ``(cdf <= u).sum()`` with
+    u in [0, 1) then always lands on an outcome of positive probability)."""
+    cdf = np.cumsum(probabilities, axis=-1)
+    total = cdf[..., -1:]
+    cdf = np.divide(cdf, total, out=np.zeros_like(cdf), where=total > 0)
+    cdf[..., -1] = 1.0
+    return cdf
+
+
+class HallucinationTables:
+    """A ``LinkModel`` compiled into inverse-CDF arrays (rows: room types, grown on demand).
+
+    A frontier room whose label the link model does not know gets a row of its own on first use:
+    no hallucinated furniture (nothing is known about it) and neighbours drawn from the marginal
+    ``room_type`` distribution. Rooms the model knows without an adjacency row use that marginal too.
+    """
+
+    def __init__(self, link_model: LinkModel) -> None:
+        self.link_model = link_model
+        vocabulary: dict[str, None] = {}
+        for name in link_model.room_type:
+            vocabulary[name] = None
+        for given, row in link_model.room_adjacency.items():
+            vocabulary[given] = None
+            for name in row:
+                vocabulary[name] = None
+        for table in (link_model.furniture_count, link_model.furniture_given_room):
+            for name in table:
+                vocabulary[name] = None
+        #: Outcome columns of ``adjacency_cdf`` (fixed); rows of every table start with these labels.
+        self.neighbour_labels: tuple[str, ...] = tuple(vocabulary)
+        self.room_labels: list[str] = list(self.neighbour_labels)
+        self.furniture_labels: tuple[str, ...] = link_model.furniture_types
+        self._row = {name: i for i, name in enumerate(self.room_labels)}
+        furniture_col = {name: j for j, name in enumerate(self.furniture_labels)}
+        counts = sorted({int(k) for row in link_model.furniture_count.values() for k in row} | {0})
+        self.count_values = np.array(counts, dtype=int)
+        count_col = {c: j for j, c in enumerate(counts)}
+
+        rows = len(self.room_labels)
+        marginal = np.array([link_model.room_type.get(n, 0.0) for n in self.neighbour_labels])
+        self._marginal = marginal
+        adjacency = np.zeros((rows, len(self.neighbour_labels)))
+        count = np.zeros((rows, len(counts)))
+        furniture = np.zeros((rows, max(len(self.furniture_labels), 1)))
+        for i, name in enumerate(self.room_labels):
+            adjacency_row = link_model.room_adjacency.get(name)
+            if adjacency_row:
+                for other, p in adjacency_row.items():
+                    adjacency[i, self._row[other]] = p
+            else:
+                adjacency[i] = marginal
+            furniture_row = link_model.furniture_given_room.get(name)
+            count_row = link_model.furniture_count.get(name)
+            if furniture_row and count_row:
+                for key, p in count_row.items():
+                    count[i, count_col[int(key)]] = p
+                for other, p in furniture_row.items():
+                    furniture[i, furniture_col[other]] = p
+            else:
+                count[i, count_col[0]] = 1.0
+                furniture[i, 0] = 1.0
+        self._adjacency_p, self._count_p, self._furniture_p = adjacency, count, furniture
+        self._compile()
+        self._extra_cache: dict[tuple[int, int], tuple[list[int], list[float]] | None] = {}
+
+    def _compile(self) -> None:
+        self.adjacency_cdf = _cdf(self._adjacency_p)
+        self.count_cdf = _cdf(self._count_p)
+        self.furniture_cdf = _cdf(self._furniture_p)
+        # Python lists for the per-slot scalar draws: bisect on a list beats a numpy call there.
+        self.adjacency_cdf_rows: list[list[float]] = self.adjacency_cdf.tolist()
+        self.count_cdf_rows: list[list[float]] = self.count_cdf.tolist()
+        self.count_value_list: list[int] = self.count_values.tolist()
+
+    @property
+    def row_count(self) -> int:
+        return len(self.room_labels)
+
+    def row(self, label: str) -> int:
+        """The table row of a room type, added (see class doc) when the link model lacks it."""
+        found = self._row.get(label)
+        if found is not None:
+            return found
+        LOG.info("room type %r is not in the link model: no hallucinated furniture for it", label)
+        self._row[label] = len(self.room_labels)
+        self.room_labels.append(label)
+        zero_count = np.zeros((1, self._count_p.shape[1]))
+        zero_count[0, 0] = 1.0  # count_values[0] == 0
+        one_furniture = np.zeros((1, self._furniture_p.shape[1]))
+        one_furniture[0, 0] = 1.0
+        self._adjacency_p = np.vstack([self._adjacency_p, self._marginal[None, :]])
+        self._count_p = np.vstack([self._count_p, zero_count])
+        self._furniture_p = np.vstack([self._furniture_p, one_furniture])
+        self._compile()
+        return self._row[label]
+
+    def furniture_support(self, row: int) -> np.ndarray:
+        """Furniture columns a room of this row can receive (positive probability, count > 0)."""
+        if self._count_p[row, 1:].sum() <= 0:
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(self._furniture_p[row] > 0)
+
+    def neighbour_rows(self) -> np.ndarray:
+        """Rows of the room types a hallucinated room can have."""
+        return np.flatnonzero(self._adjacency_p.sum(axis=0) > 0)
+
+    def extra_room_distribution(self, known_rooms: int, max_rooms: int) -> tuple[list[int], list[float]] | None:
+        """(extra-room counts, CDF) of P(N - known | known <= N <= max_rooms), or None if no mass."""
+        key = (known_rooms, max_rooms)
+        if key not in self._extra_cache:
+            pairs = [
+                (int(k) - known_rooms, p)
+                for k, p in self.link_model.room_count.items()
+                if known_rooms <= int(k) <= max_rooms and p > 0
+            ]
+            pairs.sort()
+            if not pairs or all(extra == 0 for extra, _ in pairs):
+                self._extra_cache[key] = None
+            else:
+                values = [e for e, _ in pairs]
+                self._extra_cache[key] = (values, _cdf(np.array([p for _, p in pairs])).tolist())
+        return self._extra_cache[key]
+
+
+@dataclass(frozen=True)
+class Completion:
+    """One hallucinated completion: arrays over its H hallucinated nodes and S room slots.
+
+    Slots 0..k-1 are the k frontier rooms (in the order given), slots k..S-1 the hallucinated
+    rooms. Nodes: hallucinated rooms first (in slot order), then furniture.
+    """
+
+    is_room: np.ndarray  # (H,) bool
+    room_row: np.ndarray  # (H,) table row of the node's room type (its own for rooms)
+    furniture_col: np.ndarray  # (H,) furniture column, -1 for rooms
+    anchor: np.ndarray  # (H,) index into the frontier list: the known room it is reached through
+    offset: np.ndarray  # (H,) metres along the hallucinated tree from the anchor
+    slot: np.ndarray  # (H,) the room slot the node is (room) or lies in (furniture)
+    positions: np.ndarray  # (H, 2) metres, map frame
+    slot_parent: np.ndarray  # (S,) parent slot, -1 for frontier rooms
+    slot_row: np.ndarray  # (S,) table row of each slot's room type
+    slot_shared: np.ndarray  # (S+1, S+1) metres, see rollout.PointSet
+
+    @property
+    def size(self) -> int:
+        return int(self.is_room.size)
+
+    @property
+    def extra_rooms(self) -> int:
+        return int(np.count_nonzero(self.slot_parent >= 0))
+
+    def furniture_per_slot(self) -> np.ndarray:
+        return np.bincount(self.slot[~self.is_room], minlength=self.slot_parent.size)
+
+
+def hallucinate(
+    tables: HallucinationTables,
+    frontier_rows: np.ndarray,
+    frontier_positions: np.ndarray,
+    known_rooms: int,
+    config: PlannerConfig,
+    rng: np.random.Generator,
+) -> Completion:
+    """Sample one completion hanging off the given frontier rooms (see the module doc).
+
+    ``frontier_rows``: table rows (``tables.row(label)``) of the frontier rooms; ``frontier_positions``:
+    their (k, 2) positions; ``known_rooms``: rooms in the observed graph (explored or not).
+    """
+    frontier_rows = np.asarray(frontier_rows, dtype=int)
+    frontier_positions = np.asarray(frontier_positions, dtype=float).reshape(-1, 2)
+    k = frontier_rows.size
+    if frontier_positions.shape[0] != k:
+        raise HallucinationError(f"{k} frontier rows but {frontier_positions.shape[0]} positions")
+    if known_rooms < k:
+        raise HallucinationError(f"known_rooms ({known_rooms}) is below the frontier size ({k})")
+
+    slot_parent = [-1] * k
+    slot_row = frontier_rows.tolist()
+    slot_offset = [0.0] * k
+    slot_anchor = list(range(k))
+    extra_positions: list[tuple[float, float]] = []
+    if k:
+        distribution = tables.extra_room_distribution(known_rooms, config.max_rooms)
+        if distribution is not None:
+            values, cdf = distribution
+            extra = values[bisect_right(cdf, rng.random())]
+            if extra:
+                all_positions = frontier_positions.tolist()
+                adjacency = tables.adjacency_cdf_rows
+                for parent_u, type_u, angle_u in rng.random((extra, 3)).tolist():
+                    parent = min(int(parent_u * len(slot_row)), len(slot_row) - 1)
+                    angle = 2.0 * math.pi * angle_u
+                    px, py = all_positions[parent]
+                    position = (px + ROOM_OFFSET_M * math.cos(angle), py + ROOM_OFFSET_M * math.sin(angle))
+                    slot_parent.append(parent)
+                    slot_row.append(bisect_right(adjacency[slot_row[parent]], type_u))
+                    slot_offset.append(slot_offset[parent] + ROOM_OFFSET_M)
+                    slot_anchor.append(slot_anchor[parent])
+                    all_positions.append(position)
+                    extra_positions.append(position)
+    slots = len(slot_row)
+    rooms = slots - k
+    positions = np.vstack([frontier_positions, np.array(extra_positions).reshape(-1, 2)]) if rooms else frontier_positions
+    rows = np.array(slot_row, dtype=int)
+    offsets = np.array(slot_offset)
+    anchors = np.array(slot_anchor, dtype=int)
+
+    cap = config.max_furniture_per_room
+    counts = [0] * slots
+    if slots and cap > 0:
+        count_rows, count_values = tables.count_cdf_rows, tables.count_value_list
+        counts = [min(count_values[bisect_right(count_rows[r], u)], cap) for r, u in zip(slot_row, rng.random(slots).tolist())]
+    furniture_slot = np.repeat(np.arange(slots), counts)
+    pieces = furniture_slot.size
+    if pieces:
+        draws = rng.random((pieces, 3))
+        columns = (tables.furniture_cdf[rows[furniture_slot]] <= draws[:, :1]).sum(axis=1)
+        radius = FURNITURE_RADIUS_M * np.sqrt(draws[:, 1])
+        angle = (2.0 * math.pi) * draws[:, 2]
+        furniture_pos = positions[furniture_slot]
+        furniture_pos[:, 0] += radius * np.cos(angle)
+        furniture_pos[:, 1] += radius * np.sin(angle)
+        furniture_offset = offsets[furniture_slot] + radius
+    else:
+        columns = _EMPTY_INT
+        furniture_pos = _EMPTY_POINTS
+        furniture_offset = _EMPTY_FLOAT
+
+    shared = np.zeros((slots + 1, slots + 1))
+    if rooms:
+        chains = {}
+        for s in range(k, slots):
+            chain = [s]
+            while slot_parent[chain[-1]] >= 0:
+                chain.append(slot_parent[chain[-1]])
+            chains[s] = chain
+        for a in range(k, slots):
+            for b in range(a, slots):
+                members_b = set(chains[b])
+                common = next((s for s in chains[a] if s in members_b), None)
+                if common is not None:
+                    shared[a, b] = shared[b, a] = slot_offset[common]
+        room_slots = np.arange(k, slots)
+        return Completion(
+            is_room=np.arange(rooms + pieces) < rooms,
+            room_row=np.concatenate([rows[k:], rows[furniture_slot]]),
+            furniture_col=np.concatenate([np.full(rooms, -1), columns]),
+            anchor=np.concatenate([anchors[k:], anchors[furniture_slot]]),
+            offset=np.concatenate([offsets[k:], furniture_offset]),
+            slot=np.concatenate([room_slots, furniture_slot]),
+            positions=np.vstack([positions[k:], furniture_pos]),
+            slot_parent=np.array(slot_parent, dtype=int),
+            slot_row=rows,
+            slot_shared=shared,
+        )
+    return Completion(
+        is_room=np.zeros(pieces, dtype=bool),
+        room_row=rows[furniture_slot],
+        furniture_col=columns,
+        anchor=anchors[furniture_slot],
+        offset=furniture_offset,
+        slot=furniture_slot,
+        positions=furniture_pos,
+        slot_parent=np.array(slot_parent, dtype=int),
+        slot_row=rows,
+        slot_shared=shared,
+    )
+
+
+_EMPTY_INT = np.zeros(0, dtype=int)
+_EMPTY_FLOAT = np.zeros(0)
+_EMPTY_POINTS = np.zeros((0, 2))
+_EMPTY_INT.setflags(write=False)
+_EMPTY_FLOAT.setflags(write=False)
+_EMPTY_POINTS.setflags(write=False)
+
+
+def hallucinated_ids(completion: Completion) -> list[str]:
+    """Node ids ``to_scene_graph`` gives the hallucinated nodes, in completion order."""
+    ids = []
+    per_slot: dict[int, int] = {}
+    for is_room, slot in zip(completion.is_room.tolist(), completion.slot.tolist()):
+        if is_room:
+            ids.append(f"hallucinated/room{slot}")
+        else:
+            k = per_slot.get(slot, 0)
+            per_slot[slot] = k + 1
+            ids.append(f"hallucinated/room{slot}/furniture{k}")
+    return ids
+
+
+def to_scene_graph(
+    observed: SceneGraph, frontier: Sequence[str], completion: Completion, tables: HallucinationTables
+) -> SceneGraph:
+    """The completion as a validated ``SceneGraph`` (observed graph + hallucinated nodes and edges).
+
+    Not used while planning (too slow for the hot loop); for visualisation and for tests that check
+    the array arithmetic against ``SceneGraph.distance_matrix`` and the priors. Hallucinated rooms
+    join their parent room with an ``adjacent`` edge and the building with a ``contains`` edge;
+    hallucinated furniture of one room form a ``near`` clique.
+    """
+    ids = hallucinated_ids(completion)
+    slot_id = list(frontier) + [f"hallucinated/room{s}" for s in range(len(frontier), completion.slot_parent.size)]
+    root = observed.root
+    nodes: list[Node] = []
+    edges: list[Edge] = []
+    by_slot: dict[int, list[str]] = {}
+    for i, node_id in enumerate(ids):
+        position = (float(completion.positions[i, 0]), float(completion.positions[i, 1]))
+        slot = int(completion.slot[i])
+        if completion.is_room[i]:
+            nodes.append(Node(node_id, NodeClass.ROOM, tables.room_labels[int(completion.room_row[i])], position))
+            edges.append(Edge(slot_id[int(completion.slot_parent[slot])], node_id, Relation.ADJACENT))
+            if root is not None:
+                edges.append(Edge(root, node_id, Relation.CONTAINS))
+        else:
+            label = tables.furniture_labels[int(completion.furniture_col[i])]
+            nodes.append(Node(node_id, NodeClass.FURNITURE, label, position))
+            edges.append(Edge(slot_id[slot], node_id, Relation.CONTAINS))
+            by_slot.setdefault(slot, []).append(node_id)
+    for members in by_slot.values():
+        edges.extend(Edge(a, b, Relation.NEAR) for j, a in enumerate(members) for b in members[j + 1 :])
+    return observed.with_changes(nodes, edges)
