@@ -6,6 +6,13 @@
   <description>Shared scene-graph model, link model and the versioned JSON message contract of prophec.</description>
   <maintainer email="maintainers@prophec.invalid">prophec maintainers</maintainer>
   <license>MIT</license>
+  <!-- ros_adapter.py (the package's only rclpy module) -->
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-pil</exec_depend>

@@ -127,6 +127,20 @@ def derived_seed(sequence: np.random.SeedSequence) -> int:
     return int(sequence.generate_state(1, dtype=np.uint64)[0]) & SEED_MASK
 
 
+def observed_target_container(graph: SceneGraph, target: str) -> str | None:
+    """The container of an already observed object of the target type, if any (lowest id).
+
+    An episode whose target is visible before any decision (an object lying in the start room) is
+    found without a step; the episode runner and the planner node both apply this rule.
+    """
+    holders = sorted(
+        parent
+        for node in graph.of_class(NodeClass.OBJECT)
+        if node.label == target and (parent := graph.parent(node.id)) is not None
+    )
+    return holders[0] if holders else None
+
+
 def untried_candidates(state: SearchState) -> tuple[str, ...]:
     """Validate ``state`` and return its untried candidate leaves (graph order); raise if none."""
     graph = state.graph

@@ -24,7 +24,14 @@ from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
-from prophec_planner.planner import NoCandidateLeaves, SearchPlanner, SearchState, make_planner
+from prophec_planner.planner import (
+    NoCandidateLeaves,
+    SearchPlanner,
+    SearchState,
+    make_planner,
+    observed_target_container,
+)
+from prophec_sim.generator import DEFAULT_HOUSE_SEED
 from prophec_sim.navigation import plan_path, plan_paths_from
 from prophec_sim.world import World
 
@@ -32,8 +39,6 @@ log = logging.getLogger(__name__)
 
 #: Default target word of the demo and CLI.
 DEFAULT_TARGET = "laptop"
-#: Default generator seed of the embedded default household.
-DEFAULT_HOUSE_SEED = 4
 
 
 @dataclass(frozen=True)
@@ -178,7 +183,8 @@ def run_episode(
     tried: set[str] = set()
     robot_node = problem.start_room
     outcome, reason = EpisodeState.FAILED, f"step limit of {config.max_decisions} decisions reached"
-    for index in range(config.max_decisions):
+    visible_at = observed_target_container(world.observed, problem.target)
+    for index in range(0 if visible_at else config.max_decisions):
         state = SearchState(world.observed, robot_node, problem.target, frozenset(tried), index)
         try:
             decision = planner.decide(state)
@@ -214,6 +220,8 @@ def run_episode(
         if step.found:
             outcome, reason = EpisodeState.FOUND, f"{problem.target} found at {decision.leaf}"
             break
+    if visible_at:
+        outcome, reason = EpisodeState.FOUND, f"{problem.target} found at {visible_at} (visible at the start)"
     return EpisodeResult(
         house_id=house.id,
         house_source=house.source,

@@ -44,6 +44,9 @@ from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Point, Relation, 
 LOG = logging.getLogger(__name__)
 
 #: Grid resolution of generated houses, metres per cell.
+#: Seed of the embedded default household (6 rooms, a laptop on the living-room coffee table).
+DEFAULT_HOUSE_SEED = 4
+
 GENERATOR_RESOLUTION_M = 0.05
 
 #: Id and label of the building node (as in the data set).

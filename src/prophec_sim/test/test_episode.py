@@ -98,3 +98,11 @@ def test_cli_rejects_bad_input(tmp_path, capsys) -> None:
     assert "missing.json" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["--horizon", "0"])
+
+
+def test_target_visible_at_the_start_is_found_without_a_step(dataset_dir) -> None:
+    house = load_dataset_house(dataset_dir, DATASET_LAPTOP_HOUSE)
+    # house_0000: a broom lies directly in utility_closet0, so it is seen on arrival.
+    result = run_episode(house, Problem("utility_closet0", "broom"), Method.RANDOM)
+    assert result.outcome is EpisodeState.FOUND and result.leaf_steps == 0
+    assert "visible at the start" in result.reason

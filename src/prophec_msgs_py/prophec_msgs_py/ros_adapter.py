@@ -1,0 +1,368 @@
+"""rclpy helpers shared by every prophec node (the only module of this package importing rclpy).
+
+Why one module: QoS, parameter declaration, error reporting, message conversions and the process
+main loop are the same in the sim, executor and planner nodes; writing them once keeps the nodes
+to their logic and keeps the Jazzy idioms (signal handling, try_shutdown) in one place.
+"""
+
+from __future__ import annotations
+
+import array
+from collections import deque
+import math
+import sys
+import typing
+from collections.abc import Callable, Sequence
+from dataclasses import MISSING, fields
+from typing import Any, TypeVar
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid as GridMsg
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from prophec_msgs_py import messages
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.scene_graph import NodeClass, Point, SceneGraph
+from prophec_msgs_py.topics import (
+    EPISODE_HISTORY_DEPTH,
+    MAP_FRAME_ID,
+    SCENE_GRAPH,
+    SNAPSHOT_REQUEST,
+    Durability,
+    QosSpec,
+    Reliability,
+    TopicSpec,
+)
+
+
+T = TypeVar("T")
+
+#: Exit code of a node that refused to start (bad parameters, unreadable house file).
+EXIT_BAD_CONFIG = 2
+#: nav_msgs/OccupancyGrid cell values written for free and occupied cells (percent occupancy).
+GRID_FREE_VALUE = 0
+GRID_OCCUPIED_VALUE = 100
+#: Cells at or above this occupancy (or unknown, -1) are obstacles when a map message is read.
+GRID_OCCUPIED_THRESHOLD = 50
+#: Significant digits kept when reading nav_msgs' float32 resolution back: float32 holds ~7.2 decimal
+#: digits, so a resolution written as a short decimal (0.05, 0.02) is recovered exactly and A* on the
+#: received map matches A* on the original grid cell for cell.
+FLOAT32_DIGITS = 7
+#: Longest excerpt of a rejected payload copied into an ErrorReport (characters).
+ERROR_EXCERPT_CHARS = 200
+
+#: ROS message classes by the type names used in ``prophec_msgs_py.topics``.
+MESSAGE_TYPES: dict[str, type] = {
+    "std_msgs/msg/String": String,
+    "nav_msgs/msg/OccupancyGrid": GridMsg,
+    "nav_msgs/msg/Path": PathMsg,
+    "geometry_msgs/msg/PoseStamped": PoseStamped,
+    "visualization_msgs/msg/MarkerArray": MarkerArray,
+}
+
+
+class NodeConfigError(ValueError):
+    """A node parameter is invalid; the node refuses to start (exit code ``EXIT_BAD_CONFIG``)."""
+
+
+# -- QoS, publishers, subscriptions ---------------------------------------------------------------
+
+
+def qos_profile(spec: QosSpec) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=spec.depth,
+        reliability=(
+            ReliabilityPolicy.RELIABLE if spec.reliability is Reliability.RELIABLE else ReliabilityPolicy.BEST_EFFORT
+        ),
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL
+            if spec.durability is Durability.TRANSIENT_LOCAL
+            else DurabilityPolicy.VOLATILE
+        ),
+    )
+
+
+def make_publisher(node: Node, topic: TopicSpec):  # noqa: ANN201 (rclpy Publisher)
+    return node.create_publisher(MESSAGE_TYPES[topic.ros_type], topic.name, qos_profile(topic.qos))
+
+
+def make_subscription(node: Node, topic: TopicSpec, callback: Callable[[Any], None]):  # noqa: ANN201
+    return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(topic.qos))
+
+
+def string_msg(payload: Any) -> String:
+    """A std_msgs/String carrying ``payload`` encoded by the contract."""
+    msg = String()
+    msg.data = messages.encode(payload)
+    return msg
+
+
+# -- parameters from a frozen config dataclass ------------------------------------------------------
+
+
+def _field_type(cls: type, name: str) -> type:
+    hints = typing.get_type_hints(cls)
+    kind = hints[name]
+    if kind not in (int, float, str, bool):
+        raise TypeError(f"{cls.__name__}.{name}: parameter type {kind!r} is not int, float, str or bool")
+    return kind
+
+
+def declare_config(node: Node, cls: type[T]) -> T:
+    """Declare one ROS parameter per field of the frozen dataclass ``cls`` and build it from them.
+
+    The description comes from the field's ``metadata["description"]``. Values are type-checked
+    here (a string given for an int parameter is named in the error), then the dataclass's own
+    ``validate()`` (if any) checks ranges. Any fault raises ``NodeConfigError`` naming the parameter.
+    """
+    values: dict[str, Any] = {}
+    for f in fields(cls):  # type: ignore[arg-type]
+        kind = _field_type(cls, f.name)
+        default = f.default if f.default is not MISSING else kind()
+        descriptor = ParameterDescriptor(
+            name=f.name,
+            description=str(f.metadata.get("description", "")),
+            dynamic_typing=True,  # type errors are reported by us, with the parameter name
+        )
+        node.declare_parameter(f.name, default, descriptor)
+        value = node.get_parameter(f.name).value
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)  # "speed_mps:=1" is an int on the command line
+        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+            raise NodeConfigError(
+                f"parameter {f.name!r}: expected {kind.__name__}, got {type(value).__name__} {value!r}"
+            )
+        values[f.name] = value
+    try:
+        config = cls(**values)
+        validate = getattr(config, "validate", None)
+        if callable(validate):
+            validated = validate()
+            config = validated if validated is not None else config
+    except (ValueError, TypeError) as exc:
+        raise NodeConfigError(f"invalid parameters for {node.get_name()}: {exc}") from exc
+    return config
+
+
+# -- error reporting ----------------------------------------------------------------------------------
+
+
+class ErrorReporter:
+    """Logs a rejected input and publishes an ``ErrorReport`` on /prophec/errors.
+
+    Why both: the log is for the operator, the topic is for tests and supervisors; neither stops the
+    node, whose state stays as it was before the bad message.
+    """
+
+    def __init__(self, node: Node, errors_topic: TopicSpec) -> None:
+        self._node = node
+        self._publisher = make_publisher(node, errors_topic)
+        self.count = 0
+
+    def report(self, topic: str, reason: str, excerpt: str | bytes = "") -> None:
+        if isinstance(excerpt, bytes):
+            excerpt = excerpt.decode("utf-8", errors="replace")
+        self.count += 1
+        self._node.get_logger().error(f"rejected message on {topic}: {reason}")
+        report = messages.ErrorReport.about(self._node.get_name(), topic, reason, excerpt[:ERROR_EXCERPT_CHARS])
+        self._publisher.publish(string_msg(report))
+
+    def decode(self, topic: str, text: str, expected: type[T]) -> T | None:
+        """Decode ``text`` with the contract; on ``MessageError`` report it and return None."""
+        try:
+            return messages.decode(text, expected)
+        except messages.MessageError as exc:
+            self.report(topic, str(exc), text)
+            return None
+
+
+# -- map, pose and path conversions ---------------------------------------------------------------------
+
+
+def grid_to_msg(grid: OccupancyGrid, stamp: Any = None) -> GridMsg:
+    """Our ``OccupancyGrid`` as nav_msgs/OccupancyGrid (same row-major layout, row 0 = lowest y)."""
+    msg = GridMsg()
+    msg.header.frame_id = MAP_FRAME_ID
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.info.resolution = float(grid.resolution_m)
+    msg.info.width = grid.width
+    msg.info.height = grid.height
+    msg.info.origin.position.x = float(grid.origin[0])
+    msg.info.origin.position.y = float(grid.origin[1])
+    msg.info.origin.orientation.w = 1.0
+    cells = np.where(grid.occupied, GRID_OCCUPIED_VALUE, GRID_FREE_VALUE).astype(np.int8)
+    msg.data = array.array("b", cells.tobytes())
+    return msg
+
+
+def grid_from_msg(msg: GridMsg) -> OccupancyGrid:
+    """nav_msgs/OccupancyGrid -> our grid; unknown (-1) and >= ``GRID_OCCUPIED_THRESHOLD`` are obstacles.
+
+    Raises ``ValueError`` when the data length does not match width x height.
+    """
+    width, height = int(msg.info.width), int(msg.info.height)
+    data = np.frombuffer(bytes(np.asarray(msg.data, dtype=np.int8).tobytes()), dtype=np.int8)
+    if data.size != width * height or width == 0 or height == 0:
+        raise ValueError(f"map data has {data.size} cells, expected {width} x {height}")
+    cells = data.reshape(height, width)
+    occupied = (cells < 0) | (cells >= GRID_OCCUPIED_THRESHOLD)
+    origin = (float(msg.info.origin.position.x), float(msg.info.origin.position.y))
+    resolution_m = float(f"{float(msg.info.resolution):.{FLOAT32_DIGITS}g}")
+    return OccupancyGrid(np.ascontiguousarray(occupied), resolution_m, origin)
+
+
+def yaw_between(a: Point, b: Point) -> float:
+    return math.atan2(b[1] - a[1], b[0] - a[0])
+
+
+def pose_stamped(point: Point, yaw_rad: float = 0.0, stamp: Any = None) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = MAP_FRAME_ID
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.pose.position.x = float(point[0])
+    msg.pose.position.y = float(point[1])
+    msg.pose.orientation.z = math.sin(yaw_rad / 2.0)
+    msg.pose.orientation.w = math.cos(yaw_rad / 2.0)
+    return msg
+
+
+def path_msg(points: Sequence[Point], stamp: Any = None) -> PathMsg:
+    msg = PathMsg()
+    msg.header.frame_id = MAP_FRAME_ID
+    if stamp is not None:
+        msg.header.stamp = stamp
+    poses = []
+    for i, point in enumerate(points):
+        yaw = yaw_between(point, points[i + 1]) if i + 1 < len(points) else 0.0
+        poses.append(pose_stamped(point, yaw, stamp))
+    msg.poses = poses
+    return msg
+
+
+# -- process main -------------------------------------------------------------------------------------
+
+
+def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Init rclpy, build the node, spin until SIGINT/SIGTERM, clean up; return the exit code.
+
+    A ``NodeConfigError`` raised while the node is built (bad parameters) is logged and gives
+    ``EXIT_BAD_CONFIG``; a normal stop (Ctrl-C, SIGTERM -> ``ExternalShutdownException``) gives 0.
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    node: Node | None = None
+    code = 0
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except NodeConfigError as exc:
+        rclpy.logging.get_logger("prophec").fatal(str(exc))
+        code = EXIT_BAD_CONFIG
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def main_for(node_factory: Callable[[], Node]) -> None:
+    """``main()`` body of a node module: ``sys.exit(run_node(factory, sys.argv))``."""
+    sys.exit(run_node(node_factory, sys.argv))
+
+
+# -- scene-graph tracking shared by the executor and planner -------------------------------------------
+
+
+class GraphTracker:
+    """The observed graph of the current episode, rebuilt from /prophec/scene_graph updates.
+
+    Why the buffer: a (re)started node receives the latched topics in no particular order, so
+    scene-graph history may arrive before the search request that names the episode. Updates of
+    other episodes are kept (bounded) and replayed in arrival order when ``reset`` selects their
+    episode. A sequence gap or malformed update is reported (state unchanged) and a snapshot is
+    requested from the sim.
+    """
+
+    def __init__(self, node: Node, reporter: ErrorReporter) -> None:
+        self._node = node
+        self._reporter = reporter
+        self._snapshot_pub = make_publisher(node, SNAPSHOT_REQUEST)
+        self.episode_id: str | None = None
+        self._receiver = messages.SceneGraphReceiver()
+        self._early: deque[tuple[messages.SceneGraphUpdate, str]] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+
+    def reset(self, episode_id: str) -> None:
+        """Track ``episode_id`` from now on, replaying its buffered updates."""
+        if episode_id == self.episode_id:
+            return
+        self.episode_id = episode_id
+        self._receiver = messages.SceneGraphReceiver()
+        mine = [item for item in self._early if item[0].episode_id == episode_id]
+        others = [item for item in self._early if item[0].episode_id != episode_id]
+        self._early = deque(others, maxlen=EPISODE_HISTORY_DEPTH)
+        for update, text in mine:
+            self._apply(update, text)
+
+    @property
+    def graph(self) -> SceneGraph | None:
+        return self._receiver.graph
+
+    @property
+    def seq(self) -> int:
+        """Seq of the last applied update (-1 before the first snapshot)."""
+        seq = self._receiver.last_seq
+        return -1 if seq is None else seq
+
+    def on_message(self, msg: String) -> bool:
+        """Decode and apply (or buffer) one update; True when the graph changed."""
+        update = self._reporter.decode(SCENE_GRAPH.name, msg.data, messages.SceneGraphUpdate)
+        if update is None:
+            return False
+        if self.episode_id is None or update.episode_id != self.episode_id:
+            self._early.append((update, msg.data))
+            return False
+        return self._apply(update, msg.data)
+
+    def _apply(self, update: messages.SceneGraphUpdate, text: str) -> bool:
+        before = self._receiver.last_seq
+        try:
+            self._receiver.apply(update)
+        except messages.SequenceGapError as exc:
+            self._reporter.report(SCENE_GRAPH.name, str(exc), text)
+            self.request_snapshot(str(exc))
+            return False
+        except messages.MessageError as exc:
+            self._reporter.report(SCENE_GRAPH.name, str(exc), text)
+            return False
+        return self._receiver.last_seq != before or update.kind is messages.UpdateKind.SNAPSHOT
+
+    def request_snapshot(self, reason: str) -> None:
+        request = messages.SnapshotRequest(requester=self._node.get_name(), reason=reason[:200])
+        self._snapshot_pub.publish(string_msg(request))
+
+
+def start_room_of(request: messages.SearchRequest, graph: SceneGraph) -> str:
+    """The episode's start room as seen by the executor and planner.
+
+    The request's ``start_room`` when given; else the one explored room of the graph before any
+    check (the start room is the only explored room then; the graph only changes through checks,
+    so this holds until the first reached observation). Raises ``ValueError`` when ambiguous.
+    """
+    if request.start_room:
+        return request.start_room
+    explored = [n.id for n in graph.of_class(NodeClass.ROOM) if n.explored]
+    if len(explored) != 1:
+        raise ValueError(f"cannot tell the start room: explored rooms are {explored}; name start_room in the request")
+    return explored[0]

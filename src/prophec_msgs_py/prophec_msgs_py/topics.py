@@ -1,0 +1,131 @@
+"""Topic names and QoS descriptions of the prophec node suite, as plain data (no rclpy here).
+
+Why plain data: the episode runner, bag tools and tests need the same names and QoS choices as the
+nodes without importing rclpy; ``prophec_msgs_py.ros_adapter`` turns a ``QosSpec`` into an rclpy
+profile.
+
+Durability choices follow one rule: everything a late or restarted node needs to rebuild its state
+is *latched* (reliable + TRANSIENT_LOCAL). Topics whose whole history matters (scene-graph deltas,
+observations, arrivals, errors) keep a deep history; "current value" topics keep depth 1.
+Commands (arrival, snapshot request) are latched too, so a message sent before discovery has
+matched the receiver is still delivered when it does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+#: Namespace of every prophec topic.
+NAMESPACE = "/prophec"
+
+#: Frame of every pose, path, map and marker.
+MAP_FRAME_ID = "map"
+
+#: History depth of latched history topics: enough for a whole episode (decisions are bounded by
+#: ``PlannerConfig.max_decisions`` = 200 by default, one delta and one observation per decision).
+EPISODE_HISTORY_DEPTH = 1000
+#: History depth of error reports kept for late subscribers.
+ERROR_HISTORY_DEPTH = 100
+#: Queue depth of streaming topics (poses): only the newest values matter.
+STREAM_DEPTH = 10
+
+
+class Reliability(str, Enum):
+    RELIABLE = "reliable"
+    BEST_EFFORT = "best_effort"
+
+
+class Durability(str, Enum):
+    VOLATILE = "volatile"
+    TRANSIENT_LOCAL = "transient_local"
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A QoS profile as data (history is always KEEP_LAST ``depth``)."""
+
+    depth: int
+    reliability: Reliability = Reliability.RELIABLE
+    durability: Durability = Durability.VOLATILE
+
+    @property
+    def latched(self) -> bool:
+        return self.durability is Durability.TRANSIENT_LOCAL
+
+
+#: Latched, whole-episode history: a restarted node replays snapshot + deltas / all observations.
+LATCHED_HISTORY = QosSpec(EPISODE_HISTORY_DEPTH, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL)
+#: Latched current value.
+LATCHED_LAST = QosSpec(1, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL)
+#: Latched short history of error reports.
+LATCHED_ERRORS = QosSpec(ERROR_HISTORY_DEPTH, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL)
+#: Streaming values (robot pose while driving).
+STREAM = QosSpec(STREAM_DEPTH, Reliability.RELIABLE, Durability.VOLATILE)
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic: full name, ROS message type (``pkg/msg/Type``), payload and QoS."""
+
+    name: str
+    ros_type: str
+    qos: QosSpec
+    payload: str = ""  # prophec_msgs_py.messages class carried as JSON in std_msgs/String, if any
+    doc: str = ""
+
+
+def _topic(suffix: str) -> str:
+    return f"{NAMESPACE}/{suffix}"
+
+
+STRING = "std_msgs/msg/String"
+
+SCENE_GRAPH = TopicSpec(
+    _topic("scene_graph"), STRING, LATCHED_HISTORY, "SceneGraphUpdate",
+    "sim -> all: snapshot at episode start, then one delta per check (seq + 1 each)",
+)
+SNAPSHOT_REQUEST = TopicSpec(
+    _topic("snapshot_request"), STRING, LATCHED_LAST, "SnapshotRequest",
+    "receiver with a sequence gap -> sim: answer with a fresh snapshot at the next seq",
+)
+MAP = TopicSpec(_topic("map"), "nav_msgs/msg/OccupancyGrid", LATCHED_LAST, "", "sim -> executor: floor plan")
+SEARCH_REQUEST = TopicSpec(
+    _topic("search_request"), STRING, LATCHED_LAST, "SearchRequest", "user -> all: starts an episode",
+)
+LEAF_GOAL = TopicSpec(
+    _topic("leaf_goal"), STRING, LATCHED_LAST, "LeafGoal", "planner -> executor: the next container to check",
+)
+GOAL_POSE = TopicSpec(
+    _topic("goal_pose"), "geometry_msgs/msg/PoseStamped", LATCHED_LAST, "", "planner: the goal's stand point",
+)
+ARRIVAL = TopicSpec(
+    _topic("arrival"), STRING, LATCHED_HISTORY, "Arrival",
+    "executor -> sim: the robot reached (or could not reach) a goal; the sim then checks it",
+)
+OBSERVATION = TopicSpec(
+    _topic("observation"), STRING, LATCHED_HISTORY, "Observation",
+    "sim -> planner: outcome of one check (found, revealed ids, graph_seq of the delta)",
+)
+EPISODE_STATUS = TopicSpec(
+    _topic("episode_status"), STRING, LATCHED_LAST, "EpisodeStatus", "planner -> user: episode state",
+)
+PATH = TopicSpec(_topic("path"), "nav_msgs/msg/Path", LATCHED_LAST, "", "executor: the A* path being driven")
+ROBOT_POSE = TopicSpec(_topic("robot_pose"), "geometry_msgs/msg/PoseStamped", STREAM, "", "executor: robot pose")
+ERRORS = TopicSpec(_topic("errors"), STRING, LATCHED_ERRORS, "ErrorReport", "any node: rejected input")
+MARKERS_SCENE_GRAPH = TopicSpec(
+    _topic("markers/scene_graph"), "visualization_msgs/msg/MarkerArray", LATCHED_LAST, "", "observed graph",
+)
+MARKERS_BELIEF = TopicSpec(
+    _topic("markers/belief"), "visualization_msgs/msg/MarkerArray", LATCHED_LAST, "", "belief over leaves",
+)
+
+ALL_TOPICS: tuple[TopicSpec, ...] = (
+    SCENE_GRAPH, SNAPSHOT_REQUEST, MAP, SEARCH_REQUEST, LEAF_GOAL, GOAL_POSE, ARRIVAL, OBSERVATION,
+    EPISODE_STATUS, PATH, ROBOT_POSE, ERRORS, MARKERS_SCENE_GRAPH, MARKERS_BELIEF,
+)
+
+#: Node names (also the ``/<node_name>:`` keys of the parameter YAML files).
+SIM_NODE = "household_sim"
+EXECUTOR_NODE = "executor"
+PLANNER_NODE = "planner"

@@ -1,0 +1,271 @@
+"""Planner node: turns the observed scene graph into leaf goals, one decision at a time.
+
+State is rebuilt entirely from latched topics (search request, scene-graph snapshot + deltas, all
+observations of the episode), so a restarted planner continues where the old one stopped and, as
+decisions are seeded by (seed, decision_index), re-decides exactly what the old one decided.
+
+Per decision ``k`` (mirrors ``prophec_sim.episode.run_episode``):
+  tried = goal nodes of observations 0..k-1 (reached or not), robot_node = last reached goal (the
+  start room at first); once the graph contains the update named by observation k-1's
+  ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;
+  publish ``LeafGoal`` + ``goal_pose`` + belief markers and status SEARCHING.
+Terminal states: FOUND (an observation found the target), EXHAUSTED (``NoCandidateLeaves``; an
+unreachable goal is only marked tried, as in the runner), FAILED (``max_decisions`` reached).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.ros_adapter import (
+    ErrorReporter,
+    GraphTracker,
+    NodeConfigError,
+    declare_config,
+    main_for,
+    make_publisher,
+    make_subscription,
+    pose_stamped,
+    start_room_of,
+    string_msg,
+)
+from prophec_msgs_py.search import EpisodeState
+from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
+from prophec_planner.markers import belief_markers, scene_graph_markers
+from prophec_planner.planner import NoCandidateLeaves, SearchState, make_planner, observed_target_container
+
+#: Period of the planner's decision loop (s).
+TICK_PERIOD_S = 0.05
+
+
+@dataclass(frozen=True)
+class PlannerNodeConfig:
+    """Parameters of the planner node (the planner's own parameters travel in the request)."""
+
+    link_model_file: str = field(
+        default="", metadata={"description": "link-model JSON for hallucination/domain prior; '' = built-in tables"}
+    )
+    graph_wait_s: float = field(
+        default=5.0,
+        metadata={"description": "seconds to wait for the graph update an observation names before asking "
+                                 "the sim for a snapshot (repeated every graph_wait_s)"},
+    )
+
+    def validate(self) -> PlannerNodeConfig:
+        if not (math.isfinite(self.graph_wait_s) and self.graph_wait_s > 0):
+            raise ValueError(f"graph_wait_s: {self.graph_wait_s} must be a finite number > 0")
+        if self.link_model_file and not Path(self.link_model_file).is_file():
+            raise ValueError(f"link_model_file: {self.link_model_file!r} is not a readable file")
+        return self
+
+
+def load_link_model(path: str) -> LinkModel:
+    try:
+        if not path:
+            return LinkModel.default()
+        return LinkModel.load(path)
+    except (ValueError, OSError) as exc:
+        raise NodeConfigError(f"link_model_file {path!r}: {exc}") from exc
+
+
+class PlannerNode(Node):
+    def __init__(self) -> None:
+        super().__init__(topics.PLANNER_NODE)
+        self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig)
+        self.link_model = load_link_model(self.config.link_model_file)
+        self.errors = ErrorReporter(self, topics.ERRORS)
+        self.tracker = GraphTracker(self, self.errors)
+        self.goal_pub = make_publisher(self, topics.LEAF_GOAL)
+        self.goal_pose_pub = make_publisher(self, topics.GOAL_POSE)
+        self.status_pub = make_publisher(self, topics.EPISODE_STATUS)
+        self.graph_markers_pub = make_publisher(self, topics.MARKERS_SCENE_GRAPH)
+        self.belief_markers_pub = make_publisher(self, topics.MARKERS_BELIEF)
+        make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
+        make_subscription(self, topics.SCENE_GRAPH, self._on_graph)
+        make_subscription(self, topics.OBSERVATION, self._on_observation)
+        self.request: messages.SearchRequest | None = None
+        self.planner = None
+        self.observations: dict[int, messages.Observation] = {}
+        self.early_observations: deque[tuple[messages.Observation, str]] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+        self.goals: dict[int, messages.LeafGoal] = {}  # decisions this process made
+        self.final: messages.EpisodeStatus | None = None
+        self.waiting_since: float | None = None
+        self.create_timer(TICK_PERIOD_S, self._tick)
+        self.get_logger().info("planner ready; waiting for a search request")
+
+    # -- inputs ---------------------------------------------------------------------------------
+
+    def _on_request(self, msg: String) -> None:
+        request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
+        if request is None or (self.request is not None and request.episode_id == self.request.episode_id):
+            return
+        try:
+            planner = make_planner(request.method, request.planner.validate(), self.link_model)
+        except ValueError as exc:
+            self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {exc}", msg.data)
+            return
+        self.request, self.planner = request, planner
+        self.tracker.reset(request.episode_id)
+        self.observations, self.goals, self.final, self.waiting_since = {}, {}, None, None
+        early, self.early_observations = self.early_observations, deque(maxlen=EPISODE_HISTORY_DEPTH)
+        for observation, text in early:
+            self._accept(observation, text, replayed=True)
+        self.get_logger().info(f"episode {request.episode_id}: {messages.describe(request)}")
+
+    def _on_graph(self, msg: String) -> None:
+        if self.tracker.on_message(msg) and self.tracker.graph is not None:
+            self.graph_markers_pub.publish(scene_graph_markers(self.tracker.graph, self.get_clock().now().to_msg()))
+
+    def _on_observation(self, msg: String) -> None:
+        observation = self.errors.decode(topics.OBSERVATION.name, msg.data, messages.Observation)
+        if observation is not None:
+            self._accept(observation, msg.data)
+
+    def _accept(self, observation: messages.Observation, text: str, replayed: bool = False) -> None:
+        """Validate and record one observation (the caller's state is unchanged when it is rejected)."""
+        request = self.request
+        if request is None:
+            self.early_observations.append((observation, text))  # history may precede the request
+            return
+        if observation.episode_id != request.episode_id:
+            if replayed:
+                return  # older history buffered before the request: not an error
+            self.errors.report(
+                topics.OBSERVATION.name,
+                f"observation for episode {observation.episode_id!r}, current episode is {request.episode_id!r}",
+                text,
+            )
+            return
+        index = observation.decision_index
+        known = self.observations.get(index)
+        if known is not None:
+            if known != observation:
+                self.errors.report(
+                    topics.OBSERVATION.name, f"observation {index} contradicts the one received before", text
+                )
+            return
+        if index != len(self.observations):
+            self.errors.report(
+                topics.OBSERVATION.name,
+                f"observation for decision {index} out of order: the next is {len(self.observations)}",
+                text,
+            )
+            return
+        goal = self.goals.get(index)
+        if goal is not None and goal.node_id != observation.node_reached:
+            self.errors.report(
+                topics.OBSERVATION.name,
+                f"observation {index} is at {observation.node_reached!r} but goal {index} was {goal.node_id!r}",
+                text,
+            )
+            return
+        self.observations[index] = observation
+        self.waiting_since = None
+
+    # -- decisions ---------------------------------------------------------------------------------
+
+    def _status(self, state: EpisodeState, reason: str = "", found_at: str | None = None) -> None:
+        assert self.request is not None
+        status = messages.EpisodeStatus(
+            episode_id=self.request.episode_id,
+            state=state,
+            reason=reason,
+            decisions=len(self.observations) if state.terminal else len(self.goals_made()),
+            found_at=found_at,
+            stamp_s=time.time(),
+        )
+        if state.terminal:
+            self.final = status
+            self.get_logger().info(f"episode {status.summary()}")
+        self.status_pub.publish(string_msg(status))
+
+    def _warn_if_stalled(self, k: int) -> None:
+        """No timeout fails the episode here (a restarted executor resumes from the latched goal); the
+        wait is made visible instead, once per ``graph_wait_s``."""
+        now = time.monotonic()
+        if self.waiting_since is None:
+            self.waiting_since = now
+        elif now - self.waiting_since > self.config.graph_wait_s:
+            self.get_logger().warning(f"still waiting for the observation of decision {k} ({self.goals[k].node_id})")
+            self.waiting_since = now
+
+    def goals_made(self) -> list[int]:
+        return sorted(set(self.goals) | set(self.observations))
+
+    def _tick(self) -> None:
+        request, planner = self.request, self.planner
+        if request is None or planner is None or self.final is not None:
+            return
+        k = len(self.observations)
+        if k > 0:
+            last = self.observations[k - 1]
+            if last.found:
+                self._status(EpisodeState.FOUND, f"{request.target} found at {last.node_reached}", last.node_reached)
+                return
+        if k in self.goals:
+            self._warn_if_stalled(k)  # waiting for the observation of decision k (the goal is latched)
+            return
+        needed_seq = self.observations[k - 1].graph_seq if k > 0 else 0
+        graph = self.tracker.graph
+        if graph is None or self.tracker.seq < needed_seq:
+            now = time.monotonic()
+            if self.waiting_since is None:
+                self.waiting_since = now
+            elif now - self.waiting_since > self.config.graph_wait_s:
+                self.tracker.request_snapshot(f"decision {k} needs graph seq {needed_seq}, have {self.tracker.seq}")
+                self.waiting_since = now
+            return
+        self.waiting_since = None
+        visible_at = observed_target_container(graph, request.target) if k == 0 else None
+        if visible_at is not None:
+            self._status(EpisodeState.FOUND, f"{request.target} found at {visible_at} (visible at the start)",
+                         visible_at)
+            return
+        if k >= request.planner.max_decisions:
+            self._status(EpisodeState.FAILED, f"step limit of {request.planner.max_decisions} decisions reached")
+            return
+        tried = frozenset(self.observations[i].node_reached for i in range(k))
+        reached = [self.observations[i].node_reached for i in range(k) if self.observations[i].reached]
+        try:
+            robot_node = reached[-1] if reached else start_room_of(request, graph)
+        except ValueError as exc:
+            self._status(EpisodeState.FAILED, str(exc))
+            return
+        state = SearchState(graph, robot_node, request.target, tried, k)
+        try:
+            decision = planner.decide(state)
+        except NoCandidateLeaves:
+            unreached = sum(1 for i in range(k) if not self.observations[i].reached)
+            reason = "no untried leaf remains" + (f" ({unreached} goals were unreachable)" if unreached else "")
+            self._status(EpisodeState.EXHAUSTED, reason)
+            return
+        except ValueError as exc:  # PlannerError: a state the planner refuses; fail loudly, keep running
+            self.errors.report(topics.OBSERVATION.name, f"decision {k} impossible: {exc}")
+            self._status(EpisodeState.FAILED, f"decision {k}: {exc}")
+            return
+        position = graph.node(decision.leaf).stand_point
+        goal = messages.LeafGoal.from_decision(decision, episode_id=request.episode_id, decision_index=k, position=position)
+        self.goals[k] = goal
+        stamp = self.get_clock().now().to_msg()
+        self.goal_pub.publish(string_msg(goal))
+        self.goal_pose_pub.publish(pose_stamped(position, 0.0, stamp))
+        self.belief_markers_pub.publish(belief_markers(graph, decision.belief, decision.leaf, stamp))
+        self._status(EpisodeState.SEARCHING, f"decision {k}: {decision.leaf}")
+        self.get_logger().info(messages.describe(goal))
+
+
+def main() -> None:
+    main_for(PlannerNode)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,13 @@
+# Parameters of the household sim node (prophec_sim.sim_node). Use with
+#   --ros-args --params-file <this file>
+/household_sim:
+  ros__parameters:
+    # Seed of the generated house (used when dataset_file is empty).
+    house_seed: 4
+    # A data-set house JSON (e.g. .../houses/house_0000.json); '' = the generated house.
+    dataset_file: ""
+    # '' = the scenario named by each search request; fully_known | partially_observed = serve only that
+    # scenario and reject requests for the other one.
+    scenario: ""
+    # Start room when the request names none; '' = the house's first room.
+    start_room: ""

@@ -1,0 +1,160 @@
+"""The main job: one search episode through the three ROS 2 nodes, as separate processes.
+
+Starts the household sim, the planner and the executor on a private ROS_DOMAIN_ID with discovery
+limited to this host, sends the search request, prints each decision and observation as it
+happens, writes the result JSON and the episode picture, stops the nodes cleanly and exits 0 when
+the episode reached a terminal state (found or exhausted).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.search import EpisodeState, Method, Scenario
+from prophec_sim.episode import (
+    EpisodeResult,
+    Step,
+    add_problem_arguments,
+    config_from_args,
+    default_start_room,
+    load_house_from_args,
+)
+from prophec_sim.ros_env import claim_domain, private_ros_environment
+
+log = logging.getLogger("prophec_demo")
+
+#: Whole-episode time limit (s): start-up, discovery, model loading and every decision.
+DEFAULT_TIMEOUT_S = 120.0
+#: Time the nodes get to match each other's topics before the request goes out (s).
+DISCOVERY_TIMEOUT_S = 30.0
+#: Where results go by default (relative to the working directory).
+DEFAULT_OUT_DIR = Path("out") / "demo"
+#: Subscribers of the search request that must be matched (sim, planner, executor).
+SUITE_NODES = 3
+
+
+def _steps_from_messages(goals: dict[int, messages.LeafGoal], observations: dict[int, messages.Observation],
+                         paths: list[tuple[tuple[float, float], ...]]) -> tuple[Step, ...]:
+    steps = []
+    for index, goal in goals.items():
+        obs = observations.get(index)
+        if obs is None:
+            continue
+        path = paths[index] if index < len(paths) else ()
+        steps.append(Step(
+            index=index, leaf=goal.node_id, reached=obs.reached, found=obs.found,
+            revealed=tuple(obs.revealed_node_ids), astar_m=obs.path_length_m if obs.reached else math.inf,
+            graph_m=math.nan, planning_time_s=goal.planning_time_s, path=path,
+            decision={"leaf": goal.node_id, "seed": goal.seed, "first_actions": list(goal.first_actions)},
+        ))
+    return tuple(steps)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Run one prophec search episode through the ROS 2 node suite.")
+    add_problem_arguments(parser)
+    parser.add_argument("--speed-mps", type=float, default=0.0, help="robot speed in m/s (0 = arrive at once)")
+    parser.add_argument("--out-dir", type=Path, default=DEFAULT_OUT_DIR, help="result JSON, picture and node logs")
+    parser.add_argument("--timeout-s", type=float, default=DEFAULT_TIMEOUT_S, help="episode time limit (s)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    try:
+        house = load_house_from_args(args.house_seed, args.dataset_file)
+        config = config_from_args(args)
+    except (ValueError, OSError) as err:
+        parser.exit(2, f"prophec_demo: {err}\n")
+    start_room = args.start_room or default_start_room(house)
+    if start_room not in house.rooms():
+        parser.exit(2, f"prophec_demo: start room {start_room!r} is not a room of {house.id}: {house.rooms()}\n")
+
+    out_dir: Path = args.out_dir
+    out_dir.mkdir(parents=True, exist_ok=True)
+    domain, _lock = claim_domain()
+    private_ros_environment(domain, out_dir / "ros_log")
+    log.info("prophec demo: %s (%s), find %r from %s, %s, %s; ROS_DOMAIN_ID=%d, loopback discovery",
+             house.id, house.source, args.target, start_room, args.scenario, args.method, domain)
+
+    from prophec_sim.suite import ProcessGroup, SuiteMonitor, distinct_by_index
+
+    house_params = {"dataset_file": str(Path(args.dataset_file).resolve())} if args.dataset_file else {
+        "house_seed": house.meta.get("seed", args.house_seed)}
+    group = ProcessGroup(out_dir / "node_logs")
+    monitor: SuiteMonitor | None = None
+    started = time.monotonic()
+    try:
+        group.start("prophec_sim.sim_node", "household_sim",
+                    params={**house_params, "scenario": args.scenario, "start_room": start_room})
+        group.start("prophec_planner.planner_node", "planner")
+        group.start("prophec_sim.executor_node", "executor", params={"speed_mps": args.speed_mps})
+        monitor = SuiteMonitor("prophec_demo")
+        if not monitor.wait_for_subscribers(topics.SEARCH_REQUEST, SUITE_NODES, DISCOVERY_TIMEOUT_S):
+            log.error("the nodes did not come up within %.0f s; logs in %s", DISCOVERY_TIMEOUT_S, group.log_dir)
+            return 1
+        episode_id = f"demo-{uuid.uuid4().hex[:8]}"
+        request = messages.SearchRequest(
+            episode_id=episode_id, target=args.target, method=Method(args.method),
+            scenario=Scenario(args.scenario), start_room=start_room, planner=config,
+        )
+        monitor.publish(topics.SEARCH_REQUEST, request)
+        printed_goals: set[int] = set()
+        printed_obs: set[int] = set()
+
+        def progress() -> messages.EpisodeStatus | None:
+            for index, goal in distinct_by_index(monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id)).items():
+                if index not in printed_goals:
+                    printed_goals.add(index)
+                    log.info("decision %d: go to %s at (%.2f, %.2f) m, belief %.3f, planned in %.1f ms",
+                             index, goal.node_id, *goal.position, goal.belief.get(goal.node_id, 0.0),
+                             1e3 * goal.planning_time_s)
+            for index, obs in distinct_by_index(
+                    monitor.of(topics.OBSERVATION, messages.Observation, episode_id)).items():
+                if index not in printed_obs:
+                    printed_obs.add(index)
+                    outcome = "FOUND" if obs.found else ("not here" if obs.reached else f"unreachable: {obs.reason}")
+                    log.info("observation %d: %s after %.2f m -> %s (revealed %d nodes)", index, obs.node_reached,
+                             obs.path_length_m, outcome, len(obs.revealed_node_ids))
+            return monitor.terminal_status(episode_id)
+
+        status = monitor.spin_until(progress, args.timeout_s)
+        if status is None:
+            log.error("no terminal episode status within %.0f s; logs in %s", args.timeout_s, group.log_dir)
+            return 1
+        goals = distinct_by_index(monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
+        observations = distinct_by_index(monitor.of(topics.OBSERVATION, messages.Observation, episode_id))
+        paths = monitor.paths()
+    finally:
+        if monitor is not None:
+            monitor.close()
+        codes = group.close()
+    elapsed = time.monotonic() - started
+    steps = _steps_from_messages(goals, observations, paths)
+    result = EpisodeResult(
+        house_id=house.id, house_source=house.source, start_room=start_room, target=args.target,
+        scenario=Scenario(args.scenario), method=Method(args.method), config=config, outcome=status.state,
+        reason=status.reason, steps=steps, oracle_graph_m=math.nan, oracle_astar_m=math.nan,
+    )
+    record = {**result.to_dict(with_paths=True), "episode_id": episode_id, "wall_time_s": elapsed,
+              "ros_domain_id": domain, "node_exit_codes": codes, "transport": "ros2"}
+    result_path = out_dir / "result.json"
+    result_path.write_text(json.dumps(record, indent=1), encoding="utf-8")
+    from prophec_sim.drawing import draw_episode
+
+    picture = draw_episode(house, result, out_dir / "episode.png")
+    log.info("%s: %s; %d leaf steps, %.2f m; %.1f s wall time", status.state.value, status.reason,
+             result.leaf_steps, result.astar_distance_m, elapsed)
+    log.info("wrote %s and %s; nodes stopped with exit codes %s", result_path, picture, codes)
+    clean_exit = all(code == 0 for code in codes.values())
+    return 0 if status.state in (EpisodeState.FOUND, EpisodeState.EXHAUSTED) and clean_exit else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

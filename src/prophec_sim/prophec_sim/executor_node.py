@@ -1,0 +1,288 @@
+"""Executor node: drives the robot to each leaf goal and reports the arrival.
+
+For a ``LeafGoal`` it plans an A* path (``prophec_sim.navigation.plan_path``) on the floor plan
+from /prophec/map, from the stand point of the robot's node (the last reached leaf, the start room
+at first) to the goal's stand point, publishes the path, moves along it publishing the robot pose
+at ``speed_mps`` (0 = arrive at once, for tests), then publishes an ``Arrival`` (reached or not,
+path length). The sim turns arrivals into observations (it alone knows the ground truth).
+
+A goal is only executed when it is consistent with what the executor knows: same episode as the
+request, the next decision index, a known, unexplored container of the observed graph (after the
+update carrying the previous check). Goals that cannot be judged yet (request, map or graph not
+received) wait at most ``goal_wait_s``; inconsistent goals are reported on /prophec/errors.
+A restarted executor re-executes the latched goal when it has no observation yet (the sim answers a
+repeated arrival idempotently).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.ros_adapter import (
+    ErrorReporter,
+    GraphTracker,
+    declare_config,
+    grid_from_msg,
+    main_for,
+    make_publisher,
+    make_subscription,
+    path_msg,
+    pose_stamped,
+    start_room_of,
+    string_msg,
+    yaw_between,
+)
+from prophec_msgs_py.scene_graph import Point
+from prophec_sim.navigation import plan_path
+
+#: Period of the executor's control loop (s): goal checks and pose updates while driving.
+TICK_PERIOD_S = 0.05
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """Parameters of the executor node."""
+
+    speed_mps: float = field(default=0.0, metadata={"description": "driving speed in m/s; 0 = arrive at once"})
+    goal_wait_s: float = field(
+        default=15.0,
+        metadata={"description": "seconds a goal may wait for the request, map and graph update it needs"},
+    )
+
+    def validate(self) -> ExecutorConfig:
+        if not (math.isfinite(self.speed_mps) and self.speed_mps >= 0):
+            raise ValueError(f"speed_mps: {self.speed_mps} must be a finite number >= 0")
+        if not (math.isfinite(self.goal_wait_s) and self.goal_wait_s > 0):
+            raise ValueError(f"goal_wait_s: {self.goal_wait_s} must be a finite number > 0")
+        return self
+
+
+@dataclass
+class _Drive:
+    """A path being driven: points, cumulative length (m) and the start time."""
+
+    goal: messages.LeafGoal
+    points: tuple[Point, ...]
+    cumulative_m: np.ndarray
+    length_m: float
+    started_s: float
+
+
+@dataclass
+class _Pending:
+    goal: messages.LeafGoal
+    text: str
+    received_s: float
+
+
+class ExecutorNode(Node):
+    def __init__(self) -> None:
+        super().__init__(topics.EXECUTOR_NODE)
+        self.config: ExecutorConfig = declare_config(self, ExecutorConfig)
+        self.errors = ErrorReporter(self, topics.ERRORS)
+        self.tracker = GraphTracker(self, self.errors)
+        self.arrival_pub = make_publisher(self, topics.ARRIVAL)
+        self.path_pub = make_publisher(self, topics.PATH)
+        self.pose_pub = make_publisher(self, topics.ROBOT_POSE)
+        make_subscription(self, topics.MAP, self._on_map)
+        make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
+        make_subscription(self, topics.SCENE_GRAPH, self.tracker.on_message)
+        make_subscription(self, topics.OBSERVATION, self._on_observation)
+        make_subscription(self, topics.LEAF_GOAL, self._on_goal)
+        self.grid: OccupancyGrid | None = None
+        self.request: messages.SearchRequest | None = None
+        self.observations: dict[int, messages.Observation] = {}
+        self.early_observations: deque[messages.Observation] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+        self.arrived: dict[int, str] = {}  # decision -> goal node of the arrivals this process published
+        self.pending: list[_Pending] = []
+        self.drive: _Drive | None = None
+        self.create_timer(TICK_PERIOD_S, self._tick)
+        self.get_logger().info(f"executor ready (speed {self.config.speed_mps} m/s)")
+
+    # -- inputs ---------------------------------------------------------------------------------
+
+    def _on_map(self, msg: object) -> None:
+        try:
+            self.grid = grid_from_msg(msg)  # type: ignore[arg-type]
+        except ValueError as exc:
+            self.errors.report(topics.MAP.name, f"bad map: {exc}")
+
+    def _on_request(self, msg: String) -> None:
+        request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
+        if request is None or (self.request is not None and request.episode_id == self.request.episode_id):
+            return
+        self.request = request
+        self.tracker.reset(request.episode_id)
+        self.observations = {}
+        self.arrived = {}
+        self.drive = None
+        early, self.early_observations = self.early_observations, deque(maxlen=EPISODE_HISTORY_DEPTH)
+        for observation in early:
+            self._keep(observation)
+
+    def _on_observation(self, msg: String) -> None:
+        observation = self.errors.decode(topics.OBSERVATION.name, msg.data, messages.Observation)
+        if observation is not None:
+            self._keep(observation)
+
+    def _keep(self, observation: messages.Observation) -> None:
+        """Record an observation of the current episode; buffer others (history may precede the request).
+
+        The planner judges foreign observations; the executor only needs its episode's.
+        """
+        if self.request is None or observation.episode_id != self.request.episode_id:
+            self.early_observations.append(observation)
+            return
+        self.observations.setdefault(observation.decision_index, observation)
+
+    def _on_goal(self, msg: String) -> None:
+        goal = self.errors.decode(topics.LEAF_GOAL.name, msg.data, messages.LeafGoal)
+        if goal is not None:
+            self.pending.append(_Pending(goal, msg.data, time.monotonic()))
+
+    # -- control loop ------------------------------------------------------------------------------
+
+    def _tick(self) -> None:
+        if self.drive is not None:
+            self._advance()
+            return
+        still_waiting = []
+        for pending in self.pending:
+            verdict = self._judge(pending)
+            if verdict == "wait":
+                if time.monotonic() - pending.received_s > self.config.goal_wait_s:
+                    self.errors.report(
+                        topics.LEAF_GOAL.name,
+                        f"goal {pending.goal.decision_index} ({pending.goal.node_id}) dropped: "
+                        f"its request, map or graph update did not arrive within {self.config.goal_wait_s} s",
+                        pending.text,
+                    )
+                else:
+                    still_waiting.append(pending)
+            elif verdict == "go" and self.drive is None:
+                self._start(pending.goal)
+            elif verdict == "go":
+                still_waiting.append(pending)
+        self.pending = still_waiting
+
+    def _judge(self, pending: _Pending) -> str:
+        """'go', 'wait' or 'drop' (dropping an inconsistent goal reports why)."""
+        goal = pending.goal
+        if self.request is None or self.grid is None:
+            return "wait"
+
+        def reject(reason: str) -> str:
+            self.errors.report(topics.LEAF_GOAL.name, reason, pending.text)
+            return "drop"
+
+        if goal.episode_id != self.request.episode_id:
+            return reject(f"goal for episode {goal.episode_id!r}, current episode is {self.request.episode_id!r}")
+        index = goal.decision_index
+        graph = self.tracker.graph
+        executed = self.observations[index].node_reached if index in self.observations else self.arrived.get(index)
+        if executed is not None:
+            if goal.node_id == executed:
+                return "drop"  # already done: a latched or repeated goal
+            if graph is not None and goal.node_id not in graph:
+                return reject(f"goal for decision {index}: unknown node {goal.node_id!r}")
+            return reject(f"goal for decision {index} at {goal.node_id!r}, but it was executed at {executed!r}")
+        done = len(self.observations)
+        if index > done + 1:
+            return reject(f"goal for decision {index} but only {done} decisions are observed")
+        if index == done + 1:
+            return "wait"  # the previous observation is still on its way
+        previous_seq = self.observations[index - 1].graph_seq if index > 0 else 0
+        if graph is None or self.tracker.seq < previous_seq:
+            return "wait"
+        if goal.node_id not in graph:
+            return reject(f"goal for decision {index}: unknown node {goal.node_id!r}")
+        if goal.node_id not in graph.candidate_leaves():
+            return reject(f"goal for decision {index}: {goal.node_id!r} is not an unexplored container")
+        return "go"
+
+    def _robot_node(self) -> str:
+        """The last reached leaf, else the start room (how the episode runner places the robot)."""
+        assert self.request is not None and self.tracker.graph is not None
+        for index in sorted(self.observations, reverse=True):
+            if self.observations[index].reached:
+                return self.observations[index].node_reached
+        return start_room_of(self.request, self.tracker.graph)
+
+    def _start(self, goal: messages.LeafGoal) -> None:
+        graph = self.tracker.graph
+        assert graph is not None and self.grid is not None
+        try:
+            robot_node = self._robot_node()
+            start = graph.node(robot_node).stand_point
+        except ValueError as exc:
+            self._arrive(goal, reached=False, length_m=0.0, reason=f"robot position unknown: {exc}")
+            return
+        target = graph.node(goal.node_id).stand_point
+        result = plan_path(self.grid, start, target)
+        stamp = self.get_clock().now().to_msg()
+        if not result.ok:
+            self.get_logger().warning(f"decision {goal.decision_index}: {goal.node_id} unreachable: {result.reason}")
+            self._arrive(goal, reached=False, length_m=0.0, reason=f"unreachable: {result.reason}")
+            return
+        self.path_pub.publish(path_msg(result.points, stamp))
+        points = result.points
+        steps = np.hypot(*np.diff(np.asarray(points, dtype=float), axis=0).T) if len(points) > 1 else np.zeros(0)
+        cumulative = np.concatenate([[0.0], np.cumsum(steps)])
+        self.drive = _Drive(goal, points, cumulative, result.length_m, time.monotonic())
+        self._advance()
+
+    def _advance(self) -> None:
+        drive = self.drive
+        assert drive is not None
+        if self.config.speed_mps == 0.0:
+            travelled = drive.cumulative_m[-1]
+        else:
+            travelled = (time.monotonic() - drive.started_s) * self.config.speed_mps
+        stamp = self.get_clock().now().to_msg()
+        if travelled >= drive.cumulative_m[-1]:
+            end = drive.points[-1]
+            before = drive.points[-2] if len(drive.points) > 1 else end
+            self.pose_pub.publish(pose_stamped(end, yaw_between(before, end), stamp))
+            self.drive = None
+            self._arrive(drive.goal, reached=True, length_m=drive.length_m, reason="")
+            return
+        i = int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1
+        a, b = drive.points[i], drive.points[i + 1]
+        span = drive.cumulative_m[i + 1] - drive.cumulative_m[i]
+        share = (travelled - drive.cumulative_m[i]) / span if span > 0 else 1.0
+        here = (a[0] + share * (b[0] - a[0]), a[1] + share * (b[1] - a[1]))
+        self.pose_pub.publish(pose_stamped(here, yaw_between(a, b), stamp))
+
+    def _arrive(self, goal: messages.LeafGoal, reached: bool, length_m: float, reason: str) -> None:
+        arrival = messages.Arrival(
+            episode_id=goal.episode_id,
+            decision_index=goal.decision_index,
+            node_id=goal.node_id,
+            path_length_m=float(length_m),
+            reached=reached,
+            reason=reason,
+        )
+        self.arrived[goal.decision_index] = goal.node_id
+        self.arrival_pub.publish(string_msg(arrival))
+        self.get_logger().info(
+            f"decision {goal.decision_index}: {'arrived at' if reached else 'could not reach'} {goal.node_id} "
+            f"({length_m:.2f} m){'' if reached else ': ' + reason}"
+        )
+
+
+def main() -> None:
+    main_for(ExecutorNode)
+
+
+if __name__ == "__main__":
+    main()

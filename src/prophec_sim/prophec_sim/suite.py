@@ -1,0 +1,253 @@
+"""Run the prophec node suite as separate processes and watch it from a monitor node.
+
+Why one module: the demo, the topic-level tests and the evaluation's ``--via-ros`` all start the
+same three executables and talk to them the same way. Processes are stopped by signal and killed on
+timeout; ``fastdds shm clean`` runs after kills (killed Fast DDS participants leave /dev/shm files).
+The monitor lives in the calling process with a private rclpy ``Context``.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from std_msgs.msg import String
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.ros_adapter import make_publisher, make_subscription, string_msg
+from prophec_msgs_py.scene_graph import Point
+
+FASTDDS = Path(sys.executable).with_name("fastdds")
+
+
+def shm_clean() -> None:
+    """Remove shared-memory files left by killed Fast DDS participants."""
+    if FASTDDS.exists():
+        subprocess.run([str(FASTDDS), "shm", "clean"], capture_output=True, timeout=30, check=False)
+
+
+#: Seconds a node gets to exit after SIGINT/SIGTERM before it is killed.
+STOP_TIMEOUT_S = 10.0
+#: Probe spin granularity (s).
+SPIN_STEP_S = 0.05
+
+def _param_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return value if value else "''"
+    return repr(value)
+
+
+@dataclass
+class NodeProcess:
+    """One node started as ``python -m <module> --ros-args ...``; output goes to a log file."""
+
+    module: str
+    log_path: Path
+    params: Mapping[str, Any] = field(default_factory=dict)
+    remaps: Mapping[str, str] = field(default_factory=dict)
+    params_file: Path | None = None
+    process: subprocess.Popen | None = None
+    _log: Any = None
+
+    def start(self) -> NodeProcess:
+        args = [sys.executable, "-m", self.module, "--ros-args"]
+        if self.params_file is not None:
+            args += ["--params-file", str(self.params_file)]
+        for name, value in self.params.items():
+            args += ["-p", f"{name}:={_param_text(value)}"]
+        for old, new in self.remaps.items():
+            args += ["-r", f"{old}:={new}"]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(self.log_path, "ab")  # noqa: SIM115 (closed in stop)
+        self.process = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, env=env)
+        return self
+
+    @property
+    def running(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def stop(self, sig: int = signal.SIGINT, timeout_s: float = STOP_TIMEOUT_S) -> int | None:
+        """Signal the node and wait; kill it on timeout. Returns the exit code (None if never started)."""
+        if self.process is None:
+            return None
+        code = self.process.poll()
+        if code is None:
+            self.process.send_signal(sig)
+            try:
+                code = self.process.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.kill()
+                code = None
+        self._close_log()
+        return code
+
+    def kill(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.kill()
+            self.process.wait(timeout=STOP_TIMEOUT_S)
+        self._close_log()
+
+    def wait(self, timeout_s: float) -> int | None:
+        if self.process is None:
+            return None
+        try:
+            return self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def output(self) -> str:
+        if self._log is not None:
+            self._log.flush()
+        return self.log_path.read_text(encoding="utf-8", errors="replace") if self.log_path.exists() else ""
+
+    def _close_log(self) -> None:
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+
+
+class ProcessGroup:
+    """All node processes of one test; ``close`` stops the survivors (kill on timeout) and cleans shm."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = log_dir
+        self.nodes: list[NodeProcess] = []
+        self.killed = False
+
+    def start(self, module: str, name: str, **kwargs: Any) -> NodeProcess:
+        index = sum(1 for n in self.nodes if n.log_path.stem.startswith(name))
+        node = NodeProcess(module, self.log_dir / f"{name}-{index}.log", **kwargs).start()
+        self.nodes.append(node)
+        return node
+
+    def kill(self, node: NodeProcess) -> None:
+        node.kill()
+        self.killed = True
+
+    def close(self) -> dict[str, int | None]:
+        """Stop every node still running (signal, then kill on timeout); exit codes by log name."""
+        codes: dict[str, int | None] = {}
+        for node in self.nodes:
+            code = node.stop() if node.running else (node.process.returncode if node.process else None)
+            if code is None:
+                self.killed = True
+            codes[node.log_path.stem] = code
+        if self.killed:
+            shm_clean()
+        return codes
+
+    def logs(self) -> str:
+        return "\n".join(f"===== {n.log_path.name} =====\n{n.output()[-4000:]}" for n in self.nodes)
+
+
+class SuiteMonitor:
+    """An rclpy node (private Context) that talks to the suite: the demo's console and the tests' probe.
+
+    It subscribes to every JSON topic, decodes with the contract and keeps everything it received.
+    """
+
+    def __init__(self, name: str = "prophec_probe") -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.received: dict[str, list[Any]] = {}
+        self.raw: dict[str, list[Any]] = {}
+        self._publishers: dict[str, Any] = {}
+        watched = (topics.EPISODE_STATUS, topics.LEAF_GOAL, topics.OBSERVATION, topics.ERRORS,
+                   topics.ARRIVAL, topics.SCENE_GRAPH, topics.SNAPSHOT_REQUEST)
+        for topic in watched:
+            self.received[topic.name] = []
+            make_subscription(self.node, topic, self._collector(topic.name))
+        for topic in (topics.MAP, topics.PATH, topics.GOAL_POSE, topics.MARKERS_BELIEF, topics.MARKERS_SCENE_GRAPH,
+                      topics.ROBOT_POSE):
+            self.raw[topic.name] = []
+            make_subscription(self.node, topic, self._raw_collector(topic.name))
+
+    def _collector(self, name: str) -> Callable[[String], None]:
+        def collect(msg: String) -> None:
+            try:
+                self.received[name].append(messages.decode(msg.data))
+            except messages.MessageError as exc:  # our own injected garbage comes back too
+                self.received[name].append(exc)
+        return collect
+
+    def _raw_collector(self, name: str) -> Callable[[Any], None]:
+        return lambda msg: self.raw[name].append(msg)
+
+    def publisher(self, topic: topics.TopicSpec) -> Any:
+        if topic.name not in self._publishers:
+            self._publishers[topic.name] = make_publisher(self.node, topic)
+        return self._publishers[topic.name]
+
+    def publish(self, topic: topics.TopicSpec, payload: Any) -> None:
+        self.publisher(topic).publish(string_msg(payload))
+
+    def publish_text(self, topic: topics.TopicSpec, text: str) -> None:
+        msg = String()
+        msg.data = text
+        self.publisher(topic).publish(msg)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=SPIN_STEP_S)
+
+    def spin_until(self, predicate: Callable[[], Any], timeout_s: float) -> Any:
+        """Spin until ``predicate()`` is truthy (returned) or the timeout passes (returns None)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            value = predicate()
+            if value:
+                return value
+            self.executor.spin_once(timeout_sec=SPIN_STEP_S)
+        return predicate() or None
+
+    def wait_for_subscribers(self, topic: topics.TopicSpec, count: int, timeout_s: float) -> bool:
+        pub = self.publisher(topic)
+        return bool(self.spin_until(lambda: pub.get_subscription_count() >= count, timeout_s))
+
+    def of(self, topic: topics.TopicSpec, kind: type | None = None, episode_id: str | None = None) -> list[Any]:
+        items = self.received[topic.name]
+        if kind is not None:
+            items = [m for m in items if isinstance(m, kind)]
+        if episode_id is not None:
+            items = [m for m in items if getattr(m, "episode_id", None) == episode_id]
+        return items
+
+    def terminal_status(self, episode_id: str) -> Any:
+        for status in reversed(self.of(topics.EPISODE_STATUS, messages.EpisodeStatus, episode_id)):
+            if status.state.terminal:
+                return status
+        return None
+
+    def paths(self) -> list[tuple[Point, ...]]:
+        """The A* paths the executor published, in order, as map-frame points."""
+        return [tuple((p.pose.position.x, p.pose.position.y) for p in msg.poses) for msg in self.raw[topics.PATH.name]]
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def distinct_by_index(items: Iterable[Any]) -> dict[int, Any]:
+    """First message per decision_index (restarted nodes republish latched values)."""
+    out: dict[int, Any] = {}
+    for item in items:
+        out.setdefault(item.decision_index, item)
+    return dict(sorted(out.items()))
