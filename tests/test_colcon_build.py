@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -62,7 +63,7 @@ def test_ament_index_and_scripts_installed(install_base: Path) -> None:
     assert (install_base / "prophec_msgs_py" / "lib" / "prophec_msgs_py" / "house_info").exists()
 
 
-def _ros2_run(install_base: Path, pkg: str, executable: str, *args: str) -> subprocess.CompletedProcess[str]:
+def _ros2_run_command(install_base: Path, pkg: str, executable: str) -> tuple[list[str], dict[str, str]]:
     """What `ros2 run pkg exe` does: find the package prefix in the ament index, run lib/<pkg>/<exe>."""
     setup = install_base / "setup.bash"
     script = (
@@ -72,13 +73,12 @@ def _ros2_run(install_base: Path, pkg: str, executable: str, *args: str) -> subp
     )
     env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT_", "COLCON_"))}
     env["PATH"] = f"{Path(sys.executable).parent}:{env.get('PATH', '')}"
-    return subprocess.run(
-        ["bash", "-c", script, "ros2run", *args],
-        capture_output=True,
-        text=True,
-        timeout=RUN_TIMEOUT_S,
-        env=env,
-    )
+    return ["bash", "-c", script, "ros2run"], env
+
+
+def _ros2_run(install_base: Path, pkg: str, executable: str, *args: str) -> subprocess.CompletedProcess[str]:
+    command, env = _ros2_run_command(install_base, pkg, executable)
+    return subprocess.run([*command, *args], capture_output=True, text=True, timeout=RUN_TIMEOUT_S, env=env)
 
 
 def test_installed_executable_starts(install_base: Path) -> None:
@@ -87,3 +87,31 @@ def test_installed_executable_starts(install_base: Path) -> None:
     result = _ros2_run(install_base, "prophec_msgs_py", "house_info", "--help")
     assert result.returncode == 0, result.stderr
     assert "usage" in result.stdout.lower()
+
+
+#: How long an installed node runs before it is asked to stop (s): enough to start and spin.
+NODE_RUN_S = 4.0
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(
+    ("pkg", "executable"),
+    [("prophec_sim", "household_sim"), ("prophec_sim", "executor"), ("prophec_planner", "planner")],
+)
+def test_installed_node_starts_and_stops_on_sigint(install_base: Path, pkg: str, executable: str) -> None:
+    command, env = _ros2_run_command(install_base, pkg, executable)
+    process = subprocess.Popen([*command, "--ros-args", "-p", "use_sim_time:=false"], env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        try:
+            process.wait(timeout=NODE_RUN_S)
+            pytest.fail(f"{executable} exited early:\n{process.stdout.read() if process.stdout else ''}")
+        except subprocess.TimeoutExpired:
+            pass
+        process.send_signal(signal.SIGINT)
+        code = process.wait(timeout=RUN_TIMEOUT_S)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert code == 0, process.stdout.read() if process.stdout else ""

@@ -30,6 +30,8 @@ setup(
             "prophec_episode = prophec_sim.episode:main",
             "prophec_demo = prophec_sim.demo:main",
             "navigation_benchmark = prophec_sim.navigation_benchmark:main",
+            "generator_benchmark = prophec_sim.generator_benchmark:main",
+            "prophec_evaluate = prophec_sim.evaluation:main",
         ],
     },
 )
