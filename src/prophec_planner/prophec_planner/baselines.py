@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_planner.priors import softmax_belief
 from prophec_planner.planner import (
     ContextScorer,
     Decision,
@@ -20,7 +21,6 @@ from prophec_planner.planner import (
     StructureCache,
     decision_seed_sequence,
     derived_seed,
-    resolve_softmax,
     untried_candidates,
 )
 
@@ -61,7 +61,7 @@ class GreedyPlanner:
         self.prior = prior
         self.scorer = ContextScorer(prior)
         self._structures = StructureCache()
-        self._softmax = resolve_softmax()
+        self._softmax = softmax_belief
 
     def decide(self, state: SearchState) -> Decision:
         started = time.perf_counter()

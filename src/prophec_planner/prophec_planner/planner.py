@@ -38,6 +38,7 @@ import numpy as np
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_planner.priors import softmax_belief
 from prophec_planner.hallucination import Completion, HallucinationTables, hallucinate
 from prophec_planner.rollout import GraphMetric, PointSet, best_rollout
 
@@ -157,22 +158,6 @@ def untried_candidates(state: SearchState) -> tuple[str, ...]:
             f"no untried candidate leaf left in the observed graph ({len(state.tried)} tried)"
         )
     return candidates
-
-
-def local_softmax(logits: np.ndarray, temperature: float) -> np.ndarray:
-    """softmax(logits / temperature), shifted by the maximum so large logits do not overflow."""
-    z = np.asarray(logits, dtype=float) / temperature
-    z = np.exp(z - z.max())
-    return z / z.sum()
-
-
-def resolve_softmax() -> Callable[[np.ndarray, float], np.ndarray]:
-    """``priors.softmax_belief`` (the shared definition) when that module is importable."""
-    try:
-        from prophec_planner.priors import softmax_belief
-    except ImportError:
-        return local_softmax
-    return softmax_belief
 
 
 #: What a leaf's logit may depend on: (node class, context labels [leaf, parent, ..., root], whether
@@ -397,7 +382,7 @@ class ProphecPlanner:
         self.tables = HallucinationTables(link_model)
         self.scorer = ContextScorer(prior)
         self._structures = StructureCache()
-        self._softmax = resolve_softmax()
+        self._softmax = softmax_belief
 
     def decide(self, state: SearchState) -> Decision:
         started = time.perf_counter()
