@@ -13,7 +13,7 @@ import math
 import sys
 import typing
 from collections.abc import Callable, Sequence
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, fields, replace
 from typing import Any, TypeVar
 
 import numpy as np
@@ -95,8 +95,13 @@ def make_publisher(node: Node, topic: TopicSpec):  # noqa: ANN201 (rclpy Publish
     return node.create_publisher(MESSAGE_TYPES[topic.ros_type], topic.name, qos_profile(topic.qos))
 
 
-def make_subscription(node: Node, topic: TopicSpec, callback: Callable[[Any], None]):  # noqa: ANN201
-    return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(topic.qos))
+def make_subscription(  # noqa: ANN201 (rclpy Subscription)
+    node: Node, topic: TopicSpec, callback: Callable[[Any], None], min_depth: int = 0
+):
+    """Subscribe with the topic's QoS; ``min_depth`` deepens the reader's history (a monitor that must
+    see every message of a depth-1 latched topic, even when it spins late, keeps more than one)."""
+    spec = topic.qos if topic.qos.depth >= min_depth else replace(topic.qos, depth=min_depth)
+    return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(spec))
 
 
 def string_msg(payload: Any) -> String:

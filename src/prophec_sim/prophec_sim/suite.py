@@ -172,11 +172,11 @@ class SuiteMonitor:
                    topics.ARRIVAL, topics.SCENE_GRAPH, topics.SNAPSHOT_REQUEST)
         for topic in watched:
             self.received[topic.name] = []
-            make_subscription(self.node, topic, self._collector(topic.name))
+            make_subscription(self.node, topic, self._collector(topic.name), min_depth=topics.EPISODE_HISTORY_DEPTH)
         for topic in (topics.MAP, topics.PATH, topics.GOAL_POSE, topics.MARKERS_BELIEF, topics.MARKERS_SCENE_GRAPH,
                       topics.ROBOT_POSE):
             self.raw[topic.name] = []
-            make_subscription(self.node, topic, self._raw_collector(topic.name))
+            make_subscription(self.node, topic, self._raw_collector(topic.name), min_depth=topics.EPISODE_HISTORY_DEPTH)
 
     def _collector(self, name: str) -> Callable[[String], None]:
         def collect(msg: String) -> None:
