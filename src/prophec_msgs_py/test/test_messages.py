@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -48,8 +47,6 @@ from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGr
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
 GOLDEN_DIR = Path(__file__).parent / "golden"
-#: Set to 1 to rewrite the golden files from ``GOLDEN`` (then review the diff).
-REGEN_ENV = "PROPHEC_REGEN_GOLDEN"
 
 #: Modest, derandomised hypothesis runs: the file stays at a few seconds and reproduces exactly.
 FAST = settings(
@@ -184,9 +181,9 @@ def rejects(payload: str | bytes, path: str, *fragments: str, expected: type[Mes
 # -- golden samples -------------------------------------------------------------------------------
 
 
-def test_regenerate_golden_files_when_asked() -> None:
-    if os.environ.get(REGEN_ENV) != "1":
-        pytest.skip(f"set {REGEN_ENV}=1 to rewrite the golden files")
+def regenerate_golden_files() -> None:
+    """Rewrite the golden files from ``GOLDEN`` (run this module as a script after a deliberate
+    contract change: ``python src/prophec_msgs_py/test/test_messages.py``)."""
     GOLDEN_DIR.mkdir(exist_ok=True)
     for name, msg in GOLDEN.items():
         (GOLDEN_DIR / f"{name}.json").write_text(pretty(to_wire(msg)) + "\n", encoding="utf-8")
@@ -920,3 +917,7 @@ def test_library_uses_no_eval_or_pickle() -> None:
     source = Path(msgs.__file__).read_text(encoding="utf-8")
     for banned in ("eval(", "exec(", "import pickle", "pickle.", "marshal"):
         assert banned not in source
+
+
+if __name__ == "__main__":
+    regenerate_golden_files()
