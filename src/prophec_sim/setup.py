@@ -32,6 +32,7 @@ setup(
             "navigation_benchmark = prophec_sim.navigation_benchmark:main",
             "generator_benchmark = prophec_sim.generator_benchmark:main",
             "prophec_evaluate = prophec_sim.evaluation:main",
+            "prophec_bag = prophec_sim.bag_cli:main",
         ],
     },
 )

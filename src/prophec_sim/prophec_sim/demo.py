@@ -40,6 +40,11 @@ DISCOVERY_TIMEOUT_S = 30.0
 DEFAULT_OUT_DIR = Path("out") / "demo"
 #: Subscribers of the search request that must be matched (sim, planner, executor).
 SUITE_NODES = 3
+#: How long the recorder gets to write the episode's last messages before it is stopped (s).
+RECORD_DRAIN_TIMEOUT_S = 10.0
+#: Topics the bag recorder (``--record``) must hear a node on before the request goes out: every
+#: topic except the request itself (its publisher is the demo's; latched, so a late match is harmless).
+RECORDER_WAIT_TOPICS = tuple(t.name for t in topics.ALL_TOPICS if t is not topics.SEARCH_REQUEST)
 
 
 def _steps_from_messages(goals: dict[int, messages.LeafGoal], observations: dict[int, messages.Observation],
@@ -65,6 +70,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--speed-mps", type=float, default=0.0, help="robot speed in m/s (0 = arrive at once)")
     parser.add_argument("--out-dir", type=Path, default=DEFAULT_OUT_DIR, help="result JSON, picture and node logs")
     parser.add_argument("--timeout-s", type=float, default=DEFAULT_TIMEOUT_S, help="episode time limit (s)")
+    parser.add_argument("--record", type=Path, default=None, metavar="PATH",
+                        help="record every topic of the episode into a new rosbag2 (MCAP) bag folder PATH")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
@@ -72,6 +79,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = config_from_args(args)
     except (ValueError, OSError) as err:
         parser.exit(2, f"prophec_demo: {err}\n")
+    if args.record is not None and args.record.exists():
+        parser.exit(2, f"prophec_demo: --record {args.record}: exists already; a bag is never overwritten\n")
+    if args.record is not None:
+        args.record.parent.mkdir(parents=True, exist_ok=True)
     start_room = args.start_room or default_start_room(house)
     if start_room not in house.rooms():
         parser.exit(2, f"prophec_demo: start room {start_room!r} is not a room of {house.id}: {house.rooms()}\n")
@@ -90,13 +101,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     group = ProcessGroup(out_dir / "node_logs")
     monitor: SuiteMonitor | None = None
     started = time.monotonic()
+    recorder = None
     try:
+        if args.record is not None:
+            from prophec_sim.bag_nodes import start_recorder
+
+            recorder = start_recorder(group, args.record)
         group.start("prophec_sim.sim_node", "household_sim",
                     params={**house_params, "scenario": args.scenario, "start_room": start_room})
         group.start("prophec_planner.planner_node", "planner")
         group.start("prophec_sim.executor_node", "executor", params={"speed_mps": args.speed_mps})
         monitor = SuiteMonitor("prophec_demo")
-        if not monitor.wait_for_subscribers(topics.SEARCH_REQUEST, SUITE_NODES, DISCOVERY_TIMEOUT_S):
+        if recorder is not None:
+            from prophec_sim.bag_nodes import wait_recorder
+
+            missing = wait_recorder(recorder, RECORDER_WAIT_TOPICS, DISCOVERY_TIMEOUT_S)
+            if missing:
+                log.error("the bag recorder did not hear the nodes on %s within %.0f s; logs in %s",
+                          ", ".join(missing), DISCOVERY_TIMEOUT_S, group.log_dir)
+                return 1
+        expected = SUITE_NODES + (1 if recorder is not None else 0)
+        if not monitor.wait_for_subscribers(topics.SEARCH_REQUEST, expected, DISCOVERY_TIMEOUT_S):
             log.error("the nodes did not come up within %.0f s; logs in %s", DISCOVERY_TIMEOUT_S, group.log_dir)
             return 1
         episode_id = f"demo-{uuid.uuid4().hex[:8]}"
@@ -128,6 +153,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if status is None:
             log.error("no terminal episode status within %.0f s; logs in %s", args.timeout_s, group.log_dir)
             return 1
+        if args.record is not None:
+            from prophec_sim.bags import wait_until_recorded
+
+            if not wait_until_recorded(args.record, episode_id, RECORD_DRAIN_TIMEOUT_S):
+                log.warning("the bag recorder had not written the end of the episode after %.0f s; the bag may "
+                            "lack its last messages", RECORD_DRAIN_TIMEOUT_S)
         goals = distinct_by_index(monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
         observations = distinct_by_index(monitor.of(topics.OBSERVATION, messages.Observation, episode_id))
         paths = monitor.paths()
@@ -152,6 +183,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     log.info("%s: %s; %d leaf steps, %.2f m; %.1f s wall time", status.state.value, status.reason,
              result.leaf_steps, result.astar_distance_m, elapsed)
     log.info("wrote %s and %s; nodes stopped with exit codes %s", result_path, picture, codes)
+    if args.record is not None:
+        log.info("recorded the episode into %s (inspect with: prophec_bag info %s)", args.record, args.record)
     clean_exit = all(code == 0 for code in codes.values())
     return 0 if status.state in (EpisodeState.FOUND, EpisodeState.EXHAUSTED) and clean_exit else 1
 

@@ -1,0 +1,162 @@
+"""``prophec_bag``: record, play, verify and summarise search-episode bags (rosbag2, MCAP).
+
+    prophec_bag record OUT [--topics T ...] [--duration S]
+    prophec_bag play BAG [--rate R] [--topics T ...] [--start-offset S] [--lockstep] [--wait-subscribers N]
+    prophec_bag verify BAG [--episode ID] [--set NAME=VALUE ...] [--method M] [--link-model FILE] [--json]
+    prophec_bag info BAG [--json]
+
+Exit codes: 0 success (verify: every decision matches), 1 verify found a divergence (play
+--lockstep: a live goal differed from the bag), 2 bad input (one line on stderr naming what is wrong).
+Only ``record`` and ``play`` import rclpy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from prophec_msgs_py import topics
+from prophec_msgs_py.search import Method
+from prophec_sim import bags
+
+PROG = "prophec_bag"
+EXIT_OK = 0
+EXIT_DIVERGED = 1
+EXIT_BAD_INPUT = 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description="Record, replay and verify prophec search episodes "
+                                                            "as rosbag2 (MCAP) bags.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    rec = sub.add_parser("record", help="record the prophec topics into a new bag until Ctrl-C/SIGTERM")
+    rec.add_argument("out", type=Path, help="bag folder to create (must not exist)")
+    rec.add_argument("--topics", nargs="+", default=[], metavar="TOPIC",
+                     help="topics to record (full names or names under /prophec); default: all")
+    rec.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+
+    ply = sub.add_parser("play", help="republish a bag's messages with the recorded timing")
+    ply.add_argument("bag", type=Path)
+    ply.add_argument("--rate", type=float, default=1.0, help="playback speed factor (2 = twice as fast)")
+    ply.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="topics to play; default: all in the bag")
+    ply.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                     help="skip the first S seconds of the bag")
+    ply.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
+                     help="before playing, wait until every played topic has N matched subscribers")
+    ply.add_argument("--wait-timeout", type=float, default=30.0, metavar="S", help="limit of --wait-subscribers")
+    ply.add_argument("--lockstep", action="store_true",
+                     help="hold each observation until the live planner published the goal of that decision, "
+                          "and compare the live goals with the recorded ones (exit 1 on a difference)")
+    ply.add_argument("--lockstep-timeout", type=float, default=15.0, metavar="S")
+    ply.add_argument("--linger", type=float, default=1.0, metavar="S",
+                     help="keep the publishers this long after the last message")
+
+    ver = sub.add_parser("verify", help="re-run the planner on a bag's inputs and compare every decision")
+    ver.add_argument("bag", type=Path)
+    ver.add_argument("--episode", default=None, help="verify only this episode id")
+    ver.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
+                     help="override a planner parameter of the recorded request (e.g. seed=4)")
+    ver.add_argument("--method", choices=[m.value for m in Method], default=None, help="override the method")
+    ver.add_argument("--link-model", type=Path, default=None, help="link-model JSON (default: built-in tables)")
+    ver.add_argument("--json", action="store_true", help="print the results as JSON")
+
+    inf = sub.add_parser("info", help="summarise a bag: episodes, decisions, outcome, counts per topic")
+    inf.add_argument("bag", type=Path)
+    inf.add_argument("--json", action="store_true", help="print the summary as JSON")
+    return parser
+
+
+def _info(args: argparse.Namespace) -> int:
+    contents = bags.read_bag(args.bag)
+    summary = bags.summarize(contents)
+    print(json.dumps(summary, indent=1) if args.json else bags.format_info(summary))
+    return EXIT_OK
+
+
+def _verify(args: argparse.Namespace) -> int:
+    link_model = None
+    if args.link_model is not None:
+        from prophec_msgs_py.link_model import LinkModel
+
+        try:
+            link_model = LinkModel.load(args.link_model)
+        except (ValueError, OSError) as exc:
+            raise bags.BagError(f"--link-model {args.link_model}: {exc}") from None
+    overrides = bags.parse_overrides(args.overrides)
+    contents = bags.read_bag(args.bag)
+    results = bags.verify_bag(contents, link_model, overrides, Method(args.method) if args.method else None,
+                              args.episode)
+    if args.json:
+        print(json.dumps({"bag": str(args.bag), "complete": contents.complete, "recovery_note": contents.recovery_note,
+                          "results": [r.to_dict() for r in results]}, indent=1))
+    else:
+        if not contents.complete:
+            print(f"note: {contents.recovery_note}")
+        for result in results:
+            print(result.describe())
+    return EXIT_OK if all(r.ok for r in results) else EXIT_DIVERGED
+
+
+def _play(args: argparse.Namespace) -> int:
+    contents = bags.read_bag(args.bag)
+    if args.topics:
+        missing = [t for t in args.topics if t not in contents.topic_types]
+        if missing:
+            raise bags.MissingTopics(f"{args.bag}: not in the bag: {', '.join(missing)} "
+                                     f"(topics: {', '.join(contents.topic_types)})")
+    played = list(args.topics) if args.topics else list(contents.topic_types)
+    lockstep = args.lockstep
+    if lockstep and topics.LEAF_GOAL.name in played:
+        raise bags.BagError(f"--lockstep waits for the live planner's goals: leave {topics.LEAF_GOAL.name} out of --topics")
+    items = [m for m in contents.messages if m.topic in set(played)]
+    if not items:
+        raise bags.MissingTopics(f"{args.bag}: no messages on {', '.join(played)}")
+    schedule = bags.play_schedule(items, args.rate, args.start_offset)
+    if not schedule:
+        raise bags.BagError(f"--start-offset {args.start_offset}: the bag lasts only {contents.duration_s:.2f} s")
+    if not contents.complete:
+        print(f"note: {contents.recovery_note}")
+    print(f"playing {len(schedule)} messages on {len(played)} topics over {schedule[-1].at_s:.2f} s "
+          f"(rate {args.rate:g}; {bags.environment_summary()})", flush=True)
+    from prophec_sim import bag_nodes
+
+    return bag_nodes.play(contents, schedule, played, args.wait_subscribers, args.wait_timeout,
+                          args.lockstep_timeout if lockstep else None, args.linger)
+
+
+def _record(args: argparse.Namespace) -> int:
+    if args.duration is not None and not args.duration > 0:
+        raise bags.BagError(f"--duration {args.duration}: must be > 0")
+    specs = bags.select_topics(args.topics)
+    stop = bags.StopFlag()  # handled from here on: a signal during start-up still closes the bag normally
+    restore = stop.install()
+    try:
+        print(f"{PROG} record: {args.out}, {len(specs)} topics ({bags.environment_summary()}); Ctrl-C stops",
+              flush=True)
+        from prophec_sim import bag_nodes
+
+        return bag_nodes.record(args.out, [s.name for s in specs], args.duration, stop=stop)
+    finally:
+        restore()
+
+
+COMMANDS = {"info": _info, "verify": _verify, "play": _play, "record": _record}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format=f"{PROG}: %(message)s")
+    try:
+        return COMMANDS[args.command](args)
+    except bags.BagError as exc:
+        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

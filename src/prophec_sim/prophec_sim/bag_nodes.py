@@ -1,0 +1,355 @@
+"""Live bag recorder and player (the rclpy side of ``prophec_sim.bags``).
+
+Recorder: one raw (CDR bytes) subscription per topic, with the topic's QoS from
+``prophec_msgs_py.topics`` (latched topics subscribed TRANSIENT_LOCAL so a late recorder still gets
+their history) and a deep reader history, feeding a ``BagWriter``. SIGINT/SIGTERM only set a stop
+flag: the spin loop ends, the writer closes normally and the bag is complete. When a
+subscription's matched publisher count changes the recorder logs ``matched N publisher(s) on
+TOPIC``, so a launcher can wait until the recorder hears a node before starting an episode (a
+depth-1 latched topic such as the leaf goal keeps only its last message for a late subscriber).
+
+Player: republishes a bag's messages as raw bytes with publishers carrying the topics' QoS, keeping
+the recorded spacing (``--rate``, ``--start-offset``). ``lockstep`` holds back each recorded
+observation until the live planner has published the goal of the same decision, so a planner
+under test that plans slower (or faster) than the recorded one still sees its inputs in the
+recorded causal order; the live goals are compared with the recorded ones as they arrive.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.ros_adapter import MESSAGE_TYPES, qos_profile
+from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH, QosSpec, TopicSpec
+from prophec_sim.bags import (
+    TOPIC_SPECS,
+    BagContents,
+    BagError,
+    BagWriter,
+    ScheduledMessage,
+    StopFlag,
+    decision_key,
+    select_topics,
+)
+from prophec_sim.suite import NodeProcess, ProcessGroup
+
+RECORDER_NODE = "bag_recorder"
+PLAYER_NODE = "bag_player"
+#: Spin granularity of the record and play loops (s): how fast a stop signal takes effect.
+SPIN_STEP_S = 0.05
+#: QoS of a played topic that ``topics.py`` does not know (rosbag2's default: reliable, volatile, 10).
+DEFAULT_PLAY_QOS = QosSpec(10)
+#: How long lock-step play waits for the live planner's goal before giving up on lock-step (s).
+DEFAULT_LOCKSTEP_TIMEOUT_S = 15.0
+#: How long the player keeps its publishers after the last message (late subscribers of latched topics).
+DEFAULT_LINGER_S = 1.0
+#: Log line a recorder writes when its matched publisher count on a topic changes.
+MATCHED_RE = re.compile(r"matched (\d+) publisher\(s\) on (\S+)")
+#: Log line (start) of a recorder whose subscriptions exist and whose stop signals are handled.
+READY_TEXT = "recorder ready"
+
+
+def message_class(ros_type: str) -> type:
+    """The rclpy message class of ``pkg/msg/Type``."""
+    known = MESSAGE_TYPES.get(ros_type)
+    if known is not None:
+        return known
+    package, _, name = ros_type.partition("/msg/")
+    try:
+        return getattr(importlib.import_module(f"{package}.msg"), name)
+    except (ImportError, AttributeError, ValueError):
+        raise BagError(f"message type {ros_type!r} is not installed (no {package}.msg.{name})") from None
+
+
+def _init_context() -> Context:
+    context = Context()
+    rclpy.init(args=None, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    return context
+
+
+# -- recorder ---------------------------------------------------------------------------------------
+
+
+class BagRecorder:
+    """Raw subscriptions on ``specs`` writing into ``writer``; ``poll`` flushes chunks and logs matches."""
+
+    def __init__(self, context: Context, writer: BagWriter, specs: Sequence[TopicSpec]) -> None:
+        self.node = rclpy.create_node(RECORDER_NODE, context=context)
+        self.writer = writer
+        self._subscriptions: dict[str, Any] = {}
+        self._matched: dict[str, int] = {}
+        for spec in specs:
+            deep = spec.qos if spec.qos.depth >= EPISODE_HISTORY_DEPTH else replace(spec.qos, depth=EPISODE_HISTORY_DEPTH)
+            self._subscriptions[spec.name] = self.node.create_subscription(
+                message_class(spec.ros_type), spec.name, self._writer_for(spec.name), qos_profile(deep), raw=True,
+            )
+            self._matched[spec.name] = 0
+
+    def _writer_for(self, topic: str) -> Callable[[bytes, Any], None]:
+        def write(data: bytes, info: Any) -> None:
+            stamp = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
+            self.writer.write(topic, stamp if stamp > 0 else time.time_ns(), data)
+        return write
+
+    def poll(self) -> None:
+        self.writer.flush_if_due()
+        for name, sub in self._subscriptions.items():
+            count = sub.get_publisher_count()
+            if count != self._matched[name]:
+                self._matched[name] = count
+                self.node.get_logger().info(f"matched {count} publisher(s) on {name}")
+
+    def close(self) -> None:
+        self.node.destroy_node()
+
+
+def record(out: Path, topic_names: Sequence[str] = (), duration_s: float | None = None,
+           report: Callable[[str], None] = print, stop: StopFlag | None = None) -> int:
+    """Record until SIGINT/SIGTERM (or ``duration_s``); the bag is closed normally either way.
+
+    ``stop``: a flag whose handlers the caller installed early (before importing rclpy)."""
+    specs = select_topics(topic_names)
+    writer = BagWriter(out, specs)
+    if stop is None:
+        stop = StopFlag()
+        restore = stop.install()
+    else:
+        restore = lambda: None  # noqa: E731 (the caller restores its own handlers)
+    started = time.monotonic()
+    try:
+        with writer:
+            context = _init_context()
+            recorder: BagRecorder | None = None
+            executor = SingleThreadedExecutor(context=context)
+            try:
+                recorder = BagRecorder(context, writer, specs)
+                executor.add_node(recorder.node)
+                recorder.node.get_logger().info(f"{READY_TEXT}: recording {len(specs)} topics to {out}")
+                deadline = None if duration_s is None else started + duration_s
+                while not stop and (deadline is None or time.monotonic() < deadline):
+                    executor.spin_once(timeout_sec=SPIN_STEP_S)
+                    recorder.poll()
+            finally:
+                executor.shutdown()
+                if recorder is not None:
+                    recorder.close()
+                rclpy.try_shutdown(context=context)
+    finally:
+        restore()
+    elapsed = time.monotonic() - started
+    busy = sum(1 for n in writer.counts.values() if n)
+    why = f"signal {signal.Signals(stop.signal).name}" if stop.signal else "duration reached"
+    report(f"wrote {writer.count} messages on {busy} of {len(specs)} topics in {elapsed:.1f} s to {out} "
+           f"({writer.size_bytes() / 1024:.1f} KiB); stopped by {why}")
+    return 0
+
+
+# -- player -----------------------------------------------------------------------------------------
+
+
+@dataclass
+class PlayReport:
+    published: int = 0
+    paused_s: float = 0.0
+    live_goals: dict[tuple[str, int], str] = field(default_factory=dict)
+    mismatches: list[str] = field(default_factory=list)
+    lockstep_gave_up: str = ""
+
+
+class BagPlayer:
+    """Publishers for the played topics (QoS from ``topics.py``); optional live-goal tracking."""
+
+    def __init__(self, context: Context, contents: BagContents, played: Sequence[str], lockstep: bool) -> None:
+        self.node = rclpy.create_node(PLAYER_NODE, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.publishers: dict[str, Any] = {}
+        for name in played:
+            spec = TOPIC_SPECS.get(name)
+            qos = spec.qos if spec is not None else DEFAULT_PLAY_QOS
+            self.publishers[name] = self.node.create_publisher(
+                message_class(contents.topic_types[name]), name, qos_profile(qos))
+        self.report = PlayReport()
+        self.recorded_goals: dict[tuple[str, int], str] = {}
+        if lockstep:
+            for item in contents.on(topics.LEAF_GOAL.name):
+                try:
+                    goal = messages.decode(item.text(), messages.LeafGoal)
+                except messages.MessageError:
+                    continue
+                self.recorded_goals.setdefault((goal.episode_id, goal.decision_index), goal.node_id)
+            spec = replace(topics.LEAF_GOAL.qos, depth=EPISODE_HISTORY_DEPTH)
+            self.node.create_subscription(String, topics.LEAF_GOAL.name, self._on_goal, qos_profile(spec))
+
+    def _on_goal(self, msg: String) -> None:
+        try:
+            goal = messages.decode(msg.data, messages.LeafGoal)
+        except messages.MessageError:
+            return
+        key = (goal.episode_id, goal.decision_index)
+        if key in self.report.live_goals:
+            return
+        self.report.live_goals[key] = goal.node_id
+        recorded = self.recorded_goals.get(key)
+        if recorded is not None and recorded != goal.node_id:
+            text = f"decision {goal.decision_index} of {goal.episode_id}: live planner chose {goal.node_id}, bag has {recorded}"
+            self.report.mismatches.append(text)
+            self.node.get_logger().warning(text)
+
+    def spin_until(self, predicate: Callable[[], bool], until: float, stop: StopFlag) -> bool:
+        while not stop:
+            if predicate():
+                return True
+            remaining = until - time.monotonic()
+            if remaining <= 0:
+                return predicate()
+            self.executor.spin_once(timeout_sec=min(SPIN_STEP_S, remaining))
+        return False
+
+    def wait_for_subscribers(self, count: int, timeout_s: float, stop: StopFlag) -> list[str]:
+        """Names of played topics that still have fewer than ``count`` matched subscribers."""
+        def lacking() -> list[str]:
+            return [n for n, p in self.publishers.items() if p.get_subscription_count() < count]
+
+        self.spin_until(lambda: not lacking(), time.monotonic() + timeout_s, stop)
+        return lacking()
+
+    def play(self, schedule: Sequence[ScheduledMessage], stop: StopFlag, lockstep_timeout_s: float | None,
+             linger_s: float) -> PlayReport:
+        report = self.report
+        origin = time.monotonic()
+        for item in schedule:
+            if stop:
+                break
+            key = decision_key(item.message) if lockstep_timeout_s is not None and not report.lockstep_gave_up else None
+            if key is not None:
+                waited_from = time.monotonic()
+                ok = self.spin_until(lambda: key in report.live_goals, waited_from + lockstep_timeout_s, stop)
+                report.paused_s += time.monotonic() - waited_from
+                if not ok and not stop:
+                    report.lockstep_gave_up = (f"no live goal for decision {key[1]} of {key[0]} within "
+                                               f"{lockstep_timeout_s:.0f} s; playing on with the recorded timing")
+                    self.node.get_logger().warning(report.lockstep_gave_up)
+            due = origin + report.paused_s + item.at_s
+            self.spin_until(lambda: False, due, stop)
+            if stop:
+                break
+            self.publishers[item.message.topic].publish(item.message.data)
+            report.published += 1
+        self.spin_until(lambda: False, time.monotonic() + linger_s, stop)
+        return report
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def play(contents: BagContents, schedule: Sequence[ScheduledMessage], played: Sequence[str],
+         wait_subscribers: int = 0, wait_timeout_s: float = 30.0, lockstep_timeout_s: float | None = None,
+         linger_s: float = DEFAULT_LINGER_S, report: Callable[[str], None] = print) -> int:
+    """Publish ``schedule``; exit code 0, or 1 when lock-step play saw live goals differ from the bag."""
+    stop = StopFlag()
+    restore = stop.install()
+    context = _init_context()
+    player: BagPlayer | None = None
+    try:
+        player = BagPlayer(context, contents, played, lockstep_timeout_s is not None)
+        if wait_subscribers > 0:
+            lacking = player.wait_for_subscribers(wait_subscribers, wait_timeout_s, stop)
+            if lacking:
+                report(f"warning: fewer than {wait_subscribers} subscriber(s) after {wait_timeout_s:.0f} s on "
+                       f"{', '.join(lacking)}; playing anyway")
+        started = time.monotonic()
+        result = player.play(schedule, stop, lockstep_timeout_s, linger_s)
+    finally:
+        if player is not None:
+            player.close()
+        rclpy.try_shutdown(context=context)
+        restore()
+    report(f"published {result.published} of {len(schedule)} messages on {len(played)} topics in "
+           f"{time.monotonic() - started:.1f} s" + (f" (paused {result.paused_s:.1f} s for lock-step)"
+                                                     if lockstep_timeout_s is not None else "")
+           + (f"; stopped by signal {signal.Signals(stop.signal).name}" if stop.signal else ""))
+    if lockstep_timeout_s is None:
+        return 0
+    compared = [key for key in result.live_goals if key in player.recorded_goals]
+    report(f"lock-step: the live planner published {len(result.live_goals)} goals; {len(compared) - len(result.mismatches)} "
+           f"of {len(player.recorded_goals)} recorded goals matched")
+    for text in result.mismatches:
+        report(f"  MISMATCH {text}")
+    if result.lockstep_gave_up:
+        report(f"  {result.lockstep_gave_up}")
+    return 1 if result.mismatches else 0
+
+
+# -- launching a recorder process -------------------------------------------------------------------
+
+
+@dataclass
+class CommandProcess(NodeProcess):
+    """A ``NodeProcess`` started from an explicit command line (the bag CLI is not a ``--ros-args`` node)."""
+
+    argv: Sequence[str] = ()
+
+    def start(self) -> CommandProcess:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(self.log_path, "ab")  # noqa: SIM115 (closed in stop)
+        self.process = subprocess.Popen(list(self.argv), stdout=self._log, stderr=subprocess.STDOUT, env=env)
+        return self
+
+
+def recorder_command(out: Path, topic_names: Sequence[str] = (), duration_s: float | None = None) -> list[str]:
+    argv = [sys.executable, "-m", "prophec_sim.bag_cli", "record", str(out)]
+    if topic_names:
+        argv += ["--topics", *topic_names]
+    if duration_s is not None:
+        argv += ["--duration", str(duration_s)]
+    return argv
+
+
+def start_recorder(group: ProcessGroup, out: Path, topic_names: Sequence[str] = (), name: str = "bag_recorder",
+                   ) -> CommandProcess:
+    """Start ``prophec_bag record`` as a member of ``group`` (stopped with the group, SIGINT first)."""
+    index = sum(1 for n in group.nodes if n.log_path.stem.startswith(name))
+    process = CommandProcess("prophec_sim.bag_cli", group.log_dir / f"{name}-{index}.log",
+                             argv=recorder_command(out, topic_names)).start()
+    group.nodes.append(process)
+    return process
+
+
+def matched_topics(log_text: str) -> dict[str, int]:
+    """Latest matched publisher count per topic, from a recorder's log."""
+    counts: dict[str, int] = {}
+    for match in MATCHED_RE.finditer(log_text):
+        counts[match.group(2)] = int(match.group(1))
+    return counts
+
+
+def wait_recorder(process: NodeProcess, topic_names: Sequence[str], timeout_s: float) -> list[str]:
+    """Wait until the recorder is ready and has matched publishers on ``topic_names``; the missing ones."""
+    end = time.monotonic() + timeout_s
+    while True:
+        text = process.output()
+        counts = matched_topics(text)
+        missing = [name for name in topic_names if counts.get(name, 0) < 1]
+        if (READY_TEXT in text and not missing) or time.monotonic() >= end or not process.running:
+            return missing if READY_TEXT in text else ["(recorder not ready)", *missing]
+        time.sleep(SPIN_STEP_S)

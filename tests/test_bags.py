@@ -1,0 +1,419 @@
+"""Episode bags end to end: record a real episode through the three nodes, then info, verify, play, recover.
+
+One episode is recorded once per module (recorder process + sim + executor + planner, zero-delay
+executor, PROPHE-C with the domain prior) and reused by the offline checks. A second episode with a
+driving robot is recorded by a recorder that gets SIGKILLed mid-episode (recovery test).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+from prophec_sim import bag_cli, bags
+
+HOUSE_SEED = 7
+TARGET = "book"
+START_ROOM = "living_room0"
+METHOD = Method.PROPHEC_DOMAIN
+SEED = 3
+#: Node start-up + discovery bound, and one episode's bound (s).
+STARTUP_TIMEOUT_S = 30.0
+EPISODE_TIMEOUT_S = 60.0
+LATE_MESSAGE_TIMEOUT_S = 5.0
+#: Robot speed of the SIGKILL episode (m/s): slow enough that the recorder dies mid-episode.
+KILL_SPEED_MPS = 3.0
+#: Topics the recorder must hear a publisher on before the request goes out (the request's own
+#: publisher is the probe's, created when the request is sent: latched, so a late match is harmless).
+NODE_TOPICS = [t.name for t in topics.ALL_TOPICS if t not in (topics.SEARCH_REQUEST,)]
+#: Subscribers of the search request before it is sent: sim, planner, executor, recorder.
+REQUEST_SUBSCRIBERS = 4
+PLAYER_TIMEOUT_S = 90.0
+PLAYED_INPUTS = [topics.SEARCH_REQUEST.name, topics.SCENE_GRAPH.name, topics.OBSERVATION.name]
+
+SIM = "prophec_sim.sim_node"
+EXECUTOR = "prophec_sim.executor_node"
+PLANNER = "prophec_planner.planner_node"
+
+
+@dataclass
+class Recorded:
+    bag: Path
+    request: messages.SearchRequest
+    goals: dict[int, messages.LeafGoal]
+    observations: dict[int, messages.Observation]
+    status: messages.EpisodeStatus
+    recorder_output: str
+    seen: dict[str, int]
+
+
+def run_cli(*argv: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = bag_cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def record_episode(base: Path, episode_id: str, speed_mps: float, kill_after_goal: int | None = None) -> Recorded:
+    """Recorder first, then the three nodes; the request goes out once the recorder hears every node."""
+    from prophec_sim.bag_nodes import start_recorder, wait_recorder
+
+    configure_ros_environment()
+    group = ProcessGroup(base / f"logs-{episode_id}")
+    probe = Probe(f"probe_{episode_id.replace('-', '_')}")
+    bag = base / episode_id
+    try:
+        recorder = start_recorder(group, bag)
+        group.start(SIM, "sim", params={"house_seed": HOUSE_SEED})
+        group.start(EXECUTOR, "executor", params={"speed_mps": speed_mps})
+        group.start(PLANNER, "planner")
+        missing = wait_recorder(recorder, NODE_TOPICS, STARTUP_TIMEOUT_S)
+        assert not missing, f"recorder did not match {missing}\n{group.logs()}"
+        assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, REQUEST_SUBSCRIBERS, STARTUP_TIMEOUT_S), group.logs()
+        request = messages.SearchRequest(
+            episode_id=episode_id, target=TARGET, method=METHOD, scenario=Scenario.PARTIALLY_OBSERVED,
+            start_room=START_ROOM, planner=PlannerConfig(seed=SEED),
+        )
+        probe.publish(topics.SEARCH_REQUEST, request)
+
+        def goals() -> dict[int, messages.LeafGoal]:
+            return distinct_by_index(probe.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
+
+        if kill_after_goal is not None:
+            assert probe.spin_until(lambda: kill_after_goal in goals(), EPISODE_TIMEOUT_S), group.logs()
+            assert probe.terminal_status(episode_id) is None, "episode ended before the kill: lower KILL_SPEED_MPS"
+            group.kill(recorder)
+        status = probe.spin_until(lambda: probe.terminal_status(episode_id), EPISODE_TIMEOUT_S)
+        assert status is not None, group.logs()
+        observations = lambda: distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, episode_id))  # noqa: E731
+        probe.spin_until(lambda: len(observations()) >= status.decisions, LATE_MESSAGE_TIMEOUT_S)
+        if kill_after_goal is None:
+            assert bags.wait_until_recorded(bag, episode_id, LATE_MESSAGE_TIMEOUT_S), recorder.output()
+            assert recorder.stop(signal.SIGINT) == 0, recorder.output()
+        seen = {name: len(items) for name, items in {**probe.received, **probe.raw}.items()}
+        return Recorded(bag, request, goals(), observations(), status, recorder.output(), seen)
+    finally:
+        probe.close()
+        group.close()
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Recorded:
+    return record_episode(tmp_path_factory.mktemp("bags"), "bag-1", speed_mps=0.0)
+
+
+# -- (1) record -> info -> verify ----------------------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_recorded_bag_is_a_standard_rosbag2_mcap_bag(recorded: Recorded) -> None:
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+    from std_msgs.msg import String
+
+    assert recorded.status.state is EpisodeState.FOUND, recorded.status.summary()
+    assert (recorded.bag / "metadata.yaml").is_file() and (recorded.bag / "bag-1.mcap").is_file()
+    with Reader(recorded.bag) as reader:
+        by_topic = {c.topic: c for c in reader.connections}
+        assert set(by_topic) == {t.name for t in topics.ALL_TOPICS}
+        leaf = by_topic[topics.LEAF_GOAL.name]
+        assert leaf.msgtype == "std_msgs/msg/String" and leaf.msgdef.data.strip() == "string data"
+        assert leaf.digest.startswith("RIHS01_")
+        qos = leaf.ext.offered_qos_profiles[0]
+        assert (qos.durability.name, qos.reliability.name, qos.depth) == ("TRANSIENT_LOCAL", "RELIABLE", 1)
+        assert by_topic[topics.ROBOT_POSE.name].ext.offered_qos_profiles[0].durability.name == "VOLATILE"
+        raw = next(raw for conn, _, raw in reader.messages(connections=[leaf]))
+        count = reader.message_count
+    decoded = messages.decode(deserialize_message(raw, String).data, messages.LeafGoal)  # rclpy reads our CDR
+    assert decoded == recorded.goals[0]
+    # An independent reader (the mcap library, seeking: summary, chunk indexes, CRCs; ROS 2 decoders).
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with (recorded.bag / "bag-1.mcap").open("rb") as handle:
+        reader2 = make_reader(handle, decoder_factories=[DecoderFactory()], validate_crcs=True)
+        summary = reader2.get_summary()
+        assert summary is not None and summary.statistics.message_count == count
+        assert len(summary.chunk_indexes) > 1  # small chunks, flushed as the episode went
+        decoded_count = sum(1 for _ in reader2.iter_decoded_messages())
+    assert decoded_count == count
+    size = sum(p.stat().st_size for p in recorded.bag.iterdir())
+    print(f"\nrecorded bag: {size / 1024:.1f} KiB, {count} messages")
+
+
+@pytest.mark.ros
+def test_info_reports_the_episode(recorded: Recorded, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run_cli("info", recorded.bag, "--json", capsys=capsys)
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["complete"] and summary["recovery_note"] == ""
+    (episode,) = summary["episodes"]
+    assert episode["episode_id"] == "bag-1"
+    assert (episode["target"], episode["method"], episode["scenario"]) == (TARGET, METHOD.value, "partially_observed")
+    assert episode["decisions"] == len(recorded.goals) == recorded.status.decisions
+    assert episode["goals"] == [recorded.goals[i].node_id for i in sorted(recorded.goals)]
+    assert episode["outcome"] == "found" and episode["found_at"] == recorded.status.found_at
+    counts = {name: entry["count"] for name, entry in summary["topics"].items()}
+    assert counts[topics.SEARCH_REQUEST.name] == 1
+    assert counts[topics.OBSERVATION.name] == len(recorded.observations)
+    assert counts[topics.SCENE_GRAPH.name] == 1 + len(recorded.observations)  # snapshot + one delta per check
+    assert counts[topics.MAP.name] == 1
+    for name in (topics.LEAF_GOAL.name, topics.ARRIVAL.name, topics.OBSERVATION.name, topics.SCENE_GRAPH.name):
+        assert counts[name] == recorded.seen[name], name  # the recorder got what the probe got
+    assert summary["duration_s"] > 0 and episode["duration_s"] > 0
+    code, text, _ = run_cli("info", recorded.bag, capsys=capsys)
+    assert code == 0
+    assert "bag-1: find 'book' with prophec_domain" in text and f"{len(recorded.goals)} decisions, found" in text
+    print("\n" + text)
+
+
+@pytest.mark.ros
+def test_verify_passes_on_the_recorded_episode(recorded: Recorded, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run_cli("verify", recorded.bag, capsys=capsys)
+    assert code == 0, out + err
+    assert f"{len(recorded.goals)} decisions match the bag; outcome found matches" in out
+    code, out, _ = run_cli("verify", recorded.bag, "--json", capsys=capsys)
+    (result,) = json.loads(out)["results"]
+    assert result["ok"] and result["decisions"] == len(recorded.goals) and result["outcome_matched"]
+    assert result["max_belief_diff"] < 1e-9
+
+
+# -- (2) divergence ------------------------------------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_verify_detects_a_changed_planner_parameter(recorded: Recorded, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run_cli("verify", recorded.bag, "--set", "seed=4", "--json", capsys=capsys)
+    assert code == 1
+    divergence = json.loads(out)["results"][0]["divergence"]
+    assert divergence["decision_index"] == 0
+    assert divergence["expected"] == divergence["got"] == recorded.goals[0].node_id  # same leaf ...
+    assert divergence["expected_first_actions"] == list(recorded.goals[0].first_actions)
+    assert divergence["got_first_actions"] != divergence["expected_first_actions"]  # ... other evidence
+    code, out, _ = run_cli("verify", recorded.bag, "--method", "greedy_domain", capsys=capsys)
+    assert code == 1 and "DIVERGENCE at decision 0" in out and "recorded belief:" in out and "replayed belief:" in out
+
+
+@pytest.mark.ros
+def test_verify_detects_a_doctored_goal(recorded: Recorded, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    contents = bags.read_bag(recorded.bag)
+    real = recorded.goals[2]
+    fake_leaf = sorted(set(real.belief) - {real.node_id})[0]
+    fake = replace(real, node_id=fake_leaf)
+
+    def doctor(item: bags.BagMessage) -> bags.BagMessage:
+        if item.topic == topics.LEAF_GOAL.name and messages.decode(item.text()) == real:
+            return item.with_text(messages.encode(fake))
+        return item
+
+    doctored = bags.write_bag(tmp_path / "doctored", [doctor(m) for m in contents.messages])
+    code, out, _ = run_cli("verify", doctored, capsys=capsys)
+    assert code == 1, out
+    assert f"DIVERGENCE at decision 2: expected {fake_leaf}" in out and f"got {real.node_id}" in out
+    code, out, _ = run_cli("verify", doctored, "--json", capsys=capsys)
+    divergence = json.loads(out)["results"][0]["divergence"]
+    assert (divergence["decision_index"], divergence["expected"], divergence["got"]) == (2, fake_leaf, real.node_id)
+    assert divergence["expected_belief"] == pytest.approx(dict(real.belief))
+    assert divergence["got_belief"] == pytest.approx(dict(real.belief))
+
+
+# -- (3) play into a live planner ----------------------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Recorded, tmp_path: Path) -> None:
+    configure_ros_environment()
+    group = ProcessGroup(tmp_path / "logs")
+    probe = Probe("probe_play")
+    try:
+        planner = group.start(PLANNER, "planner")
+        assert probe.spin_until(lambda: probe.node.count_subscribers(topics.SEARCH_REQUEST.name) >= 1,
+                                STARTUP_TIMEOUT_S), planner.output()
+        argv = [sys.executable, "-m", "prophec_sim.bag_cli", "play", str(recorded.bag), "--topics", *PLAYED_INPUTS,
+                "--lockstep", "--wait-subscribers", "1", "--linger", "0.5"]
+        player = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            status = probe.spin_until(lambda: probe.terminal_status("bag-1"), PLAYER_TIMEOUT_S)
+            output, _ = player.communicate(timeout=PLAYER_TIMEOUT_S)
+        finally:
+            if player.poll() is None:
+                player.kill()
+                player.wait()
+        assert player.returncode == 0, output + planner.output()[-3000:]
+        assert status is not None and status.state is EpisodeState.FOUND, output + planner.output()[-3000:]
+        live = distinct_by_index(probe.of(topics.LEAF_GOAL, messages.LeafGoal, "bag-1"))
+        assert [live[i].node_id for i in sorted(live)] == [recorded.goals[i].node_id for i in sorted(recorded.goals)]
+        assert all(live[i].first_actions == recorded.goals[i].first_actions for i in live)
+        assert f"{len(recorded.goals)} of {len(recorded.goals)} recorded goals matched" in output
+        assert status.decisions == recorded.status.decisions
+        print("\n" + output)
+    finally:
+        probe.close()
+        group.close()
+
+
+def test_play_schedule_keeps_spacing_rate_and_offset() -> None:
+    items = [bags.BagMessage("/t", topics.STRING, t, b"") for t in (5_000_000_000, 5_500_000_000, 7_000_000_000)]
+    assert [s.at_s for s in bags.play_schedule(items)] == pytest.approx([0.0, 0.5, 2.0])
+    assert [s.at_s for s in bags.play_schedule(items, rate=2.0)] == pytest.approx([0.0, 0.25, 1.0])
+    assert [s.at_s for s in bags.play_schedule(items, start_offset_s=0.4)] == pytest.approx([0.0, 1.5])
+    assert bags.play_schedule(items, start_offset_s=3.0) == []
+    with pytest.raises(bags.BagError, match="--rate"):
+        bags.play_schedule(items, rate=0.0)
+
+
+# -- (4) bad input ---------------------------------------------------------------------------------------
+
+
+def _one_line_error(code: int, err: str, *words: str) -> None:
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+def test_missing_and_non_bag_paths_are_rejected(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    text = tmp_path / "notes.txt"
+    text.write_text("hello\n", encoding="utf-8")
+    fake = tmp_path / "fake.mcap"
+    fake.write_text("not really", encoding="utf-8")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "readme.md").write_text("x", encoding="utf-8")
+    for command in ("info", "verify", "play"):
+        _one_line_error(*run_cli(command, tmp_path / "nope", capsys=capsys)[::2], "no such file or folder")
+        _one_line_error(*run_cli(command, text, capsys=capsys)[::2], "notes.txt", "not a rosbag2 bag")
+        _one_line_error(*run_cli(command, fake, capsys=capsys)[::2], "no MCAP magic")
+        _one_line_error(*run_cli(command, empty, capsys=capsys)[::2], "empty folder")
+        _one_line_error(*run_cli(command, other, capsys=capsys)[::2], "no metadata.yaml and no .mcap file")
+    with pytest.raises(bags.NotABag):
+        bags.read_bag(empty)
+    assert issubclass(bags.TruncatedBag, bags.BagError) and issubclass(bags.MissingTopics, bags.BagError)
+
+
+def test_bag_without_the_expected_topics(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    chatter = bags.write_bag(tmp_path / "chatter", [bags.BagMessage("/chatter", topics.STRING, 1, bags.string_cdr("hi"))])
+    _one_line_error(*run_cli("info", chatter, capsys=capsys)[::2], "none of the prophec topics", "/chatter")
+    _one_line_error(*run_cli("verify", chatter, capsys=capsys)[::2], "no messages on /prophec/search_request")
+    garbage = bags.write_bag(tmp_path / "garbage", [
+        bags.BagMessage(topics.SEARCH_REQUEST.name, topics.STRING, 1, bags.string_cdr("{not json")),
+        bags.BagMessage(topics.SCENE_GRAPH.name, topics.STRING, 2, bags.string_cdr("[]")),
+        bags.BagMessage(topics.LEAF_GOAL.name, topics.STRING, 3, bags.string_cdr("{}")),
+    ])
+    _one_line_error(*run_cli("verify", garbage, capsys=capsys)[::2], "no decodable search request")
+    code, out, _ = run_cli("info", garbage, "--json", capsys=capsys)
+    assert code == 0 and json.loads(out)["undecodable"] == {t: 1 for t in (topics.SEARCH_REQUEST.name,
+                                                                            topics.SCENE_GRAPH.name,
+                                                                            topics.LEAF_GOAL.name)}
+    _one_line_error(*run_cli("play", chatter, "--topics", "/prophec/leaf_goal", capsys=capsys)[::2], "not in the bag")
+    _one_line_error(*run_cli("verify", chatter, "--set", "bogus=1", capsys=capsys)[::2], "--set 'bogus=1'")
+    _one_line_error(*run_cli("record", chatter, capsys=capsys)[::2], "exists already")
+    _one_line_error(*run_cli("record", tmp_path / "new", "--topics", "/nope", capsys=capsys)[::2], "unknown topic")
+
+
+@pytest.mark.ros
+def test_truncated_bags(recorded: Recorded, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    half = tmp_path / "half"
+    shutil.copytree(recorded.bag, half)
+    mcap = half / "bag-1.mcap"
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) * 3 // 5])
+    contents = bags.read_bag(half)
+    total = len(bags.read_bag(recorded.bag).messages)
+    assert not contents.complete and 0 < len(contents.messages) < total
+    assert f"recovered {len(contents.messages)} messages up to t=" in contents.recovery_note
+    assert "truncated chunk" in contents.recovery_note
+    code, out, _ = run_cli("info", half, capsys=capsys)
+    assert code == 0 and "RECOVERED" in out and "recovery:" in out
+    print(f"\n60% of the bag: {contents.recovery_note} (the whole bag has {total})")
+    mcap.write_bytes(data[:20])
+    _one_line_error(*run_cli("info", half, capsys=capsys)[::2], "no complete chunk", "nothing to recover")
+    mcap.write_bytes(data[:5])
+    _one_line_error(*run_cli("verify", half, capsys=capsys)[::2], "too short to be an MCAP file")
+
+
+# -- recorder stop paths and the demo's --record ---------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_recorder_stops_cleanly_on_sigterm_and_after_its_duration(tmp_path: Path) -> None:
+    from prophec_sim.bag_nodes import CommandProcess, recorder_command, wait_recorder
+
+    configure_ros_environment()
+    group = ProcessGroup(tmp_path / "logs")
+    try:
+        by_signal = CommandProcess("bag_cli", tmp_path / "logs" / "sigterm.log",
+                                   argv=recorder_command(tmp_path / "sigterm")).start()
+        timed = CommandProcess("bag_cli", tmp_path / "logs" / "timed.log",
+                               argv=recorder_command(tmp_path / "timed", ["map", "leaf_goal"], duration_s=1.0)).start()
+        group.nodes += [by_signal, timed]
+        assert wait_recorder(by_signal, [], STARTUP_TIMEOUT_S) == [], by_signal.output()
+        assert by_signal.stop(signal.SIGTERM) == 0, by_signal.output()
+        assert timed.wait(STARTUP_TIMEOUT_S) == 0, timed.output()
+    finally:
+        group.close()
+    assert "stopped by signal SIGTERM" in by_signal.output() and "stopped by duration reached" in timed.output()
+    for bag, count in (("sigterm", len(topics.ALL_TOPICS)), ("timed", 2)):
+        contents = bags.read_bag(tmp_path / bag)
+        assert contents.complete and len(contents.topic_types) == count and contents.messages == ()
+
+
+@pytest.mark.ros
+def test_demo_records_its_episode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "demo.bag"
+    result = subprocess.run(
+        [sys.executable, "-m", "prophec_sim.demo", "--method", "greedy_domain", "--out-dir", str(tmp_path / "demo"),
+         "--record", str(bag)], capture_output=True, text=True, timeout=PLAYER_TIMEOUT_S,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    record = json.loads((tmp_path / "demo" / "result.json").read_text())
+    assert record["node_exit_codes"]["bag_recorder-0"] == 0
+    code, out, err = run_cli("info", bag, "--json", capsys=capsys)
+    assert code == 0, err
+    (episode,) = json.loads(out)["episodes"]
+    assert episode["episode_id"] == record["episode_id"] and episode["outcome"] == record["outcome"] == "found"
+    assert episode["goals"] == [step["leaf"] for step in record["steps"]]
+    code, out, err = run_cli("verify", bag, capsys=capsys)
+    assert code == 0 and "outcome found matches" in out, out + err
+
+
+# -- (5) SIGKILLed recorder --------------------------------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_sigkilled_recorder_bag_is_recovered(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = record_episode(tmp_path, "killed-1", speed_mps=KILL_SPEED_MPS, kill_after_goal=2)
+    assert run.status.state is EpisodeState.FOUND
+    assert not (run.bag / "metadata.yaml").exists()  # the recorder never closed the bag
+    contents = bags.read_bag(run.bag)
+    assert not contents.complete
+    assert f"recovered {len(contents.messages)} messages up to t=" in contents.recovery_note
+    grouped = bags.episodes_of(contents)
+    (episode,) = grouped.episodes
+    assert episode.request == run.request and episode.terminal is None
+    assert 2 <= episode.decisions < len(run.goals) + 1
+    assert all(episode.goals[i] == run.goals[i] for i in episode.goals)
+    code, out, _ = run_cli("info", run.bag, capsys=capsys)
+    assert code == 0 and "RECOVERED" in out and "unfinished" in out
+    code, out, err = run_cli("verify", run.bag, capsys=capsys)
+    assert code == 0, out + err
+    assert f"{episode.decisions - 1} decisions match the bag; outcome unfinished" in out or \
+        f"{episode.decisions} decisions match the bag; outcome unfinished" in out, out
+    print(f"\nSIGKILL after goal 2: {contents.recovery_note}; {episode.decisions} of {len(run.goals)} goals, "
+          f"{len(contents.messages)} messages, {sum(p.stat().st_size for p in run.bag.iterdir()) / 1024:.1f} KiB")
