@@ -44,6 +44,19 @@ class EpisodeState(str, Enum):
         return self in (EpisodeState.FOUND, EpisodeState.EXHAUSTED, EpisodeState.FAILED)
 
 
+#: Upper bounds of the planner parameters: a request is outside data, and planning cost grows
+#: linearly with hallucinations x trajectories x horizon, so one request must not be able to stall a
+#: planner for minutes (hallucinations = 20,000 already take 4.3 s per decision here).
+PARAMETER_MAXIMA: dict[str, int] = {
+    "horizon": 100,
+    "trajectories": 10_000,
+    "hallucinations": 1_000,
+    "max_rooms": 1_000,
+    "max_furniture_per_room": 1_000,
+    "max_decisions": 10_000,
+}
+
+
 class ConfigError(ValueError):
     """A planner parameter is out of range; the message names it."""
 
@@ -85,6 +98,9 @@ class PlannerConfig:
                 raise ConfigError(f"{name}: {value!r} must be a whole number >= 1")
         if not isinstance(self.max_furniture_per_room, int) or self.max_furniture_per_room < 0:
             raise ConfigError(f"max_furniture_per_room: {self.max_furniture_per_room!r} must be a whole number >= 0")
+        for name, maximum in PARAMETER_MAXIMA.items():
+            if getattr(self, name) > maximum:
+                raise ConfigError(f"{name}: {getattr(self, name)!r} is above the maximum {maximum}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
             raise ConfigError(f"seed: {self.seed!r} must be a whole number in [0, 2^63)")
         for name in ("eta_per_m", "similarity_scale"):

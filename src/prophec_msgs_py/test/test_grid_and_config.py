@@ -29,7 +29,9 @@ def test_planner_config_names_the_bad_parameter() -> None:
     assert PlannerConfig().validate().horizon == 3
     for bad, name in [({"horizon": 0}, "horizon"), ({"temperature": 0.0}, "temperature"),
                       ({"eta_per_m": float("nan")}, "eta_per_m"), ({"seed": -1}, "seed"),
-                      ({"trajectories": True}, "trajectories")]:
+                      ({"trajectories": True}, "trajectories"),
+                      ({"hallucinations": 10**7}, "hallucinations: 10000000 is above the maximum 1000"),
+                      ({"max_decisions": 10**6}, "max_decisions")]:
         with pytest.raises(ConfigError, match=name):
             PlannerConfig(**bad).validate()
 
