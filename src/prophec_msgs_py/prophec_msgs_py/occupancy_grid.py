@@ -35,6 +35,8 @@ class OccupancyGrid:
             raise GridError(f"occupied must be a 2-D bool array, got {self.occupied.dtype} {self.occupied.shape}")
         if not (math.isfinite(self.resolution_m) and self.resolution_m > 0):
             raise GridError(f"resolution_m must be a positive finite number, got {self.resolution_m!r}")
+        if len(self.origin) != 2 or not all(math.isfinite(v) for v in self.origin):
+            raise GridError(f"origin must be two finite numbers (metres), got {self.origin!r}")
         self.occupied.setflags(write=False)
 
     @classmethod
