@@ -33,6 +33,11 @@ setup(
             "generator_benchmark = prophec_sim.generator_benchmark:main",
             "prophec_evaluate = prophec_sim.evaluation:main",
             "prophec_bag = prophec_sim.bag_cli:main",
+            "lossy_relay = prophec_sim.hardening.lossy_relay:main",
+            "prophec_kill_soak = prophec_sim.hardening.kill_soak:main",
+            "prophec_fuzz = prophec_sim.hardening.fuzz:main",
+            "prophec_long_run = prophec_sim.hardening.long_run:main",
+            "prophec_two_hosts = prophec_sim.hardening.two_hosts:main",
         ],
     },
 )

@@ -11,6 +11,7 @@ import array
 from collections import deque
 import math
 import sys
+import time
 import typing
 from collections.abc import Callable, Sequence
 from dataclasses import MISSING, fields, replace
@@ -58,6 +59,9 @@ GRID_OCCUPIED_THRESHOLD = 50
 FLOAT32_DIGITS = 7
 #: Longest excerpt of a rejected payload copied into an ErrorReport (characters).
 ERROR_EXCERPT_CHARS = 200
+#: Default seconds a receiver waits for a scene-graph version it knows it needs before asking the
+#: sim for a snapshot (and again every such period while it still waits).
+DEFAULT_SNAPSHOT_WAIT_S = 2.0
 
 #: ROS message classes by the type names used in ``prophec_msgs_py.topics``.
 MESSAGE_TYPES: dict[str, type] = {
@@ -298,15 +302,34 @@ class GraphTracker:
     other episodes are kept (bounded) and replayed in arrival order when ``reset`` selects their
     episode. A sequence gap or malformed update is reported (state unchanged) and a snapshot is
     requested from the sim.
+
+    Why the versions: ``seq`` names a *version* of the episode's observed graph (0 = the initial
+    graph, + 1 per reached check; a snapshot carries the current version's seq), so the same seq
+    must always mean the same graph. A restarted sim has lost its latched history (TRANSIENT_LOCAL
+    samples live in their writer) and republishes it from a rebuilt world; every version this
+    tracker already holds is compared with the republished one. Equal: a duplicate, ignored (the
+    graph never steps back to an older version). Different (another house, another start room):
+    a ``conflict`` is reported and kept, the held graph stays, and the planner fails the episode
+    with that reason instead of planning on a world that changed under it.
     """
 
-    def __init__(self, node: Node, reporter: ErrorReporter) -> None:
+    def __init__(self, node: Node, reporter: ErrorReporter, snapshot_wait_s: float = DEFAULT_SNAPSHOT_WAIT_S) -> None:
         self._node = node
         self._reporter = reporter
         self._snapshot_pub = make_publisher(node, SNAPSHOT_REQUEST)
+        self._snapshot_wait_s = snapshot_wait_s
         self.episode_id: str | None = None
         self._receiver = messages.SceneGraphReceiver()
         self._early: deque[tuple[messages.SceneGraphUpdate, str]] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+        self._versions: dict[int, SceneGraph] = {}
+        self._house_id = ""
+        self._waiting_since: float | None = None
+        #: Why the episode's graph history is inconsistent ('' = consistent).
+        self.conflict = ""
+        #: Counters for logs and tests: gaps detected, snapshots requested, duplicate versions ignored.
+        self.gaps = 0
+        self.snapshot_requests = 0
+        self.duplicates = 0
 
     def reset(self, episode_id: str) -> None:
         """Track ``episode_id`` from now on, replaying its buffered updates."""
@@ -314,6 +337,7 @@ class GraphTracker:
             return
         self.episode_id = episode_id
         self._receiver = messages.SceneGraphReceiver()
+        self._versions, self._house_id, self.conflict, self._waiting_since = {}, "", "", None
         mine = [item for item in self._early if item[0].episode_id == episode_id]
         others = [item for item in self._early if item[0].episode_id != episode_id]
         self._early = deque(others, maxlen=EPISODE_HISTORY_DEPTH)
@@ -340,22 +364,88 @@ class GraphTracker:
             return False
         return self._apply(update, msg.data)
 
+    def _known_version(self, update: messages.SceneGraphUpdate) -> SceneGraph | None:
+        """The graph ``update`` describes, when it names a version this tracker already holds (else None)."""
+        held = self._versions.get(update.seq)
+        if held is None:
+            return None
+        if update.kind is messages.UpdateKind.SNAPSHOT:
+            return update.to_graph()
+        base = self._versions.get(update.seq - 1)
+        return held if base is None else messages.apply_update(base, update)
+
     def _apply(self, update: messages.SceneGraphUpdate, text: str) -> bool:
+        if self._house_id and update.house_id != self._house_id:
+            self._set_conflict(
+                f"episode {update.episode_id!r}: scene graph seq {update.seq} is of house {update.house_id!r}, "
+                f"the episode's graph is of house {self._house_id!r} (sim restarted with other house parameters?)",
+                text,
+            )
+            return False
+        try:
+            again = self._known_version(update)
+        except messages.MessageError as exc:
+            self._reporter.report(SCENE_GRAPH.name, str(exc), text)
+            return False
+        if again is not None:
+            if again != self._versions[update.seq]:
+                self._set_conflict(
+                    f"episode {update.episode_id!r}: scene graph seq {update.seq} differs from the version received "
+                    f"before ({len(again)} vs {len(self._versions[update.seq])} nodes; sim restarted with other "
+                    "house or start-room parameters?)",
+                    text,
+                )
+            else:
+                self.duplicates += 1
+            return False
+        if update.kind is messages.UpdateKind.SNAPSHOT and update.seq < self.seq:
+            self.duplicates += 1  # an older version this tracker never held: stepping back would lose knowledge
+            return False
         before = self._receiver.last_seq
         try:
             self._receiver.apply(update)
         except messages.SequenceGapError as exc:
+            self.gaps += 1
             self._reporter.report(SCENE_GRAPH.name, str(exc), text)
             self.request_snapshot(str(exc))
             return False
         except messages.MessageError as exc:
             self._reporter.report(SCENE_GRAPH.name, str(exc), text)
             return False
-        return self._receiver.last_seq != before or update.kind is messages.UpdateKind.SNAPSHOT
+        changed = self._receiver.last_seq != before or update.kind is messages.UpdateKind.SNAPSHOT
+        if changed and self._receiver.graph is not None and self._receiver.last_seq is not None:
+            self._versions[self._receiver.last_seq] = self._receiver.graph
+            self._house_id = self._house_id or update.house_id
+            self._waiting_since = None
+        return changed
+
+    def _set_conflict(self, reason: str, text: str) -> None:
+        if not self.conflict:
+            self.conflict = reason
+        self._reporter.report(SCENE_GRAPH.name, reason, text)
 
     def request_snapshot(self, reason: str) -> None:
+        self.snapshot_requests += 1
+        self._node.get_logger().warning(f"requesting a scene-graph snapshot: {reason}")
         request = messages.SnapshotRequest(requester=self._node.get_name(), reason=reason[:200])
         self._snapshot_pub.publish(string_msg(request))
+
+    def wait_for(self, seq: int, why: str) -> bool:
+        """True once version ``seq`` is applied; else ask for a snapshot every ``snapshot_wait_s``.
+
+        Why: a lost *last* delta shows no gap (no later delta arrives), only a receiver that knows
+        which version it needs (from an observation's ``graph_seq``) can notice and ask.
+        """
+        if self.seq >= seq and self.graph is not None:
+            self._waiting_since = None
+            return True
+        now = time.monotonic()
+        if self._waiting_since is None:
+            self._waiting_since = now
+        elif now - self._waiting_since > self._snapshot_wait_s:
+            self.request_snapshot(f"{why} needs graph seq {seq}, have {self.seq}")
+            self._waiting_since = now
+        return False
 
 
 def start_room_of(request: messages.SearchRequest, graph: SceneGraph) -> str:

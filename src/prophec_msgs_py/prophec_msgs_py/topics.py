@@ -9,6 +9,27 @@ is *latched* (reliable + TRANSIENT_LOCAL). Topics whose whole history matters (s
 observations, arrivals, errors) keep a deep history; "current value" topics keep depth 1.
 Commands (arrival, snapshot request) are latched too, so a message sent before discovery has
 matched the receiver is still delivered when it does.
+
+Reliability: every topic is reliable + latched except ``robot_pose`` (a volatile stream: only the
+newest pose matters). Reliable delivery between live, matched endpoints needs no help from the
+nodes; the nodes still recover from *lost* messages, because reliability is not end to end:
+a subscriber or bridge configured best effort (a QoS override, a rosbridge/zenoh/DDS router, a
+lossy relay such as ``prophec_sim.hardening.lossy_relay``), a Wi-Fi link that drops a
+participant, or a writer that dies with its latched history (TRANSIENT_LOCAL samples are kept by
+the writer only, so a killed sim takes its scene-graph and observation history with it). The
+recovery mechanisms, all idempotent so duplicates are harmless:
+
+- ``scene_graph``: ``seq`` names a version of the episode's observed graph (0 = initial graph, + 1
+  per reached check; a snapshot carries the *current* version's seq), so a receiver detects a gap
+  from the next delta, or from an observation's ``graph_seq`` when the last delta was lost, and
+  asks for a snapshot on ``snapshot_request`` (again after a timeout while it still waits).
+  Because seq numbers are a function of the checks, a restarted sim reproduces them exactly;
+  receivers compare every version they already hold with the republished one.
+- ``leaf_goal``: the planner re-sends the current goal while no observation answers it.
+- ``arrival``: the executor re-sends an arrival while no observation answers it; a restarted
+  executor re-publishes the arrivals of every observed decision, so the arrival history (which
+  a restarted sim replays to rebuild its world) stays complete while an executor lives.
+- ``observation``: the sim re-publishes the stored observation for a repeated arrival.
 """
 
 from __future__ import annotations
@@ -18,6 +39,10 @@ from enum import Enum
 
 #: Namespace of every prophec topic.
 NAMESPACE = "/prophec"
+
+#: Namespace a lossy-link test moves the real publishers to (``prophec_sim.hardening.lossy_relay``
+#: forwards ``RAW_NAMESPACE/<suffix>`` to ``NAMESPACE/<suffix>``, dropping a share of messages).
+RAW_NAMESPACE = "/prophec_raw"
 
 #: Frame of every pose, path, map and marker.
 MAP_FRAME_ID = "map"
@@ -79,15 +104,26 @@ def _topic(suffix: str) -> str:
     return f"{NAMESPACE}/{suffix}"
 
 
+def suffix_of(topic: TopicSpec) -> str:
+    """``scene_graph`` for ``/prophec/scene_graph``."""
+    return topic.name[len(NAMESPACE) + 1:]
+
+
+def raw_name(topic: TopicSpec) -> str:
+    """The topic's name under ``RAW_NAMESPACE`` (where a lossy-link test moves its publisher)."""
+    return f"{RAW_NAMESPACE}/{suffix_of(topic)}"
+
+
 STRING = "std_msgs/msg/String"
 
 SCENE_GRAPH = TopicSpec(
     _topic("scene_graph"), STRING, LATCHED_HISTORY, "SceneGraphUpdate",
-    "sim -> all: snapshot at episode start, then one delta per check (seq + 1 each)",
+    "sim -> all: snapshot (seq 0) at episode start, then one delta per reached check (seq + 1 each); "
+    "snapshots on request carry the current seq (seq = graph version)",
 )
 SNAPSHOT_REQUEST = TopicSpec(
     _topic("snapshot_request"), STRING, LATCHED_LAST, "SnapshotRequest",
-    "receiver with a sequence gap -> sim: answer with a fresh snapshot at the next seq",
+    "receiver with a gap (or waiting for a version) -> sim: answer with a snapshot at the current seq",
 )
 MAP = TopicSpec(_topic("map"), "nav_msgs/msg/OccupancyGrid", LATCHED_LAST, "", "sim -> executor: floor plan")
 SEARCH_REQUEST = TopicSpec(
@@ -129,3 +165,11 @@ ALL_TOPICS: tuple[TopicSpec, ...] = (
 SIM_NODE = "household_sim"
 EXECUTOR_NODE = "executor"
 PLANNER_NODE = "planner"
+
+
+def topic_by_suffix(suffix: str) -> TopicSpec:
+    """The ``TopicSpec`` named ``NAMESPACE/<suffix>``; ``KeyError`` naming the known suffixes otherwise."""
+    for topic in ALL_TOPICS:
+        if suffix_of(topic) == suffix:
+            return topic
+    raise KeyError(f"no prophec topic {suffix!r}; known: {sorted(suffix_of(t) for t in ALL_TOPICS)}")

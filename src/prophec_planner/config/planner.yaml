@@ -6,3 +6,8 @@
     link_model_file: ""
     # Seconds to wait for the graph update an observation names before asking the sim for a snapshot.
     graph_wait_s: 5.0
+    # Seconds the current goal may stay unanswered by an observation before it is re-sent (lossy links).
+    goal_resend_s: 5.0
+    # Seconds without a new observation or goal before the episode is FAILED (never a hang); must exceed
+    # the longest drive at the executor's speed.
+    decision_timeout_s: 300.0

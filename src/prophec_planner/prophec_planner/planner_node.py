@@ -10,7 +10,13 @@ Per decision ``k`` (mirrors ``prophec_sim.episode.run_episode``):
   ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;
   publish ``LeafGoal`` + ``goal_pose`` + belief markers and status SEARCHING.
 Terminal states: FOUND (an observation found the target), EXHAUSTED (``NoCandidateLeaves``; an
-unreachable goal is only marked tried, as in the runner), FAILED (``max_decisions`` reached).
+unreachable goal is only marked tried, as in the runner), FAILED (``max_decisions`` reached; the
+scene-graph history changed under the episode, e.g. a sim restarted with other house parameters;
+or no new observation or goal for ``decision_timeout_s``, so an episode never hangs).
+
+Lossy links: the current goal is re-sent every ``goal_resend_s`` while no observation answers it
+(the executor ignores a goal it already executed), and a missing graph version (named by the last
+observation's ``graph_seq``) is asked for with a snapshot request every ``graph_wait_s``.
 """
 
 from __future__ import annotations
@@ -45,6 +51,10 @@ from prophec_planner.planner import NoCandidateLeaves, SearchState, make_planner
 
 #: Period of the planner's decision loop (s).
 TICK_PERIOD_S = 0.05
+#: Default seconds a goal may stay unanswered by an observation before it is re-sent.
+DEFAULT_GOAL_RESEND_S = 5.0
+#: Default seconds without progress (no new observation or goal) before the episode fails.
+DEFAULT_DECISION_TIMEOUT_S = 300.0
 
 
 @dataclass(frozen=True)
@@ -60,9 +70,22 @@ class PlannerNodeConfig:
                                  "the sim for a snapshot (repeated every graph_wait_s)"},
     )
 
+    goal_resend_s: float = field(
+        default=DEFAULT_GOAL_RESEND_S,
+        metadata={"description": "seconds without the observation answering the current goal before the goal "
+                                 "is re-sent (repeated every goal_resend_s)"},
+    )
+    decision_timeout_s: float = field(
+        default=DEFAULT_DECISION_TIMEOUT_S,
+        metadata={"description": "seconds without progress (no new observation or goal) before the episode "
+                                 "is FAILED; must exceed the longest drive at the executor's speed"},
+    )
+
     def validate(self) -> PlannerNodeConfig:
-        if not (math.isfinite(self.graph_wait_s) and self.graph_wait_s > 0):
-            raise ValueError(f"graph_wait_s: {self.graph_wait_s} must be a finite number > 0")
+        for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: {value} must be a finite number > 0")
         if self.link_model_file and not Path(self.link_model_file).is_file():
             raise ValueError(f"link_model_file: {self.link_model_file!r} is not a readable file")
         return self
@@ -83,7 +106,7 @@ class PlannerNode(Node):
         self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig)
         self.link_model = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)
-        self.tracker = GraphTracker(self, self.errors)
+        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
         self.goal_pub = make_publisher(self, topics.LEAF_GOAL)
         self.goal_pose_pub = make_publisher(self, topics.GOAL_POSE)
         self.status_pub = make_publisher(self, topics.EPISODE_STATUS)
@@ -98,7 +121,10 @@ class PlannerNode(Node):
         self.early_observations: deque[tuple[messages.Observation, str]] = deque(maxlen=EPISODE_HISTORY_DEPTH)
         self.goals: dict[int, messages.LeafGoal] = {}  # decisions this process made
         self.final: messages.EpisodeStatus | None = None
-        self.waiting_since: float | None = None
+        self.goal_sent_s: float = 0.0  # when the current goal was last (re-)sent (monotonic s)
+        self.progress_s: float = time.monotonic()  # when the episode last moved on (monotonic s)
+        self.resent = 0
+        self._foreign_reported: set[str] = set()
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
 
@@ -115,7 +141,8 @@ class PlannerNode(Node):
             return
         self.request, self.planner = request, planner
         self.tracker.reset(request.episode_id)
-        self.observations, self.goals, self.final, self.waiting_since = {}, {}, None, None
+        self.observations, self.goals, self.final = {}, {}, None
+        self.progress_s = time.monotonic()
         early, self.early_observations = self.early_observations, deque(maxlen=EPISODE_HISTORY_DEPTH)
         for observation, text in early:
             self._accept(observation, text, replayed=True)
@@ -137,8 +164,9 @@ class PlannerNode(Node):
             self.early_observations.append((observation, text))  # history may precede the request
             return
         if observation.episode_id != request.episode_id:
-            if replayed:
-                return  # older history buffered before the request: not an error
+            if replayed or observation.episode_id in self._foreign_reported:
+                return  # older history buffered before the request, or already reported: not a new error
+            self._foreign_reported.add(observation.episode_id)  # once per episode: a restart replays history
             self.errors.report(
                 topics.OBSERVATION.name,
                 f"observation for episode {observation.episode_id!r}, current episode is {request.episode_id!r}",
@@ -169,7 +197,7 @@ class PlannerNode(Node):
             )
             return
         self.observations[index] = observation
-        self.waiting_since = None
+        self.progress_s = time.monotonic()
 
     # -- decisions ---------------------------------------------------------------------------------
 
@@ -188,15 +216,20 @@ class PlannerNode(Node):
             self.get_logger().info(f"episode {status.summary()}")
         self.status_pub.publish(string_msg(status))
 
-    def _warn_if_stalled(self, k: int) -> None:
-        """No timeout fails the episode here (a restarted executor resumes from the latched goal); the
-        wait is made visible instead, once per ``graph_wait_s``."""
-        now = time.monotonic()
-        if self.waiting_since is None:
-            self.waiting_since = now
-        elif now - self.waiting_since > self.config.graph_wait_s:
-            self.get_logger().warning(f"still waiting for the observation of decision {k} ({self.goals[k].node_id})")
-            self.waiting_since = now
+    def _resend_if_unanswered(self, k: int) -> None:
+        """Re-send goal ``k`` every ``goal_resend_s`` while no observation answers it: the goal or the
+        arrival/observation it caused may have been lost; a restarted executor resumes from it too."""
+        if time.monotonic() - self.goal_sent_s > self.config.goal_resend_s:
+            self.resent += 1
+            self.get_logger().warning(
+                f"no observation for decision {k} ({self.goals[k].node_id}) within {self.config.goal_resend_s} s: "
+                f"re-sending the goal (re-send {self.resent})"
+            )
+            self._publish_goal(self.goals[k])
+
+    def _publish_goal(self, goal: messages.LeafGoal) -> None:
+        self.goal_sent_s = time.monotonic()
+        self.goal_pub.publish(string_msg(goal))
 
     def goals_made(self) -> list[int]:
         return sorted(set(self.goals) | set(self.observations))
@@ -206,25 +239,28 @@ class PlannerNode(Node):
         if request is None or planner is None or self.final is not None:
             return
         k = len(self.observations)
+        if self.tracker.conflict:
+            self._status(EpisodeState.FAILED, f"decision {k}: {self.tracker.conflict}")
+            return
+        if time.monotonic() - self.progress_s > self.config.decision_timeout_s:
+            waiting = f"the observation of goal {k}" if k in self.goals else f"the graph version decision {k} needs"
+            self._status(EpisodeState.FAILED, f"no progress for {self.config.decision_timeout_s} s waiting for {waiting} "
+                                              f"({self.resent} goal re-sends, {self.tracker.snapshot_requests} snapshot "
+                                              "requests)")
+            return
         if k > 0:
             last = self.observations[k - 1]
             if last.found:
                 self._status(EpisodeState.FOUND, f"{request.target} found at {last.node_reached}", last.node_reached)
                 return
         if k in self.goals:
-            self._warn_if_stalled(k)  # waiting for the observation of decision k (the goal is latched)
+            self._resend_if_unanswered(k)  # waiting for the observation of decision k
             return
         needed_seq = self.observations[k - 1].graph_seq if k > 0 else 0
-        graph = self.tracker.graph
-        if graph is None or self.tracker.seq < needed_seq:
-            now = time.monotonic()
-            if self.waiting_since is None:
-                self.waiting_since = now
-            elif now - self.waiting_since > self.config.graph_wait_s:
-                self.tracker.request_snapshot(f"decision {k} needs graph seq {needed_seq}, have {self.tracker.seq}")
-                self.waiting_since = now
+        if not self.tracker.wait_for(needed_seq, f"decision {k}"):
             return
-        self.waiting_since = None
+        graph = self.tracker.graph
+        assert graph is not None
         visible_at = observed_target_container(graph, request.target) if k == 0 else None
         if visible_at is not None:
             self._status(EpisodeState.FOUND, f"{request.target} found at {visible_at} (visible at the start)",
@@ -255,8 +291,9 @@ class PlannerNode(Node):
         position = graph.node(decision.leaf).stand_point
         goal = messages.LeafGoal.from_decision(decision, episode_id=request.episode_id, decision_index=k, position=position)
         self.goals[k] = goal
+        self.progress_s = time.monotonic()
         stamp = self.get_clock().now().to_msg()
-        self.goal_pub.publish(string_msg(goal))
+        self._publish_goal(goal)
         self.goal_pose_pub.publish(pose_stamped(position, 0.0, stamp))
         self.belief_markers_pub.publish(belief_markers(graph, decision.belief, decision.leaf, stamp))
         self._status(EpisodeState.SEARCHING, f"decision {k}: {decision.leaf}")

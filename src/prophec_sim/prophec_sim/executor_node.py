@@ -12,6 +12,14 @@ update carrying the previous check). Goals that cannot be judged yet (request, m
 received) wait at most ``goal_wait_s``; inconsistent goals are reported on /prophec/errors.
 A restarted executor re-executes the latched goal when it has no observation yet (the sim answers a
 repeated arrival idempotently).
+
+Lossy links and restarts: an arrival that no observation answers within ``arrival_resend_s`` is
+re-sent (the lost one may be the arrival or the observation; the sim answers a repeat with the
+stored observation). A goal waiting for the graph version named by the previous observation asks
+for a snapshot every ``graph_wait_s`` (a lost last delta shows no gap). On (re)start the executor
+re-publishes an arrival for every observed decision it did not publish itself, so the arrival
+history stays complete in the live executor's latched writer: that history is what a restarted
+sim replays to rebuild its world.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from prophec_msgs_py import messages, topics
 from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
+    DEFAULT_SNAPSHOT_WAIT_S,
     ErrorReporter,
     GraphTracker,
     declare_config,
@@ -47,6 +56,8 @@ from prophec_sim.navigation import plan_path
 
 #: Period of the executor's control loop (s): goal checks and pose updates while driving.
 TICK_PERIOD_S = 0.05
+#: Default seconds an arrival may stay unanswered by an observation before it is re-sent.
+DEFAULT_ARRIVAL_RESEND_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -58,12 +69,24 @@ class ExecutorConfig:
         default=15.0,
         metadata={"description": "seconds a goal may wait for the request, map and graph update it needs"},
     )
+    arrival_resend_s: float = field(
+        default=DEFAULT_ARRIVAL_RESEND_S,
+        metadata={"description": "seconds without the observation answering an arrival before it is re-sent "
+                                 "(repeated every arrival_resend_s)"},
+    )
+    graph_wait_s: float = field(
+        default=DEFAULT_SNAPSHOT_WAIT_S,
+        metadata={"description": "seconds a goal waits for the graph version it needs before the executor asks "
+                                 "the sim for a snapshot (repeated every graph_wait_s)"},
+    )
 
     def validate(self) -> ExecutorConfig:
         if not (math.isfinite(self.speed_mps) and self.speed_mps >= 0):
             raise ValueError(f"speed_mps: {self.speed_mps} must be a finite number >= 0")
-        if not (math.isfinite(self.goal_wait_s) and self.goal_wait_s > 0):
-            raise ValueError(f"goal_wait_s: {self.goal_wait_s} must be a finite number > 0")
+        for name in ("goal_wait_s", "arrival_resend_s", "graph_wait_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: {value} must be a finite number > 0")
         return self
 
 
@@ -90,7 +113,7 @@ class ExecutorNode(Node):
         super().__init__(topics.EXECUTOR_NODE)
         self.config: ExecutorConfig = declare_config(self, ExecutorConfig)
         self.errors = ErrorReporter(self, topics.ERRORS)
-        self.tracker = GraphTracker(self, self.errors)
+        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
         self.arrival_pub = make_publisher(self, topics.ARRIVAL)
         self.path_pub = make_publisher(self, topics.PATH)
         self.pose_pub = make_publisher(self, topics.ROBOT_POSE)
@@ -104,6 +127,8 @@ class ExecutorNode(Node):
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: deque[messages.Observation] = deque(maxlen=EPISODE_HISTORY_DEPTH)
         self.arrived: dict[int, str] = {}  # decision -> goal node of the arrivals this process published
+        self.sent: dict[int, tuple[messages.Arrival, float]] = {}  # decision -> arrival, last sent (monotonic s)
+        self.resent = 0
         self.pending: list[_Pending] = []
         self.drive: _Drive | None = None
         self.create_timer(TICK_PERIOD_S, self._tick)
@@ -125,6 +150,7 @@ class ExecutorNode(Node):
         self.tracker.reset(request.episode_id)
         self.observations = {}
         self.arrived = {}
+        self.sent = {}
         self.drive = None
         early, self.early_observations = self.early_observations, deque(maxlen=EPISODE_HISTORY_DEPTH)
         for observation in early:
@@ -144,6 +170,17 @@ class ExecutorNode(Node):
             self.early_observations.append(observation)
             return
         self.observations.setdefault(observation.decision_index, observation)
+        if observation.decision_index not in self.sent:
+            # Observed before this process started: re-publish its arrival so the latched arrival history
+            # stays complete (a restarted sim rebuilds its world from it). The sim answers idempotently.
+            self._publish_arrival(messages.Arrival(
+                episode_id=observation.episode_id,
+                decision_index=observation.decision_index,
+                node_id=observation.node_reached,
+                path_length_m=observation.path_length_m,
+                reached=observation.reached,
+                reason=observation.reason,
+            ))
 
     def _on_goal(self, msg: String) -> None:
         goal = self.errors.decode(topics.LEAF_GOAL.name, msg.data, messages.LeafGoal)
@@ -152,7 +189,19 @@ class ExecutorNode(Node):
 
     # -- control loop ------------------------------------------------------------------------------
 
+    def _resend_unanswered(self) -> None:
+        now = time.monotonic()
+        for index, (arrival, sent_s) in list(self.sent.items()):
+            if index not in self.observations and now - sent_s > self.config.arrival_resend_s:
+                self.resent += 1
+                self.get_logger().warning(
+                    f"no observation for decision {index} within {self.config.arrival_resend_s} s: re-sending the "
+                    f"arrival at {arrival.node_id} (re-send {self.resent})"
+                )
+                self._publish_arrival(arrival)
+
     def _tick(self) -> None:
+        self._resend_unanswered()
         if self.drive is not None:
             self._advance()
             return
@@ -202,8 +251,10 @@ class ExecutorNode(Node):
         if index == done + 1:
             return "wait"  # the previous observation is still on its way
         previous_seq = self.observations[index - 1].graph_seq if index > 0 else 0
-        if graph is None or self.tracker.seq < previous_seq:
+        if not self.tracker.wait_for(previous_seq, f"goal {index}"):
             return "wait"
+        graph = self.tracker.graph
+        assert graph is not None
         if goal.node_id not in graph:
             return reject(f"goal for decision {index}: unknown node {goal.node_id!r}")
         if goal.node_id not in graph.candidate_leaves():
@@ -273,11 +324,15 @@ class ExecutorNode(Node):
             reason=reason,
         )
         self.arrived[goal.decision_index] = goal.node_id
-        self.arrival_pub.publish(string_msg(arrival))
+        self._publish_arrival(arrival)
         self.get_logger().info(
             f"decision {goal.decision_index}: {'arrived at' if reached else 'could not reach'} {goal.node_id} "
             f"({length_m:.2f} m){'' if reached else ': ' + reason}"
         )
+
+    def _publish_arrival(self, arrival: messages.Arrival) -> None:
+        self.sent[arrival.decision_index] = (arrival, time.monotonic())
+        self.arrival_pub.publish(string_msg(arrival))
 
 
 def main() -> None:

@@ -7,13 +7,31 @@ check. It is also the authority on observations: the executor only reports an ``
 the ``Observation`` (found, revealed ids, ``graph_seq`` of the delta that carries the reveal).
 Why here: only the sim knows the ground truth, so "found" is never computed from a partial copy.
 
-Repeated arrivals for an already checked decision (a restarted executor re-driving a latched goal)
-are idempotent: the stored observation is re-published and nothing is re-checked.
+Repeated arrivals for an already checked decision (a restarted executor re-driving a latched goal,
+an executor re-sending an unanswered arrival over a lossy link) are idempotent: the stored
+observation is re-published and nothing is re-checked.
+
+Recovery after a kill. The sim's latched scene-graph and observation history dies with it (a
+TRANSIENT_LOCAL history is kept by its writer), but the request (the user's writer) and every
+arrival of the episode (the executor's writer, complete because a restarted executor re-publishes
+the arrivals of all observed decisions) survive. A restarted sim with the same house parameters
+therefore rebuilds the ``World`` by replaying the arrivals in decision order through the normal
+path, i.e. ``World.check`` in observation order, and republishes exactly the stream that died:
+snapshot seq 0, one delta per reached check, the same observations with the same ``graph_seq``
+(seq numbers are graph versions, a function of the checks; snapshots answering a
+``SnapshotRequest`` carry the current seq and never consume one). Arrivals that come before their
+request (latched topics arrive in no particular order) or ahead of the next expected decision are
+buffered, not rejected. Verification: each replayed check must be legal in the rebuilt world
+(a known, unexplored container at that point), else the sim refuses it with an ``ErrorReport`` and
+checks nothing; every receiver compares each republished version with the one it held
+(``GraphTracker``), and the planner, which owns the episode status, fails the episode with that
+reason when they differ (e.g. a sim restarted with another house seed).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +51,7 @@ from prophec_msgs_py.ros_adapter import (
     string_msg,
 )
 from prophec_msgs_py.search import Scenario
+from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
 from prophec_sim.generator import DEFAULT_HOUSE_SEED
 from prophec_sim.world import World, WorldError
 
@@ -83,8 +102,10 @@ class _Episode:
     request: messages.SearchRequest
     world: World
     start_room: str
-    seq: int = -1  # seq of the last published update; the episode's snapshot is seq 0
+    seq: int = -1  # version of the observed graph: 0 = the initial snapshot, + 1 per reached check
     observations: dict[int, messages.Observation] = field(default_factory=dict)
+    #: Arrivals ahead of the next expected decision (a lossy link delivered a later one first).
+    ahead: dict[int, tuple[messages.Arrival, str]] = field(default_factory=dict)
 
 
 class SimNode(Node):
@@ -107,6 +128,9 @@ class SimNode(Node):
         make_subscription(self, topics.ARRIVAL, self._on_arrival)
         make_subscription(self, topics.SNAPSHOT_REQUEST, self._on_snapshot_request)
         self.episode: _Episode | None = None
+        #: Arrivals received before their episode's request (a restarted sim's latched history).
+        self.early_arrivals: deque[tuple[messages.Arrival, str]] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+        self._foreign_reported: set[str] = set()
         self.map_pub.publish(grid_to_msg(self.house.grid, self.get_clock().now().to_msg()))
         self.get_logger().info(
             f"house {self.house.id} ({self.house.source}): {len(rooms)} rooms, "
@@ -142,17 +166,33 @@ class SimNode(Node):
         except (WorldError, ValueError) as exc:
             self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {exc}", msg.data)
             return
-        self.episode = _Episode(request, world, start_room)
+        self.episode = _Episode(request, world, start_room, seq=0)
         self._publish_snapshot("episode start")
         self.get_logger().info(
             f"episode {request.episode_id}: find {request.target!r} ({request.scenario.value}, "
             f"{request.method.value}) from {start_room}"
         )
+        recorded_by_index: dict[int, tuple[messages.Arrival, str]] = {}
+        for item in self.early_arrivals:  # first per decision: later ones are re-sends of the same arrival
+            if item[0].episode_id == request.episode_id:
+                recorded_by_index.setdefault(item[0].decision_index, item)
+        recorded = [recorded_by_index[i] for i in sorted(recorded_by_index)]
+        self.early_arrivals = deque(
+            (item for item in self.early_arrivals if item[0].episode_id != request.episode_id),
+            maxlen=EPISODE_HISTORY_DEPTH,
+        )
+        if recorded:
+            self.get_logger().warning(
+                f"episode {request.episode_id}: rebuilding the world from {len(recorded)} recorded arrivals "
+                "(restarted mid-episode)"
+            )
+        for arrival, text in recorded:
+            self._handle_arrival(arrival, text)
 
     def _publish_snapshot(self, why: str) -> None:
+        """A snapshot of the current version (same seq as the update that made it: seq = graph version)."""
         episode = self.episode
         assert episode is not None
-        episode.seq += 1
         update = messages.snapshot_of(
             episode.world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id
         )
@@ -173,12 +213,23 @@ class SimNode(Node):
             return
         episode = self.episode
         if episode is None or arrival.episode_id != episode.request.episode_id:
-            current = episode.request.episode_id if episode else "none"
-            self.errors.report(
-                topics.ARRIVAL.name, f"arrival for episode {arrival.episode_id!r}, current episode is {current!r}",
-                msg.data,
-            )
+            # Kept (bounded): after a restart the executor's latched arrivals may precede the request.
+            self.early_arrivals.append((arrival, msg.data))
+            if episode is not None and arrival.episode_id not in self._foreign_reported:
+                # Once per foreign episode: a restarted sim sees the whole latched history of older episodes.
+                self._foreign_reported.add(arrival.episode_id)
+                self.errors.report(
+                    topics.ARRIVAL.name,
+                    f"arrival for episode {arrival.episode_id!r}, current episode is {episode.request.episode_id!r}",
+                    msg.data,
+                )
             return
+        self._handle_arrival(arrival, msg.data)
+
+    def _handle_arrival(self, arrival: messages.Arrival, text: str) -> None:
+        """Check (or answer again) one arrival of the current episode, then any buffered later ones."""
+        episode = self.episode
+        assert episode is not None
         known = episode.observations.get(arrival.decision_index)
         if known is not None:
             if known.node_reached != arrival.node_id:
@@ -186,29 +237,36 @@ class SimNode(Node):
                     topics.ARRIVAL.name,
                     f"arrival for decision {arrival.decision_index} at {arrival.node_id!r}, but that decision "
                     f"was already observed at {known.node_reached!r}",
-                    msg.data,
+                    text,
                 )
                 return
             self.observation_pub.publish(string_msg(known))  # idempotent repeat: re-publish, don't re-check
             return
         expected = len(episode.observations)
-        if arrival.decision_index != expected:
-            self.errors.report(
-                topics.ARRIVAL.name,
-                f"arrival for decision {arrival.decision_index} out of order: the next decision is {expected}",
-                msg.data,
+        if arrival.decision_index > expected:
+            if len(episode.ahead) < EPISODE_HISTORY_DEPTH:
+                episode.ahead.setdefault(arrival.decision_index, (arrival, text))
+            self.get_logger().warning(
+                f"arrival for decision {arrival.decision_index} kept until decision {expected} arrives"
             )
             return
+        if self._check(episode, arrival, text):
+            following = episode.ahead.pop(len(episode.observations), None)
+            if following is not None:
+                self._handle_arrival(*following)
+
+    def _check(self, episode: _Episode, arrival: messages.Arrival, text: str) -> bool:
+        """Check the arrival's container (the next decision); False (reported, nothing checked) if illegal."""
         world = episode.world
         observed = world.observed
         if arrival.node_id not in observed:
-            self.errors.report(topics.ARRIVAL.name, f"arrival at unknown node {arrival.node_id!r}", msg.data)
-            return
+            self.errors.report(topics.ARRIVAL.name, f"arrival at unknown node {arrival.node_id!r}", text)
+            return False
         if arrival.node_id not in observed.candidate_leaves():
             self.errors.report(
-                topics.ARRIVAL.name, f"arrival at {arrival.node_id!r}, which is not an unexplored container", msg.data
+                topics.ARRIVAL.name, f"arrival at {arrival.node_id!r}, which is not an unexplored container", text
             )
-            return
+            return False
         if arrival.reached:
             reveal = world.check(arrival.node_id)
             episode.seq += 1
@@ -248,6 +306,7 @@ class SimNode(Node):
                ("not here" if observation.reached else f"unreachable ({observation.reason})"))
             + f", graph seq {episode.seq}"
         )
+        return True
 
 
 def main() -> None:
