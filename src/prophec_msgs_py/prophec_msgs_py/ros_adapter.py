@@ -294,6 +294,46 @@ def main_for(node_factory: Callable[[], Node]) -> None:
 # -- scene-graph tracking shared by the executor and planner -------------------------------------------
 
 
+#: Payload bytes one backlog may hold (two maximal messages): messages for an episode whose request
+#: has not arrived are kept, but a flood of valid foreign-episode snapshots must not grow a node
+#: without bound (fuzzing found 40 foreign 1 MB snapshots took 250 MB before this bound).
+BACKLOG_MAX_BYTES = 2 * messages.MAX_PAYLOAD_BYTES
+
+
+class Backlog(typing.Generic[T]):
+    """Messages kept until their episode starts: at most ``max_items`` and ``max_bytes`` of payload,
+    the oldest dropped first (counted in ``dropped``)."""
+
+    def __init__(self, max_items: int = EPISODE_HISTORY_DEPTH, max_bytes: int = BACKLOG_MAX_BYTES) -> None:
+        self._items: deque[tuple[T, int]] = deque()
+        self._bytes = 0
+        self._max_items = max_items
+        self._max_bytes = max_bytes
+        self.dropped = 0
+
+    def append(self, item: T, size_bytes: int) -> None:
+        self._items.append((item, size_bytes))
+        self._bytes += size_bytes
+        while self._items and (len(self._items) > self._max_items or self._bytes > self._max_bytes):
+            _, size = self._items.popleft()
+            self._bytes -= size
+            self.dropped += 1
+
+    def take(self, wanted: Callable[[T], bool]) -> list[T]:
+        """Remove and return the items ``wanted`` selects, oldest first."""
+        taken = [item for item, _ in self._items if wanted(item)]
+        kept = deque((item, size) for item, size in self._items if not wanted(item))
+        self._items, self._bytes = kept, sum(size for _, size in kept)
+        return taken
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    @property
+    def size_bytes(self) -> int:
+        return self._bytes
+
+
 class GraphTracker:
     """The observed graph of the current episode, rebuilt from /prophec/scene_graph updates.
 
@@ -320,7 +360,7 @@ class GraphTracker:
         self._snapshot_wait_s = snapshot_wait_s
         self.episode_id: str | None = None
         self._receiver = messages.SceneGraphReceiver()
-        self._early: deque[tuple[messages.SceneGraphUpdate, str]] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+        self._early: Backlog[tuple[messages.SceneGraphUpdate, str]] = Backlog()
         self._versions: dict[int, SceneGraph] = {}
         self._house_id = ""
         self._waiting_since: float | None = None
@@ -338,10 +378,7 @@ class GraphTracker:
         self.episode_id = episode_id
         self._receiver = messages.SceneGraphReceiver()
         self._versions, self._house_id, self.conflict, self._waiting_since = {}, "", "", None
-        mine = [item for item in self._early if item[0].episode_id == episode_id]
-        others = [item for item in self._early if item[0].episode_id != episode_id]
-        self._early = deque(others, maxlen=EPISODE_HISTORY_DEPTH)
-        for update, text in mine:
+        for update, text in self._early.take(lambda item: item[0].episode_id == episode_id):
             self._apply(update, text)
 
     @property
@@ -360,7 +397,7 @@ class GraphTracker:
         if update is None:
             return False
         if self.episode_id is None or update.episode_id != self.episode_id:
-            self._early.append((update, msg.data))
+            self._early.append((update, msg.data), len(msg.data))
             return False
         return self._apply(update, msg.data)
 

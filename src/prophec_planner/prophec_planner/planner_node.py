@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +32,7 @@ from std_msgs.msg import String
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.ros_adapter import (
+    Backlog,
     ErrorReporter,
     GraphTracker,
     NodeConfigError,
@@ -45,7 +45,6 @@ from prophec_msgs_py.ros_adapter import (
     string_msg,
 )
 from prophec_msgs_py.search import EpisodeState
-from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
 from prophec_planner.markers import belief_markers, scene_graph_markers
 from prophec_planner.planner import NoCandidateLeaves, SearchState, make_planner, observed_target_container
 
@@ -118,7 +117,7 @@ class PlannerNode(Node):
         self.request: messages.SearchRequest | None = None
         self.planner = None
         self.observations: dict[int, messages.Observation] = {}
-        self.early_observations: deque[tuple[messages.Observation, str]] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+        self.early_observations: Backlog[tuple[messages.Observation, str]] = Backlog()
         self.goals: dict[int, messages.LeafGoal] = {}  # decisions this process made
         self.final: messages.EpisodeStatus | None = None
         self.goal_sent_s: float = 0.0  # when the current goal was last (re-)sent (monotonic s)
@@ -143,8 +142,7 @@ class PlannerNode(Node):
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final = {}, {}, None
         self.progress_s = time.monotonic()
-        early, self.early_observations = self.early_observations, deque(maxlen=EPISODE_HISTORY_DEPTH)
-        for observation, text in early:
+        for observation, text in self.early_observations.take(lambda item: True):
             self._accept(observation, text, replayed=True)
         self.get_logger().info(f"episode {request.episode_id}: {messages.describe(request)}")
 
@@ -161,7 +159,7 @@ class PlannerNode(Node):
         """Validate and record one observation (the caller's state is unchanged when it is rejected)."""
         request = self.request
         if request is None:
-            self.early_observations.append((observation, text))  # history may precede the request
+            self.early_observations.append((observation, text), len(text))  # history may precede the request
             return
         if observation.episode_id != request.episode_id:
             if replayed or observation.episode_id in self._foreign_reported:

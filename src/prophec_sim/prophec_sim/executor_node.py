@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,9 +33,9 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
+    Backlog,
     DEFAULT_SNAPSHOT_WAIT_S,
     ErrorReporter,
     GraphTracker,
@@ -125,7 +124,7 @@ class ExecutorNode(Node):
         self.grid: OccupancyGrid | None = None
         self.request: messages.SearchRequest | None = None
         self.observations: dict[int, messages.Observation] = {}
-        self.early_observations: deque[messages.Observation] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+        self.early_observations: Backlog[messages.Observation] = Backlog()
         self.arrived: dict[int, str] = {}  # decision -> goal node of the arrivals this process published
         self.sent: dict[int, tuple[messages.Arrival, float]] = {}  # decision -> arrival, last sent (monotonic s)
         self.resent = 0
@@ -152,22 +151,21 @@ class ExecutorNode(Node):
         self.arrived = {}
         self.sent = {}
         self.drive = None
-        early, self.early_observations = self.early_observations, deque(maxlen=EPISODE_HISTORY_DEPTH)
-        for observation in early:
+        for observation in self.early_observations.take(lambda item: True):
             self._keep(observation)
 
     def _on_observation(self, msg: String) -> None:
         observation = self.errors.decode(topics.OBSERVATION.name, msg.data, messages.Observation)
         if observation is not None:
-            self._keep(observation)
+            self._keep(observation, len(msg.data))
 
-    def _keep(self, observation: messages.Observation) -> None:
+    def _keep(self, observation: messages.Observation, size_bytes: int = 0) -> None:
         """Record an observation of the current episode; buffer others (history may precede the request).
 
         The planner judges foreign observations; the executor only needs its episode's.
         """
         if self.request is None or observation.episode_id != self.request.episode_id:
-            self.early_observations.append(observation)
+            self.early_observations.append(observation, size_bytes)
             return
         self.observations.setdefault(observation.decision_index, observation)
         if observation.decision_index not in self.sent:

@@ -31,7 +31,6 @@ reason when they differ (e.g. a sim restarted with another house seed).
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +40,7 @@ from std_msgs.msg import String
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.house import House
 from prophec_msgs_py.ros_adapter import (
+    Backlog,
     ErrorReporter,
     NodeConfigError,
     declare_config,
@@ -129,7 +129,7 @@ class SimNode(Node):
         make_subscription(self, topics.SNAPSHOT_REQUEST, self._on_snapshot_request)
         self.episode: _Episode | None = None
         #: Arrivals received before their episode's request (a restarted sim's latched history).
-        self.early_arrivals: deque[tuple[messages.Arrival, str]] = deque(maxlen=EPISODE_HISTORY_DEPTH)
+        self.early_arrivals: Backlog[tuple[messages.Arrival, str]] = Backlog()
         self._foreign_reported: set[str] = set()
         self.map_pub.publish(grid_to_msg(self.house.grid, self.get_clock().now().to_msg()))
         self.get_logger().info(
@@ -173,14 +173,10 @@ class SimNode(Node):
             f"{request.method.value}) from {start_room}"
         )
         recorded_by_index: dict[int, tuple[messages.Arrival, str]] = {}
-        for item in self.early_arrivals:  # first per decision: later ones are re-sends of the same arrival
-            if item[0].episode_id == request.episode_id:
-                recorded_by_index.setdefault(item[0].decision_index, item)
+        # First per decision: later ones are re-sends of the same arrival.
+        for item in self.early_arrivals.take(lambda item: item[0].episode_id == request.episode_id):
+            recorded_by_index.setdefault(item[0].decision_index, item)
         recorded = [recorded_by_index[i] for i in sorted(recorded_by_index)]
-        self.early_arrivals = deque(
-            (item for item in self.early_arrivals if item[0].episode_id != request.episode_id),
-            maxlen=EPISODE_HISTORY_DEPTH,
-        )
         if recorded:
             self.get_logger().warning(
                 f"episode {request.episode_id}: rebuilding the world from {len(recorded)} recorded arrivals "
@@ -214,7 +210,7 @@ class SimNode(Node):
         episode = self.episode
         if episode is None or arrival.episode_id != episode.request.episode_id:
             # Kept (bounded): after a restart the executor's latched arrivals may precede the request.
-            self.early_arrivals.append((arrival, msg.data))
+            self.early_arrivals.append((arrival, msg.data), len(msg.data))
             if episode is not None and arrival.episode_id not in self._foreign_reported:
                 # Once per foreign episode: a restarted sim sees the whole latched history of older episodes.
                 self._foreign_reported.add(arrival.episode_id)
