@@ -257,6 +257,11 @@ class PlannerNode(Node):
         needed_seq = self.observations[k - 1].graph_seq if k > 0 else 0
         if not self.tracker.wait_for(needed_seq, f"decision {k}"):
             return
+        if self.tracker.seq > needed_seq:
+            # A restarted planner can hold later graph versions before the latched observations that
+            # explain them arrive: deciding now would plan decision k on a later world. Wait for them
+            # (decision_timeout_s still ends a wait that never resolves).
+            return
         graph = self.tracker.graph
         assert graph is not None
         visible_at = observed_target_container(graph, request.target) if k == 0 else None
