@@ -1168,3 +1168,18 @@ class SceneGraphReceiver:
         graph = apply_update(self._graph, update)
         self._graph, self._last_seq = graph, update.seq
         return graph
+
+
+def start_room_of(request: SearchRequest, graph: SceneGraph) -> str:
+    """The episode's start room as seen by the executor and planner.
+
+    The request's ``start_room`` when given; else the one explored room of the graph before any
+    check (the start room is the only explored room then; the graph only changes through checks,
+    so this holds until the first reached observation). Raises ``ValueError`` when ambiguous.
+    """
+    if request.start_room:
+        return request.start_room
+    explored = [n.id for n in graph.of_class(NodeClass.ROOM) if n.explored]
+    if len(explored) != 1:
+        raise ValueError(f"cannot tell the start room: explored rooms are {explored}; name start_room in the request")
+    return explored[0]

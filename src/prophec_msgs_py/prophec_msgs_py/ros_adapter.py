@@ -31,7 +31,7 @@ from visualization_msgs.msg import MarkerArray
 
 from prophec_msgs_py import messages
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
-from prophec_msgs_py.scene_graph import NodeClass, Point, SceneGraph
+from prophec_msgs_py.scene_graph import Point, SceneGraph
 from prophec_msgs_py.topics import (
     EPISODE_HISTORY_DEPTH,
     MAP_FRAME_ID,
@@ -483,18 +483,3 @@ class GraphTracker:
             self.request_snapshot(f"{why} needs graph seq {seq}, have {self.seq}")
             self._waiting_since = now
         return False
-
-
-def start_room_of(request: messages.SearchRequest, graph: SceneGraph) -> str:
-    """The episode's start room as seen by the executor and planner.
-
-    The request's ``start_room`` when given; else the one explored room of the graph before any
-    check (the start room is the only explored room then; the graph only changes through checks,
-    so this holds until the first reached observation). Raises ``ValueError`` when ambiguous.
-    """
-    if request.start_room:
-        return request.start_room
-    explored = [n.id for n in graph.of_class(NodeClass.ROOM) if n.explored]
-    if len(explored) != 1:
-        raise ValueError(f"cannot tell the start room: explored rooms are {explored}; name start_room in the request")
-    return explored[0]

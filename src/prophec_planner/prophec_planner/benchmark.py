@@ -221,15 +221,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     started = time.perf_counter()
     results: list[Timings] = []
     if (args.dataset / "house_0000.json").is_file():
-        try:
-            import prophec_msgs_py.dataset  # noqa: F401
-        except ImportError:
-            print("data-set loader prophec_msgs_py.dataset not available: skipping data-set houses")
-        else:
-            for scenario in Scenario:
-                houses = dataset_houses(args.dataset, args.houses)
-                results.append(episodes(houses, scenario, factory, args.decisions, args.seed, f"data set, {scenario.value}"))
-                print(results[-1].row(), flush=True)
+        for scenario in Scenario:
+            houses = dataset_houses(args.dataset, args.houses)
+            results.append(episodes(houses, scenario, factory, args.decisions, args.seed, f"data set, {scenario.value}"))
+            print(results[-1].row(), flush=True)
     else:
         print(f"no data set at {args.dataset}: skipping data-set houses")
     sizes = [(36, 150)] + ([] if args.skip_large else [(100, 2000)])

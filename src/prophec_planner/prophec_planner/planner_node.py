@@ -41,7 +41,6 @@ from prophec_msgs_py.ros_adapter import (
     make_publisher,
     make_subscription,
     pose_stamped,
-    start_room_of,
     string_msg,
 )
 from prophec_msgs_py.search import EpisodeState
@@ -275,7 +274,7 @@ class PlannerNode(Node):
         tried = frozenset(self.observations[i].node_reached for i in range(k))
         reached = [self.observations[i].node_reached for i in range(k) if self.observations[i].reached]
         try:
-            robot_node = reached[-1] if reached else start_room_of(request, graph)
+            robot_node = reached[-1] if reached else messages.start_room_of(request, graph)
         except ValueError as exc:
             self._status(EpisodeState.FAILED, str(exc))
             return

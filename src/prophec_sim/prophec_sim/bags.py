@@ -22,7 +22,6 @@ planner changes.
 
 from __future__ import annotations
 
-import io
 import logging
 import math
 import os
@@ -39,7 +38,7 @@ from typing import Any
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
+from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig
 from prophec_msgs_py.topics import Durability, QosSpec, Reliability, TopicSpec
 
@@ -768,14 +767,11 @@ class VerifyResult:
 
 
 def start_room_of(request: messages.SearchRequest, graph: SceneGraph) -> str:
-    """Same rule as ``prophec_msgs_py.ros_adapter.start_room_of`` (which imports rclpy): the request's
-    start room, else the one explored room before any check."""
-    if request.start_room:
-        return request.start_room
-    explored = [n.id for n in graph.of_class(NodeClass.ROOM) if n.explored]
-    if len(explored) != 1:
-        raise BagError(f"cannot tell the start room: explored rooms are {explored} and the request names none")
-    return explored[0]
+    """``messages.start_room_of`` with its fault as a ``BagError`` (the bag's request is at fault)."""
+    try:
+        return messages.start_room_of(request, graph)
+    except ValueError as err:
+        raise BagError(str(err)) from None
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:

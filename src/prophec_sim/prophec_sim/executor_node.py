@@ -46,7 +46,6 @@ from prophec_msgs_py.ros_adapter import (
     make_subscription,
     path_msg,
     pose_stamped,
-    start_room_of,
     string_msg,
     yaw_between,
 )
@@ -265,7 +264,7 @@ class ExecutorNode(Node):
         for index in sorted(self.observations, reverse=True):
             if self.observations[index].reached:
                 return self.observations[index].node_reached
-        return start_room_of(self.request, self.tracker.graph)
+        return messages.start_room_of(self.request, self.tracker.graph)
 
     def _start(self, goal: messages.LeafGoal) -> None:
         graph = self.tracker.graph

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import re
 import statistics
 import sys
@@ -40,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from prophec_msgs_py import messages, topics
+from prophec_sim.hardening import long_run
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
 log = logging.getLogger(__name__)
@@ -59,8 +59,6 @@ STARTUP_TIMEOUT_S = 60.0
 EPISODE_TIMEOUT_S = 90.0
 #: Wait for observations trailing the terminal status (s).
 LATE_MESSAGE_TIMEOUT_S = 5.0
-#: Relative tolerance of path lengths compared with the runner.
-PATH_LENGTH_REL_TOL = 1e-6
 #: Extra share of a drive's duration the kill delay may reach past the arrival (kills land while
 #: checking / planning too, not only while driving).
 DELAY_OVERSHOOT = 0.5
@@ -106,13 +104,6 @@ def runner_result(settings: SoakSettings, request: messages.SearchRequest) -> An
     return run_episode(house, problem, request.method, request.planner)
 
 
-def distinct_by_index(items: Sequence[Any]) -> dict[int, Any]:
-    out: dict[int, Any] = {}
-    for item in items:
-        out.setdefault(item.decision_index, item)
-    return dict(sorted(out.items()))
-
-
 def compare_with_runner(
     result: Any,
     status: messages.EpisodeStatus | None,
@@ -120,29 +111,9 @@ def compare_with_runner(
     observations: Mapping[int, messages.Observation],
     all_goals: Sequence[messages.LeafGoal] = (),
 ) -> list[str]:
-    """Differences between an episode over DDS and the runner's result (empty: identical)."""
-    if status is None:
-        return ["no terminal status"]
-    problems = []
-    leaves = [goals[i].node_id for i in sorted(goals)]
-    if leaves != list(result.leaves_visited):
-        problems.append(f"goals {leaves} != runner {list(result.leaves_visited)}")
-    if status.state is not result.outcome:
-        problems.append(f"state {status.state.value} != runner {result.outcome.value} ({status.reason})")
-    if status.decisions != result.leaf_steps:
-        problems.append(f"{status.decisions} decisions != runner {result.leaf_steps}")
-    for step in result.steps:
-        obs = observations.get(step.index)
-        if obs is None:
-            problems.append(f"no observation {step.index}")
-            continue
-        if (obs.node_reached, obs.reached, obs.found) != (step.leaf, step.reached, step.found):
-            problems.append(f"observation {step.index} {obs.summary()} != runner {step.leaf} {step.reached} {step.found}")
-        if set(obs.revealed_node_ids) != set(step.revealed):
-            problems.append(f"observation {step.index} revealed other nodes than the runner")
-        if step.reached and not math.isclose(obs.path_length_m, step.astar_m, rel_tol=PATH_LENGTH_REL_TOL):
-            problems.append(f"observation {step.index}: {obs.path_length_m} m != runner {step.astar_m} m")
-    for goal in all_goals:  # every re-sent or re-decided goal repeats the same decision
+    """``long_run.compare_with_runner``, plus: every re-sent or re-decided goal repeats its decision."""
+    problems = long_run.compare_with_runner(result, status, goals, observations)
+    for goal in all_goals:
         first = goals.get(goal.decision_index)
         if first is not None and goal.node_id != first.node_id:
             problems.append(f"goal {goal.decision_index} published as {first.node_id} and {goal.node_id}")
@@ -219,9 +190,13 @@ class SuiteRun:
         self.monitor.publish(topics.SEARCH_REQUEST, request)
 
     def goals(self, episode_id: str) -> dict[int, messages.LeafGoal]:
+        from prophec_sim.suite import distinct_by_index
+
         return distinct_by_index(self.monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
 
     def observations(self, episode_id: str) -> dict[int, messages.Observation]:
+        from prophec_sim.suite import distinct_by_index
+
         return distinct_by_index(self.monitor.of(topics.OBSERVATION, messages.Observation, episode_id))
 
     def terminal(self, episode_id: str) -> messages.EpisodeStatus | None:
