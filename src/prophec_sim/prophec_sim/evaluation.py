@@ -964,25 +964,22 @@ def _summary_dict(summary: MethodSummary) -> dict[str, Any]:
 
 # -- via ROS ------------------------------------------------------------------------------------------
 
-#: Fallback private ROS domain for --via-ros when ``prophec_sim.ros_env`` (domain locks) is missing.
-ROS_DOMAIN_BASE = 20
-ROS_DOMAIN_SPAN = 20
 #: Seconds for the three nodes to start and discover the probe, and for one episode over DDS.
 ROS_STARTUP_TIMEOUT_S = 60.0
 ROS_EPISODE_TIMEOUT_S = 120.0
-#: Seconds a node gets to exit after SIGINT before it is killed.
-ROS_STOP_TIMEOUT_S = 10.0
-#: Probe spin granularity (s).
-ROS_SPIN_STEP_S = 0.05
-#: The node modules (each started as ``python -m <module> --ros-args ...``).
-ROS_NODE_MODULES = ("prophec_sim.sim_node", "prophec_sim.executor_node", "prophec_planner.planner_node")
+#: The node modules and their log names (each started as ``python -m <module> --ros-args ...``).
+ROS_NODE_MODULES = (
+    ("prophec_sim.sim_node", "sim"),
+    ("prophec_sim.executor_node", "executor"),
+    ("prophec_planner.planner_node", "planner"),
+)
 
 
-def _sim_parameters(source: HouseSource, spec: ProblemSpec) -> list[str]:
+def _sim_parameters(source: HouseSource, spec: ProblemSpec) -> dict[str, Any]:
     if spec.house_ref.startswith(GENERATOR_PREFIX):
-        return ["-p", f"house_seed:={int(spec.house_ref[len(GENERATOR_PREFIX):])}"]
+        return {"house_seed": int(spec.house_ref[len(GENERATOR_PREFIX):])}
     assert source.dataset_dir is not None
-    return ["-p", f"dataset_file:={(Path(source.dataset_dir) / spec.house_ref).resolve()}"]
+    return {"dataset_file": str((Path(source.dataset_dir) / spec.house_ref).resolve())}
 
 
 def verify_via_ros(
@@ -990,83 +987,35 @@ def verify_via_ros(
 ) -> list[str]:
     """Run every (scenario, method) of ``problems`` through the three ROS nodes and compare with ``rows``.
 
-    Per problem the sim, executor and planner nodes start as processes (private ROS_DOMAIN_ID,
-    loopback discovery) and the episodes are requested one after another; the leaf goals in decision
-    order, the terminal state and the decision count must equal the pure-Python runner's. Returns one
-    line per mismatch (empty: all equal). Imports rclpy, so only called on request.
+    Per problem the sim, executor and planner nodes start as processes (``prophec_sim.suite``; a
+    private ROS_DOMAIN_ID unless the caller chose one, loopback discovery) and the episodes are
+    requested one after another; the leaf goals in decision order, the terminal state and the decision
+    count must equal the pure-Python runner's. Returns one line per mismatch (empty: all equal).
+    Imports rclpy, so only called on request.
     """
-    import signal
-    import subprocess
+    from prophec_msgs_py import messages, topics
+    from prophec_sim.ros_env import claim_domain, private_ros_environment
 
     domain_lock = None
-    if "ROS_DOMAIN_ID" not in os.environ:  # else the caller (e.g. tools/run_tests.py) chose one
-        try:
-            from prophec_sim.ros_env import claim_domain, private_ros_environment
-
-            domain, domain_lock = claim_domain()
-            private_ros_environment(domain, log_dir / "ros")
-        except ImportError:
-            os.environ["ROS_DOMAIN_ID"] = str(ROS_DOMAIN_BASE + os.getpid() % ROS_DOMAIN_SPAN)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    if "ROS_DOMAIN_ID" in os.environ:  # the caller (e.g. tools/run_tests.py) chose one
+        private_ros_environment(int(os.environ["ROS_DOMAIN_ID"]), log_dir / "ros")
+    else:
+        domain, domain_lock = claim_domain()
+        private_ros_environment(domain, log_dir / "ros")
     LOG.info("via ROS: ROS_DOMAIN_ID=%s, discovery LOCALHOST, node logs in %s", os.environ["ROS_DOMAIN_ID"], log_dir)
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-
-    from prophec_msgs_py import messages, topics
-    from prophec_msgs_py.ros_adapter import make_publisher, make_subscription, string_msg
+    from prophec_sim.suite import ProcessGroup, SuiteMonitor, distinct_by_index
 
     by_key = {row_key(r): r for r in rows}
-    log_dir.mkdir(parents=True, exist_ok=True)
     mismatches: list[str] = []
-    context = Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("prophec_evaluate_probe", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    statuses: list[Any] = []
-    goals: list[Any] = []
-
-    def collect(into: list[Any]) -> Callable[[Any], None]:
-        def callback(msg: Any) -> None:
-            try:
-                into.append(messages.decode(msg.data))
-            except messages.MessageError as err:
-                LOG.warning("via ROS: undecodable message: %s", err)
-        return callback
-
-    make_subscription(node, topics.EPISODE_STATUS, collect(statuses))
-    make_subscription(node, topics.LEAF_GOAL, collect(goals))
-    publisher = make_publisher(node, topics.SEARCH_REQUEST)
-
-    def spin_until(predicate: Callable[[], Any], timeout_s: float) -> Any:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            value = predicate()
-            if value:
-                return value
-            executor.spin_once(timeout_sec=ROS_SPIN_STEP_S)
-        return predicate()
-
-    def terminal(episode_id: str) -> Any:
-        for status in reversed(statuses):
-            if isinstance(status, messages.EpisodeStatus) and status.episode_id == episode_id and status.state.terminal:
-                return status
-        return None
-
+    monitor = SuiteMonitor("prophec_evaluate_probe")
     try:
         for spec in problems:
-            processes: list[tuple[subprocess.Popen[bytes], Any]] = []
+            group = ProcessGroup(log_dir / spec.problem_id)
             try:
-                for module in ROS_NODE_MODULES:
-                    args = [sys.executable, "-m", module, "--ros-args"]
-                    if module == "prophec_sim.sim_node":
-                        args += _sim_parameters(options.source, spec)
-                    log = open(log_dir / f"{spec.problem_id}-{module.rsplit('.', 1)[-1]}.log", "ab")  # noqa: SIM115
-                    env = dict(os.environ, PYTHONUNBUFFERED="1")
-                    processes.append((subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env), log))
-                if not spin_until(lambda: publisher.get_subscription_count() >= len(ROS_NODE_MODULES), ROS_STARTUP_TIMEOUT_S):
+                for module, name in ROS_NODE_MODULES:
+                    params = _sim_parameters(options.source, spec) if name == "sim" else {}
+                    group.start(module, name, params=params)
+                if not monitor.wait_for_subscribers(topics.SEARCH_REQUEST, len(ROS_NODE_MODULES), ROS_STARTUP_TIMEOUT_S):
                     mismatches.append(f"{spec.problem_id}: the nodes did not subscribe within {ROS_STARTUP_TIMEOUT_S} s (logs in {log_dir})")
                     continue
                 for scenario in options.scenarios:
@@ -1077,8 +1026,8 @@ def verify_via_ros(
                             episode_id=episode_id, target=spec.target, method=method, scenario=scenario,
                             start_room=spec.start_room, planner=replace(options.config, seed=spec.seed),
                         )
-                        publisher.publish(string_msg(request))
-                        status = spin_until(lambda: terminal(episode_id), ROS_EPISODE_TIMEOUT_S)
+                        monitor.publish(topics.SEARCH_REQUEST, request)
+                        status = monitor.spin_until(lambda: monitor.terminal_status(episode_id), ROS_EPISODE_TIMEOUT_S)
                         row = by_key.get(key)
                         if status is None:
                             mismatches.append(f"{episode_id}: no terminal status within {ROS_EPISODE_TIMEOUT_S} s")
@@ -1086,11 +1035,8 @@ def verify_via_ros(
                         if row is None:
                             mismatches.append(f"{episode_id}: no pure-Python row to compare with")
                             continue
-                        first: dict[int, str] = {}
-                        for goal in goals:
-                            if isinstance(goal, messages.LeafGoal) and goal.episode_id == episode_id:
-                                first.setdefault(goal.decision_index, goal.node_id)
-                        ros_leaves = [first[i] for i in sorted(first)]
+                        goals = distinct_by_index(monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
+                        ros_leaves = [goal.node_id for goal in goals.values()]
                         runner_leaves = [v for v in str(row["leaves_visited"]).split(LIST_SEPARATOR) if v]
                         if ros_leaves != runner_leaves:
                             mismatches.append(f"{episode_id}: ROS goals {ros_leaves} != runner {runner_leaves}")
@@ -1101,19 +1047,9 @@ def verify_via_ros(
                             )
                         LOG.info("via ROS: %s %s after %d decisions", episode_id, status.state.value, status.decisions)
             finally:
-                for process, log in processes:
-                    if process.poll() is None:
-                        process.send_signal(signal.SIGINT)
-                        try:
-                            process.wait(timeout=ROS_STOP_TIMEOUT_S)
-                        except subprocess.TimeoutExpired:
-                            process.kill()
-                            process.wait(timeout=ROS_STOP_TIMEOUT_S)
-                    log.close()
+                group.close()
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        monitor.close()
         if domain_lock is not None:
             domain_lock.close()
     return mismatches

@@ -96,12 +96,10 @@ class SoakSettings:
 
 
 def runner_result(settings: SoakSettings, request: messages.SearchRequest) -> Any:
-    from prophec_sim.episode import Problem, run_episode
+    """``long_run.runner_result`` on the campaign's generated house."""
     from prophec_sim.generator import generate_house
 
-    house = generate_house(settings.house_seed)
-    problem = Problem(request.start_room or house.rooms()[0], request.target, request.scenario)
-    return run_episode(house, problem, request.method, request.planner)
+    return long_run.runner_result(generate_house(settings.house_seed), request)
 
 
 def compare_with_runner(
