@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -23,3 +24,14 @@ def dataset_dir() -> Path:
     if not (path / "house_0000.json").is_file():
         pytest.skip(f"data set not found at {path} (set PROPHEC_DATASET to its folder)")
     return path
+
+
+@pytest.fixture
+def private_dataset(dataset_dir: Path, tmp_path: Path) -> Path:
+    """tmp_path/data holding house_0000 (JSON + PNG) copied from the data set: a data-set folder a
+    test may corrupt, symlink or extend (nothing is ever written into the shared data set)."""
+    folder = tmp_path / "data"
+    folder.mkdir()
+    for suffix in ("json", "png"):
+        shutil.copyfile(dataset_dir / f"house_0000.{suffix}", folder / f"house_0000.{suffix}")
+    return folder

@@ -290,16 +290,6 @@ def test_error_reports_about_hostile_payloads_stay_bounded() -> None:
 # -- the data-set loader stays inside its directory -----------------------------------------------
 
 
-@pytest.fixture
-def private_dataset(dataset_dir: Path, tmp_path: Path) -> Path:
-    """tmp_path/data with house_0000 (JSON + PNG) copied from the data set."""
-    folder = tmp_path / "data"
-    folder.mkdir()
-    for suffix in ("json", "png"):
-        shutil.copyfile(dataset_dir / f"house_0000.{suffix}", folder / f"house_0000.{suffix}")
-    return folder
-
-
 def _outside(tmp_path: Path, folder: Path) -> Path:
     outside = tmp_path / "outside"
     outside.mkdir(exist_ok=True)

@@ -163,13 +163,9 @@ def test_ways_to_name_a_house(dataset_dir: Path) -> None:
 
 
 @pytest.fixture
-def house_copy(dataset_dir: Path, tmp_path: Path) -> Path:
-    """tmp_path/data/house_0000.json + its PNG (a private data-set directory)."""
-    folder = tmp_path / "data"
-    folder.mkdir()
-    for suffix in ("json", "png"):
-        shutil.copyfile(dataset_dir / f"house_0000.{suffix}", folder / f"house_0000.{suffix}")
-    return folder / "house_0000.json"
+def house_copy(private_dataset: Path) -> Path:
+    """tmp_path/data/house_0000.json + its PNG (a private data-set directory, root conftest)."""
+    return private_dataset / "house_0000.json"
 
 
 def _edit(path: Path, change) -> None:  # type: ignore[no-untyped-def]
