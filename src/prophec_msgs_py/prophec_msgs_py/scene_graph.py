@@ -161,7 +161,7 @@ class SceneGraph:
     and raises ``SceneGraphError`` naming the first fault.
     """
 
-    __slots__ = ("_nodes", "_edges", "_index", "_distance_cache")
+    __slots__ = ("_nodes", "_edges", "_index", "_distance_cache", "_distance_index")
 
     def __init__(self, nodes: Iterable[Node], edges: Iterable[Edge] = ()) -> None:
         node_map: dict[str, Node] = {}
@@ -177,6 +177,7 @@ class SceneGraph:
         self._edges: tuple[Edge, ...] = tuple(edge_map.values())
         self._index = self._build_index()
         self._distance_cache: tuple[tuple[str, ...], np.ndarray] | None = None
+        self._distance_index: Mapping[str, int] = {}
 
     # -- construction and validation -------------------------------------------------------------
 
@@ -363,14 +364,15 @@ class SceneGraph:
             matrix = dijkstra(adjacency, directed=False)
             matrix.setflags(write=False)
             self._distance_cache = (ids, matrix)
+            self._distance_index = position
         return self._distance_cache
 
     def distance(self, a: str, b: str) -> float:
         """Shortest-path distance in metres between two nodes over the scene graph."""
-        ids, matrix = self.distance_matrix()
+        _, matrix = self.distance_matrix()
         self.node(a)
         self.node(b)
-        return float(matrix[ids.index(a), ids.index(b)])
+        return float(matrix[self._distance_index[a], self._distance_index[b]])
 
 
 #: Smallest edge weight kept in the distance graph (metres): coincident nodes stay connected.
