@@ -12,11 +12,8 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
-from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -96,15 +93,13 @@ def record_episode(base: Path, episode_id: str, speed_mps: float, kill_after_goa
             assert probe.spin_until(lambda: kill_after_goal in goals(), EPISODE_TIMEOUT_S), group.logs()
             assert probe.terminal_status(episode_id) is None, "episode ended before the kill: lower KILL_SPEED_MPS"
             group.kill(recorder)
-        status = probe.spin_until(lambda: probe.terminal_status(episode_id), EPISODE_TIMEOUT_S)
+        status = probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S, LATE_MESSAGE_TIMEOUT_S)
         assert status is not None, group.logs()
-        observations = lambda: distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, episode_id))  # noqa: E731
-        probe.spin_until(lambda: len(observations()) >= status.decisions, LATE_MESSAGE_TIMEOUT_S)
         if kill_after_goal is None:
             assert bags.wait_until_recorded(bag, episode_id, LATE_MESSAGE_TIMEOUT_S), recorder.output()
             assert recorder.stop(signal.SIGINT) == 0, recorder.output()
         seen = {name: len(items) for name, items in {**probe.received, **probe.raw}.items()}
-        return Recorded(bag, request, goals(), observations(), status, recorder.output(), seen)
+        return Recorded(bag, request, goals(), distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, episode_id)), status, recorder.output(), seen)
     finally:
         probe.close()
         group.close()
@@ -246,7 +241,7 @@ def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Reco
                 "--lockstep", "--wait-subscribers", "1", "--linger", "0.5"]
         player = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
-            status = probe.spin_until(lambda: probe.terminal_status("bag-1"), PLAYER_TIMEOUT_S)
+            status = probe.wait_for_episode("bag-1", PLAYER_TIMEOUT_S)
             output, _ = player.communicate(timeout=PLAYER_TIMEOUT_S)
         finally:
             if player.poll() is None:

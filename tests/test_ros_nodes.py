@@ -110,10 +110,8 @@ class Suite:
         return request
 
     def wait_terminal(self, episode_id: str, timeout_s: float = EPISODE_TIMEOUT_S) -> messages.EpisodeStatus:
-        status = self.probe.spin_until(lambda: self.probe.terminal_status(episode_id), timeout_s)
+        status = self.probe.wait_for_episode(episode_id, timeout_s, LATE_MESSAGE_TIMEOUT_S)
         assert status is not None, f"episode {episode_id} did not end within {timeout_s} s\n{self.group.logs()}"
-        # Status and observations travel on different topics: let the last observations arrive too.
-        self.probe.spin_until(lambda: len(self.observations(episode_id)) >= status.decisions, LATE_MESSAGE_TIMEOUT_S)
         return status
 
     def goals(self, episode_id: str) -> dict[int, messages.LeafGoal]:

@@ -150,6 +150,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return monitor.terminal_status(episode_id)
 
         status = monitor.spin_until(progress, args.timeout_s)
+        if status is not None:
+            status = monitor.wait_for_episode(episode_id, args.timeout_s)
+            progress()  # print what trailed the status
         if status is None:
             log.error("no terminal episode status within %.0f s; logs in %s", args.timeout_s, group.log_dir)
             return 1

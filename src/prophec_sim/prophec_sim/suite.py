@@ -38,6 +38,8 @@ def shm_clean() -> None:
 
 #: Seconds a node gets to exit after SIGINT/SIGTERM before it is killed.
 STOP_TIMEOUT_S = 10.0
+#: How long goals and observations may trail an episode's terminal status (s).
+TRAILING_MESSAGE_TIMEOUT_S = 5.0
 #: Probe spin granularity (s).
 SPIN_STEP_S = 0.05
 
@@ -234,6 +236,21 @@ class SuiteMonitor:
             if status.state.terminal:
                 return status
         return None
+
+    def wait_for_episode(self, episode_id: str, timeout_s: float,
+                         trailing_s: float = TRAILING_MESSAGE_TIMEOUT_S) -> Any:
+        """The episode's terminal status (None on timeout), once the goals and observations of all its
+        decisions have arrived too (they travel on other topics and may be processed after the status;
+        at most ``trailing_s`` more)."""
+        status = self.spin_until(lambda: self.terminal_status(episode_id), timeout_s)
+        if status is not None:
+            def complete() -> bool:
+                goals = distinct_by_index(self.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
+                observations = distinct_by_index(self.of(topics.OBSERVATION, messages.Observation, episode_id))
+                return min(len(goals), len(observations)) >= status.decisions
+
+            self.spin_until(complete, trailing_s)
+        return status
 
     def paths(self) -> list[tuple[Point, ...]]:
         """The A* paths the executor published, in order, as map-frame points."""
