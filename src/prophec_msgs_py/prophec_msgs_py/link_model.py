@@ -3,7 +3,7 @@
 One type serves three users: the household generator samples houses from it, the planner's
 hallucination completes partially observed graphs with it, and the domain-prior baseline scores
 leaves with it. It is either fitted from a set of houses (``prophec_msgs_py.statistics``) or read from
-the project's own generator tables (``LinkModel.default()``, the embedded default).
+the project's own generator tables (``household_tables.default_link_model()``, the embedded default).
 
 All distributions are conditional probability tables stored as nested mappings
 ``{given: {outcome: probability}}``; every row sums to 1 (checked by ``validate``).
@@ -148,13 +148,6 @@ class LinkModel:
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.to_dict(), indent=1, sort_keys=True), encoding="utf-8")
-
-    @classmethod
-    def default(cls) -> LinkModel:
-        """The project's own household generator tables (embedded default world)."""
-        from prophec_msgs_py.household_tables import default_link_model
-
-        return default_link_model()
 
 
 def _check_row(name: str, row: Mapping[str, float]) -> None:

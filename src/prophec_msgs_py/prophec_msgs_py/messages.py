@@ -39,12 +39,37 @@ from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, fields, is_dataclass
 from enum import Enum
 from types import MappingProxyType, NoneType, UnionType
-from typing import Annotated, Any, ClassVar, Protocol, TypeVar, Union, get_args, get_origin, get_type_hints, overload
+from typing import (
+    Annotated,
+    Any,
+    ClassVar,
+    Protocol,
+    TypeVar,
+    Union,
+    get_args,
+    get_origin,
+    get_type_hints,
+    overload,
+)
 
 import numpy as np
 
-from prophec_msgs_py.scene_graph import MAP_FRAME, Edge, Node, NodeClass, Point, SceneGraph, SceneGraphError
-from prophec_msgs_py.search import ConfigError, EpisodeState, Method, PlannerConfig, Scenario
+from prophec_msgs_py.scene_graph import (
+    MAP_FRAME,
+    Edge,
+    Node,
+    NodeClass,
+    Point,
+    SceneGraph,
+    SceneGraphError,
+)
+from prophec_msgs_py.search import (
+    ConfigError,
+    EpisodeState,
+    Method,
+    PlannerConfig,
+    Scenario,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -454,17 +479,13 @@ def _mapping_decoder(key: Decoder, item: Decoder, length: Length) -> Decoder:
     return decode_mapping
 
 
-#: Semantic checks for dataclasses defined elsewhere, run after a value is built.
-_POST_DECODE: dict[type, Callable[[Any], None]] = {}
-
-
 def _dataclass_decoder(cls: type) -> Decoder:
     specs = _field_specs(cls)
     decoders = [(spec, _decoder(spec.hint)) for spec in specs]
     allowed = {spec.wire for spec in specs}
+    attributes = {spec.attr: spec.wire for spec in specs}
     reserved = {"schema"} if issubclass(cls, Message) else set()
     expected = ", ".join(spec.wire for spec in specs)
-    post = _POST_DECODE.get(cls)
     check = cls._check if issubclass(cls, Message) else None
 
     def decode_dataclass(value: Any) -> Any:
@@ -486,10 +507,13 @@ def _dataclass_decoder(cls: type) -> Decoder:
                 raise _Fault("missing required field", f".{spec.wire}")
         try:
             obj = cls(**kwargs)
+        except ConfigError as exc:  # "<field>: reason" from PlannerConfig.__post_init__
+            name, sep, reason = str(exc).partition(": ")
+            if sep and name in attributes:
+                raise _Fault(reason, f".{attributes[name]}") from None
+            raise _Fault(str(exc)) from None
         except (ValueError, TypeError) as exc:  # SceneGraphError and friends from __post_init__
             raise _Fault(str(exc)) from None
-        if post is not None:
-            post(obj)
         if check is not None:
             check(obj)
         return obj
@@ -497,18 +521,6 @@ def _dataclass_decoder(cls: type) -> Decoder:
     return decode_dataclass
 
 
-def _check_planner_config(config: PlannerConfig) -> None:
-    """Run ``PlannerConfig.validate`` and point its ``ConfigError`` at the offending field."""
-    try:
-        config.validate()
-    except ConfigError as exc:
-        name, sep, reason = str(exc).partition(": ")
-        if sep and name in PlannerConfig.field_names():
-            raise _Fault(reason, f".{name}") from None
-        raise _Fault(str(exc)) from None
-
-
-_POST_DECODE[PlannerConfig] = _check_planner_config
 
 
 # -- encoder compilation (typed values -> JSON-ready values) --------------------------------------

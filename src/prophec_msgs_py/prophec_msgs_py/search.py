@@ -77,6 +77,9 @@ class PlannerConfig:
         max_furniture_per_room: hallucinated furniture per unexplored room, at most.
         max_decisions: an episode fails after this many decisions.
         seed: master seed; each decision derives its own streams from it.
+
+    Every instance is valid: the checks run in ``__post_init__`` (and so in ``dataclasses.replace``),
+    so code downstream of where a config enters never re-validates one.
     """
 
     horizon: int = 3
@@ -90,7 +93,7 @@ class PlannerConfig:
     max_decisions: int = 200
     seed: int = 0
 
-    def validate(self) -> PlannerConfig:
+    def __post_init__(self) -> None:
         positive_ints = ("horizon", "trajectories", "hallucinations", "max_rooms", "max_decisions")
         for name in positive_ints:
             value = getattr(self, name)
@@ -109,7 +112,6 @@ class PlannerConfig:
                 raise ConfigError(f"{name}: {value!r} must be a finite number >= 0")
         if not math.isfinite(self.temperature) or self.temperature <= 0:
             raise ConfigError(f"temperature: {self.temperature!r} must be a finite number > 0")
-        return self
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

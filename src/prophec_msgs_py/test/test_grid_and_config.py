@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from prophec_msgs_py.link_model import LinkModel, LinkModelError
 from prophec_msgs_py.occupancy_grid import GridError, OccupancyGrid
 from prophec_msgs_py.search import ConfigError, PlannerConfig
@@ -26,14 +25,14 @@ def test_image_rows_flip_into_the_map_frame() -> None:
 
 
 def test_planner_config_names_the_bad_parameter() -> None:
-    assert PlannerConfig().validate().horizon == 3
+    assert PlannerConfig().horizon == 3
     for bad, name in [({"horizon": 0}, "horizon"), ({"temperature": 0.0}, "temperature"),
                       ({"eta_per_m": float("nan")}, "eta_per_m"), ({"seed": -1}, "seed"),
                       ({"trajectories": True}, "trajectories"),
                       ({"hallucinations": 10**7}, "hallucinations: 10000000 is above the maximum 1000"),
                       ({"max_decisions": 10**6}, "max_decisions")]:
         with pytest.raises(ConfigError, match=name):
-            PlannerConfig(**bad).validate()
+            PlannerConfig(**bad)
 
 
 def _tiny_model(**overrides) -> dict:

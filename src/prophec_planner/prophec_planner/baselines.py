@@ -11,18 +11,17 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
-
 from prophec_msgs_py.search import Method, PlannerConfig
-from prophec_planner.priors import softmax_belief
-from prophec_planner.planner import (
-    ContextScorer,
+
+from prophec_planner.decision import (
     Decision,
     SearchState,
-    StructureCache,
     decision_seed_sequence,
     derived_seed,
     untried_candidates,
 )
+from prophec_planner.leaf_scoring import ContextScorer, StructureCache
+from prophec_planner.priors import softmax_belief
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -34,7 +33,7 @@ class RandomPlanner:
     method = Method.RANDOM
 
     def __init__(self, config: PlannerConfig) -> None:
-        self.config = config.validate()
+        self.config = config
 
     def decide(self, state: SearchState) -> Decision:
         started = time.perf_counter()
@@ -57,7 +56,7 @@ class GreedyPlanner:
 
     def __init__(self, method: Method, config: PlannerConfig, prior: Prior) -> None:
         self.method = Method(method)
-        self.config = config.validate()
+        self.config = config
         self.prior = prior
         self.scorer = ContextScorer(prior)
         self._structures = StructureCache()

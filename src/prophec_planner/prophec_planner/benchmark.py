@@ -24,13 +24,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from prophec_msgs_py.house import House
+from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
-from prophec_planner.planner import NoCandidateLeaves, ProphecPlanner, SearchState
+
+from prophec_planner.decision import NoCandidateLeaves, SearchState
+from prophec_planner.planner import ProphecPlanner
 
 LOG = logging.getLogger(__name__)
 
@@ -208,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from prophec_planner.priors import make_prior
 
-    link_model = LinkModel.default()
+    link_model = default_link_model()
     config = PlannerConfig(seed=args.seed)
     prior = make_prior(args.prior, link_model, config.similarity_scale)
     method = PRIOR_METHOD[args.prior]

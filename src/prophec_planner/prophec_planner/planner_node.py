@@ -26,10 +26,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rclpy.node import Node
-from std_msgs.msg import String
-
-from prophec_msgs_py import messages, topics
+from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.ros_adapter import (
     Backlog,
@@ -44,8 +41,17 @@ from prophec_msgs_py.ros_adapter import (
     string_msg,
 )
 from prophec_msgs_py.search import EpisodeState
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from prophec_msgs_py import messages, topics
+from prophec_planner.decision import (
+    NoCandidateLeaves,
+    SearchState,
+    observed_target_container,
+)
+from prophec_planner.factory import make_planner
 from prophec_planner.markers import belief_markers, scene_graph_markers
-from prophec_planner.planner import NoCandidateLeaves, SearchState, make_planner, observed_target_container
 
 #: Period of the planner's decision loop (s).
 TICK_PERIOD_S = 0.05
@@ -92,7 +98,7 @@ class PlannerNodeConfig:
 def load_link_model(path: str) -> LinkModel:
     try:
         if not path:
-            return LinkModel.default()
+            return default_link_model()
         return LinkModel.load(path)
     except (ValueError, OSError) as exc:
         raise NodeConfigError(f"link_model_file {path!r}: {exc}") from exc
@@ -133,7 +139,7 @@ class PlannerNode(Node):
         if request is None or (self.request is not None and request.episode_id == self.request.episode_id):
             return
         try:
-            planner = make_planner(request.method, request.planner.validate(), self.link_model)
+            planner = make_planner(request.method, request.planner, self.link_model)
         except ValueError as exc:
             self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {exc}", msg.data)
             return

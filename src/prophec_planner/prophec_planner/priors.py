@@ -60,6 +60,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
+from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.search import Method
 
 from prophec_planner.embeddings import (
@@ -419,7 +420,7 @@ def make_prior(
 ) -> Prior:
     """Build a prior. Language priors share the process-wide model and embedding cache per model;
     the model itself loads on the first ``logits`` call. The domain prior uses ``link_model`` or,
-    when None, ``LinkModel.default()``."""
+    when None, ``default_link_model()``."""
     try:
         kind = PriorKind(kind)
     except ValueError:
@@ -429,9 +430,6 @@ def make_prior(
         return UniformPrior()
     if kind is PriorKind.DOMAIN:
         if link_model is None:
-            try:
-                link_model = LinkModel.default()
-            except ImportError as err:
-                raise PriorUnavailable(f"domain prior: the default link model is unavailable ({err})") from None
+            link_model = default_link_model()
         return DomainPrior(link_model)
     return LanguagePrior(kind, embedding_model(kind.value), similarity_scale, negative)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import pytest
-
 from prophec_msgs_py.dataset import iter_houses
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
-from prophec_planner.planner import SearchState, make_planner
+from prophec_planner.decision import SearchState
+from prophec_planner.factory import make_planner
 from prophec_sim.episode import default_start_room
 from prophec_sim.world import World
 

@@ -8,22 +8,24 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pytest
-
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 from prophec_planner.baselines import GreedyPlanner, RandomPlanner
-from prophec_planner.hallucination import HallucinationTables, hallucinate, to_scene_graph
-from prophec_planner.planner import (
-    ContextScorer,
+from prophec_planner.decision import (
     Decision,
     NoCandidateLeaves,
     PlannerError,
-    ProphecPlanner,
     SearchState,
-    _completion_logits,
-    make_planner,
 )
+from prophec_planner.factory import make_planner
+from prophec_planner.hallucination import (
+    HallucinationTables,
+    hallucinate,
+    to_scene_graph,
+)
+from prophec_planner.leaf_scoring import ContextScorer
+from prophec_planner.planner import ProphecPlanner, _completion_logits
 
 DOOR = ((0.0, 0.0),)  # rooms of the fully known scenario carry doorways: nothing to hallucinate
 
@@ -271,7 +273,9 @@ def test_prior_is_called_once_per_new_context() -> None:
 
 def test_completion_logits_match_the_prior_on_the_completed_graph() -> None:
     """Cached logits of a completion equal the domain prior run on the completion as a SceneGraph."""
-    from prophec_planner.priors import DomainPrior  # the real prior whose logits depend on room contents
+    from prophec_planner.priors import (
+        DomainPrior,  # the real prior whose logits depend on room contents
+    )
 
     model = link_model()
     prior = DomainPrior(model)
@@ -280,7 +284,7 @@ def test_completion_logits_match_the_prior_on_the_completed_graph() -> None:
     candidates = list(graph.candidate_leaves())
     tables = HallucinationTables(model)
     scorer = ContextScorer(prior)
-    from prophec_planner.planner import leaf_key
+    from prophec_planner.leaf_scoring import leaf_key
 
     known = scorer.known(graph, candidates, [leaf_key(graph, c) for c in candidates], "laptop")
     vocabulary = scorer.vocabulary(tables, ("house",), "laptop")

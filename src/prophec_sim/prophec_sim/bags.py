@@ -36,11 +36,12 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from prophec_msgs_py import messages, topics
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig
 from prophec_msgs_py.topics import Durability, QosSpec, Reliability, TopicSpec
+
+from prophec_msgs_py import messages, topics
 
 log = logging.getLogger(__name__)
 
@@ -102,7 +103,14 @@ def typestore() -> Any:
 
 def rosbags_qos(spec: QosSpec) -> Any:
     """A ``QosSpec`` as the rosbags ``Qos`` written to metadata.yaml (``ros2 bag play`` reuses it)."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
 
     unset = QosTime(0, 0)  # rosbag2 writes 0/0 for "default" deadline/lifespan/lease
     return Qos(
@@ -827,11 +835,16 @@ def verify_episode(record: EpisodeRecord, link_model: LinkModel | None = None,
     at the last reached goal (the start room at first). Raises ``BagError`` when the bag is
     inconsistent (an observation at another node than its goal) or lacks a decision's inputs.
     """
-    from prophec_planner.planner import NoCandidateLeaves, SearchState, make_planner, observed_target_container
+    from prophec_planner.decision import (
+        NoCandidateLeaves,
+        SearchState,
+        observed_target_container,
+    )
+    from prophec_planner.factory import make_planner
 
     request = record.request
     try:
-        config = replace(request.planner, **(overrides or {})).validate()
+        config = replace(request.planner, **(overrides or {}))
     except (ValueError, TypeError) as exc:
         raise BagError(f"episode {record.episode_id}: invalid planner parameters: {exc}") from None
     method = method or request.method

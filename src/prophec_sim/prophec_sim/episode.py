@@ -24,13 +24,14 @@ from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
-from prophec_planner.planner import (
+from prophec_planner.decision import (
     NoCandidateLeaves,
     SearchPlanner,
     SearchState,
-    make_planner,
     observed_target_container,
 )
+from prophec_planner.factory import make_planner
+
 from prophec_sim.generator import DEFAULT_HOUSE_SEED
 from prophec_sim.navigation import plan_path, plan_paths_from
 from prophec_sim.world import World
@@ -175,7 +176,6 @@ def run_episode(
     on_step: StepCallback | None = None,
 ) -> EpisodeResult:
     """Search for ``problem.target`` until found, exhausted, or ``config.max_decisions`` decisions."""
-    config.validate()
     world = World(house, problem.scenario, problem.start_room, problem.target)
     planner = planner or make_planner(method, config, link_model)
     oracle_graph_m, oracle_astar_m = oracle_distances(house, problem.start_room, world.target_containers())
@@ -277,7 +277,7 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> PlannerConfig:
-    return PlannerConfig(**{f.name: getattr(args, f.name) for f in fields(PlannerConfig)}).validate()
+    return PlannerConfig(**{f.name: getattr(args, f.name) for f in fields(PlannerConfig)})
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -59,13 +59,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from prophec_msgs_py.house import House
+from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
-from prophec_sim.bounds import DEFAULT_MAX_LEAVES, HARD_MAX_LEAVES, BoundInterval, bounded_expected_distance
-from prophec_sim.bounds import expected_cost, nearest_neighbour_completion
+
+from prophec_sim.bounds import (
+    DEFAULT_MAX_LEAVES,
+    HARD_MAX_LEAVES,
+    BoundInterval,
+    bounded_expected_distance,
+    expected_cost,
+    nearest_neighbour_completion,
+)
 
 LOG = logging.getLogger(__name__)
 
@@ -295,6 +302,7 @@ class LayoutBound:
 def layout_bound(house: House, spec: ProblemSpec, prior: Any, temperature: float, max_leaves: int) -> LayoutBound:
     """Belief of ``prior`` over the layout's candidate leaves and the optimal expected distance."""
     from prophec_planner.priors import softmax_belief
+
     from prophec_sim.world import World
 
     layout = World(house, Scenario.FULLY_KNOWN, spec.start_room, spec.target).observed
@@ -346,7 +354,7 @@ def init_worker(
 
     if multiprocessing.parent_process() is not None:  # a pool worker: its logging is unconfigured
         logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
-    link_model = LinkModel.default()
+    link_model = default_link_model()
     priors: dict[str, Any] = {}
     for method in methods:
         kind = prior_for_method(Method(method))
@@ -376,6 +384,7 @@ def _ratio(numerator: float, denominator: float) -> float:
 def run_task(spec: ProblemSpec, scenario: str, method: str) -> dict[str, Any]:
     """Run one (problem, scenario, method) episode and its bound; returns the CSV row (typed values)."""
     from prophec_planner.priors import prior_for_method
+
     from prophec_sim.episode import Problem, run_episode
 
     state = _STATE
@@ -750,7 +759,6 @@ class EvaluationOptions:
             raise EvaluationError("need at least one method and one scenario")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise EvaluationError(f"seed: {self.seed!r} must be a whole number >= 0")
-        self.config.validate()
         return self
 
     def manifest(self) -> dict[str, Any]:

@@ -269,7 +269,6 @@ def test_default_link_model_validates(model: LinkModel, tables) -> None:
     assert model.validate() is model
     assert model.source == LINK_MODEL_SOURCE
     assert default_link_model() is model  # cached
-    assert LinkModel.default() is model
     assert set(model.room_types) == set(tables.room_types) and len(model.room_types) == 9
     assert len(model.furniture_types) > 20
     assert len(model.object_types) == 40

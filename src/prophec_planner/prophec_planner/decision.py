@@ -1,0 +1,123 @@
+"""What every search planner shares: the search state a decision is made from, the decision record,
+the planner protocol, the per-decision seed contract and the validation of a state's candidates.
+
+PROPHE-C (``planner``) and the baselines (``baselines``) both build on this module, so neither
+imports the other.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
+from prophec_msgs_py.search import Method, PlannerConfig
+
+
+class PlannerError(ValueError):
+    """A search state is malformed (unknown robot node, unknown tried ids, empty target)."""
+
+
+class NoCandidateLeaves(Exception):
+    """``decide`` was called while every candidate leaf of the observed graph has been tried."""
+
+
+@dataclass(frozen=True)
+class SearchState:
+    """What a decision is made from: the observed graph only, never ground truth."""
+
+    graph: SceneGraph
+    robot_node: str
+    target: str
+    tried: frozenset[str] = frozenset()
+    decision_index: int = 0
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One decision and what it was made from (JSON-ready through ``to_dict``)."""
+
+    leaf: str
+    method: Method
+    belief: Mapping[str, float]
+    first_actions: tuple[str, ...] = ()
+    best_values: tuple[float, ...] = ()
+    planning_time_s: float = 0.0
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types; non-finite values (an unreachable best trajectory: -inf) become None."""
+        return {
+            "leaf": self.leaf,
+            "method": self.method.value,
+            "belief": {k: float(v) for k, v in self.belief.items()},
+            "first_actions": list(self.first_actions),
+            "best_values": [float(v) if math.isfinite(v) else None for v in self.best_values],
+            "planning_time_s": float(self.planning_time_s),
+            "seed": int(self.seed),
+        }
+
+    def same_choice(self, other: Decision) -> bool:
+        """Equal in everything but the planning time (determinism checks, replay verification)."""
+        mine, theirs = self.to_dict(), other.to_dict()
+        mine.pop("planning_time_s")
+        theirs.pop("planning_time_s")
+        return mine == theirs
+
+
+class SearchPlanner(Protocol):
+    method: Method
+
+    def decide(self, state: SearchState) -> Decision: ...
+
+
+def decision_seed_sequence(config: PlannerConfig, state: SearchState) -> np.random.SeedSequence:
+    """The decision's seed sequence: ``SeedSequence([config.seed, decision_index])`` (the contract)."""
+    if not isinstance(state.decision_index, int) or state.decision_index < 0:
+        raise PlannerError(f"decision_index: {state.decision_index!r} must be a whole number >= 0")
+    return np.random.SeedSequence([config.seed, state.decision_index])
+
+
+#: ``Decision.seed`` fits a signed 64-bit integer (the wire format's ``Seed``).
+SEED_MASK = 2**63 - 1
+
+
+def derived_seed(sequence: np.random.SeedSequence) -> int:
+    """The integer recorded as ``Decision.seed``: the first 64-bit word of the sequence's state,
+    masked to 63 bits. Informative (it identifies the streams); replay uses (config.seed, index)."""
+    return int(sequence.generate_state(1, dtype=np.uint64)[0]) & SEED_MASK
+
+
+def observed_target_container(graph: SceneGraph, target: str) -> str | None:
+    """The container of an already observed object of the target type, if any (lowest id).
+
+    An episode whose target is visible before any decision (an object lying in the start room) is
+    found without a step; the episode runner and the planner node both apply this rule.
+    """
+    holders = sorted(
+        parent
+        for node in graph.of_class(NodeClass.OBJECT)
+        if node.label == target and (parent := graph.parent(node.id)) is not None
+    )
+    return holders[0] if holders else None
+
+
+def untried_candidates(state: SearchState) -> tuple[str, ...]:
+    """Validate ``state`` and return its untried candidate leaves (graph order); raise if none."""
+    graph = state.graph
+    if not isinstance(state.target, str) or not state.target:
+        raise PlannerError(f"target: {state.target!r} must be a non-empty object type")
+    if state.robot_node not in graph:
+        raise PlannerError(f"robot_node {state.robot_node!r} is not in the observed graph")
+    unknown = [nid for nid in state.tried if nid not in graph]
+    if unknown:
+        raise PlannerError(f"tried ids not in the observed graph: {sorted(unknown)}")
+    candidates = tuple(nid for nid in graph.candidate_leaves() if nid not in state.tried)
+    if not candidates:
+        raise NoCandidateLeaves(
+            f"no untried candidate leaf left in the observed graph ({len(state.tried)} tried)"
+        )
+    return candidates
