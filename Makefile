@@ -24,7 +24,7 @@ $(STAMP): requirements.txt constraints.txt $(foreach p,$(PACKAGES),$(p)/setup.py
 	touch $(STAMP)
 
 demo: setup
-	$(PY) -m prophec_sim.demo $(DEMO_ARGS)
+	$(PY) -m prophec_sim.nodes.demo $(DEMO_ARGS)
 
 test: setup
 	$(PY) tools/run_tests.py $(PYTEST_ARGS)

@@ -21,7 +21,8 @@ from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
-from prophec_sim import bag_cli, bags
+from prophec_sim.bags import cli as bag_cli
+from prophec_sim.bags import episodes, playback, storage
 
 HOUSE_SEED = 7
 TARGET = "book"
@@ -42,8 +43,8 @@ REQUEST_SUBSCRIBERS = 4
 PLAYER_TIMEOUT_S = 90.0
 PLAYED_INPUTS = [topics.SEARCH_REQUEST.name, topics.SCENE_GRAPH.name, topics.OBSERVATION.name]
 
-SIM = "prophec_sim.sim_node"
-EXECUTOR = "prophec_sim.executor_node"
+SIM = "prophec_sim.nodes.sim_node"
+EXECUTOR = "prophec_sim.nodes.executor_node"
 PLANNER = "prophec_planner.planner_node"
 
 
@@ -66,7 +67,7 @@ def run_cli(*argv: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, str, s
 
 def record_episode(base: Path, episode_id: str, speed_mps: float, kill_after_goal: int | None = None) -> Recorded:
     """Recorder first, then the three nodes; the request goes out once the recorder hears every node."""
-    from prophec_sim.bag_nodes import start_recorder, wait_recorder
+    from prophec_sim.bags.ros_nodes import start_recorder, wait_recorder
 
     configure_ros_environment()
     group = ProcessGroup(base / f"logs-{episode_id}")
@@ -96,7 +97,7 @@ def record_episode(base: Path, episode_id: str, speed_mps: float, kill_after_goa
         status = probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S, LATE_MESSAGE_TIMEOUT_S)
         assert status is not None, group.logs()
         if kill_after_goal is None:
-            assert bags.wait_until_recorded(bag, episode_id, LATE_MESSAGE_TIMEOUT_S), recorder.output()
+            assert episodes.wait_until_recorded(bag, episode_id, LATE_MESSAGE_TIMEOUT_S), recorder.output()
             assert recorder.stop(signal.SIGINT) == 0, recorder.output()
         seen = {name: len(items) for name, items in {**probe.received, **probe.raw}.items()}
         return Recorded(bag, request, goals(), distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, episode_id)), status, recorder.output(), seen)
@@ -204,17 +205,17 @@ def test_verify_detects_a_changed_planner_parameter(recorded: Recorded, capsys: 
 
 @pytest.mark.ros
 def test_verify_detects_a_doctored_goal(recorded: Recorded, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    contents = bags.read_bag(recorded.bag)
+    contents = storage.read_bag(recorded.bag)
     real = recorded.goals[2]
     fake_leaf = sorted(set(real.belief) - {real.node_id})[0]
     fake = replace(real, node_id=fake_leaf)
 
-    def doctor(item: bags.BagMessage) -> bags.BagMessage:
+    def doctor(item: storage.BagMessage) -> storage.BagMessage:
         if item.topic == topics.LEAF_GOAL.name and messages.decode(item.text()) == real:
             return item.with_text(messages.encode(fake))
         return item
 
-    doctored = bags.write_bag(tmp_path / "doctored", [doctor(m) for m in contents.messages])
+    doctored = storage.write_bag(tmp_path / "doctored", [doctor(m) for m in contents.messages])
     code, out, _ = run_cli("verify", doctored, capsys=capsys)
     assert code == 1, out
     assert f"DIVERGENCE at decision 2: expected {fake_leaf}" in out and f"got {real.node_id}" in out
@@ -237,7 +238,7 @@ def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Reco
         planner = group.start(PLANNER, "planner")
         assert probe.spin_until(lambda: probe.node.count_subscribers(topics.SEARCH_REQUEST.name) >= 1,
                                 STARTUP_TIMEOUT_S), planner.output()
-        argv = [sys.executable, "-m", "prophec_sim.bag_cli", "play", str(recorded.bag), "--topics", *PLAYED_INPUTS,
+        argv = [sys.executable, "-m", "prophec_sim.bags.cli", "play", str(recorded.bag), "--topics", *PLAYED_INPUTS,
                 "--lockstep", "--wait-subscribers", "1", "--linger", "0.5"]
         player = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
@@ -261,13 +262,13 @@ def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Reco
 
 
 def test_play_schedule_keeps_spacing_rate_and_offset() -> None:
-    items = [bags.BagMessage("/t", topics.STRING, t, b"") for t in (5_000_000_000, 5_500_000_000, 7_000_000_000)]
-    assert [s.at_s for s in bags.play_schedule(items)] == pytest.approx([0.0, 0.5, 2.0])
-    assert [s.at_s for s in bags.play_schedule(items, rate=2.0)] == pytest.approx([0.0, 0.25, 1.0])
-    assert [s.at_s for s in bags.play_schedule(items, start_offset_s=0.4)] == pytest.approx([0.0, 1.5])
-    assert bags.play_schedule(items, start_offset_s=3.0) == []
-    with pytest.raises(bags.BagError, match="--rate"):
-        bags.play_schedule(items, rate=0.0)
+    items = [storage.BagMessage("/t", topics.STRING, t, b"") for t in (5_000_000_000, 5_500_000_000, 7_000_000_000)]
+    assert [s.at_s for s in playback.play_schedule(items)] == pytest.approx([0.0, 0.5, 2.0])
+    assert [s.at_s for s in playback.play_schedule(items, rate=2.0)] == pytest.approx([0.0, 0.25, 1.0])
+    assert [s.at_s for s in playback.play_schedule(items, start_offset_s=0.4)] == pytest.approx([0.0, 1.5])
+    assert playback.play_schedule(items, start_offset_s=3.0) == []
+    with pytest.raises(storage.BagError, match="--rate"):
+        playback.play_schedule(items, rate=0.0)
 
 
 # -- (4) bad input ---------------------------------------------------------------------------------------
@@ -297,19 +298,19 @@ def test_missing_and_non_bag_paths_are_rejected(tmp_path: Path, capsys: pytest.C
         _one_line_error(*run_cli(command, fake, capsys=capsys)[::2], "no MCAP magic")
         _one_line_error(*run_cli(command, empty, capsys=capsys)[::2], "empty folder")
         _one_line_error(*run_cli(command, other, capsys=capsys)[::2], "no metadata.yaml and no .mcap file")
-    with pytest.raises(bags.NotABag):
-        bags.read_bag(empty)
-    assert issubclass(bags.TruncatedBag, bags.BagError) and issubclass(bags.MissingTopics, bags.BagError)
+    with pytest.raises(storage.NotABag):
+        storage.read_bag(empty)
+    assert issubclass(storage.TruncatedBag, storage.BagError) and issubclass(storage.MissingTopics, storage.BagError)
 
 
 def test_bag_without_the_expected_topics(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    chatter = bags.write_bag(tmp_path / "chatter", [bags.BagMessage("/chatter", topics.STRING, 1, bags.string_cdr("hi"))])
+    chatter = storage.write_bag(tmp_path / "chatter", [storage.BagMessage("/chatter", topics.STRING, 1, storage.string_cdr("hi"))])
     _one_line_error(*run_cli("info", chatter, capsys=capsys)[::2], "none of the prophec topics", "/chatter")
     _one_line_error(*run_cli("verify", chatter, capsys=capsys)[::2], "no messages on /prophec/search_request")
-    garbage = bags.write_bag(tmp_path / "garbage", [
-        bags.BagMessage(topics.SEARCH_REQUEST.name, topics.STRING, 1, bags.string_cdr("{not json")),
-        bags.BagMessage(topics.SCENE_GRAPH.name, topics.STRING, 2, bags.string_cdr("[]")),
-        bags.BagMessage(topics.LEAF_GOAL.name, topics.STRING, 3, bags.string_cdr("{}")),
+    garbage = storage.write_bag(tmp_path / "garbage", [
+        storage.BagMessage(topics.SEARCH_REQUEST.name, topics.STRING, 1, storage.string_cdr("{not json")),
+        storage.BagMessage(topics.SCENE_GRAPH.name, topics.STRING, 2, storage.string_cdr("[]")),
+        storage.BagMessage(topics.LEAF_GOAL.name, topics.STRING, 3, storage.string_cdr("{}")),
     ])
     _one_line_error(*run_cli("verify", garbage, capsys=capsys)[::2], "no decodable search request")
     code, out, _ = run_cli("info", garbage, "--json", capsys=capsys)
@@ -329,8 +330,8 @@ def test_truncated_bags(recorded: Recorded, tmp_path: Path, capsys: pytest.Captu
     mcap = half / "bag-1.mcap"
     data = mcap.read_bytes()
     mcap.write_bytes(data[: len(data) * 3 // 5])
-    contents = bags.read_bag(half)
-    total = len(bags.read_bag(recorded.bag).messages)
+    contents = storage.read_bag(half)
+    total = len(storage.read_bag(recorded.bag).messages)
     assert not contents.complete and 0 < len(contents.messages) < total
     assert f"recovered {len(contents.messages)} messages up to t=" in contents.recovery_note
     assert "truncated chunk" in contents.recovery_note
@@ -348,7 +349,7 @@ def test_truncated_bags(recorded: Recorded, tmp_path: Path, capsys: pytest.Captu
 
 @pytest.mark.ros
 def test_recorder_stops_cleanly_on_sigterm_and_after_its_duration(tmp_path: Path) -> None:
-    from prophec_sim.bag_nodes import CommandProcess, recorder_command, wait_recorder
+    from prophec_sim.bags.ros_nodes import CommandProcess, recorder_command, wait_recorder
 
     configure_ros_environment()
     group = ProcessGroup(tmp_path / "logs")
@@ -365,7 +366,7 @@ def test_recorder_stops_cleanly_on_sigterm_and_after_its_duration(tmp_path: Path
         group.close()
     assert "stopped by signal SIGTERM" in by_signal.output() and "stopped by duration reached" in timed.output()
     for bag, count in (("sigterm", len(topics.ALL_TOPICS)), ("timed", 2)):
-        contents = bags.read_bag(tmp_path / bag)
+        contents = storage.read_bag(tmp_path / bag)
         assert contents.complete and len(contents.topic_types) == count and contents.messages == ()
 
 
@@ -373,7 +374,7 @@ def test_recorder_stops_cleanly_on_sigterm_and_after_its_duration(tmp_path: Path
 def test_demo_records_its_episode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = tmp_path / "demo.bag"
     result = subprocess.run(
-        [sys.executable, "-m", "prophec_sim.demo", "--method", "greedy_domain", "--out-dir", str(tmp_path / "demo"),
+        [sys.executable, "-m", "prophec_sim.nodes.demo", "--method", "greedy_domain", "--out-dir", str(tmp_path / "demo"),
          "--record", str(bag)], capture_output=True, text=True, timeout=PLAYER_TIMEOUT_S,
     )
     assert result.returncode == 0, result.stdout + result.stderr
@@ -396,10 +397,10 @@ def test_sigkilled_recorder_bag_is_recovered(tmp_path: Path, capsys: pytest.Capt
     run = record_episode(tmp_path, "killed-1", speed_mps=KILL_SPEED_MPS, kill_after_goal=2)
     assert run.status.state is EpisodeState.FOUND
     assert not (run.bag / "metadata.yaml").exists()  # the recorder never closed the bag
-    contents = bags.read_bag(run.bag)
+    contents = storage.read_bag(run.bag)
     assert not contents.complete
     assert f"recovered {len(contents.messages)} messages up to t=" in contents.recovery_note
-    grouped = bags.episodes_of(contents)
+    grouped = episodes.episodes_of(contents)
     (episode,) = grouped.episodes
     assert episode.request == run.request and episode.terminal is None
     assert 2 <= episode.decisions < len(run.goals) + 1

@@ -16,7 +16,7 @@ DEMO_TIMEOUT_S = 180
 def test_demo_runs_an_episode_through_the_nodes(tmp_path) -> None:
     out = tmp_path / "demo"
     result = subprocess.run(
-        [sys.executable, "-m", "prophec_sim.demo", "--method", "greedy_domain", "--out-dir", str(out)],
+        [sys.executable, "-m", "prophec_sim.nodes.demo", "--method", "greedy_domain", "--out-dir", str(out)],
         capture_output=True, text=True, timeout=DEMO_TIMEOUT_S,
     )
     assert result.returncode == 0, result.stdout + result.stderr
@@ -31,7 +31,7 @@ def test_demo_runs_an_episode_through_the_nodes(tmp_path) -> None:
 
 def test_demo_rejects_a_bad_start_room(tmp_path) -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "prophec_sim.demo", "--start-room", "attic9", "--out-dir", str(tmp_path)],
+        [sys.executable, "-m", "prophec_sim.nodes.demo", "--start-room", "attic9", "--out-dir", str(tmp_path)],
         capture_output=True, text=True, timeout=DEMO_TIMEOUT_S,
     )
     assert result.returncode == 2 and "attic9" in result.stderr

@@ -19,7 +19,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from prophec_msgs_py import messages, topics
+from prophec_msgs_py import topics
+from prophec_msgs_py.messages import codec
 from prophec_msgs_py.messages import MAX_DEPTH, MESSAGE_TYPES, Message, MessageError, decode, encode
 
 #: Messages per fuzzed topic in the test (the script sends 10 000).
@@ -34,7 +35,7 @@ SCHEMAS = sorted(MESSAGE_TYPES)
 FIELD_NAMES = sorted({
     spec.wire
     for cls in (*MESSAGE_TYPES.values(),)
-    for spec in messages._field_specs(cls)
+    for spec in codec._field_specs(cls)
 } | {"id", "class", "label", "position", "approach", "explored", "contour", "doorways", "source", "target",
      "relation", "horizon", "trajectories", "hallucinations", "seed"})
 
@@ -100,7 +101,7 @@ def test_strings_with_lone_surrogates_only_raise_message_error(text: str, schema
                         topics.SCENE_GRAPH.name, topics.OBSERVATION.name, topics.LEAF_GOAL.name]),
        st.integers(0, 2**31))
 def test_every_generated_fuzz_payload_only_raises_message_error(topic: str, seed: int) -> None:
-    from prophec_sim.hardening.fuzz import FuzzContext, generate
+    from prophec_sim.hardening.fuzz_inputs import FuzzContext, generate
 
     context = FuzzContext("gen-7", "episode-1", ("living_room0",))
     for item in generate(topic, 20, seed, context):
@@ -112,7 +113,12 @@ def test_every_generated_fuzz_payload_only_raises_message_error(topic: str, seed
 
 
 def test_fuzz_generation_is_seeded_and_covers_every_kind() -> None:
-    from prophec_sim.hardening.fuzz import MAP_KIND_WEIGHTS, PAYLOAD_KIND_WEIGHTS, FuzzContext, generate
+    from prophec_sim.hardening.fuzz_inputs import (
+        MAP_KIND_WEIGHTS,
+        PAYLOAD_KIND_WEIGHTS,
+        FuzzContext,
+        generate,
+    )
 
     context = FuzzContext("gen-7", "episode-1", ("living_room0",))
     first = generate(topics.LEAF_GOAL.name, 2000, 5, context)
@@ -125,7 +131,8 @@ def test_fuzz_generation_is_seeded_and_covers_every_kind() -> None:
 def test_every_fuzzed_map_is_rejected_by_the_map_reader() -> None:
     """Each generated malformed grid is refused by ``grid_from_msg`` (ValueError), none accepted."""
     from prophec_msgs_py.ros_adapter import grid_from_msg
-    from prophec_sim.hardening.fuzz import FuzzContext, _grid_msg, generate
+    from prophec_sim.hardening.fuzz import _grid_msg
+    from prophec_sim.hardening.fuzz_inputs import FuzzContext, generate
 
     for item in generate(topics.MAP.name, 400, 9, FuzzContext("gen-7", "", ())):
         if item.grid is None:
@@ -171,7 +178,8 @@ def fuzz_session(tmp_path: Path) -> Iterator[object]:
 
 @pytest.mark.ros
 def test_nodes_survive_fuzzed_input_on_every_topic_and_the_next_episode_is_unchanged(fuzz_session) -> None:
-    from prophec_sim.hardening.fuzz import FUZZED_TOPICS, SUBSCRIBERS, run_fuzz
+    from prophec_sim.hardening.fuzz import SUBSCRIBERS, run_fuzz
+    from prophec_sim.hardening.fuzz_inputs import FUZZED_TOPICS
 
     session = fuzz_session
     report = run_fuzz(session, FUZZ_PER_TOPIC, FUZZ_SEED)

@@ -1,7 +1,7 @@
 """Hardening: killed processes and lossy links (node suite over DDS, real processes).
 
 (A) The sim, planner or executor is SIGKILLed at a seeded point of an episode and restarted: the
-episode completes with the decisions of the pure-Python runner (``prophec_sim.episode.run_episode``);
+episode completes with the decisions of the pure-Python runner (``prophec_sim.episode.runner.run_episode``);
 a sim restarted with another house fails the episode with a clear reason instead of hanging.
 (B) Episodes through ``prophec_sim.hardening.lossy_relay`` dropping 20 % of scene_graph, observation,
 leaf_goal and arrival messages (seeded) complete with the runner's decisions, and the recovery

@@ -2,7 +2,7 @@
 
 A probe node in the test process publishes the search request and collects goals, observations,
 statuses and error reports. Decisions are compared with the pure-Python episode runner
-(``prophec_sim.episode.run_episode``) on the same house and seed.
+(``prophec_sim.episode.runner.run_episode``) on the same house and seed.
 """
 
 from __future__ import annotations
@@ -46,8 +46,8 @@ CONFIG_FILES = {
     "planner": ROOT / "src/prophec_planner/config/planner.yaml",
 }
 
-SIM = "prophec_sim.sim_node"
-EXECUTOR = "prophec_sim.executor_node"
+SIM = "prophec_sim.nodes.sim_node"
+EXECUTOR = "prophec_sim.nodes.executor_node"
 PLANNER = "prophec_planner.planner_node"
 
 
@@ -58,8 +58,8 @@ def test_parameter_files_match_the_node_configs() -> None:
     import yaml
 
     from prophec_planner.planner_node import PlannerNodeConfig
-    from prophec_sim.executor_node import ExecutorConfig
-    from prophec_sim.sim_node import SimConfig
+    from prophec_sim.nodes.executor_node import ExecutorConfig
+    from prophec_sim.nodes.sim_node import SimConfig
 
     for (key, path), (node_name, cls) in zip(
         CONFIG_FILES.items(),
@@ -142,8 +142,9 @@ def suite(tmp_path: Path) -> Iterator[Suite]:
 
 
 def runner_result(request: messages.SearchRequest) -> Any:
-    from prophec_sim.episode import Problem, run_episode
-    from prophec_sim.generator import generate_house
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.generator import generate_house
 
     house = generate_house(HOUSE_SEED)
     problem = Problem(request.start_room or house.rooms()[0], request.target, request.scenario)
@@ -346,7 +347,9 @@ def test_prophec_sm_episode_matches_runner(suite: Suite) -> None:
 def test_dataset_house_episode_matches_runner(suite: Suite, dataset_dir: Path) -> None:
     """A data-set house (0.02 m grid, 800 x 800 map message); start room left to the sim's default."""
     from prophec_msgs_py.dataset import load_house
-    from prophec_sim.episode import Problem, default_start_room, run_episode
+    from prophec_sim.episode.cli import default_start_room
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
 
     house_file = dataset_dir / "house_0000.json"
     suite.group.start(SIM, "sim", params={"dataset_file": str(house_file)})

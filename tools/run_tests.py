@@ -13,7 +13,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from prophec_sim.ros_env import claim_domain, private_ros_environment
+from prophec_sim.nodes.ros_env import claim_domain, private_ros_environment
 
 ROOT = Path(__file__).resolve().parent.parent
 PYTEST_NO_TESTS = 5

@@ -26,7 +26,6 @@ setup(
     entry_points={
         "console_scripts": [
             "planner = prophec_planner.planner_node:main",
-            "planner_benchmark = prophec_planner.benchmark:main",
         ],
     },
 )

@@ -1,6 +1,6 @@
 """A household: the ground-truth scene graph with its floor plan.
 
-Data-set houses (``prophec_msgs_py.dataset``) and generated houses (``prophec_sim.generator``)
+Data-set houses (``prophec_msgs_py.dataset``) and generated houses (``prophec_sim.world.generator``)
 are both ``House`` values, so every consumer treats them alike.
 """
 

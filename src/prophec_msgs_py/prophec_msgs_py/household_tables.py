@@ -3,7 +3,7 @@
 The tables are data (``household_tables.json`` beside this module, hand-written by the project; its
 ``notes``/``sources``/``units``/``sampling`` sections say what every number means). Two users read them:
 
-- ``prophec_sim.generator`` samples houses from the raw tables (``load_household_tables()``);
+- ``prophec_sim.world.generator`` samples houses from the raw tables (``load_household_tables()``);
 - the planner's hallucination and domain prior use ``default_link_model()``, the ``LinkModel`` that
   describes *exactly what the generator samples*: the furniture and object shares are computed from
   the generator's sampling scheme (required furniture plus successive sampling without replacement,
@@ -453,7 +453,7 @@ def build_link_model(tables: HouseholdTables, source: str = LINK_MODEL_SOURCE) -
     """
     if tables.measured_houses < 1:
         raise HouseholdTablesError(
-            "measured: the tables carry no measured room statistics (run prophec_sim.generator_benchmark --measure)"
+            "measured: the tables carry no measured room statistics (run prophec_sim.world.generator_benchmark --measure)"
         )
     furniture_given_room: dict[str, dict[str, float]] = {}
     object_given_room: dict[str, dict[str, float]] = {}

@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from prophec_msgs_py import messages as msgs
+from prophec_msgs_py.messages import codec
 from prophec_msgs_py.messages import (
     MAX_DEPTH,
     MAX_EXCERPT_CHARS,
@@ -630,8 +631,8 @@ def test_brackets_inside_strings_do_not_count_as_nesting() -> None:
     deep_text = '[{"\\"' + "[" * 200 + '\\\\'
     msg = ErrorReport(node="sim", topic="/prophec/search_request", reason="nested", excerpt=deep_text)
     assert decode(encode(msg)) == msg
-    assert msgs._nesting_depth(b'["\\\\", [[]]]') == 3  # an escaped backslash does not hide a quote
-    assert msgs._nesting_depth(b'["\\"[[[[", {}]') == 2
+    assert codec._nesting_depth(b'["\\\\", [[]]]') == 3  # an escaped backslash does not hide a quote
+    assert codec._nesting_depth(b'["\\"[[[[", {}]') == 2
 
 
 def test_nesting_within_limit_but_wrong_shape() -> None:
@@ -914,9 +915,10 @@ def test_synthetic_2000_leaf_building_fits_the_limits() -> None:
 
 
 def test_library_uses_no_eval_or_pickle() -> None:
-    source = Path(msgs.__file__).read_text(encoding="utf-8")
-    for banned in ("eval(", "exec(", "import pickle", "pickle.", "marshal"):
-        assert banned not in source
+    for module in Path(msgs.__file__).parent.glob("*.py"):
+        source = module.read_text(encoding="utf-8")
+        for banned in ("eval(", "exec(", "import pickle", "pickle.", "marshal"):
+            assert banned not in source, module
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ State is rebuilt entirely from latched topics (search request, scene-graph snaps
 observations of the episode), so a restarted planner continues where the old one stopped and, as
 decisions are seeded by (seed, decision_index), re-decides exactly what the old one decided.
 
-Per decision ``k`` (mirrors ``prophec_sim.episode.run_episode``):
+Per decision ``k`` (mirrors ``prophec_sim.episode.runner.run_episode``):
   tried = goal nodes of observations 0..k-1 (reached or not), robot_node = last reached goal (the
   start room at first); once the graph contains the update named by observation k-1's
   ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;

@@ -7,8 +7,8 @@ from prophec_msgs_py.dataset import iter_houses
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_planner.decision import SearchState
 from prophec_planner.factory import make_planner
-from prophec_sim.episode import default_start_room
-from prophec_sim.world import World
+from prophec_sim.episode.cli import default_start_room
+from prophec_sim.world.household import World
 
 TARGET = "laptop"
 

@@ -1,4 +1,4 @@
-# Parameters of the household sim node (prophec_sim.sim_node). Use with
+# Parameters of the household sim node (prophec_sim.nodes.sim_node). Use with
 #   --ros-args --params-file <this file>
 /household_sim:
   ros__parameters:

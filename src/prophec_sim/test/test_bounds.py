@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from prophec_sim.bounds import (
+from prophec_sim.evaluation.bounds import (
     BoundError,
     TooManyLeaves,
     bounded_expected_distance,

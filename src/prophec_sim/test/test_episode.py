@@ -10,8 +10,10 @@ import pytest
 from prophec_msgs_py.dataset import load_dataset_house
 from prophec_msgs_py.scene_graph import NodeClass
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
-from prophec_sim.episode import DEFAULT_HOUSE_SEED, Problem, default_start_room, main, run_episode
-from prophec_sim.generator import generate_house
+from prophec_sim.episode.cli import default_start_room, main
+from prophec_sim.episode.record import Problem
+from prophec_sim.episode.runner import run_episode
+from prophec_sim.world.generator import DEFAULT_HOUSE_SEED, generate_house
 
 #: A data-set house holding a laptop (house_0000 has one on a desk, found by a sweep below).
 DATASET_LAPTOP_HOUSE = 0

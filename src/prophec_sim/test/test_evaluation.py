@@ -13,16 +13,16 @@ import pytest
 
 from prophec_msgs_py.scene_graph import NodeClass
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
-from prophec_sim import evaluation as ev
-from prophec_sim.bounds import brute_force_bound, optimal_expected_distance
+from prophec_sim.evaluation import cli, harness, problems, results, summary, tasks, via_ros
+from prophec_sim.evaluation.bounds import brute_force_bound, optimal_expected_distance
 
 FAST_METHODS = (Method.RANDOM, Method.GREEDY_DOMAIN)
-SOURCE = ev.HouseSource(pool=40)
+SOURCE = problems.HouseSource(pool=40)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def options(out: Path, **changes: object) -> ev.EvaluationOptions:
-    base = ev.EvaluationOptions(
+def options(out: Path, **changes: object) -> harness.EvaluationOptions:
+    base = harness.EvaluationOptions(
         out_dir=out, problems=2, methods=FAST_METHODS, source=SOURCE, seed=5, workers=1,
         bootstrap_resamples=200, progress=False,
     )
@@ -38,17 +38,17 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 
 
 def test_problem_sampling_is_deterministic_and_prefix_stable() -> None:
-    five = ev.sample_problems(SOURCE, 5, seed=3)
-    assert five == ev.sample_problems(SOURCE, 5, seed=3)
-    assert ev.sample_problems(SOURCE, 3, seed=3) == five[:3]  # extending a run keeps its problems
-    assert ev.sample_problems(SOURCE, 5, seed=4) != five
+    five = problems.sample_problems(SOURCE, 5, seed=3)
+    assert five == problems.sample_problems(SOURCE, 5, seed=3)
+    assert problems.sample_problems(SOURCE, 3, seed=3) == five[:3]  # extending a run keeps its problems
+    assert problems.sample_problems(SOURCE, 5, seed=4) != five
     assert [p.problem_id for p in five] == ["p0000", "p0001", "p0002", "p0003", "p0004"]
     assert len({p.seed for p in five}) == 5 and all(0 <= p.seed < 2**63 for p in five)
 
 
 def test_sampled_targets_are_present_but_not_visible_at_the_start() -> None:
-    houses = ev._HouseCache(SOURCE)
-    for spec in ev.sample_problems(SOURCE, 8, seed=11):
+    houses = problems._HouseCache(SOURCE)
+    for spec in problems.sample_problems(SOURCE, 8, seed=11):
         house = houses.get(spec.house_ref)
         graph = house.graph
         assert house.id == spec.house_id
@@ -56,23 +56,23 @@ def test_sampled_targets_are_present_but_not_visible_at_the_start() -> None:
         assert spec.target in house.object_types()
         in_start_room = {graph.node(c).label for c in graph.children(spec.start_room)}
         assert spec.target not in in_start_room
-        assert ev.target_containers(graph, spec.target)
+        assert problems.target_containers(graph, spec.target)
 
 
 def test_dataset_source_samples_dataset_houses(dataset_dir: Path) -> None:
-    source = ev.HouseSource(dataset_dir)
-    specs = ev.sample_problems(source, 2, seed=0)
+    source = problems.HouseSource(dataset_dir)
+    specs = problems.sample_problems(source, 2, seed=0)
     assert all(s.house_ref.startswith("house_") and s.house_ref.endswith(".json") for s in specs)
-    assert specs == ev.sample_problems(source, 2, seed=0)
+    assert specs == problems.sample_problems(source, 2, seed=0)
 
 
 def test_bad_options_are_named() -> None:
-    with pytest.raises(ev.EvaluationError, match="workers"):
-        ev.EvaluationOptions(workers=0).validate()
-    with pytest.raises(ev.EvaluationError, match="bound max leaves"):
-        ev.EvaluationOptions(bound_max_leaves=40).validate()
-    with pytest.raises(ev.EvaluationError, match="house pool"):
-        ev.HouseSource(pool=0)
+    with pytest.raises(problems.EvaluationError, match="workers"):
+        harness.EvaluationOptions(workers=0).validate()
+    with pytest.raises(problems.EvaluationError, match="bound max leaves"):
+        harness.EvaluationOptions(bound_max_leaves=40).validate()
+    with pytest.raises(problems.EvaluationError, match="house pool"):
+        problems.HouseSource(pool=0)
 
 
 # -- statistics ---------------------------------------------------------------------------------------
@@ -80,22 +80,22 @@ def test_bad_options_are_named() -> None:
 
 def test_bootstrap_interval_contains_the_mean_and_is_seeded() -> None:
     values = np.random.default_rng(0).exponential(3.0, size=60)
-    first = ev.bootstrap_mean(values, np.random.default_rng(1), resamples=500)
-    again = ev.bootstrap_mean(values, np.random.default_rng(1), resamples=500)
+    first = summary.bootstrap_mean(values, np.random.default_rng(1), resamples=500)
+    again = summary.bootstrap_mean(values, np.random.default_rng(1), resamples=500)
     assert first == again
     assert first.low < first.mean < first.high
     assert first.mean == pytest.approx(values.mean())
     assert first.n == 60
     # non-finite values are left out; nothing left gives n = 0 and "n/a"
-    assert ev.bootstrap_mean([1.0, math.nan, 3.0], np.random.default_rng(0), 100).mean == 2.0
-    empty = ev.bootstrap_mean([math.nan], np.random.default_rng(0), 100)
+    assert summary.bootstrap_mean([1.0, math.nan, 3.0], np.random.default_rng(0), 100).mean == 2.0
+    empty = summary.bootstrap_mean([math.nan], np.random.default_rng(0), 100)
     assert empty.n == 0 and empty.text() == "n/a"
-    constant = ev.bootstrap_mean([2.0] * 5, np.random.default_rng(0), 100)
+    constant = summary.bootstrap_mean([2.0] * 5, np.random.default_rng(0), 100)
     assert (constant.low, constant.mean, constant.high) == (2.0, 2.0, 2.0)
 
 
 def synthetic_row(found: bool, steps: int, method: str = "random", times: str = "1.0;3.0") -> dict[str, object]:
-    row = {name: 0.0 for name in ev.CSV_FIELDS}
+    row = {name: 0.0 for name in results.CSV_FIELDS}
     row.update(
         problem_id="p0000", scenario="fully_known", method=method, found=found, leaf_steps=steps,
         astar_m=2.0 * steps, ratio_oracle_astar=float(steps), ratio_bound=math.nan, ratio_order_bound=1.5,
@@ -106,16 +106,16 @@ def synthetic_row(found: bool, steps: int, method: str = "random", times: str = 
 
 def test_summary_success_rate_and_decision_times() -> None:
     rows = [synthetic_row(True, 2), synthetic_row(True, 4), synthetic_row(False, 9), synthetic_row(True, 6)]
-    (summary,) = ev.summarise(rows, seed=0, resamples=300)
-    assert summary.episodes == 4
-    assert summary.success.mean == pytest.approx(0.75)
-    assert summary.leaf_steps.mean == pytest.approx(4.0)  # found episodes only
-    assert summary.median_leaf_steps == 4.0
-    assert summary.distance_m.mean == pytest.approx(8.0)
-    assert summary.ratio_bound.n == 0
-    assert summary.decision_median_ms == 2.0
-    assert summary.bound_violations == 0 and summary.bound_checked == 4
-    text = ev.markdown_summary([summary], {"note": "x"}, 300)
+    (cell,) = summary.summarise(rows, seed=0, resamples=300)
+    assert cell.episodes == 4
+    assert cell.success.mean == pytest.approx(0.75)
+    assert cell.leaf_steps.mean == pytest.approx(4.0)  # found episodes only
+    assert cell.median_leaf_steps == 4.0
+    assert cell.distance_m.mean == pytest.approx(8.0)
+    assert cell.ratio_bound.n == 0
+    assert cell.decision_median_ms == 2.0
+    assert cell.bound_violations == 0 and summary.bound_checked == 4
+    text = summary.markdown_summary([cell], {"note": "x"}, 300)
     assert "| random | 4 | 75.0 [" in text and "## fully_known" in text
 
 
@@ -125,9 +125,9 @@ def test_summary_success_rate_and_decision_times() -> None:
 def test_layout_bound_matches_brute_force_on_a_small_leaf_subset() -> None:
     from prophec_planner.priors import make_prior
 
-    spec = ev.sample_problems(SOURCE, 1, seed=2)[0]
+    spec = problems.sample_problems(SOURCE, 1, seed=2)[0]
     house = SOURCE.load(spec.house_ref)
-    bound = ev.layout_bound(house, spec, make_prior("domain"), temperature=1.0, max_leaves=14)
+    bound = tasks.layout_bound(house, spec, make_prior("domain"), temperature=1.0, max_leaves=14)
     assert bound.belief.sum() == pytest.approx(1.0)
     assert spec.start_room not in bound.leaves
     assert bound.interval.lower_m <= bound.interval.upper_m
@@ -148,80 +148,80 @@ def test_layout_bound_matches_brute_force_on_a_small_leaf_subset() -> None:
 
 def test_end_to_end_tiny_run_writes_csv_markdown_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "eval"
-    status = ev.main([
+    status = cli.main([
         "--out", str(out), "--problems", "2", "--methods", "random,greedy_domain", "--workers", "1",
         "--house-pool", "40", "--seed", "5", "--no-progress", "--bootstrap-resamples", "200",
     ])
     assert status == 0
-    rows = read_csv(out / ev.EPISODES_CSV)
+    rows = read_csv(out / results.EPISODES_CSV)
     assert len(rows) == 2 * 2 * 2
     assert {(r["scenario"], r["method"]) for r in rows} == {
         (s.value, m.value) for s in Scenario for m in FAST_METHODS
     }
-    problems = {r["problem_id"]: (r["house"], r["start_room"], r["target"], r["seed"]) for r in rows}
-    assert len(problems) == 2  # every method and scenario solved the same two problems
+    specs = {r["problem_id"]: (r["house"], r["start_room"], r["target"], r["seed"]) for r in rows}
+    assert len(specs) == 2  # every method and scenario solved the same two problems
     for row in rows:
-        parsed = ev.parse_row(row)
+        parsed = results.parse_row(row)
         assert parsed["found"] and parsed["leaf_steps"] >= 1
         assert parsed["astar_m"] >= parsed["oracle_astar_m"] - 1e-9
         assert parsed["graph_m"] >= parsed["oracle_graph_m"] - 1e-9
         assert len(parsed["leaves_visited"].split(";")) == parsed["leaf_steps"]
         # the DP never exceeds the expected cost of the method's realised order
         assert parsed["bound_lower_m"] <= parsed["order_expected_m"] + 1e-9
-    summary = (out / ev.SUMMARY_MD).read_text(encoding="utf-8")
-    assert "## fully_known" in summary and "## partially_observed" in summary
-    assert "| greedy_domain | 2 |" in summary
-    assert json.loads((out / ev.SUMMARY_JSON).read_text())["cells"]
+    summary_text = (out / summary.SUMMARY_MD).read_text(encoding="utf-8")
+    assert "## fully_known" in summary_text and "## partially_observed" in summary_text
+    assert "| greedy_domain | 2 |" in summary_text
+    assert json.loads((out / summary.SUMMARY_JSON).read_text())["cells"]
     for scenario in Scenario:
         for name in (f"leaf_steps_hist_{scenario.value}.png", f"steps_vs_distance_{scenario.value}.png"):
             assert (out / name).read_bytes()[:8] == PNG_MAGIC
-    manifest = json.loads((out / ev.MANIFEST_JSON).read_text())
+    manifest = json.loads((out / harness.MANIFEST_JSON).read_text())
     assert manifest["seed"] == 5 and manifest["planner"]["horizon"] == PlannerConfig().horizon
 
 
 def test_interrupted_run_resumes_without_duplicates_and_same_results(tmp_path: Path) -> None:
-    reference = ev.run_evaluation(options(tmp_path / "reference"))
+    reference = harness.run_evaluation(options(tmp_path / "reference"))
     assert reference.ran == 8 and not reference.errors
 
     out = tmp_path / "resumed"
-    ev.run_evaluation(options(out))
-    csv_path = out / ev.EPISODES_CSV
+    harness.run_evaluation(options(out))
+    csv_path = out / results.EPISODES_CSV
     lines = csv_path.read_text(encoding="utf-8").splitlines(keepends=True)
     # an interruption: the last three rows never written, the one before half written
     csv_path.write_text("".join(lines[:-4]) + lines[-4][: len(lines[-4]) // 2], encoding="utf-8")
-    resumed = ev.run_evaluation(options(out))
+    resumed = harness.run_evaluation(options(out))
     assert resumed.skipped == 4 and resumed.ran == 4
     rows = read_csv(csv_path)
     keys = [(r["problem_id"], r["scenario"], r["method"]) for r in rows]
     assert len(keys) == len(set(keys)) == 8
-    by_key = {ev.row_key(r): ev.comparable(r) for r in resumed.rows}
-    assert by_key == {ev.row_key(r): ev.comparable(r) for r in reference.rows}
+    by_key = {results.row_key(r): results.comparable(r) for r in resumed.rows}
+    assert by_key == {results.row_key(r): results.comparable(r) for r in reference.rows}
 
     # nothing left to do: a third run runs nothing
-    again = ev.run_evaluation(options(out))
+    again = harness.run_evaluation(options(out))
     assert again.ran == 0 and again.skipped == 8
     # a different master seed must not mix with these rows
-    with pytest.raises(ev.EvaluationError, match="different run"):
-        ev.run_evaluation(options(out, seed=6))
-    fresh = ev.run_evaluation(options(out, seed=6, resume=False))
+    with pytest.raises(problems.EvaluationError, match="different run"):
+        harness.run_evaluation(options(out, seed=6))
+    fresh = harness.run_evaluation(options(out, seed=6, resume=False))
     assert fresh.ran == 8
 
 
 def test_worker_processes_reproduce_the_in_process_rows(tmp_path: Path) -> None:
-    one = ev.run_evaluation(options(tmp_path / "one", problems=1, methods=(Method.RANDOM,)))
-    two = ev.run_evaluation(options(tmp_path / "two", problems=1, methods=(Method.RANDOM,), workers=2))
+    one = harness.run_evaluation(options(tmp_path / "one", problems=1, methods=(Method.RANDOM,)))
+    two = harness.run_evaluation(options(tmp_path / "two", problems=1, methods=(Method.RANDOM,), workers=2))
     assert not two.errors
-    assert [ev.comparable(r) for r in one.rows] == [ev.comparable(r) for r in two.rows]
+    assert [results.comparable(r) for r in one.rows] == [results.comparable(r) for r in two.rows]
 
 
 @pytest.mark.ros
 def test_via_ros_matches_the_pure_python_runner(tmp_path: Path) -> None:
     pytest.importorskip("rclpy")
     opts = options(tmp_path / "ros", problems=1, scenarios=(Scenario.PARTIALLY_OBSERVED,))
-    report = ev.run_evaluation(opts)
-    problems = ev.sample_problems(opts.source, 1, opts.seed)
+    report = harness.run_evaluation(opts)
+    specs = problems.sample_problems(opts.source, 1, opts.seed)
     # the greedy row is kept; the random row is corrupted, so the comparison must catch exactly that one
     rows = [r if r["method"] == Method.GREEDY_DOMAIN.value else dict(r, leaves_visited="nowhere0") for r in report.rows]
-    mismatches = ev.verify_via_ros(problems, opts, rows, tmp_path / "ros_logs")
+    mismatches = via_ros.verify_via_ros(specs, opts, rows, tmp_path / "ros_logs")
     assert len(mismatches) == 1, mismatches
     assert "random" in mismatches[0] and "nowhere0" in mismatches[0]

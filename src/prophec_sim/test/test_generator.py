@@ -25,7 +25,7 @@ from prophec_msgs_py.household_tables import (
 from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import NodeClass, Relation, SceneGraph
-from prophec_sim.generator import (
+from prophec_sim.world.generator import (
     BUILDING_ID,
     GenerationFailed,
     GeneratorConfig,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from prophec_msgs_py.occupancy_grid import GridError, OccupancyGrid
-from prophec_sim.navigation import (
+from prophec_sim.world.navigation import (
     CORRECT_BACKENDS,
     DEFAULT_BACKEND,
     NavigationError,

@@ -11,7 +11,7 @@ from prophec_msgs_py.house import House
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Scenario
-from prophec_sim.world import Reveal, World, WorldError, apply_reveals
+from prophec_sim.world.household import Reveal, World, WorldError, apply_reveals
 
 B, R, F, O = NodeClass.BUILDING, NodeClass.ROOM, NodeClass.FURNITURE, NodeClass.OBJECT
 CONTAINS, ADJACENT, NEAR = Relation.CONTAINS, Relation.ADJACENT, Relation.NEAR

@@ -3,7 +3,7 @@
 Why: every node rebuilds its state from latched topics (the sim from the request and the
 executor's arrival history, the planner and executor from the request, the scene-graph history and
 the observations), so a killed node replaced by a fresh process must let the episode complete with
-exactly the decisions of the pure-Python runner (``prophec_sim.episode.run_episode``), or end it
+exactly the decisions of the pure-Python runner (``prophec_sim.episode.runner.run_episode``), or end it
 with a clear FAILED reason, never hang.
 
 One trio of nodes runs a sequence of episodes (new episode id each). For kill point ``i`` a seeded
@@ -46,8 +46,8 @@ log = logging.getLogger(__name__)
 
 #: Module paths of the node executables.
 MODULES = {
-    "sim": "prophec_sim.sim_node",
-    "executor": "prophec_sim.executor_node",
+    "sim": "prophec_sim.nodes.sim_node",
+    "executor": "prophec_sim.nodes.executor_node",
     "planner": "prophec_planner.planner_node",
     "relay": "prophec_sim.hardening.lossy_relay",
 }
@@ -97,7 +97,7 @@ class SoakSettings:
 
 def runner_result(settings: SoakSettings, request: messages.SearchRequest) -> Any:
     """``long_run.runner_result`` on the campaign's generated house."""
-    from prophec_sim.generator import generate_house
+    from prophec_sim.world.generator import generate_house
 
     return long_run.runner_result(generate_house(settings.house_seed), request)
 
@@ -132,7 +132,7 @@ class SuiteRun:
     nodes: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        from prophec_sim.suite import ProcessGroup, SuiteMonitor
+        from prophec_sim.nodes.suite import ProcessGroup, SuiteMonitor
 
         self.group = ProcessGroup(self.log_dir)
         self.monitor = SuiteMonitor("prophec_soak_probe")
@@ -179,7 +179,7 @@ class SuiteRun:
                                f"{self.group.logs()}")
 
     def kill(self, role: str) -> None:
-        from prophec_sim.suite import shm_clean
+        from prophec_sim.nodes.suite import shm_clean
 
         self.group.kill(self.nodes[role])
         shm_clean()
@@ -188,12 +188,12 @@ class SuiteRun:
         self.monitor.publish(topics.SEARCH_REQUEST, request)
 
     def goals(self, episode_id: str) -> dict[int, messages.LeafGoal]:
-        from prophec_sim.suite import distinct_by_index
+        from prophec_sim.nodes.suite import distinct_by_index
 
         return distinct_by_index(self.monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
 
     def observations(self, episode_id: str) -> dict[int, messages.Observation]:
-        from prophec_sim.suite import distinct_by_index
+        from prophec_sim.nodes.suite import distinct_by_index
 
         return distinct_by_index(self.monitor.of(topics.OBSERVATION, messages.Observation, episode_id))
 
@@ -422,7 +422,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--log-dir", type=Path, default=None, help="node logs (default: a temporary folder)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    from prophec_sim.ros_env import claim_domain, private_ros_environment
+    from prophec_sim.nodes.ros_env import claim_domain, private_ros_environment
 
     log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix="prophec-kill-soak-"))
     domain, _lock = claim_domain()

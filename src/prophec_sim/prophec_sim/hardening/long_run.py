@@ -4,7 +4,7 @@ Why: the nodes keep per-episode state (trackers, buffered history, DDS writer hi
 ``EPISODE_HISTORY_DEPTH`` on latched topics), so a leak or a state carried over from one episode to
 the next only shows after many episodes. Every episode gets a new episode id and its own target,
 start room, scenario, method (fast ones) and seed, and is compared decision by decision with the
-pure-Python runner (``prophec_sim.episode.run_episode``). Resident memory, open file descriptors
+pure-Python runner (``prophec_sim.episode.runner.run_episode``). Resident memory, open file descriptors
 and threads of every node process are sampled after each episode (psutil).
 
 This module also holds the pieces the other hardening scripts share: ``SuiteSession`` (nodes +
@@ -44,8 +44,8 @@ ABSENT_TARGETS = ("laptop", "toaster")
 #: Share of episodes that look for an absent target (they visit every leaf: the longest episodes).
 ABSENT_SHARE = 0.15
 #: Module paths of the three node executables.
-SIM_MODULE = "prophec_sim.sim_node"
-EXECUTOR_MODULE = "prophec_sim.executor_node"
+SIM_MODULE = "prophec_sim.nodes.sim_node"
+EXECUTOR_MODULE = "prophec_sim.nodes.executor_node"
 PLANNER_MODULE = "prophec_planner.planner_node"
 #: Node start-up + DDS discovery bound (s).
 STARTUP_TIMEOUT_S = 60.0
@@ -122,7 +122,8 @@ class EpisodeOutcome:
 
 def runner_result(house: House, request: messages.SearchRequest) -> Any:
     """The episode runner's result for ``request`` on ``house`` (start room: the sim's default)."""
-    from prophec_sim.episode import Problem, run_episode
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
 
     problem = Problem(request.start_room or house.rooms()[0], request.target, request.scenario)
     return run_episode(house, problem, request.method, request.planner)
@@ -177,8 +178,8 @@ class SuiteSession:
     monitor_name: str = "prophec_hardening"
 
     def __post_init__(self) -> None:
-        from prophec_sim.generator import generate_house
-        from prophec_sim.suite import ProcessGroup, SuiteMonitor
+        from prophec_sim.world.generator import generate_house
+        from prophec_sim.nodes.suite import ProcessGroup, SuiteMonitor
 
         self.house = generate_house(self.house_seed)
         self.group = ProcessGroup(self.log_dir)
@@ -218,7 +219,7 @@ class SuiteSession:
 
     def run_episode(self, request: messages.SearchRequest, timeout_s: float = EPISODE_TIMEOUT_S) -> EpisodeOutcome:
         """Publish ``request``, wait for its terminal status and compare with the runner."""
-        from prophec_sim.suite import distinct_by_index
+        from prophec_sim.nodes.suite import distinct_by_index
 
         monitor = self.monitor
         episode = request.episode_id
@@ -366,7 +367,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
-    from prophec_sim.ros_env import claim_domain, private_ros_environment
+    from prophec_sim.nodes.ros_env import claim_domain, private_ros_environment
 
     out = args.out or Path(tempfile.mkdtemp(prefix="prophec-long-run-"))
     domain, _lock = claim_domain()

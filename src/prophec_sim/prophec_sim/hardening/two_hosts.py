@@ -252,7 +252,7 @@ def run_two_hosts(work_dir: Path, domain: int, request: messages.SearchRequest |
             status = messages.decode(data["status"], messages.EpisodeStatus) if data["status"] else None
             goals = {int(k): messages.decode(v, messages.LeafGoal) for k, v in data["goals"].items()}
             observations = {int(k): messages.decode(v, messages.Observation) for k, v in data["observations"].items()}
-            from prophec_sim.generator import generate_house
+            from prophec_sim.world.generator import generate_house
             from prophec_sim.hardening.long_run import HOUSE_SEED
 
             mismatches = compare_with_runner(runner_result(generate_house(HOUSE_SEED), request), status, goals, observations)
@@ -277,7 +277,7 @@ def run_two_hosts(work_dir: Path, domain: int, request: messages.SearchRequest |
 def _host(args: argparse.Namespace) -> int:
     """Start this host's nodes; with ``--probe`` run the episode and write the result, else serve until SIGTERM."""
     from prophec_sim.hardening.long_run import EXECUTOR_MODULE, HOUSE_SEED, PLANNER_MODULE, SIM_MODULE
-    from prophec_sim.suite import ProcessGroup, distinct_by_index
+    from prophec_sim.nodes.suite import ProcessGroup, distinct_by_index
 
     modules = {"sim": (SIM_MODULE, {"house_seed": HOUSE_SEED}), "executor": (EXECUTOR_MODULE, {"speed_mps": 0.0}),
                "planner": (PLANNER_MODULE, {})}
@@ -297,7 +297,7 @@ def _host(args: argparse.Namespace) -> int:
             while not stop["now"] and all(n.running for n in group.nodes):
                 time.sleep(0.2)
             return 0 if all(n.running for n in group.nodes) or stop["now"] else 1
-        from prophec_sim.suite import SuiteMonitor
+        from prophec_sim.nodes.suite import SuiteMonitor
 
         request = messages.decode(args.request, messages.SearchRequest)
         monitor = SuiteMonitor("prophec_two_hosts_probe")
@@ -345,7 +345,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.role == "host":
         return _host(args)
 
-    from prophec_sim.ros_env import claim_domain
+    from prophec_sim.nodes.ros_env import claim_domain
 
     try:
         check_available()

@@ -1,6 +1,6 @@
-"""Times the A* back ends of ``prophec_sim.navigation`` on an 800 x 800 grid and checks they agree.
+"""Times the A* back ends of ``prophec_sim.world.navigation`` on an 800 x 800 grid and checks they agree.
 
-Usage: ``python -m prophec_sim.navigation_benchmark [--dataset DIR] [--house N] [--pairs 50]``.
+Usage: ``python -m prophec_sim.world.navigation_benchmark [--dataset DIR] [--house N] [--pairs 50]``.
 
 The grid is a data-set floor plan (default ``/work/shared/data/houses`` or ``$PROPHEC_DATASET`` when
 present), else a synthetic rooms-and-doors grid built from a fixed seed. Start/goal pairs are drawn
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
-from prophec_sim.navigation import BACKENDS, DEFAULT_BACKEND, plan_path, plan_paths_from, path_violations
+from prophec_sim.world.navigation import BACKENDS, DEFAULT_BACKEND, plan_path, plan_paths_from, path_violations
 
 #: The shared data-set location used when neither --dataset nor $PROPHEC_DATASET is given.
 DEFAULT_DATASET_DIR = Path("/work/shared/data/houses")

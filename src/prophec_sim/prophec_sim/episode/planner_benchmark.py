@@ -1,6 +1,6 @@
 """Planning-time benchmark of PROPHE-C: milliseconds per decision, median and 95th percentile.
 
-Episodes run through ``prophec_sim.world.World`` (the robot checks each chosen leaf, the observed
+Episodes run through ``prophec_sim.world.household.World`` (the robot checks each chosen leaf, the observed
 graph grows as in a real search) on data-set houses in both scenarios and on synthetic large
 buildings generated here with a fixed seed (grids of rooms joined by doorways, furniture in near
 cliques, as in the data set). Decisions are timed with the prior already loaded and warmed (one
@@ -8,7 +8,7 @@ untimed decision first), which is what an episode runner sees after its first de
 with the paper's parameters (g=10, m=50, n=3): median < 5 ms on data-set houses, < 50 ms at about
 36 rooms / 150 furniture, < 250 ms at 100 rooms / 2,000 leaves.
 
-Run: ``python -m prophec_planner.benchmark [--dataset DIR] [--prior domain] [--decisions 200]``.
+Run: ``python -m prophec_sim.episode.planner_benchmark [--dataset DIR] [--prior domain] [--decisions 200]``.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
-
 from prophec_planner.decision import NoCandidateLeaves, SearchState
 from prophec_planner.planner import ProphecPlanner
 
@@ -136,7 +135,7 @@ def episodes(
     max_per_episode: int | None = None,
 ) -> Timings:
     """Run episodes until ``decisions`` decisions were timed (the first of each planner is a warm-up)."""
-    from prophec_sim.world import World
+    from prophec_sim.world.household import World
 
     timings = Timings(name, [], [])
     rng = np.random.default_rng(seed)

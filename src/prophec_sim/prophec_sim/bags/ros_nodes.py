@@ -30,25 +30,23 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from prophec_msgs_py.ros_adapter import MESSAGE_TYPES, qos_profile
+from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH, QosSpec, TopicSpec
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.ros_adapter import MESSAGE_TYPES, qos_profile
-from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH, QosSpec, TopicSpec
-from prophec_sim.bags import (
+from prophec_sim.bags.playback import ScheduledMessage, StopFlag, decision_key
+from prophec_sim.bags.storage import (
     TOPIC_SPECS,
     BagContents,
     BagError,
     BagWriter,
-    ScheduledMessage,
-    StopFlag,
-    decision_key,
     select_topics,
 )
-from prophec_sim.suite import NodeProcess, ProcessGroup
+from prophec_sim.nodes.suite import NodeProcess, ProcessGroup
 
 RECORDER_NODE = "bag_recorder"
 PLAYER_NODE = "bag_player"
@@ -317,7 +315,7 @@ class CommandProcess(NodeProcess):
 
 
 def recorder_command(out: Path, topic_names: Sequence[str] = (), duration_s: float | None = None) -> list[str]:
-    argv = [sys.executable, "-m", "prophec_sim.bag_cli", "record", str(out)]
+    argv = [sys.executable, "-m", "prophec_sim.bags.cli", "record", str(out)]
     if topic_names:
         argv += ["--topics", *topic_names]
     if duration_s is not None:
@@ -329,7 +327,7 @@ def start_recorder(group: ProcessGroup, out: Path, topic_names: Sequence[str] = 
                    ) -> CommandProcess:
     """Start ``prophec_bag record`` as a member of ``group`` (stopped with the group, SIGINT first)."""
     index = sum(1 for n in group.nodes if n.log_path.stem.startswith(name))
-    process = CommandProcess("prophec_sim.bag_cli", group.log_dir / f"{name}-{index}.log",
+    process = CommandProcess("prophec_sim.bags.cli", group.log_dir / f"{name}-{index}.log",
                              argv=recorder_command(out, topic_names)).start()
     group.nodes.append(process)
     return process

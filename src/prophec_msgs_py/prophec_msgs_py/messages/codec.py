@@ -1,7 +1,7 @@
 """The versioned JSON message contract of prophec (payloads of ``std_msgs/String.data``).
 
 Every payload is one JSON object with a ``"schema": "prophec/<name>/<version>"`` field and the fields
-of exactly one frozen dataclass below. Why JSON in a String rather than custom .msg types: the three
+of exactly one frozen dataclass of ``prophec_msgs_py.messages.types``. Why JSON in a String rather than custom .msg types: the three
 packages are ament_python only (no rosidl build step), bags stay readable without our type
 definitions, and one codec serves ROS topics, bag verification and offline tools alike.
 
@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import collections.abc
 import json
-import logging
 import math
 import numbers
 import operator
@@ -43,7 +42,6 @@ from typing import (
     Annotated,
     Any,
     ClassVar,
-    Protocol,
     TypeVar,
     Union,
     get_args,
@@ -54,58 +52,29 @@ from typing import (
 
 import numpy as np
 
+from prophec_msgs_py.messages.limits import (
+    _INT64,
+    _ITEMS,
+    _TEXT,
+    MAX_DEPTH,
+    MAX_PAYLOAD_BYTES,
+    MAX_QUOTED_CHARS,
+    SCHEMA_PREFIX,
+    SCHEMA_VERSION,
+    Bounds,
+    Id,
+    Label,
+    Length,
+    _PolygonPoints,
+)
 from prophec_msgs_py.scene_graph import (
-    MAP_FRAME,
     Edge,
     Node,
     NodeClass,
-    Point,
-    SceneGraph,
-    SceneGraphError,
 )
 from prophec_msgs_py.search import (
     ConfigError,
-    EpisodeState,
-    Method,
-    PlannerConfig,
-    Scenario,
 )
-
-logger = logging.getLogger(__name__)
-
-# -- limits ---------------------------------------------------------------------------------------
-
-#: Schema id prefix and the one wire version every message currently has.
-SCHEMA_PREFIX = "prophec"
-SCHEMA_VERSION = 1
-
-#: Largest accepted payload, in UTF-8 bytes (checked before parsing).
-MAX_PAYLOAD_BYTES = 8 * 1024 * 1024
-#: Most nodes in one scene-graph update (a synthetic 100-room / 2 000-leaf building uses ~2 100).
-MAX_NODES = 20_000
-#: Most edges in one scene-graph update (furniture ``near`` edges are cliques per room).
-MAX_EDGES = 100_000
-#: Deepest JSON nesting of arrays/objects (the deepest message needs 5: update/nodes/node/contour/point).
-MAX_DEPTH = 16
-#: Longest free-text string (reasons, topics), in characters.
-MAX_STRING_LENGTH = 4096
-#: Longest id (node ids, episode ids, house ids, node names), in characters.
-MAX_ID_LENGTH = 256
-#: Longest label (node type words, search targets), in characters.
-MAX_LABEL_LENGTH = 256
-#: Most vertices in a room contour, and most doorway points of a room (data set: at most 69 / 7).
-MAX_POLYGON_POINTS = 4096
-#: Most items in other sequences (revealed ids, first actions, best values, belief entries).
-MAX_ITEMS = MAX_NODES
-#: Longest payload excerpt an ``ErrorReport`` carries, in characters.
-MAX_EXCERPT_CHARS = 512
-#: How much of an offending value an error message quotes, in characters (keeps errors bounded).
-MAX_QUOTED_CHARS = 80
-#: |sum(belief) - 1| allowed in a ``LeafGoal`` (float summation over thousands of leaves).
-BELIEF_SUM_TOLERANCE = 1e-6
-#: Range of every wire integer unless a field says otherwise (what a ROS int64 holds).
-INT64_MIN = -(2**63)
-INT64_MAX = 2**63 - 1
 
 
 class MessageError(ValueError):
@@ -126,42 +95,6 @@ class SequenceGapError(MessageError):
         self.received_seq = received_seq
 
 
-# -- field constraints carried in Annotated hints -------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Length:
-    """Allowed length of a string (characters), sequence or mapping (items)."""
-
-    min: int
-    max: int
-    limit_name: str
-
-
-@dataclass(frozen=True)
-class Bounds:
-    """Allowed closed range of a number; ``None`` leaves a side open."""
-
-    low: float | None = None
-    high: float | None = None
-
-
-_TEXT = Length(0, MAX_STRING_LENGTH, "MAX_STRING_LENGTH")
-_ITEMS = Length(0, MAX_ITEMS, "MAX_ITEMS")
-_INT64 = Bounds(INT64_MIN, INT64_MAX)
-
-Id = Annotated[str, Length(1, MAX_ID_LENGTH, "MAX_ID_LENGTH")]
-#: An id that may be empty (``SceneGraphUpdate.episode_id`` outside an episode).
-MaybeId = Annotated[str, Length(0, MAX_ID_LENGTH, "MAX_ID_LENGTH")]
-Label = Annotated[str, Length(1, MAX_LABEL_LENGTH, "MAX_LABEL_LENGTH")]
-Text = Annotated[str, _TEXT]
-Count = Annotated[int, Bounds(0, INT64_MAX)]
-Seed = Annotated[int, Bounds(0, INT64_MAX)]
-Seconds = Annotated[float, Bounds(0.0, None)]
-Metres = Annotated[float, Bounds(0.0, None)]
-Probability = Annotated[float, Bounds(0.0, 1.0)]
-_PolygonPoints = Annotated[tuple[Point, ...], Length(0, MAX_POLYGON_POINTS, "MAX_POLYGON_POINTS")]
-
 #: Field overrides for types defined elsewhere (attribute -> (wire name, hint)): the scene-graph
 #: types keep their plain hints, the wire adds id/length limits and names ``node_class`` ``class``.
 _FOREIGN_FIELDS: Mapping[type, Mapping[str, tuple[str, Any]]] = MappingProxyType(
@@ -178,9 +111,6 @@ _FOREIGN_FIELDS: Mapping[type, Mapping[str, tuple[str, Any]]] = MappingProxyType
         Edge: MappingProxyType({"source": ("source", Id), "target": ("target", Id)}),
     }
 )
-
-
-# -- internal fault: carries a relative path outwards, cheap when nothing fails -------------------
 
 
 class _Fault(Exception):
@@ -254,11 +184,15 @@ def _segment_for_key(key: str) -> str:
     return f".{key}" if key.isidentifier() and len(key) <= MAX_QUOTED_CHARS else f"[{_clip(repr(key))}]"
 
 
-# -- decoder compilation --------------------------------------------------------------------------
-
 Decoder = Callable[[Any], Any]
+
+
 Encoder = Callable[[Any], Any]
+
+
 _DECODERS: dict[Any, Decoder] = {}
+
+
 _ENCODERS: dict[Any, Encoder] = {}
 
 
@@ -521,11 +455,6 @@ def _dataclass_decoder(cls: type) -> Decoder:
     return decode_dataclass
 
 
-
-
-# -- encoder compilation (typed values -> JSON-ready values) --------------------------------------
-
-
 def _encoder(hint: Any) -> Encoder:
     encoder = _ENCODERS.get(hint)
     if encoder is None:
@@ -579,9 +508,6 @@ def _compile_encoder(hint: Any) -> Encoder:
     raise TypeError(f"unsupported type hint {hint!r}")
 
 
-# -- message base and registry --------------------------------------------------------------------
-
-
 class Message:
     """Base of every wire message: a frozen dataclass with a registered schema name."""
 
@@ -606,9 +532,14 @@ class Message:
 
 M = TypeVar("M", bound=Message)
 
+
 _BY_NAME: dict[str, type[Message]] = {}
+
+
 #: Schema id (``prophec/leaf_goal/1``) -> message class; read-only.
 _BY_SCHEMA: dict[str, type[Message]] = {}
+
+
 MESSAGE_TYPES: Mapping[str, type[Message]] = MappingProxyType(_BY_SCHEMA)
 
 
@@ -624,305 +555,13 @@ def _register(name: str) -> Callable[[type[M]], type[M]]:
     return register
 
 
-# -- the messages ---------------------------------------------------------------------------------
-
-
-class UpdateKind(str, Enum):
-    """A snapshot replaces the receiver's graph; a delta adds/updates nodes and adds edges."""
-
-    SNAPSHOT = "snapshot"
-    DELTA = "delta"
-
-
-@_register("scene_graph_update")
-@dataclass(frozen=True, kw_only=True)
-class SceneGraphUpdate(Message):
-    """The observed scene graph, whole (snapshot) or as a change (delta).
-
-    ``seq`` increases by one per update of a publisher, so a receiver detects lost deltas and asks for
-    a snapshot (``SnapshotRequest``). ``nodes`` are full node records (added or updated by id),
-    ``edges`` are added. Deltas never remove anything: observations only add knowledge.
-    """
-
-    kind: UpdateKind
-    seq: Count
-    house_id: Id
-    episode_id: MaybeId = ""
-    frame_id: Id = MAP_FRAME
-    nodes: Annotated[tuple[Node, ...], Length(0, MAX_NODES, "MAX_NODES")] = ()
-    edges: Annotated[tuple[Edge, ...], Length(0, MAX_EDGES, "MAX_EDGES")] = ()
-
-    def _check(self) -> None:
-        if self.frame_id != MAP_FRAME:
-            raise _Fault(f"{_clip(repr(self.frame_id))} is not {MAP_FRAME!r}", ".frame_id")
-        first_at: dict[str, int] = {}
-        for i, node in enumerate(self.nodes):
-            if node.id in first_at:
-                raise _Fault(f"duplicate node id {node.id!r} (first at nodes[{first_at[node.id]}])", f".nodes[{i}].id")
-            first_at[node.id] = i
-        edge_at: dict[tuple[str, str, Any], int] = {}
-        snapshot = self.kind is UpdateKind.SNAPSHOT
-        for i, edge in enumerate(self.edges):
-            key = edge.key
-            if key in edge_at:
-                raise _Fault(f"duplicate edge (first at edges[{edge_at[key]}])", f".edges[{i}]")
-            edge_at[key] = i
-            if snapshot and (edge.source not in first_at or edge.target not in first_at):
-                end = "source" if edge.source not in first_at else "target"
-                node_id = getattr(edge, end)
-                raise _Fault(f"unknown node {node_id!r} (a snapshot's edges join its own nodes)", f".edges[{i}].{end}")
-        if snapshot:
-            try:
-                SceneGraph(self.nodes, self.edges)
-            except SceneGraphError as exc:
-                raise _Fault(str(exc)) from None
-
-    def to_graph(self) -> SceneGraph:
-        """The graph a snapshot describes (a delta needs a base: ``apply_update``)."""
-        if self.kind is not UpdateKind.SNAPSHOT:
-            raise MessageError(f"{self.NAME}.kind", "only a snapshot converts to a graph on its own")
-        try:
-            return SceneGraph(self.nodes, self.edges)
-        except SceneGraphError as exc:
-            raise MessageError(self.NAME, str(exc)) from None
-
-    def summary(self) -> str:
-        return (
-            f"{self.kind.value} seq={self.seq} house={self.house_id} episode={self.episode_id or '-'}: "
-            f"{len(self.nodes)} nodes, {len(self.edges)} edges"
-        )
-
-
-@_register("search_request")
-@dataclass(frozen=True, kw_only=True)
-class SearchRequest(Message):
-    """Start an episode: find an object of type ``target`` with ``method`` in ``scenario``.
-
-    ``start_room`` None lets the simulator choose (seeded); ``planner`` travels whole so the
-    planner node, the episode runner and bag replays use identical parameters.
-    """
-
-    episode_id: Id
-    target: Label
-    method: Method
-    scenario: Scenario
-    start_room: Id | None = None
-    planner: PlannerConfig = PlannerConfig()
-
-    def summary(self) -> str:
-        return (
-            f"episode={self.episode_id} target={self.target!r} method={self.method.value} "
-            f"scenario={self.scenario.value} start_room={self.start_room or '-'} seed={self.planner.seed}"
-        )
-
-
-class DecisionLike(Protocol):
-    """What ``LeafGoal.from_decision`` reads (``prophec_planner.planner.Decision`` fits)."""
-
-    leaf: str
-    method: Method
-    belief: Mapping[str, float]
-    first_actions: tuple[str, ...]
-    best_values: tuple[float, ...]
-    planning_time_s: float
-    seed: int
-
-
-@_register("leaf_goal")
-@dataclass(frozen=True, kw_only=True)
-class LeafGoal(Message):
-    """The planner's decision: go check container ``node_id``, standing at ``position`` (metres, map).
-
-    The evidence fields record why (belief over the candidate leaves, PROPHE-C's first action and best
-    value per hallucinated graph, the decision's seed) so a bag replays and audits every decision.
-    """
-
-    episode_id: Id
-    decision_index: Count
-    node_id: Id
-    position: Point
-    method: Method
-    belief: Annotated[Mapping[Id, Probability], Length(0, MAX_ITEMS, "MAX_ITEMS")]
-    first_actions: tuple[Id, ...] = ()
-    best_values: tuple[float, ...] = ()
-    planning_time_s: Seconds = 0.0
-    seed: Seed = 0
-
-    def _check(self) -> None:
-        if self.belief:
-            total = math.fsum(self.belief.values())
-            if abs(total - 1.0) > BELIEF_SUM_TOLERANCE:
-                raise _Fault(f"probabilities sum to {total!r}, not 1 (tolerance {BELIEF_SUM_TOLERANCE})", ".belief")
-            if self.node_id not in self.belief:
-                raise _Fault(f"{self.node_id!r} is not among the belief's leaves", ".node_id")
-        if len(self.first_actions) != len(self.best_values):
-            raise _Fault(
-                f"{len(self.best_values)} values for {len(self.first_actions)} first actions (one per hallucination)",
-                ".best_values",
-            )
-
-    @classmethod
-    def from_decision(
-        cls, decision: DecisionLike, *, episode_id: str, decision_index: int, position: Point
-    ) -> LeafGoal:
-        """Wrap a planner decision; ``position`` is the leaf's stand point (``Node.stand_point``)."""
-        return cls(
-            episode_id=episode_id,
-            decision_index=decision_index,
-            node_id=decision.leaf,
-            position=(float(position[0]), float(position[1])),
-            method=decision.method,
-            belief=MappingProxyType({k: float(v) for k, v in decision.belief.items()}),
-            first_actions=tuple(decision.first_actions),
-            best_values=tuple(float(v) for v in decision.best_values),
-            planning_time_s=float(decision.planning_time_s),
-            seed=int(decision.seed),
-        )
-
-    def summary(self) -> str:
-        p = self.belief.get(self.node_id)
-        belief = f" p={p:.3f}" if p is not None else ""
-        return (
-            f"episode={self.episode_id} #{self.decision_index} -> {self.node_id} at "
-            f"({self.position[0]:.2f}, {self.position[1]:.2f}) [{self.method.value}{belief}, "
-            f"{self.planning_time_s * 1e3:.1f} ms]"
-        )
-
-
-@_register("arrival")
-@dataclass(frozen=True, kw_only=True)
-class Arrival(Message):
-    """Executor -> simulator: the robot reached the stand point of goal ``node_id`` (or could not).
-
-    ``path_length_m`` is the distance driven for this goal (finite; 0 when nothing was driven);
-    ``reason`` says why when ``reached`` is false. The simulator answers with an ``Observation``.
-    """
-
-    episode_id: Id
-    decision_index: Count
-    node_id: Id
-    path_length_m: Metres = 0.0
-    reached: bool = True
-    reason: Text = ""
-
-    def _check(self) -> None:
-        if not self.reached and not self.reason:
-            raise _Fault("must say why the goal was not reached", ".reason")
-
-    def summary(self) -> str:
-        outcome = "reached" if self.reached else f"NOT reached ({self.reason})"
-        return f"episode={self.episode_id} #{self.decision_index} {self.node_id} {outcome} after {self.path_length_m:.2f} m"
-
-
-@_register("observation")
-@dataclass(frozen=True, kw_only=True)
-class Observation(Message):
-    """What happened at a leaf goal: reached or not, found or not, which nodes it revealed.
-
-    ``node_reached`` is the goal's node id. ``reached`` is false when the goal was unreachable
-    (``reason`` says why; nothing is observed then, so ``found`` is false). ``path_length_m`` is the
-    distance travelled for this goal. ``graph_seq`` is the ``seq`` of the scene-graph update that
-    carries this check's reveal (for an unreached goal: the publisher's current seq), so a receiver
-    waits until its graph includes it before planning the next decision.
-    """
-
-    episode_id: Id
-    decision_index: Count
-    node_reached: Id
-    found: bool
-    revealed_node_ids: tuple[Id, ...] = ()
-    path_length_m: Metres = 0.0
-    reached: bool = True
-    reason: Text = ""
-    graph_seq: Count = 0
-
-    def _check(self) -> None:
-        if not self.reached:
-            if self.found:
-                raise _Fault("an unreached goal cannot have found the target", ".found")
-            if not self.reason:
-                raise _Fault("must say why the goal was not reached", ".reason")
-
-    def summary(self) -> str:
-        outcome = ("FOUND" if self.found else "not found") if self.reached else f"UNREACHED ({self.reason})"
-        return (
-            f"episode={self.episode_id} #{self.decision_index} at {self.node_reached}: {outcome}, "
-            f"{len(self.revealed_node_ids)} revealed, {self.path_length_m:.2f} m, graph seq {self.graph_seq}"
-        )
-
-
-@_register("episode_status")
-@dataclass(frozen=True, kw_only=True)
-class EpisodeStatus(Message):
-    """Episode state machine updates; ``found_at`` is set exactly when ``state`` is found.
-
-    ``stamp_s`` (optional) is the publisher's clock in seconds.
-    """
-
-    episode_id: Id
-    state: EpisodeState
-    reason: Text = ""
-    decisions: Count = 0
-    found_at: Id | None = None
-    stamp_s: Seconds | None = None
-
-    def _check(self) -> None:
-        if self.state is EpisodeState.FOUND and self.found_at is None:
-            raise _Fault("state found needs the node id where the target was found", ".found_at")
-        if self.state is not EpisodeState.FOUND and self.found_at is not None:
-            raise _Fault(f"must be null unless state is found (state is {self.state.value})", ".found_at")
-
-    def summary(self) -> str:
-        where = f" at {self.found_at}" if self.found_at else ""
-        why = f" ({self.reason})" if self.reason else ""
-        return f"episode={self.episode_id} {self.state.value}{where} after {self.decisions} decisions{why}"
-
-
-@_register("error_report")
-@dataclass(frozen=True, kw_only=True)
-class ErrorReport(Message):
-    """A node rejected input on ``topic``: published on the diagnostics topic, bounded in size."""
-
-    node: Id
-    topic: Id
-    reason: Text
-    excerpt: Annotated[str, Length(0, MAX_EXCERPT_CHARS, "MAX_EXCERPT_CHARS")] = ""
-
-    @classmethod
-    def about(cls, node: str, topic: str, error: BaseException | str, payload: str | bytes = "") -> ErrorReport:
-        """Build a report from a rejected payload, cutting reason and excerpt to their limits."""
-        if isinstance(payload, (bytes, bytearray)):
-            # 4 bytes per character at most in UTF-8: enough bytes for a full-length excerpt.
-            payload = bytes(payload[: 4 * MAX_EXCERPT_CHARS]).decode("utf-8", errors="replace")
-        return cls(node=node, topic=topic, reason=_cut(str(error), MAX_STRING_LENGTH), excerpt=_cut(payload, MAX_EXCERPT_CHARS))
-
-    def summary(self) -> str:
-        return f"{self.node} rejected input on {self.topic}: {_clip(self.reason)}"
-
-
-def _cut(text: str, limit: int) -> str:
-    """``text`` shortened to ``limit`` characters, made safe to encode (lone surrogates replaced)."""
-    text = text[:limit]
-    return text.encode("utf-8", errors="replace").decode("utf-8")
-
-
-@_register("snapshot_request")
-@dataclass(frozen=True, kw_only=True)
-class SnapshotRequest(Message):
-    """A receiver that detected a sequence gap (or just started) asks the simulator for a snapshot."""
-
-    requester: Id
-    reason: Text = ""
-
-    def summary(self) -> str:
-        return f"from {self.requester}: {self.reason or '-'}"
-
-
-# -- encode / decode ------------------------------------------------------------------------------
-
 _SCHEMA_RE = re.compile(r"([a-z][a-z0-9_]*)/([0-9]{1,9})")
+
+
 #: Every byte that is not a bracket: deleted before the nesting count (bytes.translate, C speed).
 _NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
+
+
 _STRING_RE = re.compile(rb'"[^"]*"')
 
 
@@ -1010,6 +649,8 @@ def _decode_as(cls: type[M], data: Any) -> M:
 
 @overload
 def decode(text: str | bytes, expected: type[M]) -> M: ...
+
+
 @overload
 def decode(text: str | bytes, expected: None = None) -> Message: ...
 
@@ -1061,137 +702,3 @@ def encode(msg: Message, *, validate: bool = True) -> str:
 def describe(msg: Message) -> str:
     """One-line human summary for logs, e.g. ``leaf_goal episode=e1 #2 -> sofa0 at (1.20, 3.40) ...``."""
     return f"{msg.NAME} {msg.summary()}"
-
-
-# -- scene-graph conversions and the receiver side ------------------------------------------------
-
-
-def snapshot_of(graph: SceneGraph, seq: int, house_id: str, episode_id: str = "") -> SceneGraphUpdate:
-    """A snapshot carrying every node and edge of ``graph``."""
-    return SceneGraphUpdate(
-        kind=UpdateKind.SNAPSHOT, seq=seq, house_id=house_id, episode_id=episode_id,
-        nodes=tuple(graph), edges=graph.edges,
-    )
-
-
-def delta_between(old: SceneGraph, new: SceneGraph, seq: int, house_id: str, episode_id: str = "") -> SceneGraphUpdate:
-    """The delta that turns ``old`` into ``new``: nodes added or changed, edges added.
-
-    Deltas cannot remove; a removed node or edge raises ``MessageError`` (send a snapshot instead).
-    """
-    old_nodes = old.nodes
-    for node_id in old_nodes:
-        if node_id not in new:
-            raise MessageError("delta_between", f"node {node_id!r} was removed; deltas only add or update (send a snapshot)")
-    new_keys = {edge.key for edge in new.edges}
-    old_keys = set()
-    for edge in old.edges:
-        old_keys.add(edge.key)
-        if edge.key not in new_keys:
-            raise MessageError("delta_between", f"edge {edge.key!r} was removed; deltas only add (send a snapshot)")
-    nodes = tuple(node for node in new if old_nodes.get(node.id) != node)
-    edges = tuple(edge for edge in new.edges if edge.key not in old_keys)
-    return SceneGraphUpdate(
-        kind=UpdateKind.DELTA, seq=seq, house_id=house_id, episode_id=episode_id, nodes=nodes, edges=edges
-    )
-
-
-def apply_update(graph: SceneGraph | None, update: SceneGraphUpdate) -> SceneGraph:
-    """The graph after ``update`` (ignores ``seq``; ``SceneGraphReceiver`` orders updates).
-
-    A snapshot replaces ``graph``; a delta needs a base graph and every edge end must be in the delta
-    or in ``graph``. Raises ``MessageError`` naming the edge; ``graph`` itself is never modified.
-    """
-    if update.kind is UpdateKind.SNAPSHOT:
-        return update.to_graph()
-    if graph is None:
-        raise MessageError(f"{update.NAME}.kind", "a delta needs a base graph (no snapshot applied yet)")
-    delta_ids = {node.id for node in update.nodes}
-    for i, edge in enumerate(update.edges):
-        for end in ("source", "target"):
-            node_id = getattr(edge, end)
-            if node_id not in delta_ids and node_id not in graph:
-                raise MessageError(
-                    f"{update.NAME}.edges[{i}].{end}", f"unknown node {node_id!r} (neither in this delta nor in the graph)"
-                )
-    try:
-        return graph.with_changes(update.nodes, update.edges)
-    except SceneGraphError as exc:
-        raise MessageError(update.NAME, str(exc)) from None
-
-
-class SceneGraphReceiver:
-    """Receiver-side state: the current graph and the last applied ``seq``.
-
-    Rules: a snapshot always applies and resets the sequence (it is self-contained, and a restarted
-    publisher starts again at 0). A delta applies only when its ``seq`` is ``last_seq + 1`` and its
-    house and episode match the last snapshot's. A delta with ``seq <= last_seq`` is a duplicate or
-    late redelivery: it is ignored (counted in ``ignored``) and the current graph is returned. A gap
-    raises ``SequenceGapError`` and sets ``needs_snapshot``; every rejection leaves the state unchanged.
-    """
-
-    def __init__(self) -> None:
-        self._graph: SceneGraph | None = None
-        self._last_seq: int | None = None
-        self._house_id = ""
-        self._episode_id = ""
-        self._needs_snapshot = True
-        self.ignored = 0
-
-    @property
-    def graph(self) -> SceneGraph | None:
-        return self._graph
-
-    @property
-    def last_seq(self) -> int | None:
-        return self._last_seq
-
-    @property
-    def needs_snapshot(self) -> bool:
-        """True before the first snapshot and after a detected gap."""
-        return self._needs_snapshot
-
-    def apply(self, update: SceneGraphUpdate) -> SceneGraph:
-        if update.kind is UpdateKind.SNAPSHOT:
-            graph = apply_update(None, update)
-            self._graph, self._last_seq = graph, update.seq
-            self._house_id, self._episode_id = update.house_id, update.episode_id
-            self._needs_snapshot = False
-            return graph
-        if self._graph is None or self._last_seq is None:
-            self._needs_snapshot = True
-            raise SequenceGapError(f"{update.NAME}.seq", f"delta {update.seq} before any snapshot", None, update.seq)
-        if update.seq <= self._last_seq:
-            self.ignored += 1
-            logger.debug("ignoring stale delta seq=%d (last applied %d)", update.seq, self._last_seq)
-            return self._graph
-        if update.seq != self._last_seq + 1:
-            self._needs_snapshot = True
-            raise SequenceGapError(
-                f"{update.NAME}.seq",
-                f"gap: expected {self._last_seq + 1}, got {update.seq} (request a snapshot)",
-                self._last_seq + 1,
-                update.seq,
-            )
-        for name, mine in (("house_id", self._house_id), ("episode_id", self._episode_id)):
-            theirs = getattr(update, name)
-            if theirs != mine:
-                raise MessageError(f"{update.NAME}.{name}", f"{theirs!r} does not match the snapshot's {mine!r}")
-        graph = apply_update(self._graph, update)
-        self._graph, self._last_seq = graph, update.seq
-        return graph
-
-
-def start_room_of(request: SearchRequest, graph: SceneGraph) -> str:
-    """The episode's start room as seen by the executor and planner.
-
-    The request's ``start_room`` when given; else the one explored room of the graph before any
-    check (the start room is the only explored room then; the graph only changes through checks,
-    so this holds until the first reached observation). Raises ``ValueError`` when ambiguous.
-    """
-    if request.start_room:
-        return request.start_room
-    explored = [n.id for n in graph.of_class(NodeClass.ROOM) if n.explored]
-    if len(explored) != 1:
-        raise ValueError(f"cannot tell the start room: explored rooms are {explored}; name start_room in the request")
-    return explored[0]

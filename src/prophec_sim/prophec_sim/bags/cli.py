@@ -19,9 +19,10 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from prophec_msgs_py import topics
 from prophec_msgs_py.search import Method
-from prophec_sim import bags
+
+from prophec_msgs_py import topics
+from prophec_sim.bags import episodes, playback, storage, verify
 
 PROG = "prophec_bag"
 EXIT_OK = 0
@@ -72,9 +73,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _info(args: argparse.Namespace) -> int:
-    contents = bags.read_bag(args.bag)
-    summary = bags.summarize(contents)
-    print(json.dumps(summary, indent=1) if args.json else bags.format_info(summary))
+    contents = storage.read_bag(args.bag)
+    summary = episodes.summarize(contents)
+    print(json.dumps(summary, indent=1) if args.json else episodes.format_info(summary))
     return EXIT_OK
 
 
@@ -86,10 +87,10 @@ def _verify(args: argparse.Namespace) -> int:
         try:
             link_model = LinkModel.load(args.link_model)
         except (ValueError, OSError) as exc:
-            raise bags.BagError(f"--link-model {args.link_model}: {exc}") from None
-    overrides = bags.parse_overrides(args.overrides)
-    contents = bags.read_bag(args.bag)
-    results = bags.verify_bag(contents, link_model, overrides, Method(args.method) if args.method else None,
+            raise storage.BagError(f"--link-model {args.link_model}: {exc}") from None
+    overrides = verify.parse_overrides(args.overrides)
+    contents = storage.read_bag(args.bag)
+    results = verify.verify_bag(contents, link_model, overrides, Method(args.method) if args.method else None,
                               args.episode)
     if args.json:
         print(json.dumps({"bag": str(args.bag), "complete": contents.complete, "recovery_note": contents.recovery_note,
@@ -103,27 +104,27 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def _play(args: argparse.Namespace) -> int:
-    contents = bags.read_bag(args.bag)
+    contents = storage.read_bag(args.bag)
     if args.topics:
         missing = [t for t in args.topics if t not in contents.topic_types]
         if missing:
-            raise bags.MissingTopics(f"{args.bag}: not in the bag: {', '.join(missing)} "
+            raise storage.MissingTopics(f"{args.bag}: not in the bag: {', '.join(missing)} "
                                      f"(topics: {', '.join(contents.topic_types)})")
     played = list(args.topics) if args.topics else list(contents.topic_types)
     lockstep = args.lockstep
     if lockstep and topics.LEAF_GOAL.name in played:
-        raise bags.BagError(f"--lockstep waits for the live planner's goals: leave {topics.LEAF_GOAL.name} out of --topics")
+        raise storage.BagError(f"--lockstep waits for the live planner's goals: leave {topics.LEAF_GOAL.name} out of --topics")
     items = [m for m in contents.messages if m.topic in set(played)]
     if not items:
-        raise bags.MissingTopics(f"{args.bag}: no messages on {', '.join(played)}")
-    schedule = bags.play_schedule(items, args.rate, args.start_offset)
+        raise storage.MissingTopics(f"{args.bag}: no messages on {', '.join(played)}")
+    schedule = playback.play_schedule(items, args.rate, args.start_offset)
     if not schedule:
-        raise bags.BagError(f"--start-offset {args.start_offset}: the bag lasts only {contents.duration_s:.2f} s")
+        raise storage.BagError(f"--start-offset {args.start_offset}: the bag lasts only {contents.duration_s:.2f} s")
     if not contents.complete:
         print(f"note: {contents.recovery_note}")
     print(f"playing {len(schedule)} messages on {len(played)} topics over {schedule[-1].at_s:.2f} s "
-          f"(rate {args.rate:g}; {bags.environment_summary()})", flush=True)
-    from prophec_sim import bag_nodes
+          f"(rate {args.rate:g}; {playback.environment_summary()})", flush=True)
+    from prophec_sim.bags import ros_nodes as bag_nodes
 
     return bag_nodes.play(contents, schedule, played, args.wait_subscribers, args.wait_timeout,
                           args.lockstep_timeout if lockstep else None, args.linger)
@@ -131,14 +132,14 @@ def _play(args: argparse.Namespace) -> int:
 
 def _record(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
-        raise bags.BagError(f"--duration {args.duration}: must be > 0")
-    specs = bags.select_topics(args.topics)
-    stop = bags.StopFlag()  # handled from here on: a signal during start-up still closes the bag normally
+        raise storage.BagError(f"--duration {args.duration}: must be > 0")
+    specs = storage.select_topics(args.topics)
+    stop = playback.StopFlag()  # handled from here on: a signal during start-up still closes the bag normally
     restore = stop.install()
     try:
-        print(f"{PROG} record: {args.out}, {len(specs)} topics ({bags.environment_summary()}); Ctrl-C stops",
+        print(f"{PROG} record: {args.out}, {len(specs)} topics ({playback.environment_summary()}); Ctrl-C stops",
               flush=True)
-        from prophec_sim import bag_nodes
+        from prophec_sim.bags import ros_nodes as bag_nodes
 
         return bag_nodes.record(args.out, [s.name for s in specs], args.duration, stop=stop)
     finally:
@@ -153,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format=f"{PROG}: %(message)s")
     try:
         return COMMANDS[args.command](args)
-    except bags.BagError as exc:
+    except storage.BagError as exc:
         print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

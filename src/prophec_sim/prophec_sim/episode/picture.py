@@ -13,7 +13,7 @@ from prophec_msgs_py.house import House
 from prophec_msgs_py.scene_graph import NodeClass
 
 if TYPE_CHECKING:
-    from prophec_sim.episode import EpisodeResult
+    from prophec_sim.episode.record import EpisodeResult
 
 #: Figure size in inches and resolution in dots per inch of the saved PNG.
 FIGURE_SIZE_IN = 8.0

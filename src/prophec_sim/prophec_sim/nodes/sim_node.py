@@ -52,8 +52,8 @@ from prophec_msgs_py.ros_adapter import (
 )
 from prophec_msgs_py.search import Scenario
 from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
-from prophec_sim.generator import DEFAULT_HOUSE_SEED
-from prophec_sim.world import World, WorldError
+from prophec_sim.world.generator import DEFAULT_HOUSE_SEED
+from prophec_sim.world.household import World, WorldError
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ def load_house(config: SimConfig) -> House:
             from prophec_msgs_py.dataset import load_house as load_dataset_house
 
             return load_dataset_house(Path(config.dataset_file))
-        from prophec_sim.generator import generate_house
+        from prophec_sim.world.generator import generate_house
 
         return generate_house(config.house_seed)
     except (ValueError, OSError) as exc:

@@ -1,6 +1,6 @@
 """Executor node: drives the robot to each leaf goal and reports the arrival.
 
-For a ``LeafGoal`` it plans an A* path (``prophec_sim.navigation.plan_path``) on the floor plan
+For a ``LeafGoal`` it plans an A* path (``prophec_sim.world.navigation.plan_path``) on the floor plan
 from /prophec/map, from the stand point of the robot's node (the last reached leaf, the start room
 at first) to the goal's stand point, publishes the path, moves along it publishing the robot pose
 at ``speed_mps`` (0 = arrive at once, for tests), then publishes an ``Arrival`` (reached or not,
@@ -50,7 +50,7 @@ from prophec_msgs_py.ros_adapter import (
     yaw_between,
 )
 from prophec_msgs_py.scene_graph import Point
-from prophec_sim.navigation import plan_path
+from prophec_sim.world.navigation import plan_path
 
 #: Period of the executor's control loop (s): goal checks and pose updates while driving.
 TICK_PERIOD_S = 0.05

@@ -20,15 +20,14 @@ from pathlib import Path
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, Scenario
-from prophec_sim.episode import (
-    EpisodeResult,
-    Step,
+from prophec_sim.episode.cli import (
     add_problem_arguments,
     config_from_args,
     default_start_room,
     load_house_from_args,
 )
-from prophec_sim.ros_env import claim_domain, private_ros_environment
+from prophec_sim.episode.record import EpisodeResult, Step
+from prophec_sim.nodes.ros_env import claim_domain, private_ros_environment
 
 log = logging.getLogger("prophec_demo")
 
@@ -94,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     log.info("prophec demo: %s (%s), find %r from %s, %s, %s; ROS_DOMAIN_ID=%d, loopback discovery",
              house.id, house.source, args.target, start_room, args.scenario, args.method, domain)
 
-    from prophec_sim.suite import ProcessGroup, SuiteMonitor, distinct_by_index
+    from prophec_sim.nodes.suite import ProcessGroup, SuiteMonitor, distinct_by_index
 
     house_params = {"dataset_file": str(Path(args.dataset_file).resolve())} if args.dataset_file else {
         "house_seed": house.meta.get("seed", args.house_seed)}
@@ -104,16 +103,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     recorder = None
     try:
         if args.record is not None:
-            from prophec_sim.bag_nodes import start_recorder
+            from prophec_sim.bags.ros_nodes import start_recorder
 
             recorder = start_recorder(group, args.record)
-        group.start("prophec_sim.sim_node", "household_sim",
+        group.start("prophec_sim.nodes.sim_node", "household_sim",
                     params={**house_params, "scenario": args.scenario, "start_room": start_room})
         group.start("prophec_planner.planner_node", "planner")
-        group.start("prophec_sim.executor_node", "executor", params={"speed_mps": args.speed_mps})
+        group.start("prophec_sim.nodes.executor_node", "executor", params={"speed_mps": args.speed_mps})
         monitor = SuiteMonitor("prophec_demo")
         if recorder is not None:
-            from prophec_sim.bag_nodes import wait_recorder
+            from prophec_sim.bags.ros_nodes import wait_recorder
 
             missing = wait_recorder(recorder, RECORDER_WAIT_TOPICS, DISCOVERY_TIMEOUT_S)
             if missing:
@@ -157,7 +156,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             log.error("no terminal episode status within %.0f s; logs in %s", args.timeout_s, group.log_dir)
             return 1
         if args.record is not None:
-            from prophec_sim.bags import wait_until_recorded
+            from prophec_sim.bags.episodes import wait_until_recorded
 
             if not wait_until_recorded(args.record, episode_id, RECORD_DRAIN_TIMEOUT_S):
                 log.warning("the bag recorder had not written the end of the episode after %.0f s; the bag may "
@@ -180,7 +179,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               "ros_domain_id": domain, "node_exit_codes": codes, "transport": "ros2"}
     result_path = out_dir / "result.json"
     result_path.write_text(json.dumps(record, indent=1), encoding="utf-8")
-    from prophec_sim.drawing import draw_episode
+    from prophec_sim.episode.picture import draw_episode
 
     picture = draw_episode(house, result, out_dir / "episode.png")
     log.info("%s: %s; %d leaf steps, %.2f m; %.1f s wall time", status.state.value, status.reason,

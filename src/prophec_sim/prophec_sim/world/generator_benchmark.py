@@ -1,7 +1,7 @@
 """Generation-time figures for the household generator, and the tables' measured statistics.
 
-    python -m prophec_sim.generator_benchmark [--houses 200] [--first-seed 0]
-    python -m prophec_sim.generator_benchmark --measure 3000   # prints the tables' "measured" section
+    python -m prophec_sim.world.generator_benchmark [--houses 200] [--first-seed 0]
+    python -m prophec_sim.world.generator_benchmark --measure 3000   # prints the tables' "measured" section
 
 Speed targets are checked here (printed figures), never by timed test assertions.
 """
@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from prophec_sim.generator import GeneratorConfig, generate_house, measure_room_statistics
+from prophec_sim.world.generator import GeneratorConfig, generate_house, measure_room_statistics
 
 #: Houses timed by default.
 DEFAULT_HOUSES = 200

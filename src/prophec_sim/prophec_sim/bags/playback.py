@@ -1,0 +1,86 @@
+"""Playing a bag back: the schedule of recorded messages at a rate and offset, the decision key that
+lock-step play waits on, a signal-driven stop flag, and the ROS environment line the CLI prints.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from types import FrameType
+
+from prophec_msgs_py import messages, topics
+from prophec_sim.bags.storage import NS_PER_S, BagError, BagMessage
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the loops poll it so the bag writer always closes normally."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+    def install(self) -> Callable[[], None]:
+        """Handle SIGINT and SIGTERM; returns a function restoring the previous handlers."""
+        def handler(signum: int, frame: FrameType | None) -> None:
+            self.signal = signum
+
+        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+        def restore() -> None:
+            for sig, old in previous.items():
+                signal.signal(sig, old)
+
+        return restore
+
+
+@dataclass(frozen=True)
+class ScheduledMessage:
+    """A message and when to publish it, in seconds after play starts."""
+
+    at_s: float
+    message: BagMessage
+
+
+def play_schedule(items: Sequence[BagMessage], rate: float = 1.0, start_offset_s: float = 0.0) -> list[ScheduledMessage]:
+    """Publication times that keep the recorded spacing, scaled by ``1/rate``.
+
+    Messages recorded before ``start_offset_s`` (seconds after the bag's first message) are
+    skipped; the first kept message is published at once.
+    """
+    if not (math.isfinite(rate) and rate > 0):
+        raise BagError(f"--rate {rate!r}: must be a finite number > 0")
+    if not (math.isfinite(start_offset_s) and start_offset_s >= 0):
+        raise BagError(f"--start-offset {start_offset_s!r}: must be a finite number >= 0")
+    if not items:
+        return []
+    ordered = sorted(items, key=lambda m: m.log_time_ns)
+    origin = ordered[0].log_time_ns + int(round(start_offset_s * NS_PER_S))
+    kept = [m for m in ordered if m.log_time_ns >= origin]
+    if not kept:
+        return []
+    first = kept[0].log_time_ns
+    return [ScheduledMessage((m.log_time_ns - first) / NS_PER_S / rate, m) for m in kept]
+
+
+def decision_key(item: BagMessage) -> tuple[str, int] | None:
+    """(episode id, decision index) of an observation message, for lock-step play; None otherwise."""
+    if item.topic != topics.OBSERVATION.name:
+        return None
+    try:
+        payload = item.payload()
+    except (messages.MessageError, BagError):
+        return None
+    if isinstance(payload, messages.Observation):
+        return payload.episode_id, payload.decision_index
+    return None
+
+
+def environment_summary() -> str:
+    """ROS domain and discovery range in use (printed by the CLI so runs are traceable)."""
+    return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "
+            f"discovery {os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')}")

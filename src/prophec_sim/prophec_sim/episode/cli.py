@@ -1,0 +1,102 @@
+"""``prophec_episode``: one search episode from the command line (house, problem, method, planner
+parameters), and the argument helpers the demo shares."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import fields
+from pathlib import Path
+
+from prophec_msgs_py.house import House
+from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+
+from prophec_sim.episode.record import Problem, Step
+from prophec_sim.episode.runner import DEFAULT_TARGET, run_episode
+from prophec_sim.world.generator import DEFAULT_HOUSE_SEED
+
+log = logging.getLogger(__name__)
+
+
+def load_house_from_args(seed: int | None, dataset_file: str | None) -> House:
+    """The house named on a command line: a data-set file, else a generated house (default seed)."""
+    if dataset_file:
+        from prophec_msgs_py.dataset import load_house
+
+        return load_house(Path(dataset_file))
+    from prophec_sim.world.generator import generate_house
+
+    return generate_house(DEFAULT_HOUSE_SEED if seed is None else seed)
+
+
+def default_start_room(house: House) -> str:
+    """First room in node order: deterministic, and the living room in most data-set houses."""
+    rooms = house.rooms()
+    if not rooms:
+        raise ValueError(f"house {house.id} has no rooms")
+    return rooms[0]
+
+
+def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared by the episode CLI and the demo."""
+    parser.add_argument("--house-seed", type=int, default=None, help=f"generated house seed (default {DEFAULT_HOUSE_SEED})")
+    parser.add_argument("--dataset-file", default=None, help="a data-set house_NNNN.json instead of a generated house")
+    parser.add_argument("--start-room", default=None, help="start room id (default: the first room)")
+    parser.add_argument("--target", default=DEFAULT_TARGET, help="object type to find")
+    parser.add_argument("--scenario", default=Scenario.PARTIALLY_OBSERVED.value, choices=[s.value for s in Scenario])
+    parser.add_argument("--method", default=Method.PROPHEC_MD.value, choices=[m.value for m in Method])
+    defaults = PlannerConfig()
+    for f in fields(PlannerConfig):
+        parser.add_argument(
+            f"--{f.name.replace('_', '-')}", type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name),
+            help=f"planner parameter {f.name} (default {getattr(defaults, f.name)})",
+        )
+
+
+def config_from_args(args: argparse.Namespace) -> PlannerConfig:
+    return PlannerConfig(**{f.name: getattr(args, f.name) for f in fields(PlannerConfig)})
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Run one prophec search episode without ROS.")
+    add_problem_arguments(parser)
+    parser.add_argument("--out-json", default=None, help="write the result record here")
+    parser.add_argument("--out-png", default=None, help="draw the episode here")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    try:
+        house = load_house_from_args(args.house_seed, args.dataset_file)
+        config = config_from_args(args)
+        problem = Problem(args.start_room or default_start_room(house), args.target, Scenario(args.scenario))
+    except (ValueError, OSError) as err:
+        parser.exit(2, f"episode: {err}\n")
+
+    def report(step: Step) -> None:
+        log.info(
+            "decision %d: go to %s (%.2f m A*, planned in %.1f ms) -> %s",
+            step.index, step.leaf, step.astar_m, 1e3 * step.planning_time_s,
+            "FOUND" if step.found else ("unreachable" if not step.reached else "not here"),
+        )
+
+    started = time.perf_counter()
+    result = run_episode(house, problem, Method(args.method), config, on_step=report)
+    log.info(
+        "%s: %s after %d leaf steps, %.2f m A* (oracle %.2f m), %.2f s",
+        result.outcome.value, result.reason, result.leaf_steps, result.astar_distance_m,
+        result.oracle_astar_m, time.perf_counter() - started,
+    )
+    if args.out_json:
+        Path(args.out_json).write_text(json.dumps(result.to_dict(with_paths=True), indent=1), encoding="utf-8")
+    if args.out_png:
+        from prophec_sim.episode.picture import draw_episode
+
+        draw_episode(house, result, Path(args.out_png))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,118 @@
+"""Run one object-search episode without ROS: house, problem, method -> result record.
+
+This is the reference loop that the ROS node suite must reproduce decision for decision: the
+planner sees only ``World.observed``; decision ``k`` is planned with ``decision_index=k``; the robot
+stands at the last checked leaf (the start room at first); tried = checked (or unreachable) leaves.
+A* distances are measured on the occupancy grid between stand points; graph distances over the
+ground-truth scene graph.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+
+from prophec_msgs_py.house import House
+from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig
+from prophec_planner.decision import (
+    NoCandidateLeaves,
+    SearchPlanner,
+    SearchState,
+    observed_target_container,
+)
+from prophec_planner.factory import make_planner
+
+from prophec_sim.episode.record import EpisodeResult, Problem, Step, StepCallback
+from prophec_sim.world.household import World
+from prophec_sim.world.navigation import plan_path, plan_paths_from
+
+log = logging.getLogger(__name__)
+
+
+#: Default target word of the demo and CLI.
+DEFAULT_TARGET = "laptop"
+
+
+def oracle_distances(house: House, start_room: str, containers: Sequence[str]) -> tuple[float, float]:
+    """Graph and A* distance from the start straight to the nearest true container of the target."""
+    if not containers:
+        return math.inf, math.inf
+    start = house.graph.node(start_room).stand_point
+    graph_m = min(house.graph.distance(start_room, c) for c in containers)
+    goals = [house.graph.node(c).stand_point for c in containers]
+    astar_m = min(r.length_m for r in plan_paths_from(house.grid, start, goals))
+    return graph_m, astar_m
+
+
+def run_episode(
+    house: House,
+    problem: Problem,
+    method: Method,
+    config: PlannerConfig = PlannerConfig(),
+    link_model: LinkModel | None = None,
+    planner: SearchPlanner | None = None,
+    on_step: StepCallback | None = None,
+) -> EpisodeResult:
+    """Search for ``problem.target`` until found, exhausted, or ``config.max_decisions`` decisions."""
+    world = World(house, problem.scenario, problem.start_room, problem.target)
+    planner = planner or make_planner(method, config, link_model)
+    oracle_graph_m, oracle_astar_m = oracle_distances(house, problem.start_room, world.target_containers())
+    steps: list[Step] = []
+    tried: set[str] = set()
+    robot_node = problem.start_room
+    outcome, reason = EpisodeState.FAILED, f"step limit of {config.max_decisions} decisions reached"
+    visible_at = observed_target_container(world.observed, problem.target)
+    for index in range(0 if visible_at else config.max_decisions):
+        state = SearchState(world.observed, robot_node, problem.target, frozenset(tried), index)
+        try:
+            decision = planner.decide(state)
+        except NoCandidateLeaves:
+            outcome, reason = EpisodeState.EXHAUSTED, "no untried leaf remains"
+            break
+        start = house.graph.node(robot_node).stand_point
+        goal = house.graph.node(decision.leaf).stand_point
+        path = plan_path(house.grid, start, goal)
+        tried.add(decision.leaf)
+        if path.ok:
+            reveal = world.check(decision.leaf)
+            robot_node = decision.leaf
+            step = Step(
+                index=index,
+                leaf=decision.leaf,
+                reached=True,
+                found=reveal.found,
+                revealed=reveal.revealed_ids,
+                astar_m=path.length_m,
+                graph_m=house.graph.distance(state.robot_node, decision.leaf),
+                planning_time_s=decision.planning_time_s,
+                path=path.points,
+                decision=decision.to_dict(),
+            )
+        else:
+            log.warning("decision %d: %s is unreachable (%s); marked tried", index, decision.leaf, path.reason)
+            step = Step(index, decision.leaf, False, False, (), math.inf, math.inf, decision.planning_time_s,
+                        (), decision.to_dict())
+        steps.append(step)
+        if on_step is not None:
+            on_step(step)
+        if step.found:
+            outcome, reason = EpisodeState.FOUND, f"{problem.target} found at {decision.leaf}"
+            break
+    if visible_at:
+        outcome, reason = EpisodeState.FOUND, f"{problem.target} found at {visible_at} (visible at the start)"
+    return EpisodeResult(
+        house_id=house.id,
+        house_source=house.source,
+        start_room=problem.start_room,
+        target=problem.target,
+        scenario=problem.scenario,
+        method=method,
+        config=config,
+        outcome=outcome,
+        reason=reason,
+        steps=tuple(steps),
+        oracle_graph_m=oracle_graph_m,
+        oracle_astar_m=oracle_astar_m,
+    )

@@ -1,0 +1,127 @@
+"""``prophec_evaluate``: the evaluation from the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+
+from prophec_sim.evaluation.bounds import (
+    DEFAULT_MAX_LEAVES,
+    HARD_MAX_LEAVES,
+)
+from prophec_sim.evaluation.harness import (
+    DEFAULT_METHODS,
+    DEFAULT_OUT_DIR,
+    DEFAULT_PROBLEMS,
+    DEFAULT_SCENARIOS,
+    EvaluationOptions,
+    run_evaluation,
+)
+from prophec_sim.evaluation.problems import (
+    DEFAULT_HOUSE_POOL,
+    EvaluationError,
+    HouseSource,
+    sample_problems,
+)
+from prophec_sim.evaluation.results import EPISODES_CSV
+from prophec_sim.evaluation.summary import BOOTSTRAP_RESAMPLES, SUMMARY_MD
+from prophec_sim.evaluation.via_ros import verify_via_ros
+
+LOG = logging.getLogger(__name__)
+
+
+def _names(text: str, kind: type, what: str) -> tuple[Any, ...]:
+    values = [v.strip() for v in text.split(",") if v.strip()]
+    try:
+        return tuple(kind(v) for v in values)
+    except ValueError:
+        known = ", ".join(k.value for k in kind)
+        raise argparse.ArgumentTypeError(f"{what}: {text!r} holds an unknown name; known: {known}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description="Evaluate the search methods on seeded object-search problems (the paper's protocol).",
+    )
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, help=f"output folder (default {DEFAULT_OUT_DIR})")
+    parser.add_argument("--problems", type=int, default=DEFAULT_PROBLEMS, help=f"problems per scenario (default {DEFAULT_PROBLEMS})")
+    parser.add_argument(
+        "--methods", type=lambda t: _names(t, Method, "--methods"), default=DEFAULT_METHODS,
+        help="comma-separated methods (default: " + ",".join(m.value for m in DEFAULT_METHODS) + ")",
+    )
+    parser.add_argument(
+        "--scenarios", type=lambda t: _names(t, Scenario, "--scenarios"), default=DEFAULT_SCENARIOS,
+        help="comma-separated scenarios (default: both)",
+    )
+    parser.add_argument("--dataset", type=Path, default=None, help="data-set folder of house_NNNN.json (default: generated houses)")
+    parser.add_argument("--house-pool", type=int, default=DEFAULT_HOUSE_POOL, help="generated houses: seeds 0..N-1")
+    parser.add_argument("--seed", type=int, default=0, help="master seed (problems and planner seeds derive from it)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--resume", dest="resume", action="store_true", default=True, help="skip episodes already in the CSV (default)")
+    group.add_argument("--fresh", dest="resume", action="store_false", help="delete earlier results in --out and start over")
+    parser.add_argument("--bound-max-leaves", type=int, default=DEFAULT_MAX_LEAVES, help=f"exact DP up to this many leaves (default {DEFAULT_MAX_LEAVES}, at most {HARD_MAX_LEAVES})")
+    parser.add_argument("--bootstrap-resamples", type=int, default=BOOTSTRAP_RESAMPLES, help=f"bootstrap resamples per interval (default {BOOTSTRAP_RESAMPLES})")
+    parser.add_argument("--max-decisions", type=int, default=PlannerConfig().max_decisions, help="decisions before an episode fails")
+    parser.add_argument("--via-ros", type=int, default=0, metavar="K", help="also run the first K problems through the ROS nodes and compare")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = getattr(logging, args.log_level)
+    logging.basicConfig(level=min(level, logging.INFO), format="%(levelname)s %(name)s: %(message)s")
+    try:
+        options = EvaluationOptions(
+            out_dir=args.out,
+            problems=args.problems,
+            methods=tuple(args.methods),
+            scenarios=tuple(args.scenarios),
+            source=HouseSource(args.dataset, args.house_pool),
+            seed=args.seed,
+            workers=args.workers,
+            resume=args.resume,
+            bound_max_leaves=args.bound_max_leaves,
+            bootstrap_resamples=args.bootstrap_resamples,
+            config=replace(PlannerConfig(), max_decisions=args.max_decisions),
+            progress=not args.no_progress,
+            log_level=level,
+        ).validate()
+        report = run_evaluation(options)
+    except (EvaluationError, ValueError, OSError) as err:
+        parser.exit(2, f"prophec_evaluate: {err}\n")
+    except KeyboardInterrupt:
+        sys.stderr.write(f"interrupted: finished episodes are in {args.out / EPISODES_CSV}; run again to resume\n")
+        return 130
+    LOG.info("%d episodes run, %d resumed, %.1f s; summary in %s", report.ran, report.skipped, report.wall_s, args.out / SUMMARY_MD)
+    sys.stdout.write((args.out / SUMMARY_MD).read_text(encoding="utf-8") + "\n")
+    status = 0
+    if report.errors:
+        sys.stderr.write(f"{len(report.errors)} episodes failed:\n" + "\n".join(report.errors) + "\n")
+        status = 1
+    if args.via_ros:
+        problems = sample_problems(options.source, min(args.via_ros, options.problems), options.seed)
+        mismatches = verify_via_ros(problems, options, report.rows, args.out / "ros_logs")
+        if mismatches:
+            sys.stderr.write("via ROS: results differ from the pure-Python runner:\n" + "\n".join(mismatches) + "\n")
+            status = 1
+        else:
+            sys.stdout.write(f"via ROS: {len(problems)} problems x {len(options.scenarios)} scenarios x "
+                             f"{len(options.methods)} methods match the pure-Python runner\n")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

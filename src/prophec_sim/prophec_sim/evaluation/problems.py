@@ -1,0 +1,169 @@
+"""Seeded, paired object-search problems: where houses come from (data set or generator seeds) and
+the draw of problem ``i`` from its own stream ``SeedSequence([seed, i])``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from prophec_msgs_py.house import House
+from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
+
+LOG = logging.getLogger(__name__)
+
+
+#: Generated houses are drawn from generator seeds 0 .. pool-1 (as many as the data set has houses).
+DEFAULT_HOUSE_POOL = 700
+
+
+#: Draws per problem before the source is declared unable to give a valid problem.
+MAX_PROBLEM_DRAWS = 200
+
+
+#: Houses and bounds kept per worker process (tasks of one problem run back to back).
+HOUSE_CACHE_SIZE = 8
+
+
+class EvaluationError(ValueError):
+    """Bad evaluation input (options, houses source, a CSV that does not match the run)."""
+
+
+GENERATOR_PREFIX = "generator:"
+
+
+@dataclass(frozen=True)
+class HouseSource:
+    """Where problems' houses come from: a data-set folder, or generator seeds 0 .. pool-1."""
+
+    dataset_dir: Path | None = None
+    pool: int = DEFAULT_HOUSE_POOL
+
+    def __post_init__(self) -> None:
+        if self.dataset_dir is None and (not isinstance(self.pool, int) or self.pool < 1):
+            raise EvaluationError(f"house pool: {self.pool!r} must be a whole number >= 1")
+
+    def refs(self) -> tuple[str, ...]:
+        """House references, in a fixed order: data-set file names or ``generator:<seed>``."""
+        if self.dataset_dir is None:
+            return tuple(f"{GENERATOR_PREFIX}{seed}" for seed in range(self.pool))
+        from prophec_msgs_py.dataset import list_houses
+
+        files = list_houses(self.dataset_dir)
+        if not files:
+            raise EvaluationError(f"data set {self.dataset_dir}: no house_NNNN.json files")
+        return tuple(p.name for p in files)
+
+    def load(self, ref: str) -> House:
+        if ref.startswith(GENERATOR_PREFIX):
+            from prophec_sim.world.generator import generate_house
+
+            try:
+                seed = int(ref[len(GENERATOR_PREFIX):])
+            except ValueError:
+                raise EvaluationError(f"house reference {ref!r}: expected generator:<seed>") from None
+            return generate_house(seed)
+        if self.dataset_dir is None:
+            raise EvaluationError(f"house reference {ref!r} names a data-set file but no --dataset is given")
+        from prophec_msgs_py.dataset import load_house
+
+        return load_house(Path(self.dataset_dir) / ref, dataset_dir=self.dataset_dir)
+
+    def describe(self) -> dict[str, Any]:
+        if self.dataset_dir is None:
+            return {"kind": "generator", "pool": self.pool}
+        return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve())}
+
+
+class _HouseCache:
+    """A few recently used houses (problems of one house run back to back)."""
+
+    def __init__(self, source: HouseSource, size: int = HOUSE_CACHE_SIZE) -> None:
+        self.source = source
+        self.size = size
+        self._houses: OrderedDict[str, House] = OrderedDict()
+
+    def get(self, ref: str) -> House:
+        house = self._houses.get(ref)
+        if house is None:
+            house = self._houses[ref] = self.source.load(ref)
+            while len(self._houses) > self.size:
+                self._houses.popitem(last=False)
+        else:
+            self._houses.move_to_end(ref)
+        return house
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """One problem, shared by both scenarios and every method."""
+
+    problem_id: str
+    index: int
+    house_ref: str
+    house_id: str
+    start_room: str
+    target: str
+    seed: int
+
+
+def problem_id(index: int) -> str:
+    return f"p{index:04d}"
+
+
+def target_containers(graph: SceneGraph, target: str) -> tuple[str, ...]:
+    """Ground truth: the containers holding an object of type ``target`` (graph order)."""
+    found: dict[str, None] = {}
+    for node in graph.of_class(NodeClass.OBJECT):
+        if node.label == target:
+            parent = graph.parent(node.id)
+            if parent is not None:
+                found[parent] = None
+    return tuple(found)
+
+
+def candidate_targets(house: House, start_room: str) -> tuple[str, ...]:
+    """Object types present in the house except those lying directly in the start room (visible at start)."""
+    graph = house.graph
+    visible = {graph.node(c).label for c in graph.children(start_room) if graph.node(c).node_class is NodeClass.OBJECT}
+    return tuple(t for t in house.object_types() if t not in visible)
+
+
+def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemSpec]:
+    """The first ``count`` problems of master ``seed`` (problem i depends on (seed, i) only)."""
+    from prophec_sim.episode.runner import oracle_distances
+
+    if not isinstance(count, int) or count < 0:
+        raise EvaluationError(f"problems: {count!r} must be a whole number >= 0")
+    refs = source.refs()
+    houses = _HouseCache(source)
+    problems = []
+    for index in range(count):
+        draw_stream, seed_stream = np.random.SeedSequence([seed, index]).spawn(2)
+        rng = np.random.default_rng(draw_stream)
+        planner_seed = int(seed_stream.generate_state(1, np.uint64)[0] >> np.uint64(1))  # < 2^63
+        for _ in range(MAX_PROBLEM_DRAWS):
+            ref = refs[int(rng.integers(len(refs)))]
+            house = houses.get(ref)
+            rooms = house.rooms()
+            if not rooms:
+                continue
+            start = rooms[int(rng.integers(len(rooms)))]
+            targets = candidate_targets(house, start)
+            if not targets:
+                continue
+            target = targets[int(rng.integers(len(targets)))]
+            _, astar_m = oracle_distances(house, start, target_containers(house.graph, target))
+            if not math.isfinite(astar_m):
+                LOG.debug("problem %d: %s in %s unreachable from %s; drawing again", index, target, ref, start)
+                continue
+            problems.append(ProblemSpec(problem_id(index), index, ref, house.id, start, target, planner_seed))
+            break
+        else:
+            raise EvaluationError(f"problem {index}: no valid problem in {MAX_PROBLEM_DRAWS} draws from {source.describe()}")
+    return problems
