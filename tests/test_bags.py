@@ -229,8 +229,8 @@ def test_verify_detects_a_doctored_goal(recorded: Recorded, tmp_path: Path, caps
 # -- (3) play into a live planner ----------------------------------------------------------------------
 
 
-@pytest.mark.ros
-def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Recorded, tmp_path: Path) -> None:
+def _play_into_live_planner(recorded: Recorded, tmp_path: Path, *play_args: str) -> str:
+    """Play the recorded inputs lock-step into a live planner; the player's output once it matched."""
     configure_ros_environment()
     group = ProcessGroup(tmp_path / "logs")
     probe = Probe("probe_play")
@@ -239,7 +239,7 @@ def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Reco
         assert probe.spin_until(lambda: probe.node.count_subscribers(topics.SEARCH_REQUEST.name) >= 1,
                                 STARTUP_TIMEOUT_S), planner.output()
         argv = [sys.executable, "-m", "prophec_sim.bags.cli", "play", str(recorded.bag), "--topics", *PLAYED_INPUTS,
-                "--lockstep", "--wait-subscribers", "1", "--linger", "0.5"]
+                "--lockstep", "--wait-subscribers", "1", "--linger", "0.5", *play_args]
         player = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
             status = probe.wait_for_episode("bag-1", PLAYER_TIMEOUT_S)
@@ -254,11 +254,50 @@ def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Reco
         assert [live[i].node_id for i in sorted(live)] == [recorded.goals[i].node_id for i in sorted(recorded.goals)]
         assert all(live[i].first_actions == recorded.goals[i].first_actions for i in live)
         assert f"{len(recorded.goals)} of {len(recorded.goals)} recorded goals matched" in output
+        assert "playing on with the recorded timing" not in output, output  # lock-step held to the end
         assert status.decisions == recorded.status.decisions
-        print("\n" + output)
+        return output
     finally:
         probe.close()
         group.close()
+
+
+@pytest.mark.ros
+def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Recorded, tmp_path: Path) -> None:
+    print("\n" + _play_into_live_planner(recorded, tmp_path))
+
+
+#: Playback speed-up that makes every recorded scene-graph delta due before the live planner's goal
+#: that caused it (the recorded episode ran with a zero-delay executor, a few ms per decision).
+RACE_RATE = 200.0
+#: Lock-step limit in the race test (s): far above a domain-prior decision, far below the default.
+RACE_LOCKSTEP_TIMEOUT_S = 5.0
+
+
+@pytest.mark.ros
+def test_lockstep_holds_every_input_a_recorded_goal_caused(recorded: Recorded, tmp_path: Path) -> None:
+    """The fresh-clone race made certain: at a high rate each delta is due before its live goal. Lock-step
+    must hold the delta (not only the observation) until the live planner published that goal."""
+    _play_into_live_planner(recorded, tmp_path, "--rate", str(RACE_RATE),
+                            "--lockstep-timeout", str(RACE_LOCKSTEP_TIMEOUT_S))
+
+
+def test_lockstep_gates_follow_the_recorded_causal_order() -> None:
+    """Every played message waits for the last recorded goal before it (the goal that caused it)."""
+    def goal(k: int) -> str:
+        return messages.encode(messages.LeafGoal(
+            episode_id="e", decision_index=k, node_id=f"leaf{k}", position=(0.0, 0.0), method=METHOD,
+            belief={f"leaf{k}": 1.0}))
+
+    timeline = [(topics.SEARCH_REQUEST.name, "request"), (topics.SCENE_GRAPH.name, "snapshot"),
+                (topics.LEAF_GOAL.name, goal(0)), (topics.SCENE_GRAPH.name, "delta 1"),
+                (topics.OBSERVATION.name, "obs 0"), (topics.LEAF_GOAL.name, goal(1)),
+                (topics.LEAF_GOAL.name, goal(1)), (topics.SCENE_GRAPH.name, "delta 2")]
+    items = [storage.BagMessage(name, topics.STRING, 1_000 * (i + 1), storage.string_cdr(text)) for i, (name, text) in
+             enumerate(timeline)]
+    played = [m for m in items if m.topic != topics.LEAF_GOAL.name]
+    gates = playback.lockstep_gates(playback.play_schedule(played), items)
+    assert gates == [None, None, ("e", 0), ("e", 0), ("e", 1)]
 
 
 def test_play_schedule_keeps_spacing_rate_and_offset() -> None:

@@ -51,8 +51,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="before playing, wait until every played topic has N matched subscribers")
     ply.add_argument("--wait-timeout", type=float, default=30.0, metavar="S", help="limit of --wait-subscribers")
     ply.add_argument("--lockstep", action="store_true",
-                     help="hold each observation until the live planner published the goal of that decision, "
-                          "and compare the live goals with the recorded ones (exit 1 on a difference)")
+                     help="hold every message recorded after the goal of decision k (its scene-graph delta, its "
+                          "observation) until the live planner published its goal k, and compare the live goals with the recorded ones (exit 1 on a difference)")
     ply.add_argument("--lockstep-timeout", type=float, default=15.0, metavar="S")
     ply.add_argument("--linger", type=float, default=1.0, metavar="S",
                      help="keep the publishers this long after the last message")

@@ -1,9 +1,18 @@
-"""Playing a bag back: the schedule of recorded messages at a rate and offset, the decision key that
-lock-step play waits on, a signal-driven stop flag, and the ROS environment line the CLI prints.
+"""Playing a bag back: the schedule of recorded messages at a rate and offset, the live goal each
+message waits for in lock-step play, a signal-driven stop flag, and the ROS environment line the CLI
+prints.
+
+Lock-step and causality: in a recording, everything the sim published after the planner's goal of
+decision k (the scene-graph delta of that check, its observation) was caused by that goal. Holding
+back only the observation is not enough: the delta would then reach a live planner that has not
+decided k yet, and a planner that sees a graph newer than the version decision k needs rightly waits
+for the observation explaining it, which the player holds back for the goal: each waits on the
+other. So every played message waits for the live goal of the last recorded goal before it.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 import signal
@@ -67,17 +76,40 @@ def play_schedule(items: Sequence[BagMessage], rate: float = 1.0, start_offset_s
     return [ScheduledMessage((m.log_time_ns - first) / NS_PER_S / rate, m) for m in kept]
 
 
-def decision_key(item: BagMessage) -> tuple[str, int] | None:
-    """(episode id, decision index) of an observation message, for lock-step play; None otherwise."""
-    if item.topic != topics.OBSERVATION.name:
+DecisionKey = tuple[str, int]
+
+
+def goal_key(item: BagMessage) -> DecisionKey | None:
+    """(episode id, decision index) of a recorded leaf goal; None for any other (or unreadable) message."""
+    if item.topic != topics.LEAF_GOAL.name:
         return None
     try:
         payload = item.payload()
     except (messages.MessageError, BagError):
         return None
-    if isinstance(payload, messages.Observation):
+    if isinstance(payload, messages.LeafGoal):
         return payload.episode_id, payload.decision_index
     return None
+
+
+def lockstep_gates(schedule: Sequence[ScheduledMessage], recorded: Sequence[BagMessage]) -> list[DecisionKey | None]:
+    """For each scheduled message, the recorded goal it must wait for: the last goal recorded before it.
+
+    ``recorded`` is every message of the bag (the goals among them set the gates; a re-sent goal
+    counts from its first recording). ``None``: nothing to wait for (before the first goal).
+    """
+    first_seen: dict[DecisionKey, int] = {}
+    for item in recorded:
+        key = goal_key(item)
+        if key is not None and (key not in first_seen or item.log_time_ns < first_seen[key]):
+            first_seen[key] = item.log_time_ns
+    goals = sorted((t, key) for key, t in first_seen.items())
+    times = [t for t, _ in goals]
+    gates: list[DecisionKey | None] = []
+    for scheduled in schedule:
+        before = bisect.bisect_left(times, scheduled.message.log_time_ns)  # goals strictly earlier
+        gates.append(goals[before - 1][1] if before else None)
+    return gates
 
 
 def environment_summary() -> str:

@@ -9,10 +9,11 @@ TOPIC``, so a launcher can wait until the recorder hears a node before starting 
 depth-1 latched topic such as the leaf goal keeps only its last message for a late subscriber).
 
 Player: republishes a bag's messages as raw bytes with publishers carrying the topics' QoS, keeping
-the recorded spacing (``--rate``, ``--start-offset``). ``lockstep`` holds back each recorded
-observation until the live planner has published the goal of the same decision, so a planner
-under test that plans slower (or faster) than the recorded one still sees its inputs in the
-recorded causal order; the live goals are compared with the recorded ones as they arrive.
+the recorded spacing (``--rate``, ``--start-offset``). ``lockstep`` holds back every message
+recorded after the goal of decision k (that check's scene-graph delta and observation) until the
+live planner has published its goal of decision k (``playback.lockstep_gates``), so a planner under
+test that plans slower (or faster) than the recorded one still sees its inputs in the recorded
+causal order; the live goals are compared with the recorded ones as they arrive.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_sim.bags.playback import ScheduledMessage, StopFlag, decision_key
+from prophec_sim.bags.playback import ScheduledMessage, StopFlag, lockstep_gates
 from prophec_sim.bags.storage import (
     TOPIC_SPECS,
     BagContents,
@@ -184,6 +185,7 @@ class BagPlayer:
             qos = spec.qos if spec is not None else DEFAULT_PLAY_QOS
             self.publishers[name] = self.node.create_publisher(
                 message_class(contents.topic_types[name]), name, qos_profile(qos))
+        self.contents = contents
         self.report = PlayReport()
         self.recorded_goals: dict[tuple[str, int], str] = {}
         if lockstep:
@@ -232,12 +234,14 @@ class BagPlayer:
     def play(self, schedule: Sequence[ScheduledMessage], stop: StopFlag, lockstep_timeout_s: float | None,
              linger_s: float) -> PlayReport:
         report = self.report
+        gates = lockstep_gates(schedule, self.contents.messages) if lockstep_timeout_s is not None else [None] * len(schedule)
         origin = time.monotonic()
-        for item in schedule:
+        for item, gate in zip(schedule, gates):
             if stop:
                 break
-            key = decision_key(item.message) if lockstep_timeout_s is not None and not report.lockstep_gave_up else None
-            if key is not None:
+            key = None if report.lockstep_gave_up else gate
+            if key is not None and key not in report.live_goals:
+                assert lockstep_timeout_s is not None
                 waited_from = time.monotonic()
                 ok = self.spin_until(lambda: key in report.live_goals, waited_from + lockstep_timeout_s, stop)
                 report.paused_s += time.monotonic() - waited_from
