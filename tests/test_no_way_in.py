@@ -234,9 +234,9 @@ def no_json_parsing(monkeypatch: pytest.MonkeyPatch) -> list[str]:
         calls.append(str(text)[:40])
         raise AssertionError("json.loads called")
 
-    from prophec_msgs_py import messages
+    from prophec_msgs_py.messages import codec
 
-    monkeypatch.setattr(messages.json, "loads", refuse)
+    monkeypatch.setattr(codec.json, "loads", refuse)
     return calls
 
 

@@ -114,7 +114,7 @@ def test_summary_success_rate_and_decision_times() -> None:
     assert cell.distance_m.mean == pytest.approx(8.0)
     assert cell.ratio_bound.n == 0
     assert cell.decision_median_ms == 2.0
-    assert cell.bound_violations == 0 and summary.bound_checked == 4
+    assert cell.bound_violations == 0 and cell.bound_checked == 4
     text = summary.markdown_summary([cell], {"note": "x"}, 300)
     assert "| random | 4 | 75.0 [" in text and "## fully_known" in text
 
