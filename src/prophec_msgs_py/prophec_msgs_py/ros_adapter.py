@@ -102,9 +102,10 @@ def make_publisher(node: Node, topic: TopicSpec):  # noqa: ANN201 (rclpy Publish
 def make_subscription(  # noqa: ANN201 (rclpy Subscription)
     node: Node, topic: TopicSpec, callback: Callable[[Any], None], min_depth: int = 0
 ):
-    """Subscribe with the topic's QoS; ``min_depth`` deepens the reader's history (a monitor that must
-    see every message of a depth-1 latched topic, even when it spins late, keeps more than one)."""
-    spec = topic.qos if topic.qos.depth >= min_depth else replace(topic.qos, depth=min_depth)
+    """Subscribe with the topic's reader QoS (``TopicSpec.reader_qos``); ``min_depth`` deepens the
+    reader's history (a monitor that must see every message of a topic, even when it spins late)."""
+    qos = topic.reader_qos
+    spec = qos if qos.depth >= min_depth else replace(qos, depth=min_depth)
     return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(spec))
 
 

@@ -34,7 +34,7 @@ recovery mechanisms, all idempotent so duplicates are harmless:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
 #: Namespace of every prophec topic.
@@ -50,6 +50,14 @@ MAP_FRAME_ID = "map"
 #: History depth of latched history topics: enough for a whole episode (decisions are bounded by
 #: ``PlannerConfig.max_decisions`` = 200 by default, one delta and one observation per decision).
 EPISODE_HISTORY_DEPTH = 1000
+#: Reader (subscription) history depth of the scene graph in the nodes: what a reader may hold
+#: before its node takes the samples. The writer keeps ``EPISODE_HISTORY_DEPTH`` for late joiners;
+#: a reader keeps the newest 16 of a burst (a restarted node's replay), and a version it lost shows as
+#: a gap that a snapshot request repairs. Why not deeper: snapshots are the one large message type
+#: (up to ``MAX_SCENE_GRAPH_UPDATE_BYTES``), and DDS payload pools keep what a reader once held, so
+#: depth x limit is memory a flood of valid snapshots can pin (16 x 4 MiB = 64 MiB). Observations and
+#: arrivals keep the writer's depth: they are small, and a lost one cannot be asked for again.
+SCENE_GRAPH_READER_DEPTH = 16
 #: History depth of error reports kept for late subscribers.
 ERROR_HISTORY_DEPTH = 100
 #: Queue depth of streaming topics (poses): only the newest values matter.
@@ -98,6 +106,12 @@ class TopicSpec:
     qos: QosSpec
     payload: str = ""  # prophec_msgs_py.messages class carried as JSON in std_msgs/String, if any
     doc: str = ""
+    reader_depth: int = 0  # history depth of the nodes' subscriptions; 0 = the writer's ``qos.depth``
+
+    @property
+    def reader_qos(self) -> QosSpec:
+        """The QoS the nodes subscribe with (the writer's, with the reader's own history depth)."""
+        return self.qos if not self.reader_depth else replace(self.qos, depth=self.reader_depth)
 
 
 def _topic(suffix: str) -> str:
@@ -119,7 +133,7 @@ STRING = "std_msgs/msg/String"
 SCENE_GRAPH = TopicSpec(
     _topic("scene_graph"), STRING, LATCHED_HISTORY, "SceneGraphUpdate",
     "sim -> all: snapshot (seq 0) at episode start, then one delta per reached check (seq + 1 each); "
-    "snapshots on request carry the current seq (seq = graph version)",
+    "snapshots on request carry the current seq (seq = graph version)", SCENE_GRAPH_READER_DEPTH,
 )
 SNAPSHOT_REQUEST = TopicSpec(
     _topic("snapshot_request"), STRING, LATCHED_LAST, "SnapshotRequest",

@@ -30,6 +30,8 @@ from prophec_msgs_py.messages.limits import MAX_ITEMS as MAX_ITEMS
 from prophec_msgs_py.messages.limits import MAX_LABEL_LENGTH as MAX_LABEL_LENGTH
 from prophec_msgs_py.messages.limits import MAX_NODES as MAX_NODES
 from prophec_msgs_py.messages.limits import MAX_PAYLOAD_BYTES as MAX_PAYLOAD_BYTES
+from prophec_msgs_py.messages.limits import MAX_PAYLOAD_BYTES_BY_MESSAGE as MAX_PAYLOAD_BYTES_BY_MESSAGE
+from prophec_msgs_py.messages.limits import max_payload_bytes as max_payload_bytes
 from prophec_msgs_py.messages.limits import MAX_POLYGON_POINTS as MAX_POLYGON_POINTS
 from prophec_msgs_py.messages.limits import MAX_QUOTED_CHARS as MAX_QUOTED_CHARS
 from prophec_msgs_py.messages.limits import MAX_STRING_LENGTH as MAX_STRING_LENGTH

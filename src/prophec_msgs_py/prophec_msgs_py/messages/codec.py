@@ -58,6 +58,7 @@ from prophec_msgs_py.messages.limits import (
     _TEXT,
     MAX_DEPTH,
     MAX_PAYLOAD_BYTES,
+    max_payload_bytes,
     MAX_QUOTED_CHARS,
     SCHEMA_PREFIX,
     SCHEMA_VERSION,
@@ -583,11 +584,20 @@ def _nesting_depth(data: bytes) -> int:
     return int(np.cumsum(steps).max())
 
 
-def _parse(payload: str | bytes | bytearray) -> Any:
-    """Size, encoding and nesting checks, then ``json.loads`` with non-finite tokens marked."""
+def _too_big(size: int | None, limit: int, name: str | None) -> MessageError:
+    """The size error: ``size`` None = more characters than the limit has bytes."""
+    limit_name = "MAX_PAYLOAD_BYTES" if name is None else f"MAX_PAYLOAD_BYTES_BY_MESSAGE[{name!r}]"
+    told = f"more than {limit_name}={limit} bytes" if size is None else f"{size} bytes exceed {limit_name}={limit}"
+    return MessageError("payload", told)
+
+
+def _parse(payload: str | bytes | bytearray, limit: int = MAX_PAYLOAD_BYTES, name: str | None = None
+           ) -> tuple[Any, int]:
+    """Size (against ``limit``, the limit of message ``name``; None = of any message), encoding and
+    nesting checks, then ``json.loads`` with non-finite tokens marked; the value and its size in bytes."""
     if isinstance(payload, str):
-        if len(payload) > MAX_PAYLOAD_BYTES:
-            raise MessageError("payload", f"more than MAX_PAYLOAD_BYTES={MAX_PAYLOAD_BYTES} bytes")
+        if len(payload) > limit:
+            raise _too_big(None, limit, name)
         try:
             data = payload.encode("utf-8")
         except UnicodeEncodeError as exc:
@@ -598,8 +608,8 @@ def _parse(payload: str | bytes | bytearray) -> Any:
         text = None
     else:
         raise MessageError("payload", f"expected str or bytes, got {type(payload).__name__}")
-    if len(data) > MAX_PAYLOAD_BYTES:
-        raise MessageError("payload", f"{len(data)} bytes exceed MAX_PAYLOAD_BYTES={MAX_PAYLOAD_BYTES}")
+    if len(data) > limit:
+        raise _too_big(len(data), limit, name)
     if text is None:
         try:
             text = data.decode("utf-8")
@@ -609,7 +619,7 @@ def _parse(payload: str | bytes | bytearray) -> Any:
     if depth > MAX_DEPTH:
         raise MessageError("payload", f"JSON nesting depth {depth} exceeds MAX_DEPTH={MAX_DEPTH}")
     try:
-        return json.loads(text, parse_constant=_NonFinite, object_pairs_hook=_object_from_pairs)
+        return json.loads(text, parse_constant=_NonFinite, object_pairs_hook=_object_from_pairs), len(data)
     except json.JSONDecodeError as exc:
         raise MessageError("payload", f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
     except (ValueError, RecursionError) as exc:  # e.g. integer literals beyond Python's digit limit
@@ -662,10 +672,15 @@ def decode(text: str | bytes, expected: type[Message] | None = None) -> Message:
     """
     if expected is not None and _BY_NAME.get(getattr(expected, "NAME", "")) is not expected:
         raise MessageError("expected", f"{expected!r} is not a registered message type")
-    data = _parse(text)
+    if expected is None:
+        data, size = _parse(text)
+    else:
+        data, size = _parse(text, max_payload_bytes(expected.NAME), expected.NAME)
     cls = _message_class(data)
     if expected is not None and cls is not expected:
         raise MessageError("payload.schema", f"expected {expected.schema_id()!r}, got {cls.schema_id()!r}")
+    if size > max_payload_bytes(cls.NAME):
+        raise _too_big(size, max_payload_bytes(cls.NAME), cls.NAME)
     return _decode_as(cls, data)
 
 
@@ -694,8 +709,9 @@ def encode(msg: Message, *, validate: bool = True) -> str:
     except (TypeError, ValueError) as exc:
         raise MessageError(msg.NAME, f"cannot encode: {_clip(str(exc))}") from None
     size = len(text.encode("utf-8", errors="replace"))
-    if size > MAX_PAYLOAD_BYTES:
-        raise MessageError(msg.NAME, f"encoded size {size} bytes exceeds MAX_PAYLOAD_BYTES={MAX_PAYLOAD_BYTES}")
+    limit = max_payload_bytes(msg.NAME)
+    if size > limit:
+        raise MessageError(msg.NAME, f"encoded size {size} bytes exceeds MAX_PAYLOAD_BYTES_BY_MESSAGE[{msg.NAME!r}]={limit}")
     return text
 
 

@@ -20,8 +20,46 @@ SCHEMA_PREFIX = "prophec"
 SCHEMA_VERSION = 1
 
 
-#: Largest accepted payload, in UTF-8 bytes (checked before parsing).
-MAX_PAYLOAD_BYTES = 8 * 1024 * 1024
+#: One mebibyte / kibibyte (payload limits are in UTF-8 bytes).
+MIB = 1024 * 1024
+KIB = 1024
+
+#: Largest scene-graph update (bytes). Largest real one: 18.5 KB (data-set snapshot, house 90, 60
+#: nodes). Headroom for large buildings, measured: a synthetic 200-room / 2,000-furniture snapshot
+#: (``planner_benchmark.synthetic_building(200, 2000)``, 4,201 nodes) is 1.57 MB, a 100-room building
+#: with 20 furniture per room and ``near`` cliques 2.03 MB. The limit bounds what a flood of valid
+#: snapshots can make a reader hold (limit x reader depth).
+MAX_SCENE_GRAPH_UPDATE_BYTES = 4 * MIB
+#: Largest leaf goal: its belief names every candidate leaf (2,200 leaves of a 200-room building: ~0.1 MB).
+MAX_LEAF_GOAL_BYTES = 512 * KIB
+#: Largest message of every other type: a few ids and labels (256 characters each) and at most one
+#: reason (4,096 characters) plus an excerpt (512); 6 bytes per character at worst (JSON \u escapes)
+#: is 33 KB. An observation's revealed ids are one container's contents (a room of the data set
+#: reveals at most a few dozen ids).
+MAX_SMALL_MESSAGE_BYTES = 64 * KIB
+
+#: Payload limit per message name (UTF-8 bytes, checked before parsing, and by ``encode``).
+MAX_PAYLOAD_BYTES_BY_MESSAGE: dict[str, int] = {
+    "scene_graph_update": MAX_SCENE_GRAPH_UPDATE_BYTES,
+    "leaf_goal": MAX_LEAF_GOAL_BYTES,
+    "search_request": MAX_SMALL_MESSAGE_BYTES,
+    "arrival": MAX_SMALL_MESSAGE_BYTES,
+    "observation": MAX_SMALL_MESSAGE_BYTES,
+    "episode_status": MAX_SMALL_MESSAGE_BYTES,
+    "error_report": MAX_SMALL_MESSAGE_BYTES,
+    "snapshot_request": MAX_SMALL_MESSAGE_BYTES,
+}
+
+#: Largest accepted payload of any type, in UTF-8 bytes (checked before the type is known).
+MAX_PAYLOAD_BYTES = max(MAX_PAYLOAD_BYTES_BY_MESSAGE.values())
+
+
+def max_payload_bytes(name: str) -> int:
+    """The payload limit of message ``name``; a registered message without its own limit is a bug."""
+    try:
+        return MAX_PAYLOAD_BYTES_BY_MESSAGE[name]
+    except KeyError:
+        raise KeyError(f"message {name!r} has no payload limit in MAX_PAYLOAD_BYTES_BY_MESSAGE") from None
 
 
 #: Most nodes in one scene-graph update (a synthetic 100-room / 2 000-leaf building uses ~2 100).

@@ -1,0 +1,212 @@
+"""Memory flood: the largest *valid* message of every JSON type a node subscribes to, many times at
+full rate, then a normal episode.
+
+Why: DDS readers keep up to their history depth of samples, and Fast DDS payload pools keep the
+buffers they grew for the largest sample seen, so the size a message type may have, times the depth
+a reader keeps, is memory a node may hold for good. The contract's per-type payload limits
+(``prophec_msgs_py.messages.limits``) and the readers' depths (``prophec_msgs_py.topics``) bound it;
+this script measures what a node holds after the worst valid traffic, and whether the next episode
+still matches the runner and runs at its usual speed.
+
+Flooded (each message for an episode that is not running, so it is buffered or reported, never
+acted on): scene-graph snapshots, observations, leaf goals, arrivals, snapshot requests. Not
+flooded: search requests (each one starts an episode: a request flood is a request flood, not a
+memory test; depth 1) and the map (a valid map replaces the executor's floor plan).
+
+Run: ``python -m prophec_sim.hardening.flood --count 50`` (prints RSS per node before and after).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.messages import limits
+from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation
+from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+
+from prophec_sim.hardening.long_run import EPISODE_TIMEOUT_S, EpisodeOutcome, ProcessSample, SuiteSession, mib
+
+log = logging.getLogger(__name__)
+
+#: Messages per flooded topic (the issue's reproduction used 50 snapshots).
+DEFAULT_COUNT = 50
+#: Resident memory a node may hold after the flood (MiB).
+RSS_LIMIT_MIB = 300.0
+#: Episode id of every flooded message: not the running episode, so nothing acts on it.
+FLOOD_EPISODE = "flood-not-running"
+#: Bytes a filled message stays under its limit (JSON framing varies by a few bytes per field).
+FILL_MARGIN_BYTES = 64
+#: Characters of the long ids and labels the flood messages are built from (the contract's maximum).
+LONG_TEXT = "x" * limits.MAX_ID_LENGTH
+#: Seconds the nodes get to drain the flood before memory is sampled (spinning the monitor).
+DRAIN_S = 3.0
+#: The episode run before and after the flood (a found target on the hardening house).
+EPISODE_TARGET = "book"
+
+
+def _long(prefix: str, i: int) -> str:
+    """A distinct id or label of the contract's maximum length."""
+    head = f"{prefix}{i}-"
+    return head + LONG_TEXT[: limits.MAX_ID_LENGTH - len(head)]
+
+
+def _snapshot(n: int) -> messages.SceneGraphUpdate:
+    rooms = [Node(_long("r", i), NodeClass.ROOM, _long("l", i), (float(i), 0.0)) for i in range(n)]
+    building = Node("building", NodeClass.BUILDING, "house", (0.0, 0.0))
+    edges = tuple(Edge("building", room.id, Relation.CONTAINS) for room in rooms)
+    return messages.SceneGraphUpdate(kind=messages.UpdateKind.SNAPSHOT, seq=0, house_id=_long("h", 0),
+                                     episode_id=FLOOD_EPISODE, nodes=(building, *rooms), edges=edges)
+
+
+def _observation(n: int) -> messages.Observation:
+    return messages.Observation(episode_id=FLOOD_EPISODE, decision_index=0, node_reached=_long("n", 0), found=False,
+                                revealed_node_ids=tuple(_long("o", i) for i in range(n)), reason=LONG_TEXT)
+
+
+def _leaf_goal(n: int) -> messages.LeafGoal:
+    leaves = [_long("g", i) for i in range(max(n, 1))]
+    return messages.LeafGoal(episode_id=FLOOD_EPISODE, decision_index=0, node_id=leaves[0], position=(0.0, 0.0),
+                             method=Method.PROPHEC_DOMAIN, belief={leaf: 1.0 / len(leaves) for leaf in leaves})
+
+
+def _arrival(n: int) -> messages.Arrival:
+    return messages.Arrival(episode_id=FLOOD_EPISODE, decision_index=0, node_id=_long("a", 0), reached=False,
+                            reason="y" * min(n, limits.MAX_STRING_LENGTH))
+
+
+def _snapshot_request(n: int) -> messages.SnapshotRequest:
+    return messages.SnapshotRequest(requester=_long("q", 0), reason="y" * min(n, limits.MAX_STRING_LENGTH))
+
+
+#: Builders of a message of each flooded type from a size knob ``n`` (items or characters).
+BUILDERS: dict[str, Callable[[int], messages.Message]] = {
+    topics.SCENE_GRAPH.name: _snapshot,
+    topics.OBSERVATION.name: _observation,
+    topics.LEAF_GOAL.name: _leaf_goal,
+    topics.ARRIVAL.name: _arrival,
+    topics.SNAPSHOT_REQUEST.name: _snapshot_request,
+}
+#: Largest size knob tried (beyond it the count limits, not the byte limit, bind).
+MAX_KNOB = limits.MAX_ITEMS
+
+
+def largest_valid(topic: str) -> str:
+    """The largest payload of ``topic``'s type its builder makes that still encodes (validated, within
+    the type's byte limit): a binary search over the size knob."""
+    build = BUILDERS[topic]
+
+    def fits(n: int) -> str | None:
+        try:
+            return messages.encode(build(n))
+        except messages.MessageError:
+            return None
+
+    low, high = 1, MAX_KNOB
+    best = fits(low)
+    if best is None:
+        raise ValueError(f"{topic}: even the smallest flood message is invalid")
+    while low < high:
+        mid = (low + high + 1) // 2
+        text = fits(mid)
+        if text is not None:
+            low, best = mid, text
+        else:
+            high = mid - 1
+    return best
+
+
+@dataclass(frozen=True)
+class FloodReport:
+    """Memory per node before and after the flood, and the episodes around it."""
+
+    sizes: Mapping[str, int]  # bytes of the flood message per topic
+    count: int
+    flood_s: float
+    before: Mapping[str, ProcessSample]
+    after: Mapping[str, ProcessSample]
+    episode_before: EpisodeOutcome
+    episode_after: EpisodeOutcome
+
+    def lines(self) -> list[str]:
+        out = [f"flooded {self.count} x each of: "
+               + ", ".join(f"{name} {size / 1024:.1f} KiB" for name, size in self.sizes.items())
+               + f" in {self.flood_s:.1f} s"]
+        for name in self.after:
+            before, after = self.before.get(name), self.after[name]
+            flag = "OK" if mib(after.rss_bytes) < RSS_LIMIT_MIB else "OVER LIMIT"
+            out.append(f"{name}: RSS {mib(before.rss_bytes) if before else float('nan'):.1f} MiB -> "
+                       f"{mib(after.rss_bytes):.1f} MiB after the flood (limit {RSS_LIMIT_MIB:.0f} MiB: {flag}), "
+                       f"peak {mib(after.hwm_bytes):.1f} MiB")
+        for when, outcome in (("before", self.episode_before), ("after", self.episode_after)):
+            out.append(f"episode {when} the flood: {outcome.state.value if outcome.state else 'TIMEOUT'}, "
+                       f"{outcome.decisions} decisions, {outcome.elapsed_s:.2f} s, "
+                       f"{'identical to the runner' if outcome.correct else 'MISMATCH ' + '; '.join(outcome.mismatches)}")
+        return out
+
+
+def _request(episode_id: str) -> messages.SearchRequest:
+    return messages.SearchRequest(episode_id=episode_id, target=EPISODE_TARGET, method=Method.PROPHEC_DOMAIN,
+                                  scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig(seed=1))
+
+
+def flood(session: SuiteSession, count: int = DEFAULT_COUNT, flooded: Sequence[str] = tuple(BUILDERS),
+          episode_timeout_s: float = EPISODE_TIMEOUT_S) -> FloodReport:
+    """Episode, flood of ``count`` largest valid messages per topic, episode, memory sample.
+
+    ``episode_timeout_s`` bounds the episode after the flood (it times out as not correct)."""
+    episode_before = session.run_episode(_request("flood-before"))
+    session.forget()
+    before = session.samples()
+    payloads = {topic: largest_valid(topic) for topic in flooded}
+    specs = {topic: topics.topic_by_suffix(topic[len(topics.NAMESPACE) + 1:]) for topic in flooded}
+    started = time.monotonic()
+    for _ in range(count):
+        for topic, text in payloads.items():
+            session.monitor.publish_text(specs[topic], text)
+    flood_s = time.monotonic() - started
+    session.monitor.spin_for(DRAIN_S)
+    session.forget()
+    episode_after = session.run_episode(_request("flood-after"), episode_timeout_s)
+    after = session.samples()
+    session.forget()
+    return FloodReport({t: len(p.encode()) for t, p in payloads.items()}, count, flood_s, before, after,
+                       episode_before, episode_after)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=DEFAULT_COUNT, help="messages per flooded topic")
+    parser.add_argument("--out", type=Path, default=None, help="folder for node logs (default: a temp folder)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+
+    from prophec_sim.nodes.ros_env import claim_domain, private_ros_environment
+
+    out = args.out or Path(tempfile.mkdtemp(prefix="prophec-flood-"))
+    domain, _lock = claim_domain()
+    private_ros_environment(domain, out / "ros_log")
+    session = SuiteSession(out / "node_logs", monitor_name="prophec_flood")
+    try:
+        session.start()
+        if not session.wait_ready():
+            print("nodes did not come up\n" + session.logs())
+            return 1
+        report = flood(session, args.count)
+        for line in report.lines():
+            print(line)
+        ok = all(mib(s.rss_bytes) < RSS_LIMIT_MIB for s in report.after.values()) and report.episode_after.correct
+        return 0 if ok else 1
+    finally:
+        session.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
