@@ -156,3 +156,44 @@ def test_bad_input_is_named() -> None:
         optimal_expected_distance([1.5, -0.5], start_m, leaf_m)
     with pytest.raises(TooManyLeaves, match="3 leaves > 2"):
         optimal_expected_distance(np.full(3, 1 / 3), np.ones(3), np.ones((3, 3)), max_leaves=2)
+
+
+def test_reduced_programme_counterexample_stays_below_the_optimum() -> None:
+    # Issue 13's counterexample: leaves on a line at 1, 2, 100, belief (0.1, 0.45, 0.45), max_leaves = 2.
+    # Order 1, 2, 100 by hand: 1 + 0.9 * 1 + 0.45 * 98 = 46.0 (the optimum). The reduced programme
+    # keeps leaves 2 and 100 (mass 0.9): 0.9 * 2 + 0.45 * 98 = 45.9. Seeding the first leg with the
+    # unscaled d0 gave 2 + 0.45 * 98 = 46.1, a "lower bound" above the optimum.
+    belief = [0.1, 0.45, 0.45]
+    start_m, leaf_m = line_instance(0.0, [1.0, 2.0, 100.0])
+    optimum = brute_force_bound(belief, start_m, leaf_m)
+    assert optimum.expected_m == pytest.approx(46.0)
+    assert optimum.order == (0, 1, 2)
+    interval = bounded_expected_distance(belief, start_m, leaf_m, max_leaves=2)
+    assert interval.lower_m == pytest.approx(45.9)
+    assert interval.lower_m <= optimum.expected_m <= interval.upper_m
+
+
+#: Random small instances compared with brute force (the issue asks for at least 2,000).
+BRUTE_FORCE_INSTANCES = 2000
+
+
+def test_interval_brackets_brute_force_on_many_random_instances() -> None:
+    # Euclidean points (a metric, as the interval needs), 2..6 leaves, every reduction size below n,
+    # beliefs from flat to peaked: the reduced optimum never exceeds the brute-force optimum, and the
+    # returned full order's cost (the upper end) never falls below it.
+    rng = np.random.default_rng(2026)
+    checked = 0
+    for _ in range(BRUTE_FORCE_INSTANCES):
+        n = int(rng.integers(2, 7))
+        points = rng.uniform(0.0, 20.0, size=(n + 1, 2))
+        d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+        belief = rng.dirichlet(np.full(n, rng.choice([0.2, 1.0, 5.0])))
+        start_m, leaf_m = d[0, 1:], d[1:, 1:]
+        optimum = brute_force_bound(belief, start_m, leaf_m).expected_m
+        max_leaves = int(rng.integers(1, n + 1))
+        interval = bounded_expected_distance(belief, start_m, leaf_m, max_leaves=max_leaves)
+        assert interval.lower_m <= optimum + 1e-9, (n, max_leaves, belief, interval, optimum)
+        assert optimum <= interval.upper_m + 1e-9
+        assert interval.exact == (max_leaves >= n)
+        checked += 1
+    assert checked == BRUTE_FORCE_INSTANCES

@@ -12,7 +12,7 @@ the target, so the leg ``a_{k-1} -> a_k`` is travelled only when the target was 
 Minimising over the L! orders is a Held-Karp dynamic programme over subsets, because the remaining
 probability mass after visiting a set S depends on S only, not on the order inside S:
 
-    V[{j}, j] = d(start, j)
+    V[{j}, j] = b(all) * d(start, j)          (b(all) = 1 for a full belief)
     V[S, j]   = min_{i in S - {j}} V[S - {j}, i] + (1 - b(S - {j})) * d(i, j)
     optimum   = min_j V[all, j]
 
@@ -138,7 +138,9 @@ def _held_karp(b: np.ndarray, d0: np.ndarray, d: np.ndarray) -> BoundResult:
     remaining = np.clip(total - bits.astype(np.float64) @ b, 0.0, None)
     sizes = bits.sum(axis=1)
     value = np.full((1 << n, n), np.inf)
-    value[j_bits, np.arange(n)] = d0
+    # The first leg is travelled with the whole (possibly reduced) mass still unfound: total * d0[j]
+    # (seeding with d0[j] alone overstated reduced instances, whose total is < 1).
+    value[j_bits, np.arange(n)] = _leg_cost(np.full(n, total), d0)
     d_t = d.T  # d_t[j, i] = d(i, j)
     for size in range(2, n + 1):
         layer = masks[sizes == size]
