@@ -28,6 +28,7 @@ import logging
 import math
 import re
 from collections.abc import Iterator, Mapping, Sequence
+from enum import Enum
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -92,6 +93,40 @@ def list_houses(dataset_dir: str | Path) -> list[Path]:
     """The house JSON files (``house_NNNN.json``) of a data-set directory, sorted by number."""
     root = _root(dataset_dir)
     return sorted(p for p in root.iterdir() if HOUSE_FILE_PATTERN.match(p.name))
+
+
+class Split(str, Enum):
+    """Which houses of the data set a script may read: tune on one, report on the other."""
+
+    TUNING = "tuning"
+    TEST = "test"
+
+
+#: House numbers of each split: every tuned number comes from TUNING, every reported one from TEST.
+SPLIT_HOUSE_NUMBERS: Mapping[Split, range] = MappingProxyType({Split.TUNING: range(0, 500), Split.TEST: range(500, 700)})
+
+
+def house_number(path: str | Path) -> int:
+    """The number of a ``house_NNNN.json`` file name (``DatasetError`` for any other name)."""
+    match = HOUSE_FILE_PATTERN.match(Path(path).name)
+    if match is None:
+        raise DatasetError(f"{path}: not a house_NNNN.json file name")
+    return int(match.group(1))
+
+
+def describe_split(split: Split) -> str:
+    """``"test (houses 500..699)"``: how tables and figures name the houses they come from."""
+    numbers = SPLIT_HOUSE_NUMBERS[Split(split)]
+    return f"{Split(split).value} (houses {numbers.start}..{numbers.stop - 1})"
+
+
+def split_houses(dataset_dir: str | Path, split: Split) -> list[Path]:
+    """The house files of one split, sorted by number (a split with no file is an error)."""
+    numbers = SPLIT_HOUSE_NUMBERS[Split(split)]
+    files = [p for p in list_houses(dataset_dir) if house_number(p) in numbers]
+    if not files:
+        raise DatasetError(f"data set {dataset_dir}: no house of the {describe_split(split)} split")
+    return files
 
 
 def house_path(dataset_dir: str | Path, index_or_id: int | str) -> Path:

@@ -66,6 +66,32 @@ def test_dataset_source_samples_dataset_houses(dataset_dir: Path) -> None:
     assert specs == problems.sample_problems(source, 2, seed=0)
 
 
+def test_dataset_splits_are_disjoint_and_the_test_split_is_the_default(dataset_dir: Path) -> None:
+    from prophec_msgs_py.dataset import Split, house_number
+
+    test, tuning = problems.HouseSource(dataset_dir), problems.HouseSource(dataset_dir, split=Split.TUNING)
+    assert test.split is Split.TEST
+    test_numbers = {house_number(ref) for ref in test.refs()}
+    tuning_numbers = {house_number(ref) for ref in tuning.refs()}
+    assert min(test_numbers) == 500 and max(test_numbers) == 699 and len(test_numbers) == 200
+    assert min(tuning_numbers) == 0 and max(tuning_numbers) == 499 and len(tuning_numbers) == 500
+    for spec in problems.sample_problems(test, 20, seed=0):
+        assert 500 <= house_number(spec.house_ref) <= 699
+    # a test-split source refuses a tuning house (a resumed CSV naming one cannot slip in)
+    with pytest.raises(problems.EvaluationError, match="not in the test"):
+        test.load("house_0007.json")
+    assert "test (houses 500..699)" in test.split_label
+    assert test.describe()["split"] == "test" and tuning.describe()["split"] == "tuning"
+
+
+def test_split_of_a_folder_without_its_houses_is_named(private_dataset: Path) -> None:
+    # the private copy holds only house_0000 (tuning split): the test split is empty
+    with pytest.raises(problems.EvaluationError, match="no house of the test"):
+        problems.HouseSource(private_dataset).refs()
+    with pytest.raises(problems.EvaluationError, match="split"):
+        problems.HouseSource(private_dataset, split="validation")
+
+
 def test_bad_options_are_named() -> None:
     with pytest.raises(problems.EvaluationError, match="workers"):
         harness.EvaluationOptions(workers=0).validate()
@@ -114,7 +140,7 @@ def test_summary_success_rate_and_decision_times() -> None:
     assert cell.distance_m.mean == pytest.approx(8.0)
     assert cell.ratio_bound.n == 0
     assert cell.decision_median_ms == 2.0
-    assert cell.bound_violations == 0 and summary.bound_checked == 4
+    assert cell.bound_violations == 0 and cell.bound_checked == 4
     text = summary.markdown_summary([cell], {"note": "x"}, 300)
     assert "| random | 4 | 75.0 [" in text and "## fully_known" in text
 

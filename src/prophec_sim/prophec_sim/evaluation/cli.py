@@ -12,6 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from prophec_msgs_py.dataset import Split
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
 from prophec_sim.evaluation.bounds import (
@@ -63,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated scenarios (default: both)",
     )
     parser.add_argument("--dataset", type=Path, default=None, help="data-set folder of house_NNNN.json (default: generated houses)")
+    parser.add_argument(
+        "--split", choices=[s.value for s in Split], default=Split.TEST.value,
+        help="data-set houses to use: test = 500..699 (default; what results are reported on), tuning = 0..499",
+    )
     parser.add_argument("--house-pool", type=int, default=DEFAULT_HOUSE_POOL, help="generated houses: seeds 0..N-1")
     parser.add_argument("--seed", type=int, default=0, help="master seed (problems and planner seeds derive from it)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
@@ -89,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             problems=args.problems,
             methods=tuple(args.methods),
             scenarios=tuple(args.scenarios),
-            source=HouseSource(args.dataset, args.house_pool),
+            source=HouseSource(args.dataset, args.house_pool, args.split),
             seed=args.seed,
             workers=args.workers,
             resume=args.resume,

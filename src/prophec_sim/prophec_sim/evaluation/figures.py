@@ -20,8 +20,10 @@ def _pyplot() -> Any:
     return plt
 
 
-def plot_figures(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], out_dir: Path) -> list[Path]:
-    """Per scenario: leaf-step histograms per method (fig. 5) and steps vs distance with fits (fig. 6)."""
+def plot_figures(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], out_dir: Path, houses: str) -> list[Path]:
+    """Per scenario: leaf-step histograms per method (fig. 5) and steps vs distance with fits (fig. 6).
+
+    ``houses`` names the houses (split) the rows come from; every figure says it."""
     plt = _pyplot()
     written = []
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
@@ -38,7 +40,7 @@ def plot_figures(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], out_
             ax.set_ylabel("episodes")
             ax.set_title(f"{method} (mean {np.mean(steps):.2f})", fontsize=9)
         axes[-1, 0].set_xlabel("leaf steps until the target is found")
-        fig.suptitle(f"Leaf steps per method: {scenario}")
+        fig.suptitle(f"Leaf steps per method: {scenario}\n{houses}", fontsize=10)
         fig.tight_layout()
         path = out_dir / f"leaf_steps_hist_{scenario}.png"
         fig.savefig(path, dpi=100)
@@ -60,7 +62,7 @@ def plot_figures(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], out_
             ax.plot([], [], color=colours(i), marker="o", label=label)
         ax.set_xlabel("leaf steps")
         ax.set_ylabel("A* distance (m)")
-        ax.set_title(f"Leaf steps against distance: {scenario}")
+        ax.set_title(f"Leaf steps against distance: {scenario}\n{houses}", fontsize=10)
         ax.legend(fontsize=8)
         fig.tight_layout()
         path = out_dir / f"steps_vs_distance_{scenario}.png"

@@ -325,8 +325,9 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
     summaries = summarise(selected, options.seed, options.bootstrap_resamples, methods, scenarios)
     wall_s = time.perf_counter() - started
     header = {
+        "houses": options.source.split_label,
         "problems per scenario": len(problems),
-        "houses": json.dumps(options.source.describe()),
+        "source": json.dumps(options.source.describe()),
         "master seed": options.seed,
         "planner": json.dumps(options.manifest()["planner"]),
         "bound": f"exact DP up to {options.bound_max_leaves} leaves, scene-graph metric",
@@ -339,5 +340,5 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
         encoding="utf-8",
     )
     files = [csv_path, out / PROBLEMS_CSV, out / MANIFEST_JSON, out / SUMMARY_MD, out / SUMMARY_JSON]
-    files += plot_figures(selected, methods, out)
+    files += plot_figures(selected, methods, out, options.source.split_label)
     return EvaluationReport(selected, summaries, len(tasks), skipped, errors, wall_s, files)

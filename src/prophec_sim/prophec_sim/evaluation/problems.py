@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from prophec_msgs_py.dataset import Split, describe_split
 from prophec_msgs_py.house import House
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 
@@ -39,24 +40,41 @@ GENERATOR_PREFIX = "generator:"
 
 @dataclass(frozen=True)
 class HouseSource:
-    """Where problems' houses come from: a data-set folder, or generator seeds 0 .. pool-1."""
+    """Where problems' houses come from: one split of a data-set folder, or generator seeds 0 .. pool-1.
+
+    The split only applies to the data set (the prior and the parameters are tuned on its tuning
+    split); generated houses are never tuned on, so they have none.
+    """
 
     dataset_dir: Path | None = None
     pool: int = DEFAULT_HOUSE_POOL
+    split: Split = Split.TEST
 
     def __post_init__(self) -> None:
         if self.dataset_dir is None and (not isinstance(self.pool, int) or self.pool < 1):
             raise EvaluationError(f"house pool: {self.pool!r} must be a whole number >= 1")
+        try:
+            object.__setattr__(self, "split", Split(self.split))
+        except ValueError:
+            raise EvaluationError(f"split: {self.split!r} is not one of {[s.value for s in Split]}") from None
+
+    @property
+    def split_label(self) -> str:
+        """What every table and figure says about its houses."""
+        if self.dataset_dir is None:
+            return f"generated houses, seeds 0..{self.pool - 1} (no split: nothing is tuned on them)"
+        return f"data set, {describe_split(self.split)}"
 
     def refs(self) -> tuple[str, ...]:
         """House references, in a fixed order: data-set file names or ``generator:<seed>``."""
         if self.dataset_dir is None:
             return tuple(f"{GENERATOR_PREFIX}{seed}" for seed in range(self.pool))
-        from prophec_msgs_py.dataset import list_houses
+        from prophec_msgs_py.dataset import DatasetError, split_houses
 
-        files = list_houses(self.dataset_dir)
-        if not files:
-            raise EvaluationError(f"data set {self.dataset_dir}: no house_NNNN.json files")
+        try:
+            files = split_houses(self.dataset_dir, self.split)
+        except DatasetError as err:
+            raise EvaluationError(str(err)) from None
         return tuple(p.name for p in files)
 
     def load(self, ref: str) -> House:
@@ -70,14 +88,16 @@ class HouseSource:
             return generate_house(seed)
         if self.dataset_dir is None:
             raise EvaluationError(f"house reference {ref!r} names a data-set file but no --dataset is given")
-        from prophec_msgs_py.dataset import load_house
+        from prophec_msgs_py.dataset import SPLIT_HOUSE_NUMBERS, house_number, load_house
 
+        if house_number(ref) not in SPLIT_HOUSE_NUMBERS[self.split]:
+            raise EvaluationError(f"house reference {ref!r} is not in the {describe_split(self.split)} split")
         return load_house(Path(self.dataset_dir) / ref, dataset_dir=self.dataset_dir)
 
     def describe(self) -> dict[str, Any]:
         if self.dataset_dir is None:
             return {"kind": "generator", "pool": self.pool}
-        return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve())}
+        return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve()), "split": self.split.value}
 
 
 class _HouseCache:

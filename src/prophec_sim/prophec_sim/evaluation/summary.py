@@ -151,9 +151,10 @@ def markdown_summary(summaries: Sequence[MethodSummary], header: Mapping[str, An
         "Decision time: median / p95 over all decisions.",
         "",
     ]
+    houses = header.get("houses", "")
     for scenario in dict.fromkeys(s.scenario for s in summaries):
         lines += [
-            f"## {scenario}",
+            f"## {scenario}: {houses}" if houses else f"## {scenario}",
             "",
             "| method | episodes | success % | leaf steps | median steps | distance m | ratio to oracle "
             "| ratio to bound (n) | E-order / bound | decision ms median / p95 |",
