@@ -60,6 +60,7 @@ from prophec_sim.evaluation.bounds import (
     HARD_MAX_LEAVES,
 )
 from prophec_sim.evaluation.figures import plot_figures
+from prophec_sim.evaluation.paired import paired_differences
 from prophec_sim.evaluation.problems import (
     EvaluationError,
     HouseSource,
@@ -323,6 +324,7 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
     order = {key: i for i, key in enumerate((p.problem_id, s, m) for p in problems for s in scenarios for m in methods)}
     selected.sort(key=lambda r: order[row_key(r)])
     summaries = summarise(selected, options.seed, options.bootstrap_resamples, methods, scenarios)
+    differences = paired_differences(selected, options.seed, methods, scenarios, options.bootstrap_resamples)
     wall_s = time.perf_counter() - started
     header = {
         "houses": options.source.split_label,
@@ -334,9 +336,19 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
         "episodes": f"{len(selected)} ({len(tasks) - len(errors)} run now, {skipped} resumed, {len(errors)} failed)",
         "wall time this invocation": f"{wall_s:.1f} s with {options.workers} worker(s)",
     }
-    (out / SUMMARY_MD).write_text(markdown_summary(summaries, header, options.bootstrap_resamples), encoding="utf-8")
+    (out / SUMMARY_MD).write_text(
+        markdown_summary(summaries, header, options.bootstrap_resamples, differences), encoding="utf-8"
+    )
     (out / SUMMARY_JSON).write_text(
-        json.dumps({"header": header, "cells": [_summary_dict(s) for s in summaries]}, indent=1) + "\n",
+        json.dumps(
+            {
+                "header": header,
+                "cells": [_summary_dict(s) for s in summaries],
+                "paired_differences": [_summary_dict(d) for d in differences],
+            },
+            indent=1,
+        )
+        + "\n",
         encoding="utf-8",
     )
     files = [csv_path, out / PROBLEMS_CSV, out / MANIFEST_JSON, out / SUMMARY_MD, out / SUMMARY_JSON]

@@ -11,58 +11,20 @@ from typing import Any
 
 import numpy as np
 
-from prophec_sim.evaluation.problems import EvaluationError
+from prophec_sim.evaluation.bootstrap import BOOTSTRAP_RESAMPLES, CONFIDENCE_LEVEL, Estimate, bootstrap_mean
+from prophec_sim.evaluation.paired import (
+    PairedDifference,
+    greedy_reference,
+    markdown_paired,
+    win_shares,
+)
 from prophec_sim.evaluation.results import LIST_SEPARATOR
 from prophec_sim.evaluation.tasks import BOUND_CHECK_TOLERANCE_M, BOUND_GAP_TOLERANCE
-
-#: Bootstrap resamples per confidence interval, and the interval's coverage.
-BOOTSTRAP_RESAMPLES = 2000
-
-
-CONFIDENCE_LEVEL = 0.95
-
 
 SUMMARY_MD = "summary.md"
 
 
 SUMMARY_JSON = "summary.json"
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """A mean with its percentile-bootstrap confidence interval (NaN when there are no values)."""
-
-    mean: float
-    low: float
-    high: float
-    n: int
-
-    def text(self, digits: int = 2, scale: float = 1.0) -> str:
-        if self.n == 0 or not math.isfinite(self.mean):
-            return "n/a"
-        m, lo, hi = (scale * v for v in (self.mean, self.low, self.high))
-        return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
-
-
-def bootstrap_mean(
-    values: Sequence[float] | np.ndarray,
-    rng: np.random.Generator,
-    resamples: int = BOOTSTRAP_RESAMPLES,
-    level: float = CONFIDENCE_LEVEL,
-) -> Estimate:
-    """Mean and percentile-bootstrap interval of the finite values (resamples drawn from ``rng``)."""
-    if not isinstance(resamples, int) or resamples < 1:
-        raise EvaluationError(f"bootstrap resamples: {resamples!r} must be a whole number >= 1")
-    if not 0 < level < 1:
-        raise EvaluationError(f"confidence level: {level!r} must be in (0, 1)")
-    x = np.asarray(values, dtype=float)
-    x = x[np.isfinite(x)]
-    if x.size == 0:
-        return Estimate(math.nan, math.nan, math.nan, 0)
-    means = x[rng.integers(0, x.size, size=(resamples, x.size))].mean(axis=1)
-    tail = 100.0 * (1.0 - level) / 2.0
-    low, high = np.percentile(means, [tail, 100.0 - tail])
-    return Estimate(float(x.mean()), float(low), float(high), int(x.size))
 
 
 @dataclass(frozen=True)
@@ -81,6 +43,19 @@ class MethodSummary:
     decision_p95_ms: float
     bound_violations: int
     bound_checked: int
+    wins: float  # share of the scenario's problems this method travelled the least (ties split)
+    win_problems: int  # problems every method of the scenario has a row for
+    bound_problems: int  # problems whose bound exists for every method (the ratio-to-bound set)
+
+
+def bound_problem_ids(rows: Sequence[Mapping[str, Any]], scenario: str, methods: Sequence[str]) -> set[str]:
+    """Problems of ``scenario`` with a usable bound for EVERY method: the only fair set to compare
+    ratios to the bound on (each method's bound is under its own prior, usable on different problems)."""
+    usable: dict[str, set[str]] = {m: set() for m in methods}
+    for r in rows:
+        if r["scenario"] == scenario and r["method"] in usable and r["bound_usable"]:
+            usable[r["method"]].add(str(r["problem_id"]))
+    return set.intersection(*usable.values()) if usable else set()
 
 
 def summarise(
@@ -95,12 +70,16 @@ def summarise(
     methods = list(methods or dict.fromkeys(r["method"] for r in rows))
     out = []
     for si, scenario in enumerate(scenarios):
+        present = [m for m in methods if any(r["scenario"] == scenario and r["method"] == m for r in rows)]
+        wins, win_problems = win_shares(rows, scenario, present)
+        common = bound_problem_ids(rows, scenario, present)
         for mi, method in enumerate(methods):
             cell = [r for r in rows if r["scenario"] == scenario and r["method"] == method]
             if not cell:
                 continue
             rng = np.random.default_rng(np.random.SeedSequence([seed, si, mi]))
             found = [r for r in cell if r["found"]]
+            on_bound = [r for r in cell if str(r["problem_id"]) in common]
 
             def col(name: str, subset: Sequence[Mapping[str, Any]] = found) -> np.ndarray:
                 return np.array([float(r[name]) for r in subset], dtype=float)
@@ -122,19 +101,27 @@ def summarise(
                     median_leaf_steps=float(np.median(col("leaf_steps"))) if found else math.nan,
                     distance_m=bootstrap_mean(col("astar_m"), rng, resamples),
                     ratio_oracle=bootstrap_mean(col("ratio_oracle_astar"), rng, resamples),
-                    ratio_bound=bootstrap_mean(col("ratio_bound"), rng, resamples),
-                    ratio_order_bound=bootstrap_mean(col("ratio_order_bound", cell), rng, resamples),
+                    ratio_bound=bootstrap_mean(col("ratio_bound", [r for r in on_bound if r["found"]]), rng, resamples),
+                    ratio_order_bound=bootstrap_mean(col("ratio_order_bound", on_bound), rng, resamples),
                     decision_median_ms=float(np.median(times)) if times.size else math.nan,
                     decision_p95_ms=float(np.percentile(times, 95)) if times.size else math.nan,
                     bound_violations=violations,
                     bound_checked=len(checked),
+                    wins=wins[method],
+                    win_problems=win_problems,
+                    bound_problems=len(common),
                 )
             )
     return out
 
 
-def markdown_summary(summaries: Sequence[MethodSummary], header: Mapping[str, Any], resamples: int) -> str:
-    """The summary tables (one per scenario) with the notes needed to read them."""
+def markdown_summary(
+    summaries: Sequence[MethodSummary],
+    header: Mapping[str, Any],
+    resamples: int,
+    differences: Sequence[PairedDifference] = (),
+) -> str:
+    """The summary tables (one per scenario, then its paired differences) with the notes to read them."""
     lines = ["# prophec evaluation", ""]
     for key, value in header.items():
         lines.append(f"- {key}: {value}")
@@ -145,35 +132,49 @@ def markdown_summary(summaries: Sequence[MethodSummary], header: Mapping[str, An
         "Ratio to oracle = A* distance / A* distance straight to the nearest true container. "
         "Ratio to bound = realised scene-graph distance / the prior's optimal expected scene-graph distance "
         "(robot knowing the layout, not the object; exact DP, or a certified interval with gap <= "
-        f"{100 * BOUND_GAP_TOLERANCE:g}%; n = problems with a usable bound); a single realised episode can beat "
+        f"{100 * BOUND_GAP_TOLERANCE:g}%), over the problems whose bound exists for EVERY method (how many: "
+        "the heading of the scenario); a single realised episode can beat "
         "an expectation, so values < 1 occur. E-order / bound = expected cost under the same belief of the "
         "method's realised visiting order (completed by nearest neighbour) / bound: >= 1 by construction. "
-        "Decision time: median / p95 over all decisions.",
+        "Decision time: median / p95 over all decisions. "
+        "Wins = share of the problems on which the method travelled the least (ties split). "
+        "vs greedy = mean paired difference in metres against greedy with the same prior "
+        "[95% paired bootstrap CI over problems both found; negative = shorter].",
         "",
     ]
     houses = header.get("houses", "")
     for scenario in dict.fromkeys(s.scenario for s in summaries):
+        cells = [s for s in summaries if s.scenario == scenario]
+        methods = [s.method for s in cells]
+        against = {(d.method, d.reference): d for d in differences if d.scenario == scenario}
         lines += [
             f"## {scenario}: {houses}" if houses else f"## {scenario}",
             "",
-            "| method | episodes | success % | leaf steps | median steps | distance m | ratio to oracle "
-            "| ratio to bound (n) | E-order / bound | decision ms median / p95 |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            f"Ratios to the bound over the {cells[0].bound_problems} problems whose bound exists for every "
+            f"method; wins over {cells[0].win_problems} problems.",
+            "",
+            "| method | episodes | success % | leaf steps | median steps | distance m | vs greedy m | wins % "
+            "| ratio to oracle | ratio to bound | E-order / bound | decision ms median / p95 |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for s in (s for s in summaries if s.scenario == scenario):
+        for s in cells:
+            greedy = greedy_reference(s.method, methods)
+            versus = against[(s.method, greedy)].difference_m.text() if (s.method, greedy) in against else "-"
             lines.append(
                 f"| {s.method} | {s.episodes} | {s.success.text(1, 100.0)} | {s.leaf_steps.text()} "
-                f"| {s.median_leaf_steps:g} | {s.distance_m.text()} | {s.ratio_oracle.text()} "
-                f"| {s.ratio_bound.text()} ({s.ratio_bound.n}) | {s.ratio_order_bound.text()} "
+                f"| {s.median_leaf_steps:g} | {s.distance_m.text()} | {versus} | {100 * s.wins:.1f} "
+                f"| {s.ratio_oracle.text()} | {s.ratio_bound.text()} | {s.ratio_order_bound.text()} "
                 f"| {s.decision_median_ms:.2f} / {s.decision_p95_ms:.2f} |"
             )
         checked = sum(s.bound_checked for s in summaries if s.scenario == scenario)
         bad = sum(s.bound_violations for s in summaries if s.scenario == scenario)
         lines += ["", f"DP check: bound <= expected cost of the realised order in {checked - bad} of {checked} episodes.", ""]
+        if differences:
+            lines += markdown_paired(differences, scenario, houses)
     return "\n".join(lines)
 
 
-def _summary_dict(summary: MethodSummary) -> dict[str, Any]:
+def _summary_dict(summary: MethodSummary | PairedDifference) -> dict[str, Any]:
     def clean(value: Any) -> Any:
         if isinstance(value, float) and not math.isfinite(value):
             return None
