@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "house_info = prophec_msgs_py.house_info:main",
+            "prophec_fit_link_model = prophec_msgs_py.statistics:main",
         ],
     },
 )

@@ -33,15 +33,17 @@ Pass ``smoothing=0`` for the plain maximum-likelihood tables.
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import math
 import sys
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping, Sequence
+from importlib import resources
 from pathlib import Path
 
 from prophec_msgs_py.house import House
-from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.link_model import LinkModel, load_resource_json
 from prophec_msgs_py.scene_graph import NodeClass, Relation
 
 LOG = logging.getLogger(__name__)
@@ -166,18 +168,52 @@ def save_fitted_model(dataset_dir: str | Path, out_path: str | Path, smoothing: 
     return model
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m prophec_msgs_py.statistics --dataset DIR --out model.json``: fit and save."""
-    from prophec_msgs_py.dataset import DatasetError
+#: The link model fitted on the data set's TUNING split, shipped in this package (regenerate with
+#: ``prophec_fit_link_model --dataset DIR``): the domain prior and the hallucination tables on data-set
+#: houses. Generated houses keep the hand-written tables (``household_tables.default_link_model``).
+DATASET_MODEL_RESOURCE = "dataset_link_model.json"
 
-    parser = argparse.ArgumentParser(description="Fit the household link model from the data set.")
+
+def fit_split_link_model(dataset_dir: str | Path, split: str = "tuning", smoothing: float = DEFAULT_PSEUDO_COUNT) -> LinkModel:
+    """Fit from the houses of one split only (``prophec_msgs_py.dataset.SPLIT_HOUSE_NUMBERS``)."""
+    from prophec_msgs_py.dataset import Split, describe_split, load_house, split_houses
+
+    files = split_houses(dataset_dir, Split(split))
+    source = f"fitted: data set {describe_split(Split(split))}, {len(files)} houses, pseudo-count {smoothing:g}"
+    houses = (load_house(path, dataset_dir=dataset_dir) for path in files)
+    return fit_link_model(houses, smoothing=smoothing, source=source)
+
+
+def dataset_link_model_path() -> Path:
+    """Where the shipped fitted model is on disk (a planner node reads it as ``link_model_file``)."""
+    return Path(str(resources.files("prophec_msgs_py").joinpath(DATASET_MODEL_RESOURCE)))
+
+
+@functools.cache
+def dataset_link_model() -> LinkModel:
+    """The shipped link model fitted on the tuning split (parsed once per process)."""
+    return LinkModel.from_dict(load_resource_json(DATASET_MODEL_RESOURCE))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``prophec_fit_link_model --dataset DIR [--split tuning] [--out FILE]``: fit one split and save.
+
+    Without ``--out`` it rewrites the model shipped in this package (run from a source checkout)."""
+    from prophec_msgs_py.dataset import DatasetError, Split
+
+    parser = argparse.ArgumentParser(description="Fit the household link model from one split of the data set.")
     parser.add_argument("--dataset", required=True, help="data-set directory (house_NNNN.json + PNG)")
-    parser.add_argument("--out", required=True, help="where to write the link-model JSON")
+    parser.add_argument("--split", choices=[s.value for s in Split], default=Split.TUNING.value,
+                        help="houses to fit on (default tuning: the test split must stay unseen)")
+    parser.add_argument("--out", default=None, help=f"where to write the JSON (default: this package's {DATASET_MODEL_RESOURCE})")
     parser.add_argument("--smoothing", type=float, default=DEFAULT_PSEUDO_COUNT, help="add-k pseudo-count")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        save_fitted_model(args.dataset, args.out, smoothing=args.smoothing)
+        model = fit_split_link_model(args.dataset, args.split, smoothing=args.smoothing)
+        out = Path(args.out) if args.out else dataset_link_model_path()
+        model.save(out)
+        sys.stdout.write(f"wrote {out}: {model.source}\n")
     except (DatasetError, StatisticsError, OSError) as err:
         sys.stderr.write(f"error: {err}\n")
         return 2

@@ -18,7 +18,10 @@ from prophec_msgs_py.statistics import (
     DEFAULT_PSEUDO_COUNT,
     StatisticsError,
     fit_link_model,
+    dataset_link_model,
+    dataset_link_model_path,
     fit_link_model_from_dir,
+    fit_split_link_model,
     main,
 )
 
@@ -192,6 +195,26 @@ def test_fit_from_dir_and_save_cli(dataset_dir: Path, tmp_path: Path) -> None:
     direct = fit_link_model(list(iter_houses(folder)), source=from_dir.source)
     assert from_dir.to_dict() == direct.to_dict()
     out = tmp_path / "model.json"
-    assert main(["--dataset", str(folder), "--out", str(out)]) == 0
-    assert LinkModel.load(out).to_dict() == from_dir.to_dict()
+    assert main(["--dataset", str(folder), "--out", str(out)]) == 0  # both houses are in the tuning split
+    written = LinkModel.load(out).to_dict()
+    assert written.pop("source") == "fitted: data set tuning (houses 0..499), 2 houses, pseudo-count 0.01"
+    assert written == {k: v for k, v in from_dir.to_dict().items() if k != "source"}
+    # the test split of this folder is empty: refused with the split named
+    assert main(["--dataset", str(folder), "--split", "test", "--out", str(out)]) == 2
     assert main(["--dataset", str(tmp_path / "missing"), "--out", str(out)]) == 2
+
+
+def test_shipped_dataset_model_is_the_tuning_split_fit(dataset_dir: Path, houses: list[House]) -> None:
+    # the JSON shipped in the package is what the regeneration script gives today (no stale copy) ...
+    shipped = dataset_link_model()
+    assert dataset_link_model_path().is_file()
+    assert shipped.to_dict() == fit_split_link_model(dataset_dir, "tuning").to_dict()
+    assert "tuning (houses 0..499), 500 houses" in shipped.source
+    # ... and it saw no test house: its room-count table is the tuning houses' alone
+    tuning = [h for h in houses if int(h.id[len("house"):]) < 500]
+    assert len(tuning) == 500
+    counts: dict[str, int] = {}
+    for house in tuning:
+        key = str(len(house.rooms()))
+        counts[key] = counts.get(key, 0) + 1
+    assert shipped.room_count == pytest.approx({k: v / 500 for k, v in counts.items()})

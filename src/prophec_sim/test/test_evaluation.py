@@ -84,6 +84,22 @@ def test_dataset_splits_are_disjoint_and_the_test_split_is_the_default(dataset_d
     assert test.describe()["split"] == "test" and tuning.describe()["split"] == "tuning"
 
 
+def test_dataset_houses_use_the_fitted_link_model_and_generated_houses_the_tables(dataset_dir: Path) -> None:
+    from prophec_msgs_py.household_tables import default_link_model
+    from prophec_msgs_py.statistics import dataset_link_model, dataset_link_model_path
+
+    dataset = problems.HouseSource(dataset_dir)
+    assert dataset.link_model() is dataset_link_model() and dataset.link_model() is not default_link_model()
+    assert dataset.link_model_file() == str(dataset_link_model_path())
+    assert SOURCE.link_model() is default_link_model() and SOURCE.link_model_file() == ""
+    assert "tuning" in dataset.describe()["link_model"]  # a resumed run with another model is refused
+    tables = problems.HouseSource(dataset_dir, household_tables=True)
+    assert tables.link_model() is default_link_model() and tables.link_model_file() == ""
+    assert tables.describe() != dataset.describe()
+    tasks.init_worker(dataset, PlannerConfig(), 14, ["greedy_domain"], 30)
+    assert tasks._STATE is not None and tasks._STATE.link_model is dataset_link_model()
+
+
 def test_split_of_a_folder_without_its_houses_is_named(private_dataset: Path) -> None:
     # the private copy holds only house_0000 (tuning split): the test split is empty
     with pytest.raises(problems.EvaluationError, match="no house of the test"):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from prophec_msgs_py.house import House
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_msgs_py.statistics import dataset_link_model
 
 from prophec_sim.episode.record import Problem, Step
 from prophec_sim.episode.runner import DEFAULT_TARGET, run_episode
@@ -83,7 +84,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
 
     started = time.perf_counter()
-    result = run_episode(house, problem, Method(args.method), config, on_step=report)
+    # data-set houses: the link model fitted on the tuning split; generated houses: the generator's tables
+    link_model = dataset_link_model() if args.dataset_file else None
+    result = run_episode(house, problem, Method(args.method), config, link_model, on_step=report)
     log.info(
         "%s: %s after %d leaf steps, %.2f m A* (oracle %.2f m), %.2f s",
         result.outcome.value, result.reason, result.leaf_steps, result.astar_distance_m,

@@ -68,6 +68,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--split", choices=[s.value for s in Split], default=Split.TEST.value,
         help="data-set houses to use: test = 500..699 (default; what results are reported on), tuning = 0..499",
     )
+    parser.add_argument(
+        "--household-tables", action="store_true",
+        help="data set: use the hand-written household tables for the domain prior and hallucination "
+        "instead of the link model fitted on the tuning split (to report both priors)",
+    )
     parser.add_argument("--house-pool", type=int, default=DEFAULT_HOUSE_POOL, help="generated houses: seeds 0..N-1")
     parser.add_argument("--seed", type=int, default=0, help="master seed (problems and planner seeds derive from it)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
@@ -94,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             problems=args.problems,
             methods=tuple(args.methods),
             scenarios=tuple(args.scenarios),
-            source=HouseSource(args.dataset, args.house_pool, args.split),
+            source=HouseSource(args.dataset, args.house_pool, args.split, args.household_tables),
             seed=args.seed,
             workers=args.workers,
             resume=args.resume,

@@ -14,6 +14,9 @@ from typing import Any
 import numpy as np
 from prophec_msgs_py.dataset import Split, describe_split
 from prophec_msgs_py.house import House
+from prophec_msgs_py.household_tables import default_link_model
+from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.statistics import dataset_link_model, dataset_link_model_path
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 
 LOG = logging.getLogger(__name__)
@@ -49,6 +52,8 @@ class HouseSource:
     dataset_dir: Path | None = None
     pool: int = DEFAULT_HOUSE_POOL
     split: Split = Split.TEST
+    #: data-set houses only: also run them with the hand-written household tables (to report both priors)
+    household_tables: bool = False
 
     def __post_init__(self) -> None:
         if self.dataset_dir is None and (not isinstance(self.pool, int) or self.pool < 1):
@@ -94,10 +99,20 @@ class HouseSource:
             raise EvaluationError(f"house reference {ref!r} is not in the {describe_split(self.split)} split")
         return load_house(Path(self.dataset_dir) / ref, dataset_dir=self.dataset_dir)
 
+    def link_model(self) -> LinkModel:
+        """Domain prior and hallucination tables for these houses: fitted on the data set's tuning
+        split for data-set houses, the generator's own hand-written tables for generated houses."""
+        return default_link_model() if self.dataset_dir is None or self.household_tables else dataset_link_model()
+
+    def link_model_file(self) -> str:
+        """The same model as a planner node's ``link_model_file`` parameter ('' = built-in tables)."""
+        return "" if self.dataset_dir is None or self.household_tables else str(dataset_link_model_path())
+
     def describe(self) -> dict[str, Any]:
         if self.dataset_dir is None:
-            return {"kind": "generator", "pool": self.pool}
-        return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve()), "split": self.split.value}
+            return {"kind": "generator", "pool": self.pool, "link_model": self.link_model().source}
+        return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve()), "split": self.split.value,
+                "link_model": self.link_model().source}
 
 
 class _HouseCache:

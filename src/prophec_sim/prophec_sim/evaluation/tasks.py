@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 from prophec_msgs_py.house import House
-from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
@@ -123,7 +122,7 @@ def init_worker(
 
     if multiprocessing.parent_process() is not None:  # a pool worker: its logging is unconfigured
         logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
-    link_model = default_link_model()
+    link_model = source.link_model()
     priors: dict[str, Any] = {}
     for method in methods:
         kind = prior_for_method(Method(method))

@@ -71,7 +71,11 @@ def verify_via_ros(
             group = ProcessGroup(log_dir / spec.problem_id)
             try:
                 for module, name in ROS_NODE_MODULES:
-                    params = _sim_parameters(options.source, spec) if name == "sim" else {}
+                    params: dict[str, Any] = {}
+                    if name == "sim":
+                        params = _sim_parameters(options.source, spec)
+                    elif name == "planner" and options.source.link_model_file():
+                        params = {"link_model_file": options.source.link_model_file()}
                     group.start(module, name, params=params)
                 if not monitor.wait_for_subscribers(topics.SEARCH_REQUEST, len(ROS_NODE_MODULES), ROS_STARTUP_TIMEOUT_S):
                     mismatches.append(f"{spec.problem_id}: the nodes did not subscribe within {ROS_STARTUP_TIMEOUT_S} s (logs in {log_dir})")

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, Scenario
+from prophec_msgs_py.statistics import dataset_link_model_path
 from prophec_sim.episode.cli import (
     add_problem_arguments,
     config_from_args,
@@ -108,7 +109,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             recorder = start_recorder(group, args.record)
         group.start("prophec_sim.nodes.sim_node", "household_sim",
                     params={**house_params, "scenario": args.scenario, "start_room": start_room})
-        group.start("prophec_planner.planner_node", "planner")
+        # data-set houses: the link model fitted on the tuning split (as prophec_episode and the evaluation)
+        planner_params = {"link_model_file": str(dataset_link_model_path())} if args.dataset_file else {}
+        group.start("prophec_planner.planner_node", "planner", params=planner_params)
         group.start("prophec_sim.nodes.executor_node", "executor", params={"speed_mps": args.speed_mps})
         monitor = SuiteMonitor("prophec_demo")
         if recorder is not None:
