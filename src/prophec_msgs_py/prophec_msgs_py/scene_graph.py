@@ -14,7 +14,9 @@ Search semantics: a *container* is a room or a furniture piece. ``Node.explored`
 container's contents are observed (for a room: its furniture, its doorways and the objects lying
 directly in it; for furniture: the objects on it). The executable search actions are the unexplored
 containers (``SceneGraph.candidate_leaves``): the leaves of the *observed* hierarchy whose children are
-not yet known.
+not yet known. Which of them a planner considers is a ``LeafRule``: the paper's (the default of
+``PlannerConfig``) leaves out a room once any of its furniture is known, because the robot enters
+that room on the way to its furniture and sees the objects lying directly in it then.
 """
 
 from __future__ import annotations
@@ -30,6 +32,15 @@ import numpy as np
 MAP_FRAME = "map"
 
 Point = tuple[float, float]
+
+
+class LeafRule(str, Enum):
+    """Which unexplored containers are search actions (see the module docstring)."""
+
+    #: the paper and its code: furniture, and rooms none of whose furniture is known yet
+    PAPER = "paper"
+    #: every unexplored room and furniture piece (a furnished room is an action too)
+    CONTAINERS = "containers"
 
 
 class NodeClass(str, Enum):
@@ -326,9 +337,21 @@ class SceneGraph:
         """Hierarchy leaves: nodes without children, in insertion order."""
         return tuple(nid for nid, kids in self._index.children.items() if not kids)
 
-    def candidate_leaves(self) -> tuple[str, ...]:
-        """Search actions: rooms and furniture whose contents are not yet observed."""
-        return tuple(n.id for n in self._nodes.values() if n.is_container and not n.explored)
+    def candidate_leaves(self, rule: LeafRule = LeafRule.CONTAINERS) -> tuple[str, ...]:
+        """Search actions: unexplored containers, as ``rule`` selects them (graph order).
+
+        The default, every unexplored container, is what the world, sim and executor accept as a
+        goal; a planner asks with its ``PlannerConfig.leaf_rule`` (a subset of these)."""
+        unexplored = (n for n in self._nodes.values() if n.is_container and not n.explored)
+        if LeafRule(rule) is LeafRule.CONTAINERS:
+            return tuple(n.id for n in unexplored)
+        nodes, children = self._nodes, self._index.children
+        return tuple(
+            n.id
+            for n in unexplored
+            if n.node_class is not NodeClass.ROOM
+            or not any(nodes[c].node_class is NodeClass.FURNITURE for c in children.get(n.id, ()))
+        )
 
     # -- metric structure ------------------------------------------------------------------------
 

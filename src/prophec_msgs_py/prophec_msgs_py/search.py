@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, fields
 from enum import Enum
 
+from prophec_msgs_py.scene_graph import LeafRule
+
 
 class Method(str, Enum):
     """Search methods: PROPHE-C with a prior, and the paper's baselines."""
@@ -77,6 +79,8 @@ class PlannerConfig:
         max_furniture_per_room: hallucinated furniture per unexplored room, at most.
         max_decisions: an episode fails after this many decisions.
         seed: master seed; each decision derives its own streams from it.
+        leaf_rule: which unexplored containers are actions (``LeafRule``): ``paper`` (default, the
+            paper's: furniture and rooms without known furniture) or ``containers`` (every one).
 
     Every instance is valid: the checks run in ``__post_init__`` (and so in ``dataclasses.replace``),
     so code downstream of where a config enters never re-validates one.
@@ -92,6 +96,7 @@ class PlannerConfig:
     max_furniture_per_room: int = 8
     max_decisions: int = 200
     seed: int = 0
+    leaf_rule: LeafRule = LeafRule.PAPER
 
     def __post_init__(self) -> None:
         positive_ints = ("horizon", "trajectories", "hallucinations", "max_rooms", "max_decisions")
@@ -112,6 +117,10 @@ class PlannerConfig:
                 raise ConfigError(f"{name}: {value!r} must be a finite number >= 0")
         if not math.isfinite(self.temperature) or self.temperature <= 0:
             raise ConfigError(f"temperature: {self.temperature!r} must be a finite number > 0")
+        try:
+            object.__setattr__(self, "leaf_rule", LeafRule(self.leaf_rule))
+        except ValueError:
+            raise ConfigError(f"leaf_rule: {self.leaf_rule!r} is not one of {[r.value for r in LeafRule]}") from None
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

@@ -44,7 +44,7 @@ from prophec_msgs_py.messages import (
     snapshot_of,
     to_wire,
 )
-from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
+from prophec_msgs_py.scene_graph import Edge, LeafRule, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
 GOLDEN_DIR = Path(__file__).parent / "golden"
@@ -104,7 +104,7 @@ GOLDEN: dict[str, Message] = {
         start_room="kitchen0",
         planner=PlannerConfig(  # every field explicit: the golden file must not follow default changes
             horizon=3, trajectories=50, hallucinations=3, eta_per_m=0.05, temperature=0.5, similarity_scale=10.0,
-            max_rooms=6, max_furniture_per_room=6, max_decisions=200, seed=42,
+            max_rooms=6, max_furniture_per_room=6, max_decisions=200, seed=42, leaf_rule=LeafRule.PAPER,
         ),
     ),
     "leaf_goal": LeafGoal(
@@ -720,6 +720,9 @@ def test_planner_config_errors_name_the_planner_field() -> None:
     wire = json.loads(golden_text("search_request"))
     wire["planner"]["temperature"] = 0
     rejects(text_of(wire), "search_request.planner.temperature", "> 0")
+    wire = json.loads(golden_text("search_request"))
+    wire["planner"]["leaf_rule"] = "rooms"
+    rejects(text_of(wire), "search_request.planner.leaf_rule", "'rooms' is not one of paper, containers")
     wire = json.loads(golden_text("search_request"))
     wire["method"] = "prophec_lg"
     rejects(text_of(wire), "search_request.method", "'prophec_lg' is not one of random, greedy_domain")

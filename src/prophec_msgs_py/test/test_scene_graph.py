@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph, SceneGraphError
+from prophec_msgs_py.scene_graph import Edge, LeafRule, Node, NodeClass, Relation, SceneGraph, SceneGraphError
 
 B, R, F, O = NodeClass.BUILDING, NodeClass.ROOM, NodeClass.FURNITURE, NodeClass.OBJECT
 C, A, N = Relation.CONTAINS, Relation.ADJACENT, Relation.NEAR
@@ -55,6 +55,22 @@ def test_candidate_leaves_are_unexplored_containers() -> None:
     assert g.candidate_leaves() == ("living_room0", "fridge0", "couch0")
     assert g.with_explored("fridge0").candidate_leaves() == ("living_room0", "couch0")
     assert g.candidate_leaves() == ("living_room0", "fridge0", "couch0"), "graphs are immutable values"
+
+
+def test_paper_leaves_leave_out_rooms_whose_furniture_is_known() -> None:
+    # living_room0 is unexplored but its couch is known: the robot enters it on the way to the couch
+    g = small_house()
+    assert g.candidate_leaves(LeafRule.PAPER) == ("fridge0", "couch0")
+    assert g.candidate_leaves(LeafRule.CONTAINERS) == g.candidate_leaves()
+    # an unexplored room with no known furniture (a room behind a doorway, or an empty one) is a leaf
+    bare = SceneGraph(
+        [*small_house().nodes.values(), Node("hall0", R, "hall", (8.0, 0.0))],
+        [*small_house().edges, Edge("house", "hall0", C), Edge("living_room0", "hall0", A)],
+    )
+    assert bare.candidate_leaves(LeafRule.PAPER) == ("fridge0", "couch0", "hall0")
+    # every paper leaf is an executable container (the sim and executor accept the wider set)
+    assert set(bare.candidate_leaves(LeafRule.PAPER)) <= set(bare.candidate_leaves(LeafRule.CONTAINERS))
+    assert bare.candidate_leaves("paper") == bare.candidate_leaves(LeafRule.PAPER)
 
 
 def test_distances_follow_edges_not_the_building() -> None:

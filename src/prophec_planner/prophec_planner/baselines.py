@@ -38,7 +38,7 @@ class RandomPlanner:
     def decide(self, state: SearchState) -> Decision:
         started = time.perf_counter()
         sequence = decision_seed_sequence(self.config, state)
-        candidates = untried_candidates(state)
+        candidates = untried_candidates(state, self.config.leaf_rule)
         rng = np.random.default_rng(sequence)
         choice = int(rng.integers(len(candidates)))
         share = 1.0 / len(candidates)
@@ -65,7 +65,7 @@ class GreedyPlanner:
     def decide(self, state: SearchState) -> Decision:
         started = time.perf_counter()
         sequence = decision_seed_sequence(self.config, state)
-        candidates = untried_candidates(state)
+        candidates = untried_candidates(state, self.config.leaf_rule)
         graph = state.graph
         structure = self._structures.get(graph)
         logits = self.scorer.known(

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
+from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 
 
@@ -105,8 +105,8 @@ def observed_target_container(graph: SceneGraph, target: str) -> str | None:
     return holders[0] if holders else None
 
 
-def untried_candidates(state: SearchState) -> tuple[str, ...]:
-    """Validate ``state`` and return its untried candidate leaves (graph order); raise if none."""
+def untried_candidates(state: SearchState, rule: LeafRule) -> tuple[str, ...]:
+    """Validate ``state`` and return its untried candidate leaves under ``rule`` (graph order); raise if none."""
     graph = state.graph
     if not isinstance(state.target, str) or not state.target:
         raise PlannerError(f"target: {state.target!r} must be a non-empty object type")
@@ -115,7 +115,7 @@ def untried_candidates(state: SearchState) -> tuple[str, ...]:
     unknown = [nid for nid in state.tried if nid not in graph]
     if unknown:
         raise PlannerError(f"tried ids not in the observed graph: {sorted(unknown)}")
-    candidates = tuple(nid for nid in graph.candidate_leaves() if nid not in state.tried)
+    candidates = tuple(nid for nid in graph.candidate_leaves(rule) if nid not in state.tried)
     if not candidates:
         raise NoCandidateLeaves(
             f"no untried candidate leaf left in the observed graph ({len(state.tried)} tried)"

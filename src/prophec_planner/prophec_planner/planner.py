@@ -8,8 +8,10 @@ Per decision (``ProphecPlanner.decide``):
 2. *Hallucination* (``hallucination.hallucinate``): g completions, each from its own stream
    (``SeedSequence([config.seed, decision_index]).spawn(g)``), as array overlays on the observed graph.
 3. *Belief*: per completion, softmax(logits / temperature) over the known leaves plus the
-   hallucinated rooms and furniture. A frontier room stays a leaf beside its hallucinated furniture
-   (objects lie directly in rooms too).
+   hallucinated rooms and furniture. Under the paper's leaf rule (``LeafRule.PAPER``, the default) a
+   room that received hallucinated furniture is no leaf of that completion (belief 0, the rest
+   renormalised): its furniture are, as in the observed graph. Under ``LeafRule.CONTAINERS`` a
+   frontier room stays a leaf beside its hallucinated furniture (objects lie directly in rooms too).
 4. *Rollouts* (``rollout.best_rollout``): m trajectories of n leaves, the best one's first action;
    a hallucinated first action is executed through its anchor, the known frontier room it hangs off.
 5. *Execution*: the mode of the g executable first actions. Ties: the highest summed best value
@@ -33,7 +35,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
+from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import (
@@ -94,7 +96,7 @@ class ProphecPlanner:
         started = time.perf_counter()
         config = self.config
         sequence = decision_seed_sequence(config, state)
-        candidates = untried_candidates(state)
+        candidates = untried_candidates(state, self.config.leaf_rule)
         graph = state.graph
         structure = self._structures.get(graph)
         metric = structure.metric
@@ -146,6 +148,8 @@ class ProphecPlanner:
                 belief = self._softmax(
                     _completion_logits(known_logits, frontier_idx, completion, vocabulary), config.temperature
                 )
+                if config.leaf_rule is LeafRule.PAPER:
+                    belief = paper_leaf_belief(belief, count, frontier_idx, completion)
                 executable = np.concatenate([np.arange(count), frontier_idx[completion.anchor]])
             result = best_rollout(
                 belief,
@@ -175,6 +179,23 @@ class ProphecPlanner:
             planning_time_s=time.perf_counter() - started,
             seed=derived_seed(sequence),
         )
+
+
+def paper_leaf_belief(belief: np.ndarray, known: int, frontier_idx: np.ndarray, completion: Completion) -> np.ndarray:
+    """``belief`` over [known leaves, hallucinated nodes] with the rooms that hold hallucinated
+    furniture set to 0 and the rest renormalised (the paper's leaves of a completed graph).
+
+    ``frontier_idx[s]`` is the known leaf of frontier slot ``s``; hallucinated rooms are nodes of the
+    completion with ``is_room``. A completion without furniture returns ``belief`` unchanged."""
+    furnished = np.unique(completion.slot[~completion.is_room])
+    if furnished.size == 0:
+        return belief
+    out = belief.copy()
+    frontier = furnished[furnished < frontier_idx.size]
+    out[frontier_idx[frontier]] = 0.0
+    rooms = np.flatnonzero(completion.is_room & np.isin(completion.slot, furnished))
+    out[known + rooms] = 0.0
+    return out / out.sum()  # > 0: the furniture that emptied those rooms keep their softmax mass
 
 
 _Points = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # port, offset, group, slot, positions

@@ -9,8 +9,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pytest
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
-from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_msgs_py.scene_graph import Edge, LeafRule, Node, NodeClass, Relation, SceneGraph
+from prophec_msgs_py.search import ConfigError, Method, PlannerConfig
 from prophec_planner.baselines import GreedyPlanner, RandomPlanner
 from prophec_planner.decision import (
     Decision,
@@ -20,12 +20,13 @@ from prophec_planner.decision import (
 )
 from prophec_planner.factory import make_planner
 from prophec_planner.hallucination import (
+    Completion,
     HallucinationTables,
     hallucinate,
     to_scene_graph,
 )
 from prophec_planner.leaf_scoring import ContextScorer
-from prophec_planner.planner import ProphecPlanner, _completion_logits
+from prophec_planner.planner import ProphecPlanner, _completion_logits, paper_leaf_belief
 
 DOOR = ((0.0, 0.0),)  # rooms of the fully known scenario carry doorways: nothing to hallucinate
 
@@ -311,3 +312,55 @@ def test_make_planner_maps_methods() -> None:
     assert isinstance(planner, ProphecPlanner)
     decision = planner.decide(state(partially_observed(), robot="k"))
     assert decision.method is Method.PROPHEC_DOMAIN and decision.leaf in partially_observed().candidate_leaves()
+
+
+# -- the paper's leaves ---------------------------------------------------------------------------
+
+
+def furnished_rooms_graph() -> SceneGraph:
+    """``fully_known`` with room b unexplored: under the paper's rule b is no action (its desk is)."""
+    from dataclasses import replace
+
+    graph = fully_known()
+    return SceneGraph([replace(n, explored=False) if n.id == "b" else n for n in graph.nodes.values()], graph.edges)
+
+
+@pytest.mark.parametrize("method", [Method.RANDOM, Method.GREEDY_DOMAIN, Method.PROPHEC_DOMAIN])
+def test_no_method_picks_a_furnished_room_under_the_paper_rule(method: Method) -> None:
+    graph = furnished_rooms_graph()
+    for seed in range(5):
+        paper = make_planner(method, PlannerConfig(seed=seed), link_model()).decide(state(graph))
+        assert paper.leaf != "b" and set(paper.belief) == {"c1", "c2", "c3", "desk"}
+    old = make_planner(method, PlannerConfig(leaf_rule=LeafRule.CONTAINERS), link_model()).decide(state(graph))
+    assert set(old.belief) == {"b", "c1", "c2", "c3", "desk"}
+
+
+def test_paper_leaf_belief_empties_rooms_that_received_furniture() -> None:
+    # 3 known leaves (0: a plain furniture piece, 1 and 2: frontier rooms of slots 0 and 1), then a
+    # completion of 3 nodes: a hallucinated room (slot 2) and two furniture pieces, in slots 0 and 2.
+    # Rooms 1 (slot 0) and the hallucinated room (slot 2) hold furniture now: their mass goes; room 2
+    # (slot 1) got none and keeps its share. By hand: (0.1, 0, 0.2, 0, 0.3, 0.2) / 0.8.
+    belief = np.array([0.1, 0.1, 0.2, 0.1, 0.3, 0.2])
+    completion = Completion(
+        is_room=np.array([True, False, False]), room_row=np.zeros(3, dtype=int), furniture_col=np.array([-1, 0, 0]),
+        anchor=np.array([0, 0, 1]), offset=np.zeros(3), slot=np.array([2, 0, 2]), positions=np.zeros((3, 2)),
+        slot_parent=np.array([-1, -1, 0]), slot_row=np.zeros(3, dtype=int), slot_shared=np.zeros((4, 4)),
+    )
+    out = paper_leaf_belief(belief, 3, np.array([1, 2]), completion)
+    assert out == pytest.approx(np.array([0.1, 0.0, 0.2, 0.0, 0.3, 0.2]) / 0.8)
+    assert belief[1] == 0.1  # the input is not modified
+    no_furniture = Completion(
+        is_room=np.array([True]), room_row=np.zeros(1, dtype=int), furniture_col=np.array([-1]),
+        anchor=np.array([0]), offset=np.zeros(1), slot=np.array([2]), positions=np.zeros((1, 2)),
+        slot_parent=np.array([-1, -1, 0]), slot_row=np.zeros(3, dtype=int), slot_shared=np.zeros((4, 4)),
+    )
+    assert paper_leaf_belief(belief[:4] / belief[:4].sum(), 3, np.array([1, 2]), no_furniture) == pytest.approx(
+        belief[:4] / belief[:4].sum()
+    )
+
+
+def test_leaf_rule_is_validated_and_read_from_text() -> None:
+    assert PlannerConfig().leaf_rule is LeafRule.PAPER
+    assert PlannerConfig(leaf_rule="containers").leaf_rule is LeafRule.CONTAINERS  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="leaf_rule"):
+        PlannerConfig(leaf_rule="rooms")  # type: ignore[arg-type]

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
+from prophec_msgs_py.scene_graph import Edge, LeafRule, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
 from prophec_sim.evaluation.bounds import (
@@ -70,14 +70,17 @@ class LayoutBound:
         return expected_cost(order, self.belief, self.start_m, self.leaf_m)
 
 
-def layout_bound(house: House, spec: ProblemSpec, prior: Any, temperature: float, max_leaves: int) -> LayoutBound:
-    """Belief of ``prior`` over the layout's candidate leaves and the optimal expected distance."""
+def layout_bound(
+    house: House, spec: ProblemSpec, prior: Any, temperature: float, max_leaves: int, rule: LeafRule = LeafRule.PAPER
+) -> LayoutBound:
+    """Belief of ``prior`` over the layout's candidate leaves (under the planners' ``rule``) and the
+    optimal expected distance."""
     from prophec_planner.priors import softmax_belief
 
     from prophec_sim.world.household import World
 
     layout = World(house, Scenario.FULLY_KNOWN, spec.start_room, spec.target).observed
-    leaves = layout.candidate_leaves()
+    leaves = layout.candidate_leaves(rule)
     if not leaves:
         raise EvaluationError(f"{spec.problem_id}: house {spec.house_id} has no container besides the start room")
     belief = softmax_belief(np.asarray(prior.logits(layout, list(leaves), spec.target), dtype=float), temperature)
@@ -136,7 +139,8 @@ def _bound_for(state: _WorkerState, house: House, spec: ProblemSpec, kind: str) 
     key = (spec.problem_id, kind)
     bound = state.bounds.get(key)
     if bound is None:
-        bound = layout_bound(house, spec, state.priors[kind], state.base_config.temperature, state.bound_max_leaves)
+        config = state.base_config
+        bound = layout_bound(house, spec, state.priors[kind], config.temperature, state.bound_max_leaves, config.leaf_rule)
         state.bounds[key] = bound
         while len(state.bounds) > BOUND_CACHE_SIZE:
             state.bounds.popitem(last=False)
