@@ -23,7 +23,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 def options(out: Path, **changes: object) -> harness.EvaluationOptions:
     base = harness.EvaluationOptions(
-        out_dir=out, problems=2, methods=FAST_METHODS, source=SOURCE, seed=5, workers=1,
+        out_dir=out, problems=2, floor_problems=0, methods=FAST_METHODS, source=SOURCE, seed=5, workers=1,
         bootstrap_resamples=200, progress=False,
     )
     return replace(base, **changes)
@@ -64,6 +64,25 @@ def test_dataset_source_samples_dataset_houses(dataset_dir: Path) -> None:
     specs = problems.sample_problems(source, 2, seed=0)
     assert all(s.house_ref.startswith("house_") and s.house_ref.endswith(".json") for s in specs)
     assert specs == problems.sample_problems(source, 2, seed=0)
+
+
+def test_paper_draw_targets_objects_on_furniture_and_floor_problems_objects_on_the_floor(dataset_dir: Path) -> None:
+    source = problems.HouseSource(dataset_dir)
+    houses = problems._HouseCache(source)
+    draws = {
+        placement: problems.sample_problems(source, 30, seed=0, placement=placement)
+        for placement in problems.TargetPlacement
+    }
+    for placement, specs in draws.items():
+        for spec in specs:
+            graph = houses.get(spec.house_ref).graph
+            holders = {graph.node(c).node_class for c in problems.target_containers(graph, spec.target)}
+            wanted = NodeClass.FURNITURE if placement is problems.TargetPlacement.FURNITURE else NodeClass.ROOM
+            assert wanted in holders, (spec, holders)
+            assert spec.placement == placement.value
+    assert [s.problem_id for s in draws[problems.TargetPlacement.FLOOR][:2]] == ["f0000", "f0001"]
+    # the two draws are separate streams: floor problems do not shift the paper problems
+    assert problems.sample_problems(source, 5, seed=0) == draws[problems.TargetPlacement.FURNITURE][:5]
 
 
 def test_dataset_splits_are_disjoint_and_the_test_split_is_the_default(dataset_dir: Path) -> None:
@@ -191,17 +210,18 @@ def test_layout_bound_matches_brute_force_on_a_small_leaf_subset() -> None:
 def test_end_to_end_tiny_run_writes_csv_markdown_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "eval"
     status = cli.main([
-        "--out", str(out), "--problems", "2", "--methods", "random,greedy_domain", "--workers", "1",
+        "--out", str(out), "--problems", "2", "--floor-problems", "1", "--methods", "random,greedy_domain", "--workers", "1",
         "--house-pool", "40", "--seed", "5", "--no-progress", "--bootstrap-resamples", "200",
     ])
     assert status == 0
     rows = read_csv(out / results.EPISODES_CSV)
-    assert len(rows) == 2 * 2 * 2
+    assert len(rows) == (2 + 1) * 2 * 2
     assert {(r["scenario"], r["method"]) for r in rows} == {
         (s.value, m.value) for s in Scenario for m in FAST_METHODS
     }
     specs = {r["problem_id"]: (r["house"], r["start_room"], r["target"], r["seed"]) for r in rows}
-    assert len(specs) == 2  # every method and scenario solved the same two problems
+    assert sorted(specs) == ["f0000", "p0000", "p0001"]  # every method and scenario solved the same problems
+    assert {r["problem_id"][0] + r["placement"] for r in rows} == {"pfurniture", "ffloor"}
     for row in rows:
         parsed = results.parse_row(row)
         assert parsed["found"] and parsed["leaf_steps"] >= 1
@@ -212,7 +232,9 @@ def test_end_to_end_tiny_run_writes_csv_markdown_and_figures(tmp_path: Path) -> 
         assert parsed["bound_lower_m"] <= parsed["order_expected_m"] + 1e-9
     summary_text = (out / summary.SUMMARY_MD).read_text(encoding="utf-8")
     assert "## fully_known" in summary_text and "## partially_observed" in summary_text
-    assert "| greedy_domain | 2 |" in summary_text
+    assert "| greedy_domain | 2 |" in summary_text  # the paper table holds the two furniture problems
+    assert "### fully_known: targets lying on a room's floor" in summary_text
+    assert json.loads((out / summary.SUMMARY_JSON).read_text())["floor_cells"][0]["episodes"] == 1
     assert json.loads((out / summary.SUMMARY_JSON).read_text())["cells"]
     for scenario in Scenario:
         for name in (f"leaf_steps_hist_{scenario.value}.png", f"steps_vs_distance_{scenario.value}.png"):

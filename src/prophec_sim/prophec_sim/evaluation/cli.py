@@ -22,6 +22,7 @@ from prophec_sim.evaluation.bounds import (
 from prophec_sim.evaluation.harness import (
     DEFAULT_METHODS,
     DEFAULT_OUT_DIR,
+    DEFAULT_FLOOR_PROBLEMS,
     DEFAULT_PROBLEMS,
     DEFAULT_SCENARIOS,
     EvaluationOptions,
@@ -55,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, help=f"output folder (default {DEFAULT_OUT_DIR})")
     parser.add_argument("--problems", type=int, default=DEFAULT_PROBLEMS, help=f"problems per scenario (default {DEFAULT_PROBLEMS})")
+    parser.add_argument(
+        "--floor-problems", type=int, default=DEFAULT_FLOOR_PROBLEMS,
+        help=f"extra problems per scenario with targets on a room's floor, reported apart (default {DEFAULT_FLOOR_PROBLEMS})",
+    )
     parser.add_argument(
         "--methods", type=lambda t: _names(t, Method, "--methods"), default=DEFAULT_METHODS,
         help="comma-separated methods (default: " + ",".join(m.value for m in DEFAULT_METHODS) + ")",
@@ -97,6 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         options = EvaluationOptions(
             out_dir=args.out,
             problems=args.problems,
+            floor_problems=args.floor_problems,
             methods=tuple(args.methods),
             scenarios=tuple(args.scenarios),
             source=HouseSource(args.dataset, args.house_pool, args.split, args.household_tables),

@@ -65,6 +65,7 @@ from prophec_sim.evaluation.problems import (
     EvaluationError,
     HouseSource,
     ProblemSpec,
+    TargetPlacement,
     sample_problems,
 )
 from prophec_sim.evaluation.results import (
@@ -105,8 +106,12 @@ DEFAULT_METHODS: tuple[Method, ...] = (
 DEFAULT_SCENARIOS: tuple[Scenario, ...] = (Scenario.FULLY_KNOWN, Scenario.PARTIALLY_OBSERVED)
 
 
-#: Problems per scenario (the paper's count).
+#: Problems per scenario (the paper's count), targets held by furniture (the paper's draw).
 DEFAULT_PROBLEMS = 250
+
+
+#: Extra problems per scenario whose target lies on a room's floor (a separate row, not in the paper table).
+DEFAULT_FLOOR_PROBLEMS = 40
 
 
 DEFAULT_OUT_DIR = Path("out/evaluation")
@@ -116,13 +121,14 @@ MANIFEST_JSON = "run.json"
 
 
 #: Version of the run manifest and CSV layout (a resume refuses other versions).
-RUN_FORMAT = "prophec-evaluation/1"
+RUN_FORMAT = "prophec-evaluation/2"
 
 
 @dataclass(frozen=True)
 class EvaluationOptions:
     out_dir: Path = DEFAULT_OUT_DIR
     problems: int = DEFAULT_PROBLEMS
+    floor_problems: int = DEFAULT_FLOOR_PROBLEMS
     methods: tuple[Method, ...] = DEFAULT_METHODS
     scenarios: tuple[Scenario, ...] = DEFAULT_SCENARIOS
     source: HouseSource = HouseSource()
@@ -136,6 +142,8 @@ class EvaluationOptions:
     log_level: int = logging.WARNING
 
     def validate(self) -> EvaluationOptions:
+        if not isinstance(self.floor_problems, int) or self.floor_problems < 0:
+            raise EvaluationError(f"floor problems: {self.floor_problems!r} must be a whole number >= 0")
         if not isinstance(self.workers, int) or self.workers < 1:
             raise EvaluationError(f"workers: {self.workers!r} must be a whole number >= 1")
         if not 1 <= self.bound_max_leaves <= HARD_MAX_LEAVES:
@@ -163,6 +171,7 @@ class EvaluationOptions:
 class EvaluationReport:
     rows: list[dict[str, Any]]
     summaries: list[MethodSummary]
+    floor_summaries: list[MethodSummary]
     ran: int
     skipped: int
     errors: list[str]
@@ -208,8 +217,8 @@ def _check_stored(rows: Sequence[Mapping[str, Any]], problems: Sequence[ProblemS
         spec = by_id.get(row["problem_id"])
         if spec is None:
             continue
-        stored = (row["house_ref"], row["start_room"], row["target"], row["seed"])
-        wanted = (spec.house_ref, spec.start_room, spec.target, spec.seed)
+        stored = (row["house_ref"], row["start_room"], row["target"], row["seed"], row["placement"])
+        wanted = (spec.house_ref, spec.start_room, spec.target, spec.seed, spec.placement)
         if stored != wanted:
             raise EvaluationError(
                 f"{row['problem_id']}: stored row {stored} differs from the sampled problem {wanted}; use --fresh"
@@ -293,6 +302,7 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
     out = csv_path.parent
     LOG.info("sampling %d problems (seed %d) from %s", options.problems, options.seed, options.source.describe())
     problems = sample_problems(options.source, options.problems, options.seed)
+    problems += sample_problems(options.source, options.floor_problems, options.seed, TargetPlacement.FLOOR)
     _write_problems(out / PROBLEMS_CSV, problems)
     _check_stored(stored, problems)
     done = {row_key(r) for r in stored}
@@ -323,12 +333,16 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
     selected = [r for r in rows if r["problem_id"] in wanted_ids and r["scenario"] in scenarios and r["method"] in methods]
     order = {key: i for i, key in enumerate((p.problem_id, s, m) for p in problems for s in scenarios for m in methods)}
     selected.sort(key=lambda r: order[row_key(r)])
-    summaries = summarise(selected, options.seed, options.bootstrap_resamples, methods, scenarios)
-    differences = paired_differences(selected, options.seed, methods, scenarios, options.bootstrap_resamples)
+    paper = [r for r in selected if r["placement"] == TargetPlacement.FURNITURE.value]
+    floor = [r for r in selected if r["placement"] == TargetPlacement.FLOOR.value]
+    summaries = summarise(paper, options.seed, options.bootstrap_resamples, methods, scenarios)
+    floor_summaries = summarise(floor, options.seed, options.bootstrap_resamples, methods, scenarios)
+    differences = paired_differences(paper, options.seed, methods, scenarios, options.bootstrap_resamples)
     wall_s = time.perf_counter() - started
     header = {
         "houses": options.source.split_label,
-        "problems per scenario": len(problems),
+        "problems per scenario": f"{options.problems} with targets on furniture (the paper's draw: the tables), "
+        f"{options.floor_problems} with targets on a room's floor (the floor rows)",
         "source": json.dumps(options.source.describe()),
         "master seed": options.seed,
         "planner": json.dumps(options.manifest()["planner"]),
@@ -337,13 +351,15 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
         "wall time this invocation": f"{wall_s:.1f} s with {options.workers} worker(s)",
     }
     (out / SUMMARY_MD).write_text(
-        markdown_summary(summaries, header, options.bootstrap_resamples, differences), encoding="utf-8"
+        markdown_summary(summaries, header, options.bootstrap_resamples, differences, floor_summaries),
+        encoding="utf-8",
     )
     (out / SUMMARY_JSON).write_text(
         json.dumps(
             {
                 "header": header,
                 "cells": [_summary_dict(s) for s in summaries],
+                "floor_cells": [_summary_dict(s) for s in floor_summaries],
                 "paired_differences": [_summary_dict(d) for d in differences],
             },
             indent=1,
@@ -352,5 +368,5 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
         encoding="utf-8",
     )
     files = [csv_path, out / PROBLEMS_CSV, out / MANIFEST_JSON, out / SUMMARY_MD, out / SUMMARY_JSON]
-    files += plot_figures(selected, methods, out, options.source.split_label)
-    return EvaluationReport(selected, summaries, len(tasks), skipped, errors, wall_s, files)
+    files += plot_figures(paper, methods, out, options.source.split_label)
+    return EvaluationReport(selected, summaries, floor_summaries, len(tasks), skipped, errors, wall_s, files)

@@ -8,6 +8,7 @@ import logging
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -134,6 +135,21 @@ class _HouseCache:
         return house
 
 
+class TargetPlacement(str, Enum):
+    """Where a problem's target type lies: the paper's draw (on furniture) or the floor rows."""
+
+    #: the paper's code draws targets among the objects held by furniture: the paper table
+    FURNITURE = "furniture"
+    #: objects lying directly in a room (paintings, brooms, ...): reported as a separate row
+    FLOOR = "floor"
+
+
+#: Problem id prefix and the extra stream key of each placement (the furniture stream is the
+#: original ``SeedSequence([seed, i])``; the floor problems draw from ``[seed, FLOOR_STREAM, i]``).
+_ID_PREFIX = {TargetPlacement.FURNITURE: "p", TargetPlacement.FLOOR: "f"}
+FLOOR_STREAM = 1
+
+
 @dataclass(frozen=True)
 class ProblemSpec:
     """One problem, shared by both scenarios and every method."""
@@ -145,10 +161,11 @@ class ProblemSpec:
     start_room: str
     target: str
     seed: int
+    placement: str = TargetPlacement.FURNITURE.value
 
 
-def problem_id(index: int) -> str:
-    return f"p{index:04d}"
+def problem_id(index: int, placement: TargetPlacement = TargetPlacement.FURNITURE) -> str:
+    return f"{_ID_PREFIX[TargetPlacement(placement)]}{index:04d}"
 
 
 def target_containers(graph: SceneGraph, target: str) -> tuple[str, ...]:
@@ -162,15 +179,34 @@ def target_containers(graph: SceneGraph, target: str) -> tuple[str, ...]:
     return tuple(found)
 
 
-def candidate_targets(house: House, start_room: str) -> tuple[str, ...]:
-    """Object types present in the house except those lying directly in the start room (visible at start)."""
+def placed_types(house: House, placement: TargetPlacement) -> tuple[str, ...]:
+    """Object types of which at least one object is held by furniture (FURNITURE) or lies directly in
+    a room (FLOOR), sorted."""
+    graph = house.graph
+    wanted = NodeClass.FURNITURE if TargetPlacement(placement) is TargetPlacement.FURNITURE else NodeClass.ROOM
+    found = set()
+    for node in graph.of_class(NodeClass.OBJECT):
+        parent = graph.parent(node.id)
+        if parent is not None and graph.node(parent).node_class is wanted:
+            found.add(node.label)
+    return tuple(sorted(found))
+
+
+def candidate_targets(
+    house: House, start_room: str, placement: TargetPlacement = TargetPlacement.FURNITURE
+) -> tuple[str, ...]:
+    """Object types of ``placement`` in the house except those lying directly in the start room
+    (visible at start)."""
     graph = house.graph
     visible = {graph.node(c).label for c in graph.children(start_room) if graph.node(c).node_class is NodeClass.OBJECT}
-    return tuple(t for t in house.object_types() if t not in visible)
+    return tuple(t for t in placed_types(house, placement) if t not in visible)
 
 
-def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemSpec]:
-    """The first ``count`` problems of master ``seed`` (problem i depends on (seed, i) only)."""
+def sample_problems(
+    source: HouseSource, count: int, seed: int, placement: TargetPlacement = TargetPlacement.FURNITURE
+) -> list[ProblemSpec]:
+    """The first ``count`` problems of master ``seed`` and ``placement`` (problem i depends on
+    (seed, placement, i) only)."""
     from prophec_sim.episode.runner import oracle_distances
 
     if not isinstance(count, int) or count < 0:
@@ -178,8 +214,10 @@ def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemS
     refs = source.refs()
     houses = _HouseCache(source)
     problems = []
+    placement = TargetPlacement(placement)
     for index in range(count):
-        draw_stream, seed_stream = np.random.SeedSequence([seed, index]).spawn(2)
+        key = [seed, index] if placement is TargetPlacement.FURNITURE else [seed, FLOOR_STREAM, index]
+        draw_stream, seed_stream = np.random.SeedSequence(key).spawn(2)
         rng = np.random.default_rng(draw_stream)
         planner_seed = int(seed_stream.generate_state(1, np.uint64)[0] >> np.uint64(1))  # < 2^63
         for _ in range(MAX_PROBLEM_DRAWS):
@@ -189,7 +227,7 @@ def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemS
             if not rooms:
                 continue
             start = rooms[int(rng.integers(len(rooms)))]
-            targets = candidate_targets(house, start)
+            targets = candidate_targets(house, start, placement)
             if not targets:
                 continue
             target = targets[int(rng.integers(len(targets)))]
@@ -197,7 +235,9 @@ def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemS
             if not math.isfinite(astar_m):
                 LOG.debug("problem %d: %s in %s unreachable from %s; drawing again", index, target, ref, start)
                 continue
-            problems.append(ProblemSpec(problem_id(index), index, ref, house.id, start, target, planner_seed))
+            problems.append(
+                ProblemSpec(problem_id(index, placement), index, ref, house.id, start, target, planner_seed, placement.value)
+            )
             break
         else:
             raise EvaluationError(f"problem {index}: no valid problem in {MAX_PROBLEM_DRAWS} draws from {source.describe()}")

@@ -24,7 +24,7 @@ LIST_SEPARATOR = ";"
 
 
 CSV_FIELDS: tuple[str, ...] = (
-    "problem_id", "house", "house_ref", "start_room", "target", "scenario", "method", "seed",
+    "problem_id", "house", "house_ref", "start_room", "target", "placement", "scenario", "method", "seed",
     "found", "outcome", "leaf_steps", "astar_m", "graph_m", "oracle_graph_m", "oracle_astar_m",
     "bound_leaves", "bound_solved_leaves", "bound_exact", "bound_lower_m", "bound_upper_m",
     "bound_dropped_mass", "bound_usable", "order_expected_m",
@@ -55,7 +55,7 @@ BOOL_FIELDS = frozenset({"found", "bound_exact", "bound_usable"})
 
 
 TEXT_FIELDS = frozenset(
-    {"problem_id", "house", "house_ref", "start_room", "target", "scenario", "method", "outcome",
+    {"problem_id", "house", "house_ref", "start_room", "target", "placement", "scenario", "method", "outcome",
      "leaves_visited", "planning_ms"}
 )
 

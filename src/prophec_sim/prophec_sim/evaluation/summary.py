@@ -120,8 +120,10 @@ def markdown_summary(
     header: Mapping[str, Any],
     resamples: int,
     differences: Sequence[PairedDifference] = (),
+    floor: Sequence[MethodSummary] = (),
 ) -> str:
-    """The summary tables (one per scenario, then its paired differences) with the notes to read them."""
+    """The summary tables (one per scenario, then its paired differences and its floor-object rows)
+    with the notes to read them."""
     lines = ["# prophec evaluation", ""]
     for key, value in header.items():
         lines.append(f"- {key}: {value}")
@@ -171,6 +173,20 @@ def markdown_summary(
         lines += ["", f"DP check: bound <= expected cost of the realised order in {checked - bad} of {checked} episodes.", ""]
         if differences:
             lines += markdown_paired(differences, scenario, houses)
+        floor_cells = [s for s in floor if s.scenario == scenario]
+        if floor_cells:
+            lines += [
+                f"### {scenario}: targets lying on a room's floor (separate rows, not in the table above); {houses}",
+                "",
+                "| method | episodes | success % | leaf steps | distance m | wins % | ratio to oracle |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            lines += [
+                f"| {s.method} | {s.episodes} | {s.success.text(1, 100.0)} | {s.leaf_steps.text()} | {s.distance_m.text()} "
+                f"| {100 * s.wins:.1f} | {s.ratio_oracle.text()} |"
+                for s in floor_cells
+            ]
+            lines.append("")
     return "\n".join(lines)
 
 

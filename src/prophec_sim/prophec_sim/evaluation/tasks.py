@@ -183,6 +183,7 @@ def run_task(spec: ProblemSpec, scenario: str, method: str) -> dict[str, Any]:
         "house_ref": spec.house_ref,
         "start_room": spec.start_room,
         "target": spec.target,
+        "placement": spec.placement,
         "scenario": scenario,
         "method": method,
         "seed": spec.seed,
