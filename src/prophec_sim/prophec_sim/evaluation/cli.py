@@ -12,6 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from prophec_msgs_py.dataset import Split
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
 from prophec_sim.evaluation.bounds import (
@@ -21,6 +22,7 @@ from prophec_sim.evaluation.bounds import (
 from prophec_sim.evaluation.harness import (
     DEFAULT_METHODS,
     DEFAULT_OUT_DIR,
+    DEFAULT_FLOOR_PROBLEMS,
     DEFAULT_PROBLEMS,
     DEFAULT_SCENARIOS,
     EvaluationOptions,
@@ -55,6 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, help=f"output folder (default {DEFAULT_OUT_DIR})")
     parser.add_argument("--problems", type=int, default=DEFAULT_PROBLEMS, help=f"problems per scenario (default {DEFAULT_PROBLEMS})")
     parser.add_argument(
+        "--floor-problems", type=int, default=DEFAULT_FLOOR_PROBLEMS,
+        help=f"extra problems per scenario with targets on a room's floor, reported apart (default {DEFAULT_FLOOR_PROBLEMS})",
+    )
+    parser.add_argument(
         "--methods", type=lambda t: _names(t, Method, "--methods"), default=DEFAULT_METHODS,
         help="comma-separated methods (default: " + ",".join(m.value for m in DEFAULT_METHODS) + ")",
     )
@@ -63,6 +69,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated scenarios (default: both)",
     )
     parser.add_argument("--dataset", type=Path, default=None, help="data-set folder of house_NNNN.json (default: generated houses)")
+    parser.add_argument(
+        "--split", choices=[s.value for s in Split], default=Split.TEST.value,
+        help="data-set houses to use: test = 500..699 (default; what results are reported on), tuning = 0..499",
+    )
+    parser.add_argument(
+        "--household-tables", action="store_true",
+        help="data set: use the hand-written household tables for the domain prior and hallucination "
+        "instead of the link model fitted on the tuning split (to report both priors)",
+    )
     parser.add_argument("--house-pool", type=int, default=DEFAULT_HOUSE_POOL, help="generated houses: seeds 0..N-1")
     parser.add_argument("--seed", type=int, default=0, help="master seed (problems and planner seeds derive from it)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: all cores)")
@@ -87,9 +102,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         options = EvaluationOptions(
             out_dir=args.out,
             problems=args.problems,
+            floor_problems=args.floor_problems,
             methods=tuple(args.methods),
             scenarios=tuple(args.scenarios),
-            source=HouseSource(args.dataset, args.house_pool),
+            source=HouseSource(args.dataset, args.house_pool, args.split, args.household_tables),
             seed=args.seed,
             workers=args.workers,
             resume=args.resume,

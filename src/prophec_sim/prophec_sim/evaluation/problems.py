@@ -8,11 +8,16 @@ import logging
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from prophec_msgs_py.dataset import Split, describe_split
 from prophec_msgs_py.house import House
+from prophec_msgs_py.household_tables import default_link_model
+from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.statistics import dataset_link_model, dataset_link_model_path
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 
 LOG = logging.getLogger(__name__)
@@ -39,24 +44,43 @@ GENERATOR_PREFIX = "generator:"
 
 @dataclass(frozen=True)
 class HouseSource:
-    """Where problems' houses come from: a data-set folder, or generator seeds 0 .. pool-1."""
+    """Where problems' houses come from: one split of a data-set folder, or generator seeds 0 .. pool-1.
+
+    The split only applies to the data set (the prior and the parameters are tuned on its tuning
+    split); generated houses are never tuned on, so they have none.
+    """
 
     dataset_dir: Path | None = None
     pool: int = DEFAULT_HOUSE_POOL
+    split: Split = Split.TEST
+    #: data-set houses only: also run them with the hand-written household tables (to report both priors)
+    household_tables: bool = False
 
     def __post_init__(self) -> None:
         if self.dataset_dir is None and (not isinstance(self.pool, int) or self.pool < 1):
             raise EvaluationError(f"house pool: {self.pool!r} must be a whole number >= 1")
+        try:
+            object.__setattr__(self, "split", Split(self.split))
+        except ValueError:
+            raise EvaluationError(f"split: {self.split!r} is not one of {[s.value for s in Split]}") from None
+
+    @property
+    def split_label(self) -> str:
+        """What every table and figure says about its houses."""
+        if self.dataset_dir is None:
+            return f"generated houses, seeds 0..{self.pool - 1} (no split: nothing is tuned on them)"
+        return f"data set, {describe_split(self.split)}"
 
     def refs(self) -> tuple[str, ...]:
         """House references, in a fixed order: data-set file names or ``generator:<seed>``."""
         if self.dataset_dir is None:
             return tuple(f"{GENERATOR_PREFIX}{seed}" for seed in range(self.pool))
-        from prophec_msgs_py.dataset import list_houses
+        from prophec_msgs_py.dataset import DatasetError, split_houses
 
-        files = list_houses(self.dataset_dir)
-        if not files:
-            raise EvaluationError(f"data set {self.dataset_dir}: no house_NNNN.json files")
+        try:
+            files = split_houses(self.dataset_dir, self.split)
+        except DatasetError as err:
+            raise EvaluationError(str(err)) from None
         return tuple(p.name for p in files)
 
     def load(self, ref: str) -> House:
@@ -70,14 +94,26 @@ class HouseSource:
             return generate_house(seed)
         if self.dataset_dir is None:
             raise EvaluationError(f"house reference {ref!r} names a data-set file but no --dataset is given")
-        from prophec_msgs_py.dataset import load_house
+        from prophec_msgs_py.dataset import SPLIT_HOUSE_NUMBERS, house_number, load_house
 
+        if house_number(ref) not in SPLIT_HOUSE_NUMBERS[self.split]:
+            raise EvaluationError(f"house reference {ref!r} is not in the {describe_split(self.split)} split")
         return load_house(Path(self.dataset_dir) / ref, dataset_dir=self.dataset_dir)
+
+    def link_model(self) -> LinkModel:
+        """Domain prior and hallucination tables for these houses: fitted on the data set's tuning
+        split for data-set houses, the generator's own hand-written tables for generated houses."""
+        return default_link_model() if self.dataset_dir is None or self.household_tables else dataset_link_model()
+
+    def link_model_file(self) -> str:
+        """The same model as a planner node's ``link_model_file`` parameter ('' = built-in tables)."""
+        return "" if self.dataset_dir is None or self.household_tables else str(dataset_link_model_path())
 
     def describe(self) -> dict[str, Any]:
         if self.dataset_dir is None:
-            return {"kind": "generator", "pool": self.pool}
-        return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve())}
+            return {"kind": "generator", "pool": self.pool, "link_model": self.link_model().source}
+        return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve()), "split": self.split.value,
+                "link_model": self.link_model().source}
 
 
 class _HouseCache:
@@ -99,6 +135,21 @@ class _HouseCache:
         return house
 
 
+class TargetPlacement(str, Enum):
+    """Where a problem's target type lies: the paper's draw (on furniture) or the floor rows."""
+
+    #: the paper's code draws targets among the objects held by furniture: the paper table
+    FURNITURE = "furniture"
+    #: objects lying directly in a room (paintings, brooms, ...): reported as a separate row
+    FLOOR = "floor"
+
+
+#: Problem id prefix and the extra stream key of each placement (the furniture stream is the
+#: original ``SeedSequence([seed, i])``; the floor problems draw from ``[seed, FLOOR_STREAM, i]``).
+_ID_PREFIX = {TargetPlacement.FURNITURE: "p", TargetPlacement.FLOOR: "f"}
+FLOOR_STREAM = 1
+
+
 @dataclass(frozen=True)
 class ProblemSpec:
     """One problem, shared by both scenarios and every method."""
@@ -110,10 +161,11 @@ class ProblemSpec:
     start_room: str
     target: str
     seed: int
+    placement: str = TargetPlacement.FURNITURE.value
 
 
-def problem_id(index: int) -> str:
-    return f"p{index:04d}"
+def problem_id(index: int, placement: TargetPlacement = TargetPlacement.FURNITURE) -> str:
+    return f"{_ID_PREFIX[TargetPlacement(placement)]}{index:04d}"
 
 
 def target_containers(graph: SceneGraph, target: str) -> tuple[str, ...]:
@@ -127,15 +179,34 @@ def target_containers(graph: SceneGraph, target: str) -> tuple[str, ...]:
     return tuple(found)
 
 
-def candidate_targets(house: House, start_room: str) -> tuple[str, ...]:
-    """Object types present in the house except those lying directly in the start room (visible at start)."""
+def placed_types(house: House, placement: TargetPlacement) -> tuple[str, ...]:
+    """Object types of which at least one object is held by furniture (FURNITURE) or lies directly in
+    a room (FLOOR), sorted."""
+    graph = house.graph
+    wanted = NodeClass.FURNITURE if TargetPlacement(placement) is TargetPlacement.FURNITURE else NodeClass.ROOM
+    found = set()
+    for node in graph.of_class(NodeClass.OBJECT):
+        parent = graph.parent(node.id)
+        if parent is not None and graph.node(parent).node_class is wanted:
+            found.add(node.label)
+    return tuple(sorted(found))
+
+
+def candidate_targets(
+    house: House, start_room: str, placement: TargetPlacement = TargetPlacement.FURNITURE
+) -> tuple[str, ...]:
+    """Object types of ``placement`` in the house except those lying directly in the start room
+    (visible at start)."""
     graph = house.graph
     visible = {graph.node(c).label for c in graph.children(start_room) if graph.node(c).node_class is NodeClass.OBJECT}
-    return tuple(t for t in house.object_types() if t not in visible)
+    return tuple(t for t in placed_types(house, placement) if t not in visible)
 
 
-def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemSpec]:
-    """The first ``count`` problems of master ``seed`` (problem i depends on (seed, i) only)."""
+def sample_problems(
+    source: HouseSource, count: int, seed: int, placement: TargetPlacement = TargetPlacement.FURNITURE
+) -> list[ProblemSpec]:
+    """The first ``count`` problems of master ``seed`` and ``placement`` (problem i depends on
+    (seed, placement, i) only)."""
     from prophec_sim.episode.runner import oracle_distances
 
     if not isinstance(count, int) or count < 0:
@@ -143,8 +214,10 @@ def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemS
     refs = source.refs()
     houses = _HouseCache(source)
     problems = []
+    placement = TargetPlacement(placement)
     for index in range(count):
-        draw_stream, seed_stream = np.random.SeedSequence([seed, index]).spawn(2)
+        key = [seed, index] if placement is TargetPlacement.FURNITURE else [seed, FLOOR_STREAM, index]
+        draw_stream, seed_stream = np.random.SeedSequence(key).spawn(2)
         rng = np.random.default_rng(draw_stream)
         planner_seed = int(seed_stream.generate_state(1, np.uint64)[0] >> np.uint64(1))  # < 2^63
         for _ in range(MAX_PROBLEM_DRAWS):
@@ -154,7 +227,7 @@ def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemS
             if not rooms:
                 continue
             start = rooms[int(rng.integers(len(rooms)))]
-            targets = candidate_targets(house, start)
+            targets = candidate_targets(house, start, placement)
             if not targets:
                 continue
             target = targets[int(rng.integers(len(targets)))]
@@ -162,7 +235,9 @@ def sample_problems(source: HouseSource, count: int, seed: int) -> list[ProblemS
             if not math.isfinite(astar_m):
                 LOG.debug("problem %d: %s in %s unreachable from %s; drawing again", index, target, ref, start)
                 continue
-            problems.append(ProblemSpec(problem_id(index), index, ref, house.id, start, target, planner_seed))
+            problems.append(
+                ProblemSpec(problem_id(index, placement), index, ref, house.id, start, target, planner_seed, placement.value)
+            )
             break
         else:
             raise EvaluationError(f"problem {index}: no valid problem in {MAX_PROBLEM_DRAWS} draws from {source.describe()}")
