@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "planner = prophec_planner.planner_node:main",
+            "prophec_similarity = prophec_planner.similarity_cli:main",
         ],
     },
 )

@@ -17,9 +17,11 @@ class Method(str, Enum):
     RANDOM = "random"
     GREEDY_DOMAIN = "greedy_domain"
     GREEDY_LANG_SM = "greedy_lang_sm"
-    GREEDY_LANG_MD = "greedy_lang_md"
+    GREEDY_LANG_GLOVE = "greedy_lang_glove"
+    GREEDY_LANG_MINILM = "greedy_lang_minilm"
     PROPHEC_SM = "prophec_sm"
-    PROPHEC_MD = "prophec_md"
+    PROPHEC_GLOVE = "prophec_glove"
+    PROPHEC_MINILM = "prophec_minilm"
     PROPHEC_DOMAIN = "prophec_domain"
 
 

@@ -100,7 +100,7 @@ GOLDEN: dict[str, Message] = {
         small_house(), small_house_after_bedroom(), seq=5, house_id="house0007", episode_id="ep-0007-laptop"
     ),
     "search_request": SearchRequest(
-        episode_id="ep-0007-laptop", target="laptop", method=Method.PROPHEC_MD, scenario=Scenario.PARTIALLY_OBSERVED,
+        episode_id="ep-0007-laptop", target="laptop", method=Method.PROPHEC_MINILM, scenario=Scenario.PARTIALLY_OBSERVED,
         start_room="kitchen0",
         planner=PlannerConfig(  # every field explicit: the golden file must not follow default changes
             horizon=3, trajectories=50, hallucinations=3, eta_per_m=0.05, temperature=0.5, similarity_scale=10.0,
@@ -109,7 +109,7 @@ GOLDEN: dict[str, Message] = {
     ),
     "leaf_goal": LeafGoal(
         episode_id="ep-0007-laptop", decision_index=1, node_id="bedroom0", position=(9.0, 4.0),
-        method=Method.PROPHEC_MD, belief={"bedroom0": 0.625, "fridge0": 0.375},
+        method=Method.PROPHEC_MINILM, belief={"bedroom0": 0.625, "fridge0": 0.375},
         first_actions=("bedroom0", "bedroom0", "fridge0"), best_values=(0.5, 0.4375, 0.25),
         planning_time_s=0.125, seed=1234567890123,
     ),
@@ -795,7 +795,7 @@ def test_encode_accepts_numpy_scalars() -> None:
 def test_leaf_goal_from_decision() -> None:
     class FakeDecision:
         leaf = "bedroom0"
-        method = Method.PROPHEC_MD
+        method = Method.PROPHEC_MINILM
         belief = {"bedroom0": 0.625, "fridge0": 0.375}
         first_actions = ("bedroom0", "bedroom0", "fridge0")
         best_values = (0.5, 0.4375, 0.25)

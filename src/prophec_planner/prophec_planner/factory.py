@@ -8,24 +8,32 @@ from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner import baselines, priors
 from prophec_planner.decision import SearchPlanner
-from prophec_planner.planner import PROPHEC_METHODS, ProphecPlanner
+from prophec_planner.methods import PlannerFamily, method_spec
+from prophec_planner.planner import ProphecPlanner
 
 
-def make_planner(method: Method | str, config: PlannerConfig, link_model: LinkModel | None = None) -> SearchPlanner:
-    """The planner for ``method`` with its prior (``priors.prior_for_method``/``make_prior``).
+def make_planner(
+    method: Method | str,
+    config: PlannerConfig,
+    link_model: LinkModel | None = None,
+    prior: priors.Prior | None = None,
+) -> SearchPlanner:
+    """The planner for ``method`` (``methods.METHODS``) with its prior.
 
-    ``link_model`` defaults to ``household_tables.default_link_model()`` where a method needs one (hallucination,
-    domain prior). Language models load on first use only (the priors load nothing at import).
+    ``link_model`` defaults to ``household_tables.default_link_model()`` where a method needs one
+    (hallucination, domain prior). ``prior`` replaces the method's default prior (e.g. a language
+    prior with another context mode); language models load on first use only.
     """
     method = Method(method)
-    if method is Method.RANDOM:
+    spec = method_spec(method)
+    if spec.planner is PlannerFamily.RANDOM:
         return baselines.RandomPlanner(config)
-    kind = priors.prior_for_method(method)
-    needs_model = method in PROPHEC_METHODS or kind is priors.PriorKind.DOMAIN
+    needs_model = spec.planner is PlannerFamily.PROPHEC or spec.prior is priors.PriorKind.DOMAIN
     if link_model is None and needs_model:
         link_model = default_link_model()
-    prior = priors.make_prior(kind, link_model, config.similarity_scale)
-    if method in PROPHEC_METHODS:
+    if prior is None:
+        prior = priors.make_prior(spec.prior, link_model, config.similarity_scale)
+    if spec.planner is PlannerFamily.PROPHEC:
         assert link_model is not None
         return ProphecPlanner(method, config, prior, link_model)
     return baselines.GreedyPlanner(method, config, prior)

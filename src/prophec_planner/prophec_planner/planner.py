@@ -53,10 +53,6 @@ if TYPE_CHECKING:
 
 LOG = logging.getLogger(__name__)
 
-#: PROPHE-C methods (the rest are baselines).
-PROPHEC_METHODS = frozenset({Method.PROPHEC_SM, Method.PROPHEC_MD, Method.PROPHEC_DOMAIN})
-
-
 def is_frontier_room(graph: SceneGraph, node_id: str) -> bool:
     """A room whose contents were never observed: unexplored, no known children, no known doorways
     (in the fully known scenario unexplored rooms have furniture and doorways: nothing to invent)."""

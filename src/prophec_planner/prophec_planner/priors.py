@@ -3,11 +3,14 @@
 A prior scores each candidate leaf (room or furniture) of a scene graph with one float, a *logit*;
 the belief the planners sample from is ``softmax_belief(logits, temperature)``. Four kinds:
 
-- **Language** (``spacy_sm``, ``spacy_md``): the leaf's context labels ``[leaf, parent, ..., root]``
-  (``SceneGraph.context``) are compared with the target word by cosine similarity of word embeddings
-  (``prophec_planner.embeddings``); the leaf's similarity is the **geometric mean** over its context,
-  ``sim = (prod_i s(cos_i)) ** (1 / k)``, and ``logits = similarity_scale * sim``. The geometric mean
-  behaves like a soft AND: a leaf scores high only when every level of its context relates to the target.
+- **Language** (``spacy_sm``, ``glove``, ``minilm``; models in ``language_models``): the leaf's context
+  labels ``[leaf, parent, ..., root]`` (``SceneGraph.context``) are compared with the target word by
+  cosine similarity of embeddings (``prophec_planner.embeddings``). ``ContextMode.WORDS`` (the paper's):
+  the leaf's similarity is the **geometric mean** over its context, ``sim = (prod_i s(cos_i)) ** (1 / k)``,
+  a soft AND (a leaf scores high only when every level of its context relates to the target).
+  ``ContextMode.PHRASE`` (sentence models only): ``sim = s(cos(target, "a desk in a bedroom in a
+  house"))``, one cosine with the whole context as a sentence. ``logits = similarity_scale * sim``.
+  Each model has a default mode (``default_context``; MiniLM's was chosen on the tuning split).
 
   A cosine can be negative, where a geometric mean is undefined. ``NegativeCosine`` names the rule
   ``s`` applied to each cosine first:
@@ -17,14 +20,14 @@ the belief the planners sample from is ``softmax_belief(logits, temperature)``. 
     rule is monotone in ``c``, and it equals the reference code exactly whenever every cosine is at
     least the floor, which keeps the reference's calibration of ``similarity_scale = 10``. (Measured on
     the data set's vocabulary, 37 object types x 29 container labels: the small model gives no cosine
-    below 0.022; the medium model gives 56 of 1,073 negative, all above -0.16.)
+    below 0.022.)
   - ``ABSOLUTE``: ``s(c) = |c|``, the reference implementation's behaviour, kept to reproduce it. It
     rewards anti-correlated words as much as correlated ones, and a zero cosine makes the leaf's
     similarity exactly 0.
   - ``SHIFTED``: ``s(c) = (1 + c) / 2`` maps [-1, 1] onto [0, 1] smoothly; no kink, but it halves the
     dynamic range (so ``similarity_scale`` would need doubling to match) and a zero cosine counts as 0.5.
 
-  A label without a vector (medium model, out of vocabulary) has cosine 0 by definition (never NaN),
+  A label without a vector (GloVe, out of vocabulary) has cosine 0 by definition (never NaN),
   which then goes through the same rule (``FLOOR``: the floor; ``ABSOLUTE``: 0; ``SHIFTED``: 0.5). A
   *target* without a vector gives uniform logits (all zeros) and a warning, once per target.
 
@@ -45,15 +48,16 @@ the belief the planners sample from is ``softmax_belief(logits, temperature)``. 
 
 - **Uniform** (``uniform``): all zeros (the random baseline).
 
-Nothing heavy happens at import time: spaCy is imported and its models loaded on the first call of a
-language prior, once per process; embeddings and cosines are cached per ``(model, label)``.
+Nothing heavy happens at import time: a language model is imported, loaded and self-checked on the
+first call of a language prior, once per process; embeddings and cosines are cached per
+``(model, label)``. Which prior a search method uses is the table in ``prophec_planner.methods``.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from enum import Enum
 from typing import Protocol, runtime_checkable
 
@@ -61,23 +65,19 @@ import numpy as np
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 from prophec_msgs_py.household_tables import default_link_model
-from prophec_msgs_py.search import Method
 
-from prophec_planner.embeddings import (
-    EmbeddingModel,
-    PriorError,
-    PriorInputError,
-    PriorUnavailable,
-    embedding_model,
-    label_phrase,
-)
+from prophec_planner.embeddings import ContextMode, EmbeddingModel, context_phrase, label_phrase
+from prophec_planner.language_models import embedding_model, model_class
+from prophec_planner.prior_errors import ModelCheckFailed, PriorError, PriorInputError, PriorUnavailable
 
 __all__ = [
     "COSINE_FLOOR",
     "DEFAULT_SIMILARITY_SCALE",
+    "ContextMode",
     "PROBABILITY_FLOOR",
     "DomainPrior",
     "LanguagePrior",
+    "ModelCheckFailed",
     "NegativeCosine",
     "Prior",
     "PriorError",
@@ -88,7 +88,7 @@ __all__ = [
     "domain_probabilities",
     "geometric_mean_similarity",
     "make_prior",
-    "prior_for_method",
+    "phrase_similarities",
     "similarities",
     "softmax_belief",
     "transform_cosines",
@@ -105,8 +105,11 @@ DEFAULT_SIMILARITY_SCALE = 10.0
 
 
 class PriorKind(str, Enum):
+    """Every prior; a language kind's value is its key in ``language_models.LANGUAGE_MODELS``."""
+
     SPACY_SM = "spacy_sm"
-    SPACY_MD = "spacy_md"
+    GLOVE = "glove"
+    MINILM = "minilm"
     DOMAIN = "domain"
     UNIFORM = "uniform"
 
@@ -264,6 +267,31 @@ def similarities(
     return np.prod(factors[table], axis=1) ** (1.0 / lengths)
 
 
+def phrase_similarities(
+    graph: SceneGraph,
+    leaves: Sequence[str],
+    target: str,
+    embeddings: EmbeddingModel,
+    negative: NegativeCosine | str = NegativeCosine.FLOOR,
+    cosine_floor: float = COSINE_FLOOR,
+) -> np.ndarray:
+    """Per leaf ``s(cos(target, context_phrase(context)))``: the context embedded as one sentence."""
+    _check_call(graph, leaves, target)
+    if not leaves:
+        return np.zeros(0)
+    phrase_of: dict[tuple[str, ...], str] = {}
+    phrases = []
+    for leaf in leaves:
+        context = graph.context(leaf)
+        phrase = phrase_of.get(context)
+        if phrase is None:
+            phrase = phrase_of[context] = context_phrase(context)
+        phrases.append(phrase)
+    unique = list(dict.fromkeys(phrases))
+    values = dict(zip(unique, transform_cosines(embeddings.cosines(target, unique), negative, cosine_floor)))
+    return np.array([values[p] for p in phrases], dtype=np.float64)
+
+
 # -- priors ---------------------------------------------------------------------------------------
 
 
@@ -278,7 +306,8 @@ class UniformPrior:
 
 
 class LanguagePrior:
-    """``similarity_scale * geometric-mean cosine`` of the leaf's context with the target word."""
+    """``similarity_scale * similarity`` of the leaf's context with the target word (``context``: the
+    geometric mean over words, or one cosine with the context sentence)."""
 
     def __init__(
         self,
@@ -287,8 +316,13 @@ class LanguagePrior:
         similarity_scale: float = DEFAULT_SIMILARITY_SCALE,
         negative: NegativeCosine | str = NegativeCosine.FLOOR,
         cosine_floor: float = COSINE_FLOOR,
+        context: ContextMode | str = ContextMode.WORDS,
     ) -> None:
         _check_scale(similarity_scale)
+        try:
+            self.context = ContextMode(context)
+        except ValueError:
+            raise PriorInputError(f"context: {context!r} is not one of {[m.value for m in ContextMode]}") from None
         self.kind = PriorKind(kind)
         self.embeddings = embeddings
         self.similarity_scale = float(similarity_scale)
@@ -298,7 +332,10 @@ class LanguagePrior:
         self._warned: set[str] = set()
 
     def __repr__(self) -> str:
-        return f"LanguagePrior({self.kind.value}, scale={self.similarity_scale}, negative={self.negative.value})"
+        return (
+            f"LanguagePrior({self.kind.value}, scale={self.similarity_scale}, negative={self.negative.value}, "
+            f"context={self.context.value})"
+        )
 
     def logits(self, graph: SceneGraph, leaves: Sequence[str], target: str) -> np.ndarray:
         _check_call(graph, leaves, target, check_leaves=False)
@@ -308,7 +345,8 @@ class LanguagePrior:
                 self._warned.add(target)
                 LOGGER.warning("%s: target %r has no word vector; using uniform logits", self.kind.value, target)
             return np.zeros(len(leaves))
-        sims = similarities(graph, leaves, target, self.embeddings, self.negative, self.cosine_floor)
+        score = phrase_similarities if self.context is ContextMode.PHRASE else similarities
+        sims = score(graph, leaves, target, self.embeddings, self.negative, self.cosine_floor)
         return self.similarity_scale * sims
 
 
@@ -383,25 +421,6 @@ class DomainPrior:
 
 # -- factories ------------------------------------------------------------------------------------
 
-_METHOD_PRIOR: Mapping[Method, PriorKind] = {
-    Method.RANDOM: PriorKind.UNIFORM,
-    Method.GREEDY_DOMAIN: PriorKind.DOMAIN,
-    Method.PROPHEC_DOMAIN: PriorKind.DOMAIN,
-    Method.GREEDY_LANG_SM: PriorKind.SPACY_SM,
-    Method.PROPHEC_SM: PriorKind.SPACY_SM,
-    Method.GREEDY_LANG_MD: PriorKind.SPACY_MD,
-    Method.PROPHEC_MD: PriorKind.SPACY_MD,
-}
-
-
-def prior_for_method(method: Method | str) -> PriorKind:
-    """The prior a search method uses."""
-    try:
-        return _METHOD_PRIOR[Method(method)]
-    except ValueError:
-        raise PriorInputError(f"unknown method {method!r}; known: {[m.value for m in Method]}") from None
-
-
 def _check_scale(similarity_scale: float) -> None:
     if (
         not isinstance(similarity_scale, (int, float))
@@ -417,10 +436,12 @@ def make_prior(
     link_model: LinkModel | None = None,
     similarity_scale: float = DEFAULT_SIMILARITY_SCALE,
     negative: NegativeCosine | str = NegativeCosine.FLOOR,
+    context: ContextMode | str | None = None,
 ) -> Prior:
     """Build a prior. Language priors share the process-wide model and embedding cache per model;
-    the model itself loads on the first ``logits`` call. The domain prior uses ``link_model`` or,
-    when None, ``default_link_model()``."""
+    the model itself loads (and is self-checked) on the first ``logits`` call. ``context`` None is
+    the model's default; ``PHRASE`` needs a sentence model. The domain prior uses ``link_model``
+    or, when None, ``default_link_model()``."""
     try:
         kind = PriorKind(kind)
     except ValueError:
@@ -432,4 +453,12 @@ def make_prior(
         if link_model is None:
             link_model = default_link_model()
         return DomainPrior(link_model)
-    return LanguagePrior(kind, embedding_model(kind.value), similarity_scale, negative)
+    model = model_class(kind.value)
+    mode = model.default_context if context is None else context
+    try:
+        mode = ContextMode(mode)
+    except ValueError:
+        raise PriorInputError(f"context: {context!r} is not one of {[m.value for m in ContextMode]}") from None
+    if mode is ContextMode.PHRASE and not model.supports_phrase_context:
+        raise PriorInputError(f"context 'phrase' needs a sentence model; {kind.value!r} embeds words")
+    return LanguagePrior(kind, embedding_model(kind.value), similarity_scale, negative, context=mode)

@@ -15,7 +15,7 @@ TARGET = "laptop"
 
 @pytest.mark.dataset
 @pytest.mark.slow
-@pytest.mark.parametrize("method", [Method.PROPHEC_MD, Method.PROPHEC_DOMAIN])
+@pytest.mark.parametrize("method", [Method.PROPHEC_MINILM, Method.PROPHEC_DOMAIN])
 def test_a_laptop_decision_on_every_dataset_house(dataset_dir, method: Method) -> None:
     planner = make_planner(method, PlannerConfig(seed=11))
     decided = 0

@@ -1,5 +1,6 @@
 """Tests of the priors: numerics on hand-computed numbers, the negative-cosine rules, the embedding
-cache, the domain formula on a hand-built link model, and both installed spaCy models."""
+cache, the phrase context, the domain formula on a hand-built link model, and the method table.
+The installed language models are tested in ``test_language_models.py``."""
 
 from __future__ import annotations
 
@@ -14,8 +15,10 @@ from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method
 
-from prophec_planner import embeddings as emb
-from prophec_planner.embeddings import EmbeddingModel, PriorInputError, PriorUnavailable, label_phrase
+from prophec_planner.embeddings import ContextMode, EmbeddingModel, PriorInputError, PriorUnavailable, label_phrase
+from prophec_planner.language_models import model_class
+from prophec_planner.methods import METHODS, PlannerFamily, methods_with_prior, prior_for_method
+from prophec_planner.spacy_models import GloveModel
 from prophec_planner.priors import (
     COSINE_FLOOR,
     PROBABILITY_FLOOR,
@@ -28,7 +31,7 @@ from prophec_planner.priors import (
     domain_probabilities,
     geometric_mean_similarity,
     make_prior,
-    prior_for_method,
+    phrase_similarities,
     similarities,
     softmax_belief,
     transform_cosines,
@@ -128,7 +131,7 @@ FAKE_VECTORS = {
 
 def fake_prior(negative: NegativeCosine = NegativeCosine.FLOOR, scale: float = 10.0) -> tuple[LanguagePrior, FakeEncoder]:
     encoder = FakeEncoder(FAKE_VECTORS)
-    return LanguagePrior(PriorKind.SPACY_MD, EmbeddingModel("fake", encoder), scale, negative), encoder
+    return LanguagePrior(PriorKind.GLOVE, EmbeddingModel("fake", encoder), scale, negative), encoder
 
 
 # -- numerics -------------------------------------------------------------------------------------
@@ -306,24 +309,22 @@ def test_language_prior_bad_input() -> None:
         LanguagePrior(PriorKind.SPACY_SM, EmbeddingModel("fake", FakeEncoder({})), similarity_scale=-1.0)
 
 
-def test_missing_model_package_raises_prior_unavailable(monkeypatch: pytest.MonkeyPatch) -> None:
-    spec = emb.SpacyModelSpec("spacy_missing", "no_such_spacy_model_pkg", ("tok2vec",), True, "pip install nothing")
-    monkeypatch.setitem(emb.SPACY_MODELS, "spacy_missing", spec)
-    model = EmbeddingModel("spacy_missing", emb.spacy_encoder("spacy_missing"))
-    with pytest.raises(PriorUnavailable, match="no_such_spacy_model_pkg"):
+def test_missing_model_files_raise_prior_unavailable(tmp_path) -> None:
+    model = EmbeddingModel("glove", GloveModel(data_root=tmp_path))
+    with pytest.raises(PriorUnavailable, match="glove_6B_50d_emb.npy is missing"):
         model.embed("milk")
     with pytest.raises(PriorInputError, match="unknown language model"):
-        emb.spacy_encoder("spacy_xl")
+        model_class("spacy_xl")
 
 
-def test_importing_priors_does_not_import_spacy() -> None:
+def test_importing_priors_imports_no_model_library() -> None:
     code = (
         "import sys\n"
         "import prophec_planner.priors as p\n"
-        "prior = p.make_prior('spacy_md')\n"
-        "prior = p.make_prior('spacy_sm')\n"
-        "assert 'spacy' not in sys.modules, 'spacy imported'\n"
-        "assert 'thinc' not in sys.modules, 'thinc imported'\n"
+        "for kind in ('spacy_sm', 'glove', 'minilm'):\n"
+        "    prior = p.make_prior(kind)\n"
+        "for module in ('spacy', 'thinc', 'onnxruntime', 'tokenizers', 'fastparquet', 'pandas'):\n"
+        "    assert module not in sys.modules, module + ' imported'\n"
         "print('ok')\n"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
@@ -415,13 +416,25 @@ def test_prior_for_method_covers_every_method() -> None:
         Method.PROPHEC_DOMAIN: PriorKind.DOMAIN,
         Method.GREEDY_LANG_SM: PriorKind.SPACY_SM,
         Method.PROPHEC_SM: PriorKind.SPACY_SM,
-        Method.GREEDY_LANG_MD: PriorKind.SPACY_MD,
-        Method.PROPHEC_MD: PriorKind.SPACY_MD,
+        Method.GREEDY_LANG_GLOVE: PriorKind.GLOVE,
+        Method.PROPHEC_GLOVE: PriorKind.GLOVE,
+        Method.GREEDY_LANG_MINILM: PriorKind.MINILM,
+        Method.PROPHEC_MINILM: PriorKind.MINILM,
     }
     assert {m: prior_for_method(m) for m in Method} == expected
-    assert prior_for_method("prophec_md") is PriorKind.SPACY_MD
+    assert prior_for_method("prophec_minilm") is PriorKind.MINILM
     with pytest.raises(PriorInputError):
         prior_for_method("teleport")
+    # The name says the family: prophec_* are PROPHE-C, greedy_* greedy, random random.
+    for method, spec in METHODS.items():
+        assert method.value.split("_")[0] == spec.planner.value
+    assert methods_with_prior("glove", PlannerFamily.PROPHEC) == (Method.PROPHEC_GLOVE,)
+
+
+def test_every_language_kind_is_a_language_model() -> None:
+    language = {k.value for k in PriorKind} - {"domain", "uniform"}
+    for name in language:
+        assert model_class(name).name == name
 
 
 def test_make_prior_kinds_and_errors() -> None:
@@ -430,10 +443,18 @@ def test_make_prior_kinds_and_errors() -> None:
     assert domain.kind is PriorKind.DOMAIN and isinstance(domain, Prior)
     sm = make_prior("spacy_sm", similarity_scale=5.0)
     assert sm.kind is PriorKind.SPACY_SM and sm.similarity_scale == 5.0  # type: ignore[attr-defined]
-    md = make_prior(PriorKind.SPACY_MD, negative="absolute")
-    assert md.negative is NegativeCosine.ABSOLUTE  # type: ignore[attr-defined]
+    glove = make_prior(PriorKind.GLOVE, negative="absolute")
+    assert glove.negative is NegativeCosine.ABSOLUTE  # type: ignore[attr-defined]
     # Language priors of one model share the process-wide embedding cache.
-    assert make_prior("spacy_md").embeddings is md.embeddings  # type: ignore[attr-defined]
+    assert make_prior("glove").embeddings is glove.embeddings  # type: ignore[attr-defined]
+    # Context modes: each model's default; a phrase needs a sentence model.
+    assert glove.context is ContextMode.WORDS  # type: ignore[attr-defined]
+    assert make_prior("minilm").context is model_class("minilm").default_context  # type: ignore[attr-defined]
+    assert make_prior("minilm", context="words").context is ContextMode.WORDS  # type: ignore[attr-defined]
+    with pytest.raises(PriorInputError, match="sentence model"):
+        make_prior("glove", context="phrase")
+    with pytest.raises(PriorInputError, match="context"):
+        make_prior("minilm", context="paragraph")
     with pytest.raises(PriorInputError, match="kind"):
         make_prior("oracle")
     with pytest.raises(PriorInputError, match="similarity_scale"):
@@ -458,96 +479,55 @@ def test_belief_over_leaves_sums_to_one(which: str) -> None:
         assert np.all(belief >= 0)
 
 
-# -- the installed spaCy models -------------------------------------------------------------------
-
-MILK_FRIDGE = ["fridge", "kitchen", "house"]
-MILK_BATHTUB = ["bathtub", "bathroom", "house"]
+# -- the context as one phrase ---------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module", params=["spacy_sm", "spacy_md"])
-def spacy_model(request: pytest.FixtureRequest) -> tuple[str, EmbeddingModel]:
-    """Each model loads once per test session (the loader is cached per process)."""
-    name = request.param
-    emb.load_spacy_model(name)
-    return name, emb.embedding_model(name)
+def test_context_phrase_reads_as_a_sentence() -> None:
+    from prophec_planner.embeddings import context_phrase
+
+    assert context_phrase(["desk", "bedroom", "house"]) == "a desk in a bedroom in a house"
+    assert context_phrase(["oven", "kitchen", "house"]) == "an oven in a kitchen in a house"
+    assert context_phrase(["tv_set", "living_room"]) == "a tv set in a living room"
+    with pytest.raises(PriorInputError):
+        context_phrase([])
+    with pytest.raises(PriorInputError):
+        context_phrase(["desk", "_"])
 
 
-def test_spacy_model_loads_with_only_the_needed_components(spacy_model: tuple[str, EmbeddingModel]) -> None:
-    name, model = spacy_model
-    nlp = emb.load_spacy_model(name)
-    assert nlp is emb.load_spacy_model(name)  # one load per process
-    expected = {"spacy_sm": (["tok2vec"], 96), "spacy_md": ([], 300)}[name]
-    assert nlp.pipe_names == expected[0]
-    assert model.embed("milk").shape == (expected[1],)
-    assert np.linalg.norm(model.embed("milk")) == pytest.approx(1.0)
+PHRASE_VECTORS = {
+    "milk": unit(0),
+    "a fridge in a kitchen in a house": unit(30),
+    "a sink in a kitchen in a house": unit(70),
+    "a bathtub in a bathroom in a house": unit(100),  # negative: floored
+    "a sink in a bathroom in a house": unit(80),
+    "a kitchen in a house": unit(50),
+    "a bathroom in a house": unit(85),
+    # "a hall in a house" has no vector
+}
 
 
-def test_spacy_ranks_fridge_above_bathtub_for_milk(spacy_model: tuple[str, EmbeddingModel]) -> None:
-    _, model = spacy_model
-    fridge = geometric_mean_similarity(model.cosines("milk", MILK_FRIDGE))
-    bathtub = geometric_mean_similarity(model.cosines("milk", MILK_BATHTUB))
-    assert fridge > bathtub
-
-
-def test_spacy_prior_on_a_graph_prefers_fridge_for_milk(spacy_model: tuple[str, EmbeddingModel]) -> None:
-    name, model = spacy_model
-    prior = LanguagePrior(PriorKind(name), model)
+def test_phrase_prior_is_one_cosine_per_context() -> None:
+    """Slow twin: each leaf's logit from its phrase, computed by hand."""
+    encoder = FakeEncoder(PHRASE_VECTORS)
+    prior = LanguagePrior(PriorKind.MINILM, EmbeddingModel("fake", encoder), 10.0, context=ContextMode.PHRASE)
     graph = build_graph()
-    leaves = graph.candidate_leaves()
-    logits = dict(zip(leaves, prior.logits(graph, leaves, "milk")))
-    assert logits["fridge0"] > logits["bathtub0"]
-    belief = softmax_belief(np.array(list(logits.values())), 1.0)
-    assert belief.sum() == pytest.approx(1.0)
-
-
-def test_spacy_phrase_embedding_equals_the_phrase(spacy_model: tuple[str, EmbeddingModel]) -> None:
-    name, model = spacy_model
-    nlp = emb.load_spacy_model(name)
-    for label, phrase in (("tv_set", "tv set"), ("living_room", "living room"), ("utility_closet", "utility closet")):
-        raw = np.asarray((nlp(phrase) if name == "spacy_sm" else nlp.make_doc(phrase)).vector, dtype=float)
-        np.testing.assert_allclose(model.embed(label), raw / np.linalg.norm(raw), rtol=1e-6, atol=1e-7)
-        assert not np.allclose(model.embed(label), model.embed(phrase.split()[0]))
-    if name == "spacy_md":  # static vectors: a phrase is the mean of its token vectors
-        tokens = nlp.make_doc("tv set")
-        mean = (np.asarray(tokens[0].vector, float) + np.asarray(tokens[1].vector, float)) / 2
-        np.testing.assert_allclose(model.embed("tv_set"), mean / np.linalg.norm(mean), rtol=1e-5, atol=1e-6)
-
-
-def test_spacy_embedding_cache_makes_no_second_model_call(spacy_model: tuple[str, EmbeddingModel]) -> None:
-    name, _ = spacy_model
-    calls: list[str] = []
-    real = emb.spacy_encoder(name)
-
-    def counting(phrase: str) -> np.ndarray:
-        calls.append(phrase)
-        return real(phrase)
-
-    model = EmbeddingModel(name, counting)
-    graph = build_graph()
-    prior = LanguagePrior(PriorKind(name), model)
-    first = prior.logits(graph, LEAVES, "milk")
-    assert len(calls) == len({"milk"} | {lbl for leaf in LEAVES for lbl in graph.context(leaf)})
-    before = len(calls)
-    np.testing.assert_array_equal(prior.logits(graph, LEAVES, "milk"), first)
-    assert len(calls) == before
-
-
-def test_md_out_of_vocabulary_target_is_uniform() -> None:
-    model = emb.embedding_model("spacy_md")
-    assert not model.has_vector("xqzzyvbt")
-    prior = LanguagePrior(PriorKind.SPACY_MD, model)
-    np.testing.assert_array_equal(prior.logits(build_graph(), LEAVES, "xqzzyvbt"), np.zeros(len(LEAVES)))
-
-
-@pytest.mark.parametrize(
-    ("name", "target", "label", "cosine"),
-    [
-        ("spacy_sm", "milk", "fridge", 0.632),
-        ("spacy_sm", "milk", "bathtub", 0.261),
-        ("spacy_md", "milk", "fridge", 0.397),
-        ("spacy_md", "milk", "bathtub", 0.207),
-    ],
-)
-def test_spacy_cosines_are_the_measured_ones(name: str, target: str, label: str, cosine: float) -> None:
-    """Pins the pipeline (model, components, phrase rule): a different set-up would move these."""
-    assert emb.embedding_model(name).cosines(target, [label])[0] == pytest.approx(cosine, abs=2e-3)
+    logits = prior.logits(graph, LEAVES, "milk")
+    by_hand = {
+        "kitchen0": math.cos(math.radians(50)),
+        "bathroom0": math.cos(math.radians(85)),
+        "hall0": COSINE_FLOOR,
+        "fridge0": math.cos(math.radians(30)),
+        "sink0": math.cos(math.radians(70)),
+        "bathtub0": COSINE_FLOOR,
+        "sink1": math.cos(math.radians(80)),
+    }
+    np.testing.assert_allclose(logits, [10.0 * by_hand[leaf] for leaf in LEAVES], rtol=1e-12)
+    # One embedding per distinct phrase (and the target), then none.
+    assert len(encoder.calls) == len(set(encoder.calls)) == 1 + len(LEAVES)
+    prior.logits(graph, LEAVES[::-1], "milk")
+    assert len(encoder.calls) == 1 + len(LEAVES)
+    np.testing.assert_allclose(
+        phrase_similarities(graph, ["fridge0"], "milk", prior.embeddings), [math.cos(math.radians(30))]
+    )
+    with pytest.raises(PriorInputError, match="nowhere"):
+        prior.logits(graph, ["nowhere"], "milk")

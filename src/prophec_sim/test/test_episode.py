@@ -18,7 +18,10 @@ from prophec_sim.world.generator import DEFAULT_HOUSE_SEED, generate_house
 #: A data-set house holding a laptop (house_0000 has one on a desk, found by a sweep below).
 DATASET_LAPTOP_HOUSE = 0
 FAST_METHODS = (Method.RANDOM, Method.GREEDY_DOMAIN, Method.PROPHEC_DOMAIN)
-LANGUAGE_METHODS = (Method.GREEDY_LANG_SM, Method.GREEDY_LANG_MD, Method.PROPHEC_SM, Method.PROPHEC_MD)
+LANGUAGE_METHODS = (
+    Method.GREEDY_LANG_SM, Method.GREEDY_LANG_GLOVE, Method.GREEDY_LANG_MINILM,
+    Method.PROPHEC_SM, Method.PROPHEC_GLOVE, Method.PROPHEC_MINILM,
+)
 
 
 @pytest.fixture(scope="module")

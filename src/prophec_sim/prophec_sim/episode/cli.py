@@ -16,7 +16,7 @@ from prophec_msgs_py.house import House
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
 from prophec_sim.episode.record import Problem, Step
-from prophec_sim.episode.runner import DEFAULT_TARGET, run_episode
+from prophec_sim.episode.runner import DEFAULT_METHOD, DEFAULT_TARGET, run_episode
 from prophec_sim.world.generator import DEFAULT_HOUSE_SEED
 
 log = logging.getLogger(__name__)
@@ -48,7 +48,7 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start-room", default=None, help="start room id (default: the first room)")
     parser.add_argument("--target", default=DEFAULT_TARGET, help="object type to find")
     parser.add_argument("--scenario", default=Scenario.PARTIALLY_OBSERVED.value, choices=[s.value for s in Scenario])
-    parser.add_argument("--method", default=Method.PROPHEC_MD.value, choices=[m.value for m in Method])
+    parser.add_argument("--method", default=DEFAULT_METHOD.value, choices=[m.value for m in Method])
     defaults = PlannerConfig()
     for f in fields(PlannerConfig):
         parser.add_argument(

@@ -8,7 +8,10 @@ untimed decision first), which is what an episode runner sees after its first de
 with the paper's parameters (g=10, m=50, n=3): median < 5 ms on data-set houses, < 50 ms at about
 36 rooms / 150 furniture, < 250 ms at 100 rooms / 2,000 leaves.
 
-Run: ``python -m prophec_sim.episode.planner_benchmark [--dataset DIR] [--prior domain] [--decisions 200]``.
+Before planning it prints the prior's load time (import, load and self-check of a language model)
+and the resident memory it added.
+
+Run: ``python -m prophec_sim.episode.planner_benchmark [--dataset DIR] [--prior minilm] [--decisions 200]``.
 """
 
 from __future__ import annotations
@@ -31,7 +34,9 @@ from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_planner.decision import NoCandidateLeaves, SearchState
+from prophec_planner.methods import PlannerFamily, methods_with_prior
 from prophec_planner.planner import ProphecPlanner
+from prophec_planner.priors import Prior, PriorKind, make_prior
 
 LOG = logging.getLogger(__name__)
 
@@ -48,8 +53,8 @@ SYNTHETIC_OBJECTS_PER_FURNITURE = 1
 #: Fixed seed of the synthetic buildings.
 SYNTHETIC_SEED = 20230
 
-PRIOR_METHOD = {"domain": Method.PROPHEC_DOMAIN, "spacy_sm": Method.PROPHEC_SM, "spacy_md": Method.PROPHEC_MD,
-                "uniform": Method.PROPHEC_DOMAIN}
+#: The method label of the uniform prior's runs (no PROPHE-C method uses it).
+UNIFORM_METHOD = Method.PROPHEC_DOMAIN
 
 
 @dataclass
@@ -196,10 +201,21 @@ def rss_mb() -> tuple[float, float]:
     return current, peak
 
 
+def load_prior(kind: str, link_model: LinkModel, config: PlannerConfig) -> Prior:
+    """The prior with its model loaded and self-checked (one logits call on a one-room graph)."""
+    prior = make_prior(kind, link_model, config.similarity_scale)
+    graph = SceneGraph(
+        [Node("house", NodeClass.BUILDING, "house", (0.0, 0.0)), Node("kitchen0", NodeClass.ROOM, "kitchen", (1.0, 1.0))],
+        [Edge("house", "kitchen0", Relation.CONTAINS)],
+    )
+    prior.logits(graph, ["kitchen0"], link_model.object_types[0])
+    return prior
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", type=Path, default=DEFAULT_DATASET_DIR, help="data-set folder (house_*.json)")
-    parser.add_argument("--prior", choices=sorted(PRIOR_METHOD), default="domain")
+    parser.add_argument("--prior", choices=[k.value for k in PriorKind], default="domain")
     parser.add_argument("--decisions", type=int, default=200, help="timed decisions per configuration")
     parser.add_argument("--houses", type=int, default=200, help="data-set houses to draw episodes from, at most")
     parser.add_argument("--seed", type=int, default=0)
@@ -207,18 +223,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
-    from prophec_planner.priors import make_prior
-
     link_model = default_link_model()
     config = PlannerConfig(seed=args.seed)
-    prior = make_prior(args.prior, link_model, config.similarity_scale)
-    method = PRIOR_METHOD[args.prior]
+    rss_before, _ = rss_mb()
+    loading = time.perf_counter()
+    prior = load_prior(args.prior, link_model, config)
+    load_s = time.perf_counter() - loading
+    rss_after, _ = rss_mb()
+    methods = methods_with_prior(args.prior, PlannerFamily.PROPHEC)
+    method = methods[0] if methods else UNIFORM_METHOD
 
     def factory() -> ProphecPlanner:
         return ProphecPlanner(method, config, prior, link_model)
 
-    print(f"PROPHE-C planning time, prior={args.prior}, g={config.hallucinations} m={config.trajectories} "
-          f"n={config.horizon} eta={config.eta_per_m}/m")
+    context = getattr(prior, "context", None)
+    print(f"PROPHE-C planning time, prior={args.prior}{f' (context {context.value})' if context else ''}, "
+          f"g={config.hallucinations} m={config.trajectories} n={config.horizon} eta={config.eta_per_m}/m")
+    print(f"prior {args.prior}: loaded in {load_s:.2f} s, resident memory +{rss_after - rss_before:.0f} MiB "
+          f"({rss_before:.0f} -> {rss_after:.0f} MiB)", flush=True)
     started = time.perf_counter()
     results: list[Timings] = []
     if (args.dataset / "house_0000.json").is_file():

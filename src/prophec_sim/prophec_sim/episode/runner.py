@@ -33,6 +33,9 @@ log = logging.getLogger(__name__)
 
 #: Default target word of the demo and CLI.
 DEFAULT_TARGET = "laptop"
+#: Default method of the demo and CLI: PROPHE-C on MiniLM, the genuine model that did best on the
+#: tuning split (README, Language priors).
+DEFAULT_METHOD = Method.PROPHEC_MINILM
 
 
 def oracle_distances(house: House, start_room: str, containers: Sequence[str]) -> tuple[float, float]:

@@ -95,9 +95,11 @@ DEFAULT_METHODS: tuple[Method, ...] = (
     Method.RANDOM,
     Method.GREEDY_DOMAIN,
     Method.GREEDY_LANG_SM,
-    Method.GREEDY_LANG_MD,
+    Method.GREEDY_LANG_GLOVE,
+    Method.GREEDY_LANG_MINILM,
     Method.PROPHEC_SM,
-    Method.PROPHEC_MD,
+    Method.PROPHEC_GLOVE,
+    Method.PROPHEC_MINILM,
 )
 
 

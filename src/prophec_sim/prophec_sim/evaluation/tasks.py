@@ -106,7 +106,7 @@ _STATE: _WorkerState | None = None
 
 
 def _warm_up(prior: Any, target: str) -> None:
-    """One logits call on a two-node graph: loads a language prior's spaCy model now, not mid-run."""
+    """One logits call on a two-node graph: loads (and self-checks) a language prior's model now, not mid-run."""
     graph = SceneGraph(
         [Node("house", NodeClass.BUILDING, "house", (0.0, 0.0)), Node("kitchen0", NodeClass.ROOM, "kitchen", (1.0, 1.0))],
         [Edge("house", "kitchen0", Relation.CONTAINS)],
@@ -119,7 +119,8 @@ def init_worker(
 ) -> None:
     """Process initialiser: link model, the priors the methods need (models loaded once), caches."""
     global _STATE
-    from prophec_planner.priors import make_prior, prior_for_method
+    from prophec_planner.methods import prior_for_method
+    from prophec_planner.priors import make_prior
 
     if multiprocessing.parent_process() is not None:  # a pool worker: its logging is unconfigured
         logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
@@ -152,7 +153,7 @@ def _ratio(numerator: float, denominator: float) -> float:
 
 def run_task(spec: ProblemSpec, scenario: str, method: str) -> dict[str, Any]:
     """Run one (problem, scenario, method) episode and its bound; returns the CSV row (typed values)."""
-    from prophec_planner.priors import prior_for_method
+    from prophec_planner.methods import prior_for_method
 
     from prophec_sim.episode.record import Problem
     from prophec_sim.episode.runner import run_episode
