@@ -28,6 +28,7 @@ setup(
             "household_sim = prophec_sim.nodes.sim_node:main",
             "executor = prophec_sim.nodes.executor_node:main",
             "prophec_episode = prophec_sim.episode.cli:main",
+            "prophec_dsg = prophec_sim.hydra.cli:main",
             "prophec_demo = prophec_sim.nodes.demo:main",
             "navigation_benchmark = prophec_sim.world.navigation_benchmark:main",
             "generator_benchmark = prophec_sim.world.generator_benchmark:main",

@@ -16,6 +16,9 @@ and the occupancy grid is built with origin ``(-res/2, -res/2)`` so that the cen
 The returned ``House`` is ground truth: every node (objects included) and every edge of the JSON,
 with ``explored=False`` everywhere (what is explored is the world's business, not the data set's).
 
+A house file may also have no floor plan (``"grid": null`` with ``"units": "m"``: points are map-frame
+metres, ``approach`` may be null); ``save_house`` writes that form (``prophec_dsg import`` uses it).
+
 Security: a house file and the PNG it names must resolve (symlinks and ``..`` included) inside the
 data-set directory; anything else raises ``DatasetPathError``. Every malformed input raises
 ``DatasetError`` naming the file and the field.
@@ -46,6 +49,9 @@ DATASET_RESOLUTION_M = 0.02
 
 #: The format tag this loader reads.
 HOUSE_FORMAT = "prophec-house/1"
+
+#: The ``units`` of a house file without a grid (``"grid": null``): points are map-frame metres.
+METRIC_UNITS = "m"
 
 #: Largest house JSON read (bytes): real files are ~20 kB; this only guards against absurd inputs.
 MAX_HOUSE_JSON_BYTES = 16 * 1024 * 1024
@@ -206,16 +212,29 @@ def load_house(path: str | Path, dataset_dir: str | Path | None = None) -> House
         raise reader.fail("format", f"{fmt!r} is not {HOUSE_FORMAT!r}")
     house_id = reader.text(data, "id", "")
 
-    grid_spec = reader.get(data, "grid", dict, "")
-    width = reader.get(grid_spec, "width", int, "grid")
-    height = reader.get(grid_spec, "height", int, "grid")
-    if width < 1 or height < 1:
-        raise reader.fail("grid", f"width/height {width}x{height} must be positive")
     res = DATASET_RESOLUTION_M
-    grid = _load_grid(reader, root, file, grid_spec, width, height, res)
+    grid: OccupancyGrid | None
+    if data.get("grid") is None:
+        # A house without a floor plan (``save_house``, e.g. imported from Spark-DSG): metres, map frame.
+        units = data.get("units")
+        if units != METRIC_UNITS:
+            raise reader.fail("units", f"{units!r}: a house without a grid must give its points in {METRIC_UNITS!r}")
+        grid_spec: Mapping[str, Any] = {}
+        height = 0
+        grid = None
 
-    def to_map(px: tuple[float, float]) -> Point:
-        return pixel_to_map(px, height, res)
+        def to_map(px: tuple[float, float]) -> Point:
+            return px
+    else:
+        grid_spec = reader.get(data, "grid", dict, "")
+        width = reader.get(grid_spec, "width", int, "grid")
+        height = reader.get(grid_spec, "height", int, "grid")
+        if width < 1 or height < 1:
+            raise reader.fail("grid", f"width/height {width}x{height} must be positive")
+        grid = _load_grid(reader, root, file, grid_spec, width, height, res)
+
+        def to_map(px: tuple[float, float]) -> Point:
+            return pixel_to_map(px, height, res)
 
     nodes: list[Node] = []
     declared: dict[str, dict[str, Any]] = {}
@@ -238,7 +257,10 @@ def load_house(path: str | Path, dataset_dir: str | Path | None = None) -> House
         contour: tuple[Point, ...] = ()
         doorways: tuple[Point, ...] = ()
         if node_class is not NodeClass.BUILDING:
-            approach = to_map(reader.point(reader.get(raw, "approach", list, where), f"{where}.approach"))
+            if grid is None and raw.get("approach") is None:
+                approach = None  # grid-less houses may have no stand point apart from the position
+            else:
+                approach = to_map(reader.point(reader.get(raw, "approach", list, where), f"{where}.approach"))
             if not reader.get(raw, "approach_reachable", bool, where):
                 unreachable.append(node_id)
         if node_class is NodeClass.ROOM:
@@ -300,8 +322,9 @@ def load_house(path: str | Path, dataset_dir: str | Path | None = None) -> House
             "source_blob": data.get("source_blob"),
             "checks": data.get("checks", {}),
             "source_notes": tuple(data.get("source_notes", ())),
-            "resolution_m": res,
+            "resolution_m": res if grid is not None else None,
             "source_resolution_m": grid_spec.get("resolution_m"),
+            "units": data.get("units", "px"),
             "image_height_px": height,
             "approach_unreachable": tuple(unreachable),
         }
@@ -379,3 +402,41 @@ def _check_hierarchy(reader: _Reader, graph: SceneGraph, declared: Mapping[str, 
 def pixel_to_map(point_px: Sequence[float], height_px: int, resolution_m: float = DATASET_RESOLUTION_M) -> Point:
     """Convert one data-set ``[x, y]`` pixel point to map-frame metres (exposed for tools and tests)."""
     return (float(point_px[0]) * resolution_m, (height_px - 1 - float(point_px[1])) * resolution_m)
+
+
+def house_to_json(house: House, source: str | None = None) -> dict[str, Any]:
+    """A grid-less ``prophec-house/1`` document (``"grid": null``, points in map-frame metres) that
+    ``load_house`` reads back to an equal scene graph. Any floor plan of ``house`` is not written."""
+    graph = house.graph
+
+    def point(p: Point) -> list[float]:
+        return [float(p[0]), float(p[1])]
+
+    nodes: list[dict[str, Any]] = []
+    for node in graph:
+        raw: dict[str, Any] = {"id": node.id, "class": node.node_class.value, "label": node.label,
+                               "position": point(node.position)}
+        if node.node_class is not NodeClass.BUILDING:
+            raw["approach"] = None if node.approach is None else point(node.approach)
+            raw["approach_reachable"] = node.id not in house.meta.get("approach_unreachable", ())
+        if node.node_class is NodeClass.ROOM:
+            raw["contour"] = [point(p) for p in node.contour]
+            raw["doorways"] = [point(p) for p in node.doorways]
+        elif node.node_class in (NodeClass.FURNITURE, NodeClass.OBJECT):
+            raw["room"] = graph.room_of(node.id)
+            if node.node_class is NodeClass.OBJECT:
+                parent = graph.parent(node.id)
+                raw["parent"] = parent
+                on_furniture = parent is not None and graph.node(parent).node_class is NodeClass.FURNITURE
+                raw["placement"] = "on_furniture" if on_furniture else "in_room"
+        nodes.append(raw)
+    edges = [{"source": e.source, "target": e.target, "relation": e.relation.value} for e in graph.edges]
+    return {"format": HOUSE_FORMAT, "id": house.id, "source": source or house.source, "units": METRIC_UNITS,
+            "grid": None, "nodes": nodes, "edges": edges}
+
+
+def save_house(house: House, path: str | Path, source: str | None = None) -> Path:
+    """Write ``house_to_json(house)`` to ``path`` (no occupancy grid: see ``house_to_json``)."""
+    path = Path(path)
+    path.write_text(json.dumps(house_to_json(house, source), indent=1), encoding="utf-8")
+    return path

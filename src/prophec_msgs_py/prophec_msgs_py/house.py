@@ -17,13 +17,16 @@ from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 class House:
     """Ground truth: every node (objects included), every edge, and the occupancy grid.
 
+    ``grid`` is None for a house without a floor plan (imported from a Spark-DSG graph): travel is
+    then measured on the scene graph.
+
     ``source`` says where it came from (a data-set file path, or ``generator:seed=N``); ``meta``
     carries provenance fields that are informative only.
     """
 
     id: str
     graph: SceneGraph
-    grid: OccupancyGrid
+    grid: OccupancyGrid | None
     source: str
     meta: Mapping[str, object] = field(default_factory=dict)
 

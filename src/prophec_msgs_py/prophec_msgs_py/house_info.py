@@ -142,7 +142,8 @@ def text_report(house: House) -> str:
     counts = ", ".join(f"{v} {k}" for k, v in summary.nodes_by_class.items())
     lines = [
         f"house {house.id}  (source: {house.source})",
-        f"grid: {grid.width} x {grid.height} cells, {grid.resolution_m:g} m/cell, origin {_fmt(grid.origin)} m",
+        (f"grid: {grid.width} x {grid.height} cells, {grid.resolution_m:g} m/cell, origin {_fmt(grid.origin)} m"
+         if grid is not None else "grid: none (travel is measured on the scene graph)"),
         f"nodes: {counts}",
         "scene graph (positions in metres, map frame):",
         *_tree_lines(graph),
@@ -184,7 +185,7 @@ def json_report(house: House) -> dict[str, Any]:
     return {
         "id": house.id,
         "source": house.source,
-        "grid": {
+        "grid": None if grid is None else {
             "width": grid.width,
             "height": grid.height,
             "resolution_m": grid.resolution_m,

@@ -50,11 +50,12 @@ import logging
 import math
 import re
 from collections.abc import Collection, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
+from prophec_msgs_py.house import House
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Point, Relation, SceneGraph, SceneGraphError
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -209,6 +210,26 @@ def save_dsg(graph: spark_dsg.DynamicSceneGraph, path: str | Path) -> None:
         path.write_bytes(graph.to_binary(include_mesh=False))
 
 
+def house_from_dsg_file(path: str | Path, rules: ImportRules | None = None) -> House:
+    """A ground-truth ``House`` (no occupancy grid) from a Spark-DSG file: every node unexplored (the
+    world decides what is observed), the import's warnings in ``meta["dsg_warnings"]``."""
+    dsg = load_dsg(path)
+    imported = from_spark_dsg(dsg, rules)
+    tag = imported_tag(dsg)
+    graph = SceneGraph([replace(n, explored=False) if n.explored else n for n in imported.graph], imported.graph.edges)
+    house_id = str(tag.get("house_id") or Path(path).stem)
+    meta = MappingProxyType({"format": DSG_FORMAT if imported.exact else "spark-dsg", "file": str(path),
+                             "dsg_exact": imported.exact, "dsg_warnings": imported.warnings})
+    return House(id=house_id, graph=graph, grid=None, source=str(path), meta=meta)
+
+
+def imported_tag(dsg: spark_dsg.DynamicSceneGraph) -> Mapping[str, Any]:
+    """The graph's ``metadata["prophec"]`` (empty for a graph that is not a prophec export)."""
+    graph_meta = dsg.metadata.get()
+    tag = graph_meta.get("prophec", {}) if isinstance(graph_meta, Mapping) else {}
+    return tag if isinstance(tag, Mapping) else {}
+
+
 # -- export ------------------------------------------------------------------------------------------
 
 
@@ -327,9 +348,7 @@ def _prophec_meta(node: Any) -> Mapping[str, Any]:
 
 def from_spark_dsg(dsg: spark_dsg.DynamicSceneGraph, rules: ImportRules | None = None) -> DsgImport:
     """Import a Spark-DSG graph: exactly when it is a prophec export, else through ``rules``."""
-    graph_meta = dsg.metadata.get()
-    tag = graph_meta.get("prophec", {}) if isinstance(graph_meta, Mapping) else {}
-    if isinstance(tag, Mapping) and tag.get("format") == DSG_FORMAT:
+    if imported_tag(dsg).get("format") == DSG_FORMAT:
         return DsgImport(_import_exact(dsg), exact=True)
     return _import_by_rules(dsg, rules or ImportRules())
 

@@ -22,8 +22,15 @@ from prophec_sim.world.generator import DEFAULT_HOUSE_SEED
 log = logging.getLogger(__name__)
 
 
-def load_house_from_args(seed: int | None, dataset_file: str | None) -> House:
-    """The house named on a command line: a data-set file, else a generated house (default seed)."""
+def load_house_from_args(
+    seed: int | None, dataset_file: str | None, dsg_file: str | None = None, container_list: str | None = None
+) -> House:
+    """The house named on a command line: a Spark-DSG graph (no grid), a data-set file, else a
+    generated house (default seed)."""
+    if dsg_file:
+        from prophec_msgs_py.spark_dsg_convert import ImportRules, house_from_dsg_file
+
+        return house_from_dsg_file(Path(dsg_file), ImportRules.from_yaml(container_list) if container_list else None)
     if dataset_file:
         from prophec_msgs_py.dataset import load_house
 
@@ -64,34 +71,42 @@ def config_from_args(args: argparse.Namespace) -> PlannerConfig:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Run one prophec search episode without ROS.")
     add_problem_arguments(parser)
+    parser.add_argument("--dsg-file", default=None,
+                        help="a Spark-DSG graph (JSON or binary) instead; no grid: travel is measured on the graph")
+    parser.add_argument("--container-list", default=None,
+                        help="YAML 'containers: [...]' of the labels a Spark-DSG import treats as furniture")
     parser.add_argument("--out-json", default=None, help="write the result record here")
     parser.add_argument("--out-png", default=None, help="draw the episode here")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
-        house = load_house_from_args(args.house_seed, args.dataset_file)
+        house = load_house_from_args(args.house_seed, args.dataset_file, args.dsg_file, args.container_list)
         config = config_from_args(args)
         problem = Problem(args.start_room or default_start_room(house), args.target, Scenario(args.scenario))
     except (ValueError, OSError) as err:
         parser.exit(2, f"episode: {err}\n")
 
+    travel = "A*" if house.grid is not None else "on the scene graph"
+
     def report(step: Step) -> None:
         log.info(
-            "decision %d: go to %s (%.2f m A*, planned in %.1f ms) -> %s",
-            step.index, step.leaf, step.astar_m, 1e3 * step.planning_time_s,
+            "decision %d: go to %s (%.2f m %s, planned in %.1f ms) -> %s",
+            step.index, step.leaf, step.astar_m, travel, 1e3 * step.planning_time_s,
             "FOUND" if step.found else ("unreachable" if not step.reached else "not here"),
         )
 
     started = time.perf_counter()
     result = run_episode(house, problem, Method(args.method), config, on_step=report)
     log.info(
-        "%s: %s after %d leaf steps, %.2f m A* (oracle %.2f m), %.2f s",
-        result.outcome.value, result.reason, result.leaf_steps, result.astar_distance_m,
+        "%s: %s after %d leaf steps, %.2f m %s (oracle %.2f m), %.2f s",
+        result.outcome.value, result.reason, result.leaf_steps, result.astar_distance_m, travel,
         result.oracle_astar_m, time.perf_counter() - started,
     )
     if args.out_json:
         Path(args.out_json).write_text(json.dumps(result.to_dict(with_paths=True), indent=1), encoding="utf-8")
-    if args.out_png:
+    if args.out_png and house.grid is None:
+        log.warning("no picture: the house has no floor plan (--dsg-file)")
+    elif args.out_png:
         from prophec_sim.episode.picture import draw_episode
 
         draw_episode(house, result, Path(args.out_png))

@@ -4,7 +4,8 @@ This is the reference loop that the ROS node suite must reproduce decision for d
 planner sees only ``World.observed``; decision ``k`` is planned with ``decision_index=k``; the robot
 stands at the last checked leaf (the start room at first); tried = checked (or unreachable) leaves.
 A* distances are measured on the occupancy grid between stand points; graph distances over the
-ground-truth scene graph.
+ground-truth scene graph. A house without a grid (imported from Spark-DSG) has no A*: its "A*"
+figures are the scene-graph shortest-path distances (``travel``).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from prophec_planner.factory import make_planner
 
 from prophec_sim.episode.record import EpisodeResult, Problem, Step, StepCallback
 from prophec_sim.world.household import World
-from prophec_sim.world.navigation import plan_path, plan_paths_from
+from prophec_sim.world.navigation import PathResult, plan_path, plan_paths_from
 
 log = logging.getLogger(__name__)
 
@@ -35,12 +36,31 @@ log = logging.getLogger(__name__)
 DEFAULT_TARGET = "laptop"
 
 
+def travel(house: House, from_node: str, to_node: str) -> PathResult:
+    """How the robot gets from one node's stand point to another's: A* on the floor plan, or, for a
+    house without one, along the scene graph (length = graph shortest-path distance, the path drawn
+    as the straight segment between the two stand points)."""
+    start, goal = house.graph.node(from_node).stand_point, house.graph.node(to_node).stand_point
+    if house.grid is not None:
+        return plan_path(house.grid, start, goal)
+    length_m = house.graph.distance(from_node, to_node)
+    if not math.isfinite(length_m):
+        return PathResult.failure(f"no scene-graph path from {from_node} to {to_node}", start, goal, GRAPH_BACKEND)
+    return PathResult(True, None, (start, goal), length_m, "", start, goal, GRAPH_BACKEND)
+
+
+#: ``PathResult.backend`` of a move measured on the scene graph (a house without a grid).
+GRAPH_BACKEND = "scene_graph"
+
+
 def oracle_distances(house: House, start_room: str, containers: Sequence[str]) -> tuple[float, float]:
     """Graph and A* distance from the start straight to the nearest true container of the target."""
     if not containers:
         return math.inf, math.inf
     start = house.graph.node(start_room).stand_point
     graph_m = min(house.graph.distance(start_room, c) for c in containers)
+    if house.grid is None:
+        return graph_m, graph_m
     goals = [house.graph.node(c).stand_point for c in containers]
     astar_m = min(r.length_m for r in plan_paths_from(house.grid, start, goals))
     return graph_m, astar_m
@@ -71,9 +91,7 @@ def run_episode(
         except NoCandidateLeaves:
             outcome, reason = EpisodeState.EXHAUSTED, "no untried leaf remains"
             break
-        start = house.graph.node(robot_node).stand_point
-        goal = house.graph.node(decision.leaf).stand_point
-        path = plan_path(house.grid, start, goal)
+        path = travel(house, robot_node, decision.leaf)
         tried.add(decision.leaf)
         if path.ok:
             reveal = world.check(decision.leaf)

@@ -1,0 +1,101 @@
+"""``prophec_dsg``: prophec houses to Spark-DSG graphs and back, and what a graph holds.
+
+    prophec_dsg export (--dataset-file house_0007.json | --house-seed N) OUT.json   # or OUT.bin
+    prophec_dsg import GRAPH.json --out house.json [--container-list containers.yaml]
+    prophec_dsg info GRAPH.json [--container-list containers.yaml] [--json]
+
+Export writes the ground truth (every node, objects included). Import writes the project's house
+format without an occupancy grid (``prophec_msgs_py.dataset.save_house``), which ``prophec_episode
+--dataset-file`` reads back. Bad input: one line naming what is wrong, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from prophec_msgs_py.dataset import save_house
+from prophec_msgs_py.house_info import json_report, text_report
+from prophec_msgs_py.scene_graph import summarize
+from prophec_msgs_py.spark_dsg_convert import ImportRules, house_from_dsg_file, save_dsg, to_spark_dsg
+
+from prophec_sim.episode.cli import load_house_from_args
+
+log = logging.getLogger(__name__)
+
+#: Exit code for bad input (missing file, unreadable graph, a graph the rules cannot convert).
+EXIT_BAD_INPUT = 2
+
+
+def _rules(path: str | None) -> ImportRules | None:
+    return ImportRules.from_yaml(path) if path else None
+
+
+def _export(args: argparse.Namespace) -> int:
+    house = load_house_from_args(args.house_seed, args.dataset_file)
+    save_dsg(to_spark_dsg(house.graph, house.id), Path(args.out))
+    counts = summarize(house.graph).nodes_by_class
+    print(f"{args.out}: house {house.id}, " + ", ".join(f"{v} {k}" for k, v in counts.items()))
+    return 0
+
+
+def _import(args: argparse.Namespace) -> int:
+    house = house_from_dsg_file(Path(args.graph), _rules(args.container_list))
+    save_house(house, Path(args.out), source=str(args.graph))
+    kind = "prophec export (exact)" if house.meta["dsg_exact"] else "foreign graph (import rules)"
+    print(f"{args.out}: house {house.id} from {kind}, {len(house.graph)} nodes, no occupancy grid")
+    for warning in house.meta["dsg_warnings"]:  # type: ignore[attr-defined]
+        print(f"warning: {warning}")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    house = house_from_dsg_file(Path(args.graph), _rules(args.container_list))
+    warnings = list(house.meta["dsg_warnings"])  # type: ignore[call-overload]
+    if args.json:
+        report = json_report(house)
+        report["dsg_exact"] = house.meta["dsg_exact"]
+        report["warnings"] = warnings
+        print(json.dumps(report, indent=1))
+    else:
+        print(text_report(house), end="")
+        print("read as: " + ("prophec export (exact)" if house.meta["dsg_exact"] else "foreign graph (import rules)"))
+        for warning in warnings:
+            print(f"warning: {warning}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="prophec_dsg", description="prophec houses <-> Hydra Spark-DSG graphs.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    export = sub.add_parser("export", help="write a house as a Spark-DSG graph (.json, else binary)")
+    source = export.add_mutually_exclusive_group()
+    source.add_argument("--dataset-file", default=None, help="a data-set house_NNNN.json")
+    source.add_argument("--house-seed", type=int, default=None, help="a generated house (default: the demo's)")
+    export.add_argument("out", help="output graph file (.json = Spark-DSG JSON, anything else = binary)")
+    for name, helptext in (("import", "convert a Spark-DSG graph to a prophec house file (no grid)"),
+                           ("info", "describe a Spark-DSG graph as prophec reads it")):
+        command = sub.add_parser(name, help=helptext)
+        command.add_argument("graph", help="Spark-DSG graph file (.json or binary)")
+        command.add_argument("--container-list", default=None,
+                             help="YAML 'containers: [...]': labels imported as furniture (default: household furniture)")
+        if name == "import":
+            command.add_argument("--out", required=True, help="house JSON to write")
+        else:
+            command.add_argument("--json", action="store_true", help="machine-readable report")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(message)s")
+    handler = {"export": _export, "import": _import, "info": _info}[args.command]
+    try:
+        return handler(args)
+    except (ValueError, OSError) as err:
+        print(f"prophec_dsg {args.command}: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
