@@ -1,0 +1,66 @@
+"""``prophec_dsg`` export / import / info and ``prophec_episode --dsg-file``: a search on a Spark-DSG
+file makes the decisions it makes on the data-set house, with travel measured on the scene graph."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from prophec_msgs_py.dataset import load_house
+from prophec_msgs_py.spark_dsg_convert import house_from_dsg_file
+from prophec_sim.episode.cli import main as episode_main
+from prophec_sim.hydra.cli import EXIT_BAD_INPUT
+from prophec_sim.hydra.cli import main as dsg_main
+from prophec_sim.world.generator import generate_house
+
+HOUSE = "house_0007.json"
+
+
+@pytest.mark.dataset
+def test_export_import_info_on_a_dataset_house(dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    graph, out = tmp_path / "h7.json", tmp_path / "h7_house.json"
+    assert dsg_main(["export", "--dataset-file", str(dataset_dir / HOUSE), str(graph)]) == 0
+    assert dsg_main(["import", str(graph), "--out", str(out)]) == 0
+    original = load_house(dataset_dir / HOUSE)
+    imported = load_house(out)
+    assert imported.grid is None and imported.graph == original.graph
+    capsys.readouterr()
+    assert dsg_main(["info", str(graph), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["dsg_exact"] is True and report["grid"] is None
+    assert report["nodes_by_class"] == {"building": 1, "room": 4, "furniture": 14, "object": 19}
+
+
+def test_export_of_a_generated_house_to_binary(tmp_path: Path) -> None:
+    graph = tmp_path / "seed3.bin"
+    assert dsg_main(["export", "--house-seed", "3", str(graph)]) == 0
+    house = house_from_dsg_file(graph)
+    assert house.id == generate_house(3).id and house.graph == generate_house(3).graph
+
+
+@pytest.mark.parametrize("argv", [["info", "missing.json"], ["import", "missing.json", "--out", "x.json"],
+                                  ["export", "--dataset-file", "missing.json", "o.json"]])
+def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    argv = [str(tmp_path / a) if a.endswith(".json") else a for a in argv]
+    assert dsg_main(argv) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "missing.json" in err
+
+
+@pytest.mark.dataset
+def test_an_episode_on_a_dsg_file_decides_like_the_dataset_house(dataset_dir: Path, tmp_path: Path) -> None:
+    graph = tmp_path / "h7.json"
+    assert dsg_main(["export", "--dataset-file", str(dataset_dir / HOUSE), str(graph)]) == 0
+    common = ["--method", "prophec_domain", "--target", "cup", "--scenario", "partially_observed"]
+    assert episode_main([*common, "--dataset-file", str(dataset_dir / HOUSE), "--out-json", str(tmp_path / "a.json")]) == 0
+    assert episode_main([*common, "--dsg-file", str(graph), "--out-json", str(tmp_path / "b.json")]) == 0
+    on_grid = json.loads((tmp_path / "a.json").read_text())
+    on_graph = json.loads((tmp_path / "b.json").read_text())
+    assert [s["leaf"] for s in on_graph["steps"]] == [s["leaf"] for s in on_grid["steps"]]
+    assert on_graph["outcome"] == on_grid["outcome"] == "found"
+    house = load_house(dataset_dir / HOUSE)
+    start = on_graph["start_room"]
+    first = on_graph["steps"][0]
+    assert math.isclose(first["astar_m"], house.graph.distance(start, first["leaf"])), "graph travel without a grid"
