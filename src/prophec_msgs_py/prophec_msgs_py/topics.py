@@ -165,6 +165,7 @@ ALL_TOPICS: tuple[TopicSpec, ...] = (
 SIM_NODE = "household_sim"
 EXECUTOR_NODE = "executor"
 PLANNER_NODE = "planner"
+DSG_BRIDGE_NODE = "dsg_bridge"
 
 
 def topic_by_suffix(suffix: str) -> TopicSpec:

@@ -1,0 +1,117 @@
+"""A full episode through dsg_bridge + planner + executor (real processes over DDS), with the scene
+graph streamed over ZMQ on 127.0.0.1 by a stand-in for Hydra: this test holds a ``World`` and, on each
+arrival, checks the container and streams the new observed graph (a Spark-DSG export, explored
+containers marked in its metadata). No sim runs: "found" is the bridge's reading of the graph."""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+
+HOUSE_SEED = 7
+TARGET = "book"
+#: Upper bound for the episode over DDS, start-up included (s).
+EPISODE_TIMEOUT_S = 90.0
+#: Seconds between two sends of the current graph (ZMQ PUB/SUB drops what is sent before a connect).
+SEND_PERIOD_S = 0.2
+#: The bridge's quiet-time rule set far beyond the test: checks here complete by the explicit mark.
+SETTLE_S = 60.0
+STARTUP_TIMEOUT_S = 30.0
+
+BRIDGE = "prophec_sim.nodes.dsg_bridge_node"
+EXECUTOR = "prophec_sim.nodes.executor_node"
+PLANNER = "prophec_planner.planner_node"
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros_environment() -> None:
+    configure_ros_environment()
+
+
+@pytest.fixture
+def group(tmp_path: Path) -> Iterator[ProcessGroup]:
+    processes = ProcessGroup(tmp_path / "logs")
+    try:
+        yield processes
+    finally:
+        processes.close()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", list(Scenario))
+def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Scenario) -> None:
+    import zmq
+    from spark_dsg.zmq import DsgSender
+
+    from prophec_msgs_py.spark_dsg_convert import to_spark_dsg
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.generator import generate_house
+    from prophec_sim.world.household import World
+
+    house = generate_house(HOUSE_SEED)
+    start_room = house.rooms()[0]
+    config = PlannerConfig(seed=3)
+    expected = run_episode(house, Problem(start_room, TARGET, scenario), Method.PROPHEC_DOMAIN, config)
+    assert expected.found and expected.leaf_steps >= 2, "pick a problem that needs several checks"
+
+    url = f"tcp://127.0.0.1:{_free_port()}"
+    context = zmq.Context()
+    sender = DsgSender(url, context=context)
+    probe = Probe()
+    try:
+        world = World(house, scenario, start_room, TARGET)
+        group.start(BRIDGE, "bridge", params={"zmq_url": url, "settle_s": SETTLE_S})
+        group.start(EXECUTOR, "executor", params={"speed_mps": 0.0})
+        group.start(PLANNER, "planner")
+        request = messages.SearchRequest(episode_id="hydra-1", target=TARGET, method=Method.PROPHEC_DOMAIN,
+                                         scenario=scenario, start_room=start_room, planner=config)
+        assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+        probe.publish(topics.SEARCH_REQUEST, request)
+
+        checked: set[int] = set()
+        last_send = 0.0
+        deadline = time.monotonic() + EPISODE_TIMEOUT_S
+        status = None
+        while time.monotonic() < deadline and status is None:
+            for arrival in distinct_by_index(probe.of(topics.ARRIVAL, messages.Arrival, "hydra-1")).values():
+                if arrival.decision_index not in checked and arrival.reached:
+                    checked.add(arrival.decision_index)
+                    world.check(arrival.node_id)  # what the robot's camera shows Hydra there
+                    last_send = 0.0
+            if time.monotonic() - last_send >= SEND_PERIOD_S:
+                sender.send(to_spark_dsg(world.observed, house.id))
+                last_send = time.monotonic()
+            probe.spin_for(0.05)
+            status = probe.terminal_status("hydra-1")
+        assert status is not None, f"no terminal status within {EPISODE_TIMEOUT_S} s\n{group.logs()}"
+        probe.spin_until(lambda: len(distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation,
+                                                                  "hydra-1"))) >= status.decisions, 5.0)
+        goals = distinct_by_index(probe.of(topics.LEAF_GOAL, messages.LeafGoal, "hydra-1"))
+        observations = distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, "hydra-1"))
+        assert status.state is EpisodeState.FOUND, status.summary()
+        assert [goals[i].node_id for i in sorted(goals)] == list(expected.leaves_visited)
+        assert [observations[s.index].found for s in expected.steps] == [s.found for s in expected.steps]
+        for step in expected.steps:
+            assert set(observations[step.index].revealed_node_ids) == set(step.revealed)
+        assert probe.of(topics.ERRORS, messages.ErrorReport) == []
+    finally:
+        probe.close()
+        group.close()
+        sender._socket.close(linger=0)
+        context.term()
