@@ -29,6 +29,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -43,10 +44,11 @@ from prophec_planner.decision import (
     derived_seed,
     untried_candidates,
 )
-from prophec_planner.hallucination import Completion, HallucinationTables, hallucinate
+from prophec_planner.hallucination import Completion, HallucinationTables
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
-from prophec_planner.rollout import GraphMetric, PointSet, best_rollout
+from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
+from prophec_planner.sampling import draw_completions
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -91,6 +93,10 @@ class ProphecPlanner:
         self._softmax = softmax_belief
 
     def decide(self, state: SearchState) -> Decision:
+        return self.plan(state).decision
+
+    def plan(self, state: SearchState) -> DecisionTrace:
+        """The decision with what it was computed from, per completion (see ``CompletionTrace``)."""
         started = time.perf_counter()
         config = self.config
         sequence = decision_seed_sequence(config, state)
@@ -123,17 +129,21 @@ class ProphecPlanner:
         )
         one = slice(robot, robot + 1)
         robot_points = (metric.port[one], metric.offset[one], metric.group[one], np.full(1, -1), metric.positions[one])
-        plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((1, 1)))
+        # Frontier rooms carry their slot index even when a completion adds nothing: the matrix must
+        # cover those slots (frontier slots share no tree, so it is all zeros).
+        plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((frontier_idx.size + 1,) * 2))
         plain_belief = self._softmax(known_logits, config.temperature)
+        draws = draw_completions(
+            self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence
+        )
 
-        first: list[int] = []
-        values: list[float] = []
+        traces: list[CompletionTrace] = []
         belief_sum = np.zeros(count)
-        for child in sequence.spawn(config.hallucinations):
-            rng = np.random.default_rng(child)
-            completion = hallucinate(self.tables, frontier_rows, frontier_positions, structure.room_count, config, rng)
+        plain_executable = np.arange(count)
+        for draw in draws:
+            completion = draw.completion
             if completion.size == 0 or vocabulary is None:
-                points, belief, executable = plain_points, plain_belief, None
+                points, belief, executable = plain_points, plain_belief, plain_executable
             else:
                 hallucinated = (
                     metric.port[known[frontier_idx[completion.anchor]]],
@@ -146,35 +156,58 @@ class ProphecPlanner:
                 belief = self._softmax(
                     _completion_logits(known_logits, frontier_idx, completion, vocabulary), config.temperature
                 )
-                executable = np.concatenate([np.arange(count), frontier_idx[completion.anchor]])
-            result = best_rollout(
-                belief,
-                belief.size,  # the robot is the last point
-                points.pair_distance,
-                trajectories=config.trajectories,
-                horizon=config.horizon,
-                eta_per_m=config.eta_per_m,
-                rng=rng,
-            )
-            values.append(result.value)
-            if executable is None:
-                first.append(result.first_action)
-                belief_sum += belief
-            else:
-                first.append(int(executable[result.first_action]))
-                belief_sum += np.bincount(executable, weights=belief, minlength=count)
+                executable = np.concatenate([plain_executable, frontier_idx[completion.anchor]])
+            trajectories = top_k_trajectories(belief, draw.noise, config.horizon)
+            # the robot is the last point
+            values = rollout_values(trajectories, belief, belief.size, points.pair_distance, config.eta_per_m)
+            best = int(np.argmax(values))
+            traces.append(CompletionTrace(belief, executable, trajectories, values, best))
+            belief_sum += np.bincount(executable, weights=belief, minlength=count)
 
-        leaf = _mode(first, values, candidates)
+        first = [trace.first_action for trace in traces]
+        best_values = [trace.best_value for trace in traces]
+        leaf = _mode(first, best_values, candidates)
         mean_belief = belief_sum / config.hallucinations
-        return Decision(
+        decision = Decision(
             leaf=candidates[leaf],
             method=self.method,
             belief=dict(zip(candidates, mean_belief.tolist())),
             first_actions=tuple(candidates[i] for i in first),
-            best_values=tuple(values),
+            best_values=tuple(best_values),
             planning_time_s=time.perf_counter() - started,
             seed=derived_seed(sequence),
         )
+        return DecisionTrace(decision, candidates, tuple(traces))
+
+
+@dataclass(frozen=True)
+class CompletionTrace:
+    """What one completion contributed: its points are the known candidate leaves (in candidate
+    order) followed by the completion's hallucinated nodes (in completion order)."""
+
+    belief: np.ndarray  # (L,) belief over the points
+    executable: np.ndarray  # (L,) candidate index each point is executed through (its anchor)
+    trajectories: np.ndarray  # (m, k) point indices
+    values: np.ndarray  # (m,) trajectory values
+    best: int  # row of the best trajectory (the first among equal values)
+
+    @property
+    def first_action(self) -> int:
+        """Candidate index of the best trajectory's first step (a hallucinated one via its anchor)."""
+        return int(self.executable[self.trajectories[self.best, 0]])
+
+    @property
+    def best_value(self) -> float:
+        return float(self.values[self.best])
+
+
+@dataclass(frozen=True)
+class DecisionTrace:
+    """A decision and, per completion, the belief, trajectories and values it was made from."""
+
+    decision: Decision
+    candidates: tuple[str, ...]
+    completions: tuple[CompletionTrace, ...]
 
 
 _Points = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # port, offset, group, slot, positions

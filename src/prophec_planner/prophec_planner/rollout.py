@@ -59,10 +59,27 @@ def sample_trajectories(belief: np.ndarray, count: int, horizon: int, rng: np.ra
     positive = int(np.count_nonzero(belief))
     if positive == 0:
         raise RolloutError("belief has no positive entry")
+    return top_k_trajectories(belief, rng.standard_exponential(size=(count, belief.size)), horizon)
+
+
+def top_k_trajectories(belief: np.ndarray, noise: np.ndarray, horizon: int) -> np.ndarray:
+    """The trajectories ``sample_trajectories`` draws, from given noise: row i orders the leaves by
+    ``belief / noise[i]`` (``noise``: (count, leaves) standard exponentials) and keeps the first
+    min(horizon, positive leaves). Split out so two planners can consume the same draws."""
+    belief = np.asarray(belief, dtype=float)
+    noise = np.asarray(noise, dtype=float)
+    if noise.ndim != 2 or noise.shape[1] != belief.size or noise.shape[0] < 1:
+        raise RolloutError(f"noise of shape {noise.shape} does not fit {belief.size} leaves")
+    if horizon < 1:
+        raise RolloutError(f"horizon ({horizon}) must be >= 1")
+    positive = int(np.count_nonzero(belief))
+    if positive == 0:
+        raise RolloutError("belief has no positive entry")
     k = min(horizon, positive)
     leaves = belief.size
+    count = noise.shape[0]
     # keys = b / E orders like log b + Gumbel; zero-belief leaves get key 0 and are never in the top k.
-    keys = belief / rng.standard_exponential(size=(count, leaves))
+    keys = belief / noise
     rows = np.arange(count)[:, None]
     top = np.argpartition(keys, leaves - k, axis=1)[:, leaves - k :] if k < leaves else np.broadcast_to(np.arange(leaves), (count, leaves))
     order = np.argsort(keys[rows, top], axis=1)[:, ::-1]  # keys are continuous: no ties in the top k
@@ -109,6 +126,14 @@ def trajectory_values(
     return steps.sum(axis=1)
 
 
+def rollout_values(
+    trajectories: np.ndarray, belief: np.ndarray, start: int, distance: DistanceFn, eta_per_m: float
+) -> np.ndarray:
+    """``trajectory_values`` from the robot's point ``start``, NaN (cannot occur, but be safe) as -inf."""
+    values = trajectory_values(trajectories, belief, step_distances(trajectories, start, distance), eta_per_m)
+    return np.where(np.isnan(values), -np.inf, values)
+
+
 @dataclass(frozen=True)
 class RolloutResult:
     """The best sampled trajectory of one belief."""
@@ -137,8 +162,7 @@ def best_rollout(
     but be safe) rank below everything.
     """
     sampled = sample_trajectories(belief, trajectories, horizon, rng)
-    values = trajectory_values(sampled, belief, step_distances(sampled, start, distance), eta_per_m)
-    values = np.where(np.isnan(values), -np.inf, values)
+    values = rollout_values(sampled, belief, start, distance, eta_per_m)
     best = int(np.argmax(values))
     return RolloutResult(trajectory=sampled[best].copy(), value=float(values[best]))
 
