@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +42,7 @@ from prophec_msgs_py.ros_adapter import (
     string_msg,
 )
 from prophec_msgs_py.search import EpisodeState
+from rclpy.context import Context
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -105,8 +107,11 @@ def load_link_model(path: str) -> LinkModel:
 
 
 class PlannerNode(Node):
-    def __init__(self) -> None:
-        super().__init__(topics.PLANNER_NODE)
+    """``context``: the rclpy context to live in (None = the process default; in-process tests and
+    composition pass their own)."""
+
+    def __init__(self, context: Context | None = None) -> None:
+        super().__init__(topics.PLANNER_NODE, context=context)
         self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig)
         self.link_model = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)
@@ -140,8 +145,8 @@ class PlannerNode(Node):
             return
         try:
             planner = make_planner(request.method, request.planner, self.link_model)
-        except ValueError as exc:
-            self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {exc}", msg.data)
+        except Exception as exc:  # noqa: BLE001 (a request the factory refuses must not stop the node)
+            self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {_describe(exc)}", msg.data)
             return
         self.request, self.planner = request, planner
         self.tracker.reset(request.episode_id)
@@ -287,17 +292,22 @@ class PlannerNode(Node):
         state = SearchState(graph, robot_node, request.target, tried, k)
         try:
             decision = planner.decide(state)
+            position = graph.node(decision.leaf).stand_point
+            goal = messages.LeafGoal.from_decision(
+                decision, episode_id=request.episode_id, decision_index=k, position=position
+            )
         except NoCandidateLeaves:
             unreached = sum(1 for i in range(k) if not self.observations[i].reached)
             reason = "no untried leaf remains" + (f" ({unreached} goals were unreachable)" if unreached else "")
             self._status(EpisodeState.EXHAUSTED, reason)
             return
-        except ValueError as exc:  # PlannerError: a state the planner refuses; fail loudly, keep running
-            self.errors.report(topics.OBSERVATION.name, f"decision {k} impossible: {exc}")
-            self._status(EpisodeState.FAILED, f"decision {k}: {exc}")
+        except Exception as exc:  # noqa: BLE001 (any planner failure ends the episode, never the node)
+            # A state the planner refuses (PlannerError), a planner bug, a prior that cannot load, or
+            # a decision the contract rejects: fail this episode loudly and serve the next request.
+            self.get_logger().error(f"decision {k} of episode {request.episode_id} failed:\n{traceback.format_exc()}")
+            self.errors.report(topics.OBSERVATION.name, f"decision {k} impossible: {_describe(exc)}")
+            self._status(EpisodeState.FAILED, f"decision {k}: {_describe(exc)}")
             return
-        position = graph.node(decision.leaf).stand_point
-        goal = messages.LeafGoal.from_decision(decision, episode_id=request.episode_id, decision_index=k, position=position)
         self.goals[k] = goal
         self.progress_s = time.monotonic()
         stamp = self.get_clock().now().to_msg()
@@ -306,6 +316,19 @@ class PlannerNode(Node):
         self.belief_markers_pub.publish(belief_markers(graph, decision.belief, decision.leaf, stamp))
         self._status(EpisodeState.SEARCHING, f"decision {k}: {decision.leaf}")
         self.get_logger().info(messages.describe(goal))
+
+
+#: Characters of an exception's message kept in a status reason (the contract's text limit, minus
+#: room for the "decision k: " prefix).
+MAX_EXCEPTION_TEXT = messages.MAX_STRING_LENGTH - 64
+
+
+def _describe(exc: BaseException) -> str:
+    """The exception's message, with its type where the message alone would not say what happened,
+    cut to fit a status reason and made safe to encode."""
+    text = str(exc)
+    text = text if isinstance(exc, ValueError) and text else f"{type(exc).__name__}: {text}"
+    return text[:MAX_EXCEPTION_TEXT].encode("utf-8", errors="replace").decode("utf-8")
 
 
 def main() -> None:
