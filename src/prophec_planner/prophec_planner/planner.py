@@ -71,34 +71,44 @@ def is_frontier_room(graph: SceneGraph, node_id: str) -> bool:
     )
 
 
-# -- PROPHE-C -------------------------------------------------------------------------------------
+# -- completions as point sets (shared with PROPHE-C+) ---------------------------------------------
 
 
-class ProphecPlanner:
-    """PROPHE-C (see the module doc). ``prior`` implements ``priors.Prior``."""
+@dataclass(frozen=True)
+class CompletionView:
+    """One completion as a rollout sees it. Points: the known candidate leaves (candidate order), the
+    completion's hallucinated nodes (completion order), then the robot (index ``belief.size``)."""
 
-    def __init__(
-        self,
-        method: Method,
-        config: PlannerConfig,
-        prior: Prior,
-        link_model: LinkModel,
-    ) -> None:
-        self.method = Method(method)
-        self.config = config
+    points: PointSet
+    belief: np.ndarray  # (L,) over the leaf points
+    executable: np.ndarray  # (L,) candidate index each point is executed through (its anchor)
+    noise: np.ndarray  # (m, L) the draw's trajectory noise
+    plain: bool  # nothing hallucinated: the observed graph's own points and belief (shared objects)
+
+    @property
+    def robot(self) -> int:
+        return int(self.belief.size)
+
+
+@dataclass(frozen=True)
+class DecisionInputs:
+    candidates: tuple[str, ...]
+    sequence: np.random.SeedSequence
+    views: tuple[CompletionView, ...]
+
+
+class CompletionBuilder:
+    """Steps 1-3 of the module doc: candidates, g completions (``sampling.draw_completions``) and
+    each completion's belief and points, as array overlays on the observed graph."""
+
+    def __init__(self, prior: Prior, link_model: LinkModel) -> None:
         self.prior = prior
         self.tables = HallucinationTables(link_model)
         self.scorer = ContextScorer(prior)
         self._structures = StructureCache()
         self._softmax = softmax_belief
 
-    def decide(self, state: SearchState) -> Decision:
-        return self.plan(state).decision
-
-    def plan(self, state: SearchState) -> DecisionTrace:
-        """The decision with what it was computed from, per completion (see ``CompletionTrace``)."""
-        started = time.perf_counter()
-        config = self.config
+    def build(self, state: SearchState, config: PlannerConfig) -> DecisionInputs:
         sequence = decision_seed_sequence(config, state)
         candidates = untried_candidates(state)
         graph = state.graph
@@ -133,49 +143,95 @@ class ProphecPlanner:
         # cover those slots (frontier slots share no tree, so it is all zeros).
         plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((frontier_idx.size + 1,) * 2))
         plain_belief = self._softmax(known_logits, config.temperature)
+        plain_executable = np.arange(count)
         draws = draw_completions(
             self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence
         )
-
-        traces: list[CompletionTrace] = []
-        belief_sum = np.zeros(count)
-        plain_executable = np.arange(count)
+        views = []
         for draw in draws:
             completion = draw.completion
             if completion.size == 0 or vocabulary is None:
-                points, belief, executable = plain_points, plain_belief, plain_executable
-            else:
-                hallucinated = (
-                    metric.port[known[frontier_idx[completion.anchor]]],
-                    completion.offset,
-                    np.where(completion.is_room, -1, metric.group_count + completion.slot),
-                    completion.slot,
-                    completion.positions,
-                )
-                points = _point_set(known_points, robot_points, hallucinated, metric, completion.slot_shared)
-                belief = self._softmax(
-                    _completion_logits(known_logits, frontier_idx, completion, vocabulary), config.temperature
-                )
-                executable = np.concatenate([plain_executable, frontier_idx[completion.anchor]])
-            trajectories = top_k_trajectories(belief, draw.noise, config.horizon)
-            # the robot is the last point
-            values = rollout_values(trajectories, belief, belief.size, points.pair_distance, config.eta_per_m)
+                views.append(CompletionView(plain_points, plain_belief, plain_executable, draw.noise, True))
+                continue
+            hallucinated = (
+                metric.port[known[frontier_idx[completion.anchor]]],
+                completion.offset,
+                np.where(completion.is_room, -1, metric.group_count + completion.slot),
+                completion.slot,
+                completion.positions,
+            )
+            points = _point_set(known_points, robot_points, hallucinated, metric, completion.slot_shared)
+            belief = self._softmax(
+                _completion_logits(known_logits, frontier_idx, completion, vocabulary), config.temperature
+            )
+            executable = np.concatenate([plain_executable, frontier_idx[completion.anchor]])
+            views.append(CompletionView(points, belief, executable, draw.noise, False))
+        return DecisionInputs(candidates, sequence, tuple(views))
+
+
+def mean_belief(inputs: DecisionInputs) -> dict[str, float]:
+    """Belief mass each candidate stands for (a hallucinated node's credited to its anchor),
+    averaged over the completions (see the module doc)."""
+    count = len(inputs.candidates)
+    total = np.zeros(count)
+    for view in inputs.views:
+        total += np.bincount(view.executable, weights=view.belief, minlength=count)
+    return dict(zip(inputs.candidates, (total / len(inputs.views)).tolist()))
+
+
+# -- PROPHE-C -------------------------------------------------------------------------------------
+
+
+class ProphecPlanner:
+    """PROPHE-C (see the module doc). ``prior`` implements ``priors.Prior``."""
+
+    def __init__(
+        self,
+        method: Method,
+        config: PlannerConfig,
+        prior: Prior,
+        link_model: LinkModel,
+    ) -> None:
+        self.method = Method(method)
+        self.config = config
+        self.prior = prior
+        self.completions = CompletionBuilder(prior, link_model)
+
+    @property
+    def tables(self) -> HallucinationTables:
+        return self.completions.tables
+
+    @property
+    def scorer(self) -> ContextScorer:
+        return self.completions.scorer
+
+    def decide(self, state: SearchState) -> Decision:
+        return self.plan(state).decision
+
+    def plan(self, state: SearchState) -> DecisionTrace:
+        """The decision with what it was computed from, per completion (see ``CompletionTrace``)."""
+        started = time.perf_counter()
+        config = self.config
+        inputs = self.completions.build(state, config)
+        candidates = inputs.candidates
+        traces: list[CompletionTrace] = []
+        for view in inputs.views:
+            trajectories = top_k_trajectories(view.belief, view.noise, config.horizon)
+            values = rollout_values(trajectories, view.belief, view.robot, view.points.pair_distance, config.eta_per_m)
             best = int(np.argmax(values))
-            traces.append(CompletionTrace(belief, executable, trajectories, values, best))
-            belief_sum += np.bincount(executable, weights=belief, minlength=count)
+            traces.append(CompletionTrace(view.belief, view.executable, trajectories, values, best))
 
         first = [trace.first_action for trace in traces]
         best_values = [trace.best_value for trace in traces]
-        leaf = _mode(first, best_values, candidates)
-        mean_belief = belief_sum / config.hallucinations
+        leaf = mode_of_first_actions(first, best_values, candidates)
         decision = Decision(
             leaf=candidates[leaf],
             method=self.method,
-            belief=dict(zip(candidates, mean_belief.tolist())),
+            belief=mean_belief(inputs),
             first_actions=tuple(candidates[i] for i in first),
             best_values=tuple(best_values),
             planning_time_s=time.perf_counter() - started,
-            seed=derived_seed(sequence),
+            seed=derived_seed(inputs.sequence),
         )
         return DecisionTrace(decision, candidates, tuple(traces))
 
@@ -251,7 +307,7 @@ def _completion_logits(
     return np.concatenate([logits, np.where(completion.is_room, room_logits, furniture_logits)])
 
 
-def _mode(first: Sequence[int], values: Sequence[float], candidates: Sequence[str]) -> int:
+def mode_of_first_actions(first: Sequence[int], values: Sequence[float], candidates: Sequence[str]) -> int:
     """Most frequent first action; ties: highest summed best value, then lowest leaf id."""
     tally: dict[int, list[float]] = {}
     for action, value in zip(first, values):
