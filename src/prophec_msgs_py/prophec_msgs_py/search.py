@@ -12,7 +12,7 @@ from enum import Enum
 
 
 class Method(str, Enum):
-    """Search methods: PROPHE-C with a prior, and the paper's baselines."""
+    """Search methods: PROPHE-C with a prior, PROPHE-C+ (``prophec_plus_<prior>``), the paper's baselines."""
 
     RANDOM = "random"
     GREEDY_DOMAIN = "greedy_domain"
@@ -21,6 +21,8 @@ class Method(str, Enum):
     PROPHEC_SM = "prophec_sm"
     PROPHEC_MD = "prophec_md"
     PROPHEC_DOMAIN = "prophec_domain"
+    PROPHEC_PLUS_SM = "prophec_plus_sm"
+    PROPHEC_PLUS_DOMAIN = "prophec_plus_domain"
 
 
 class Scenario(str, Enum):

@@ -9,6 +9,7 @@ from prophec_msgs_py.search import Method, PlannerConfig
 from prophec_planner import baselines, priors
 from prophec_planner.decision import SearchPlanner
 from prophec_planner.planner import PROPHEC_METHODS, ProphecPlanner
+from prophec_planner.prophec_plus import PROPHEC_PLUS_METHODS, ProphecPlusPlanner
 
 
 def make_planner(method: Method | str, config: PlannerConfig, link_model: LinkModel | None = None) -> SearchPlanner:
@@ -21,11 +22,15 @@ def make_planner(method: Method | str, config: PlannerConfig, link_model: LinkMo
     if method is Method.RANDOM:
         return baselines.RandomPlanner(config)
     kind = priors.prior_for_method(method)
-    needs_model = method in PROPHEC_METHODS or kind is priors.PriorKind.DOMAIN
+    hallucinates = method in PROPHEC_METHODS or method in PROPHEC_PLUS_METHODS
+    needs_model = hallucinates or kind is priors.PriorKind.DOMAIN
     if link_model is None and needs_model:
         link_model = default_link_model()
     prior = priors.make_prior(kind, link_model, config.similarity_scale)
     if method in PROPHEC_METHODS:
         assert link_model is not None
         return ProphecPlanner(method, config, prior, link_model)
+    if method in PROPHEC_PLUS_METHODS:
+        assert link_model is not None
+        return ProphecPlusPlanner(method, config, prior, link_model)
     return baselines.GreedyPlanner(method, config, prior)

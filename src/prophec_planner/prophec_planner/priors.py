@@ -391,6 +391,8 @@ _METHOD_PRIOR: Mapping[Method, PriorKind] = {
     Method.PROPHEC_SM: PriorKind.SPACY_SM,
     Method.GREEDY_LANG_MD: PriorKind.SPACY_MD,
     Method.PROPHEC_MD: PriorKind.SPACY_MD,
+    Method.PROPHEC_PLUS_SM: PriorKind.SPACY_SM,
+    Method.PROPHEC_PLUS_DOMAIN: PriorKind.DOMAIN,
 }
 
 
