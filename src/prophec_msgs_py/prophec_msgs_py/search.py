@@ -14,7 +14,7 @@ from prophec_msgs_py.scene_graph import LeafRule
 
 
 class Method(str, Enum):
-    """Search methods: PROPHE-C with a prior, and the paper's baselines."""
+    """Search methods: PROPHE-C with a prior, PROPHE-C+ (``prophec_plus_<prior>``), the paper's baselines."""
 
     RANDOM = "random"
     GREEDY_DOMAIN = "greedy_domain"
@@ -25,6 +25,10 @@ class Method(str, Enum):
     PROPHEC_GLOVE = "prophec_glove"
     PROPHEC_MINILM = "prophec_minilm"
     PROPHEC_DOMAIN = "prophec_domain"
+    PROPHEC_PLUS_SM = "prophec_plus_sm"
+    PROPHEC_PLUS_GLOVE = "prophec_plus_glove"
+    PROPHEC_PLUS_MINILM = "prophec_plus_minilm"
+    PROPHEC_PLUS_DOMAIN = "prophec_plus_domain"
 
 
 class Scenario(str, Enum):

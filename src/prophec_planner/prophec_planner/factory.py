@@ -10,6 +10,7 @@ from prophec_planner import baselines, priors
 from prophec_planner.decision import SearchPlanner
 from prophec_planner.methods import PlannerFamily, method_spec
 from prophec_planner.planner import ProphecPlanner
+from prophec_planner.prophec_plus import ProphecPlusPlanner
 
 
 def make_planner(
@@ -28,7 +29,8 @@ def make_planner(
     spec = method_spec(method)
     if spec.planner is PlannerFamily.RANDOM:
         return baselines.RandomPlanner(config)
-    needs_model = spec.planner is PlannerFamily.PROPHEC or spec.prior is priors.PriorKind.DOMAIN
+    hallucinates = spec.planner in (PlannerFamily.PROPHEC, PlannerFamily.PROPHEC_PLUS)
+    needs_model = hallucinates or spec.prior is priors.PriorKind.DOMAIN
     if link_model is None and needs_model:
         link_model = default_link_model()
     if prior is None:
@@ -36,4 +38,7 @@ def make_planner(
     if spec.planner is PlannerFamily.PROPHEC:
         assert link_model is not None
         return ProphecPlanner(method, config, prior, link_model)
+    if spec.planner is PlannerFamily.PROPHEC_PLUS:
+        assert link_model is not None
+        return ProphecPlusPlanner(method, config, prior, link_model)
     return baselines.GreedyPlanner(method, config, prior)

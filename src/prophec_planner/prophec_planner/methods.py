@@ -21,7 +21,8 @@ class PlannerFamily(str, Enum):
 
     RANDOM = "random"
     GREEDY = "greedy"  # maximum likelihood of the prior's belief
-    PROPHEC = "prophec"  # hallucination + rollouts
+    PROPHEC = "prophec"  # hallucination + rollouts (the paper's rule)
+    PROPHEC_PLUS = "prophec_plus"  # hallucination + expected-travel look-ahead (``prophec_plus``)
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,10 @@ METHODS: Mapping[Method, MethodSpec] = {
     Method.PROPHEC_GLOVE: MethodSpec(PlannerFamily.PROPHEC, PriorKind.GLOVE),
     Method.PROPHEC_MINILM: MethodSpec(PlannerFamily.PROPHEC, PriorKind.MINILM),
     Method.PROPHEC_DOMAIN: MethodSpec(PlannerFamily.PROPHEC, PriorKind.DOMAIN),
+    Method.PROPHEC_PLUS_SM: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.SPACY_SM),
+    Method.PROPHEC_PLUS_GLOVE: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.GLOVE),
+    Method.PROPHEC_PLUS_MINILM: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.MINILM),
+    Method.PROPHEC_PLUS_DOMAIN: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.DOMAIN),
 }
 
 
@@ -54,6 +59,11 @@ def method_spec(method: Method | str) -> MethodSpec:
 def prior_for_method(method: Method | str) -> PriorKind:
     """The prior a search method uses."""
     return method_spec(method).prior
+
+
+def hallucinating_methods() -> frozenset[Method]:
+    """The methods that hallucinate completions (PROPHE-C and PROPHE-C+ on every prior)."""
+    return frozenset(m for m, s in METHODS.items() if s.planner in (PlannerFamily.PROPHEC, PlannerFamily.PROPHEC_PLUS))
 
 
 def methods_with_prior(kind: PriorKind | str, planner: PlannerFamily | None = None) -> tuple[Method, ...]:

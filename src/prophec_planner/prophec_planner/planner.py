@@ -31,6 +31,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -45,15 +46,17 @@ from prophec_planner.decision import (
     derived_seed,
     untried_candidates,
 )
-from prophec_planner.hallucination import Completion, HallucinationTables, hallucinate
+from prophec_planner.hallucination import Completion, HallucinationTables
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
-from prophec_planner.rollout import GraphMetric, PointSet, best_rollout
+from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
+from prophec_planner.sampling import draw_completions
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
 
 LOG = logging.getLogger(__name__)
+
 
 def is_frontier_room(graph: SceneGraph, node_id: str) -> bool:
     """A room whose contents were never observed: unexplored, no known children, no known doorways
@@ -67,32 +70,46 @@ def is_frontier_room(graph: SceneGraph, node_id: str) -> bool:
     )
 
 
-# -- PROPHE-C -------------------------------------------------------------------------------------
+# -- completions as point sets (shared with PROPHE-C+) ---------------------------------------------
 
 
-class ProphecPlanner:
-    """PROPHE-C (see the module doc). ``prior`` implements ``priors.Prior``."""
+@dataclass(frozen=True)
+class CompletionView:
+    """One completion as a rollout sees it. Points: the known candidate leaves (candidate order), the
+    completion's hallucinated nodes (completion order), then the robot (index ``belief.size``)."""
 
-    def __init__(
-        self,
-        method: Method,
-        config: PlannerConfig,
-        prior: Prior,
-        link_model: LinkModel,
-    ) -> None:
-        self.method = Method(method)
-        self.config = config
+    points: PointSet
+    belief: np.ndarray  # (L,) over the leaf points
+    executable: np.ndarray  # (L,) candidate index each point is executed through (its anchor)
+    noise: np.ndarray  # (m, L) the draw's trajectory noise
+    plain: bool  # nothing hallucinated: the observed graph's own points and belief (shared objects)
+
+    @property
+    def robot(self) -> int:
+        return int(self.belief.size)
+
+
+@dataclass(frozen=True)
+class DecisionInputs:
+    candidates: tuple[str, ...]
+    sequence: np.random.SeedSequence
+    views: tuple[CompletionView, ...]
+
+
+class CompletionBuilder:
+    """Steps 1-3 of the module doc: candidates, g completions (``sampling.draw_completions``) and
+    each completion's belief and points, as array overlays on the observed graph."""
+
+    def __init__(self, prior: Prior, link_model: LinkModel) -> None:
         self.prior = prior
         self.tables = HallucinationTables(link_model)
         self.scorer = ContextScorer(prior)
         self._structures = StructureCache()
         self._softmax = softmax_belief
 
-    def decide(self, state: SearchState) -> Decision:
-        started = time.perf_counter()
-        config = self.config
+    def build(self, state: SearchState, config: PlannerConfig) -> DecisionInputs:
         sequence = decision_seed_sequence(config, state)
-        candidates = untried_candidates(state, self.config.leaf_rule)
+        candidates = untried_candidates(state, config.leaf_rule)
         graph = state.graph
         structure = self._structures.get(graph)
         metric = structure.metric
@@ -121,60 +138,133 @@ class ProphecPlanner:
         )
         one = slice(robot, robot + 1)
         robot_points = (metric.port[one], metric.offset[one], metric.group[one], np.full(1, -1), metric.positions[one])
-        plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((1, 1)))
+        # Frontier rooms carry their slot index even when a completion adds nothing: the matrix must
+        # cover those slots (frontier slots share no tree, so it is all zeros).
+        plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((frontier_idx.size + 1,) * 2))
         plain_belief = self._softmax(known_logits, config.temperature)
-
-        first: list[int] = []
-        values: list[float] = []
-        belief_sum = np.zeros(count)
-        for child in sequence.spawn(config.hallucinations):
-            rng = np.random.default_rng(child)
-            completion = hallucinate(self.tables, frontier_rows, frontier_positions, structure.room_count, config, rng)
+        plain_executable = np.arange(count)
+        draws = draw_completions(
+            self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence
+        )
+        views = []
+        for draw in draws:
+            completion = draw.completion
             if completion.size == 0 or vocabulary is None:
-                points, belief, executable = plain_points, plain_belief, None
-            else:
-                hallucinated = (
-                    metric.port[known[frontier_idx[completion.anchor]]],
-                    completion.offset,
-                    np.where(completion.is_room, -1, metric.group_count + completion.slot),
-                    completion.slot,
-                    completion.positions,
-                )
-                points = _point_set(known_points, robot_points, hallucinated, metric, completion.slot_shared)
-                belief = self._softmax(
-                    _completion_logits(known_logits, frontier_idx, completion, vocabulary), config.temperature
-                )
-                if config.leaf_rule is LeafRule.PAPER:
-                    belief = paper_leaf_belief(belief, count, frontier_idx, completion)
-                executable = np.concatenate([np.arange(count), frontier_idx[completion.anchor]])
-            result = best_rollout(
-                belief,
-                belief.size,  # the robot is the last point
-                points.pair_distance,
-                trajectories=config.trajectories,
-                horizon=config.horizon,
-                eta_per_m=config.eta_per_m,
-                rng=rng,
+                views.append(CompletionView(plain_points, plain_belief, plain_executable, draw.noise, True))
+                continue
+            hallucinated = (
+                metric.port[known[frontier_idx[completion.anchor]]],
+                completion.offset,
+                np.where(completion.is_room, -1, metric.group_count + completion.slot),
+                completion.slot,
+                completion.positions,
             )
-            values.append(result.value)
-            if executable is None:
-                first.append(result.first_action)
-                belief_sum += belief
-            else:
-                first.append(int(executable[result.first_action]))
-                belief_sum += np.bincount(executable, weights=belief, minlength=count)
+            points = _point_set(known_points, robot_points, hallucinated, metric, completion.slot_shared)
+            belief = self._softmax(
+                _completion_logits(known_logits, frontier_idx, completion, vocabulary), config.temperature
+            )
+            if config.leaf_rule is LeafRule.PAPER:
+                belief = paper_leaf_belief(belief, count, frontier_idx, completion)
+            executable = np.concatenate([plain_executable, frontier_idx[completion.anchor]])
+            views.append(CompletionView(points, belief, executable, draw.noise, False))
+        return DecisionInputs(candidates, sequence, tuple(views))
 
-        leaf = _mode(first, values, candidates)
-        mean_belief = belief_sum / config.hallucinations
-        return Decision(
+
+def mean_belief(inputs: DecisionInputs) -> dict[str, float]:
+    """Belief mass each candidate stands for (a hallucinated node's credited to its anchor),
+    averaged over the completions (see the module doc)."""
+    count = len(inputs.candidates)
+    total = np.zeros(count)
+    for view in inputs.views:
+        total += np.bincount(view.executable, weights=view.belief, minlength=count)
+    return dict(zip(inputs.candidates, (total / len(inputs.views)).tolist()))
+
+
+# -- PROPHE-C -------------------------------------------------------------------------------------
+
+
+class ProphecPlanner:
+    """PROPHE-C (see the module doc). ``prior`` implements ``priors.Prior``."""
+
+    def __init__(
+        self,
+        method: Method,
+        config: PlannerConfig,
+        prior: Prior,
+        link_model: LinkModel,
+    ) -> None:
+        self.method = Method(method)
+        self.config = config
+        self.prior = prior
+        self.completions = CompletionBuilder(prior, link_model)
+
+    @property
+    def tables(self) -> HallucinationTables:
+        return self.completions.tables
+
+    @property
+    def scorer(self) -> ContextScorer:
+        return self.completions.scorer
+
+    def decide(self, state: SearchState) -> Decision:
+        return self.plan(state).decision
+
+    def plan(self, state: SearchState) -> DecisionTrace:
+        """The decision with what it was computed from, per completion (see ``CompletionTrace``)."""
+        started = time.perf_counter()
+        config = self.config
+        inputs = self.completions.build(state, config)
+        candidates = inputs.candidates
+        traces: list[CompletionTrace] = []
+        for view in inputs.views:
+            trajectories = top_k_trajectories(view.belief, view.noise, config.horizon)
+            values = rollout_values(trajectories, view.belief, view.robot, view.points.pair_distance, config.eta_per_m)
+            best = int(np.argmax(values))
+            traces.append(CompletionTrace(view.belief, view.executable, trajectories, values, best))
+
+        first = [trace.first_action for trace in traces]
+        best_values = [trace.best_value for trace in traces]
+        leaf = mode_of_first_actions(first, best_values, candidates)
+        decision = Decision(
             leaf=candidates[leaf],
             method=self.method,
-            belief=dict(zip(candidates, mean_belief.tolist())),
+            belief=mean_belief(inputs),
             first_actions=tuple(candidates[i] for i in first),
-            best_values=tuple(values),
+            best_values=tuple(best_values),
             planning_time_s=time.perf_counter() - started,
-            seed=derived_seed(sequence),
+            seed=derived_seed(inputs.sequence),
         )
+        return DecisionTrace(decision, candidates, tuple(traces))
+
+
+@dataclass(frozen=True)
+class CompletionTrace:
+    """What one completion contributed: its points are the known candidate leaves (in candidate
+    order) followed by the completion's hallucinated nodes (in completion order)."""
+
+    belief: np.ndarray  # (L,) belief over the points
+    executable: np.ndarray  # (L,) candidate index each point is executed through (its anchor)
+    trajectories: np.ndarray  # (m, k) point indices
+    values: np.ndarray  # (m,) trajectory values
+    best: int  # row of the best trajectory (the first among equal values)
+
+    @property
+    def first_action(self) -> int:
+        """Candidate index of the best trajectory's first step (a hallucinated one via its anchor)."""
+        return int(self.executable[self.trajectories[self.best, 0]])
+
+    @property
+    def best_value(self) -> float:
+        return float(self.values[self.best])
+
+
+@dataclass(frozen=True)
+class DecisionTrace:
+    """A decision and, per completion, the belief, trajectories and values it was made from."""
+
+    decision: Decision
+    candidates: tuple[str, ...]
+    completions: tuple[CompletionTrace, ...]
 
 
 def paper_leaf_belief(belief: np.ndarray, known: int, frontier_idx: np.ndarray, completion: Completion) -> np.ndarray:
@@ -235,7 +325,7 @@ def _completion_logits(
     return np.concatenate([logits, np.where(completion.is_room, room_logits, furniture_logits)])
 
 
-def _mode(first: Sequence[int], values: Sequence[float], candidates: Sequence[str]) -> int:
+def mode_of_first_actions(first: Sequence[int], values: Sequence[float], candidates: Sequence[str]) -> int:
     """Most frequent first action; ties: highest summed best value, then lowest leaf id."""
     tally: dict[int, list[float]] = {}
     for action, value in zip(first, values):

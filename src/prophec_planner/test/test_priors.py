@@ -420,14 +420,19 @@ def test_prior_for_method_covers_every_method() -> None:
         Method.PROPHEC_GLOVE: PriorKind.GLOVE,
         Method.GREEDY_LANG_MINILM: PriorKind.MINILM,
         Method.PROPHEC_MINILM: PriorKind.MINILM,
+        Method.PROPHEC_PLUS_SM: PriorKind.SPACY_SM,
+        Method.PROPHEC_PLUS_GLOVE: PriorKind.GLOVE,
+        Method.PROPHEC_PLUS_MINILM: PriorKind.MINILM,
+        Method.PROPHEC_PLUS_DOMAIN: PriorKind.DOMAIN,
     }
     assert {m: prior_for_method(m) for m in Method} == expected
     assert prior_for_method("prophec_minilm") is PriorKind.MINILM
     with pytest.raises(PriorInputError):
         prior_for_method("teleport")
-    # The name says the family: prophec_* are PROPHE-C, greedy_* greedy, random random.
+    # The name says the family: prophec_plus_* are PROPHE-C+, prophec_* PROPHE-C, greedy_* greedy.
     for method, spec in METHODS.items():
-        assert method.value.split("_")[0] == spec.planner.value
+        family = "prophec_plus" if method.value.startswith("prophec_plus_") else method.value.split("_")[0]
+        assert family == spec.planner.value
     assert methods_with_prior("glove", PlannerFamily.PROPHEC) == (Method.PROPHEC_GLOVE,)
 
 

@@ -23,8 +23,7 @@ from typing import Any
 import numpy as np
 
 from prophec_msgs_py.search import Method
-from prophec_planner.planner import PROPHEC_METHODS
-from prophec_planner.priors import prior_for_method
+from prophec_planner.methods import hallucinating_methods, prior_for_method
 
 from prophec_sim.evaluation.bootstrap import BOOTSTRAP_RESAMPLES, Estimate, bootstrap_mean
 
@@ -54,7 +53,7 @@ def _prior_of(method: str) -> str | None:
 
 
 def _is_prophec(method: str) -> bool:
-    return method in {m.value for m in PROPHEC_METHODS}
+    return method in {m.value for m in hallucinating_methods()}
 
 
 def greedy_reference(method: str, methods: Sequence[str]) -> str | None:
