@@ -37,11 +37,11 @@ LATE_MESSAGE_TIMEOUT_S = 5.0
 KILL_SPEED_MPS = 3.0
 #: Topics the recorder must hear a publisher on before the request goes out (the request's own
 #: publisher is the probe's, created when the request is sent: latched, so a late match is harmless).
-NODE_TOPICS = [t.name for t in topics.ALL_TOPICS if t not in (topics.SEARCH_REQUEST,)]
+NODE_TOPICS = [t.resolved() for t in topics.ALL_TOPICS if t not in topics.USER_TOPICS]
 #: Subscribers of the search request before it is sent: sim, planner, executor, recorder.
 REQUEST_SUBSCRIBERS = 4
 PLAYER_TIMEOUT_S = 90.0
-PLAYED_INPUTS = [topics.SEARCH_REQUEST.name, topics.SCENE_GRAPH.name, topics.OBSERVATION.name]
+PLAYED_INPUTS = [topics.SEARCH_REQUEST.resolved(), topics.SCENE_GRAPH.resolved(), topics.OBSERVATION.resolved()]
 
 SIM = "prophec_sim.nodes.sim_node"
 EXECUTOR = "prophec_sim.nodes.executor_node"
@@ -124,13 +124,13 @@ def test_recorded_bag_is_a_standard_rosbag2_mcap_bag(recorded: Recorded) -> None
     assert (recorded.bag / "metadata.yaml").is_file() and (recorded.bag / "bag-1.mcap").is_file()
     with Reader(recorded.bag) as reader:
         by_topic = {c.topic: c for c in reader.connections}
-        assert set(by_topic) == {t.name for t in topics.ALL_TOPICS}
-        leaf = by_topic[topics.LEAF_GOAL.name]
+        assert set(by_topic) == {t.resolved() for t in topics.ALL_TOPICS}
+        leaf = by_topic[topics.LEAF_GOAL.resolved()]
         assert leaf.msgtype == "std_msgs/msg/String" and leaf.msgdef.data.strip() == "string data"
         assert leaf.digest.startswith("RIHS01_")
         qos = leaf.ext.offered_qos_profiles[0]
         assert (qos.durability.name, qos.reliability.name, qos.depth) == ("TRANSIENT_LOCAL", "RELIABLE", 1)
-        assert by_topic[topics.ROBOT_POSE.name].ext.offered_qos_profiles[0].durability.name == "VOLATILE"
+        assert by_topic[topics.ROBOT_POSE.resolved()].ext.offered_qos_profiles[0].durability.name == "VOLATILE"
         raw = next(raw for conn, _, raw in reader.messages(connections=[leaf]))
         count = reader.message_count
     decoded = messages.decode(deserialize_message(raw, String).data, messages.LeafGoal)  # rclpy reads our CDR
@@ -163,12 +163,12 @@ def test_info_reports_the_episode(recorded: Recorded, capsys: pytest.CaptureFixt
     assert episode["goals"] == [recorded.goals[i].node_id for i in sorted(recorded.goals)]
     assert episode["outcome"] == "found" and episode["found_at"] == recorded.status.found_at
     counts = {name: entry["count"] for name, entry in summary["topics"].items()}
-    assert counts[topics.SEARCH_REQUEST.name] == 1
-    assert counts[topics.OBSERVATION.name] == len(recorded.observations)
-    assert counts[topics.SCENE_GRAPH.name] == 1 + len(recorded.observations)  # snapshot + one delta per check
-    assert counts[topics.MAP.name] == 1
-    for name in (topics.LEAF_GOAL.name, topics.ARRIVAL.name, topics.OBSERVATION.name, topics.SCENE_GRAPH.name):
-        assert counts[name] == recorded.seen[name], name  # the recorder got what the probe got
+    assert counts[topics.SEARCH_REQUEST.resolved()] == 1
+    assert counts[topics.OBSERVATION.resolved()] == len(recorded.observations)
+    assert counts[topics.SCENE_GRAPH.resolved()] == 1 + len(recorded.observations)  # snapshot + one delta per check
+    assert counts[topics.MAP.resolved()] == 1
+    for spec in (topics.LEAF_GOAL, topics.ARRIVAL, topics.OBSERVATION, topics.SCENE_GRAPH):
+        assert counts[spec.resolved()] == recorded.seen[spec.name], spec.name  # the recorder got what the probe got
     assert summary["duration_s"] > 0 and episode["duration_s"] > 0
     code, text, _ = run_cli("info", recorded.bag, capsys=capsys)
     assert code == 0
@@ -211,7 +211,7 @@ def test_verify_detects_a_doctored_goal(recorded: Recorded, tmp_path: Path, caps
     fake = replace(real, node_id=fake_leaf)
 
     def doctor(item: storage.BagMessage) -> storage.BagMessage:
-        if item.topic == topics.LEAF_GOAL.name and messages.decode(item.text()) == real:
+        if item.topic == topics.LEAF_GOAL.resolved() and messages.decode(item.text()) == real:
             return item.with_text(messages.encode(fake))
         return item
 
@@ -236,7 +236,7 @@ def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Reco
     probe = Probe("probe_play")
     try:
         planner = group.start(PLANNER, "planner")
-        assert probe.spin_until(lambda: probe.node.count_subscribers(topics.SEARCH_REQUEST.name) >= 1,
+        assert probe.spin_until(lambda: probe.node.count_subscribers(topics.SEARCH_REQUEST.resolved()) >= 1,
                                 STARTUP_TIMEOUT_S), planner.output()
         argv = [sys.executable, "-m", "prophec_sim.bags.cli", "play", str(recorded.bag), "--topics", *PLAYED_INPUTS,
                 "--lockstep", "--wait-subscribers", "1", "--linger", "0.5"]
@@ -308,15 +308,15 @@ def test_bag_without_the_expected_topics(tmp_path: Path, capsys: pytest.CaptureF
     _one_line_error(*run_cli("info", chatter, capsys=capsys)[::2], "none of the prophec topics", "/chatter")
     _one_line_error(*run_cli("verify", chatter, capsys=capsys)[::2], "no messages on /prophec/search_request")
     garbage = storage.write_bag(tmp_path / "garbage", [
-        storage.BagMessage(topics.SEARCH_REQUEST.name, topics.STRING, 1, storage.string_cdr("{not json")),
-        storage.BagMessage(topics.SCENE_GRAPH.name, topics.STRING, 2, storage.string_cdr("[]")),
-        storage.BagMessage(topics.LEAF_GOAL.name, topics.STRING, 3, storage.string_cdr("{}")),
+        storage.BagMessage(topics.SEARCH_REQUEST.resolved(), topics.STRING, 1, storage.string_cdr("{not json")),
+        storage.BagMessage(topics.SCENE_GRAPH.resolved(), topics.STRING, 2, storage.string_cdr("[]")),
+        storage.BagMessage(topics.LEAF_GOAL.resolved(), topics.STRING, 3, storage.string_cdr("{}")),
     ])
     _one_line_error(*run_cli("verify", garbage, capsys=capsys)[::2], "no decodable search request")
     code, out, _ = run_cli("info", garbage, "--json", capsys=capsys)
-    assert code == 0 and json.loads(out)["undecodable"] == {t: 1 for t in (topics.SEARCH_REQUEST.name,
-                                                                            topics.SCENE_GRAPH.name,
-                                                                            topics.LEAF_GOAL.name)}
+    assert code == 0 and json.loads(out)["undecodable"] == {t: 1 for t in (topics.SEARCH_REQUEST.resolved(),
+                                                                            topics.SCENE_GRAPH.resolved(),
+                                                                            topics.LEAF_GOAL.resolved())}
     _one_line_error(*run_cli("play", chatter, "--topics", "/prophec/leaf_goal", capsys=capsys)[::2], "not in the bag")
     _one_line_error(*run_cli("verify", chatter, "--set", "bogus=1", capsys=capsys)[::2], "--set 'bogus=1'")
     _one_line_error(*run_cli("record", chatter, capsys=capsys)[::2], "exists already")

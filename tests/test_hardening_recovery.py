@@ -84,7 +84,7 @@ def test_relay_config_rejects_bad_values() -> None:
     with pytest.raises(ValueError, match="no prophec topic 'scene'"):
         RelayConfig(topics="scene").validate()
     with pytest.raises(ValueError, match="loop"):
-        RelayConfig(from_namespace="/prophec").validate()
+        RelayConfig(from_namespace="prophec").validate()
     assert RelayConfig().validate().suffixes() == ("scene_graph", "observation", "leaf_goal", "arrival")
 
 

@@ -66,7 +66,7 @@ def test_parameter_files_match_the_node_configs() -> None:
         ((topics.SIM_NODE, SimConfig), (topics.EXECUTOR_NODE, ExecutorConfig), (topics.PLANNER_NODE, PlannerNodeConfig)),
     ):
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        params = data[f"/{node_name}"]["ros__parameters"]
+        params = data["/**"]["ros__parameters"]  # applies under any namespace and node name
         assert set(params) == set(cls.__dataclass_fields__), key
         assert cls(**params).validate() is not None
 

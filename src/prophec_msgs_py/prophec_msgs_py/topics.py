@@ -37,12 +37,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
-#: Namespace of every prophec topic.
-NAMESPACE = "/prophec"
+#: Prefix of every prophec topic. Relative (no leading ``/``): a node in namespace ``/robot1`` resolves
+#: ``prophec/scene_graph`` to ``/robot1/prophec/scene_graph``, so ``--ros-args -r __ns:=/robot1`` moves
+#: a whole suite and two robots share one domain without cross-talk. In the root namespace the
+#: resolved names are ``/prophec/...`` (what bags record).
+NAMESPACE = "prophec"
 
-#: Namespace a lossy-link test moves the real publishers to (``prophec_sim.hardening.lossy_relay``
+#: Prefix a lossy-link test moves the real publishers to (``prophec_sim.hardening.lossy_relay``
 #: forwards ``RAW_NAMESPACE/<suffix>`` to ``NAMESPACE/<suffix>``, dropping a share of messages).
-RAW_NAMESPACE = "/prophec_raw"
+RAW_NAMESPACE = "prophec_raw"
+
+#: The ROS root namespace.
+ROOT_NAMESPACE = "/"
 
 #: Frame of every pose, path, map and marker.
 MAP_FRAME_ID = "map"
@@ -91,7 +97,7 @@ STREAM = QosSpec(STREAM_DEPTH, Reliability.RELIABLE, Durability.VOLATILE)
 
 @dataclass(frozen=True)
 class TopicSpec:
-    """One topic: full name, ROS message type (``pkg/msg/Type``), payload and QoS."""
+    """One topic: relative name (``prophec/<suffix>``), ROS message type (``pkg/msg/Type``), payload, QoS."""
 
     name: str
     ros_type: str
@@ -99,13 +105,47 @@ class TopicSpec:
     payload: str = ""  # prophec_msgs_py.messages class carried as JSON in std_msgs/String, if any
     doc: str = ""
 
+    def resolved(self, namespace: str = ROOT_NAMESPACE) -> str:
+        """The full name under ``namespace`` (``/prophec/map`` in the root namespace)."""
+        return resolve(self.name, namespace)
+
+
+def validate_namespace(namespace: str) -> str:
+    """``namespace`` in canonical form (``/robot1``, ``/`` for the root); ``ValueError`` naming the fault.
+
+    The rules are ROS 2's: absolute, tokens of letters, digits and ``_`` not starting with a digit,
+    no empty token, no trailing ``/`` (except the root). A relative ``robot1`` is taken as ``/robot1``.
+    """
+    if not isinstance(namespace, str):
+        raise ValueError(f"namespace {namespace!r}: must be a string")
+    text = namespace if namespace.startswith("/") else f"/{namespace}"
+    if text == ROOT_NAMESPACE:
+        return text
+    for token in text[1:].split("/"):
+        if not token or not (token[0].isalpha() or token[0] == "_") or not all(
+            c.isascii() and (c.isalnum() or c == "_") for c in token
+        ):
+            raise ValueError(
+                f"namespace {namespace!r}: token {token!r} is not a ROS name token "
+                "(letters, digits, '_'; not empty; not starting with a digit)"
+            )
+    return text
+
+
+def resolve(name: str, namespace: str = ROOT_NAMESPACE) -> str:
+    """A relative topic name resolved under ``namespace`` the way rcl does; absolute names stay."""
+    if name.startswith("/"):
+        return name
+    ns = validate_namespace(namespace)
+    return f"/{name}" if ns == ROOT_NAMESPACE else f"{ns}/{name}"
+
 
 def _topic(suffix: str) -> str:
     return f"{NAMESPACE}/{suffix}"
 
 
 def suffix_of(topic: TopicSpec) -> str:
-    """``scene_graph`` for ``/prophec/scene_graph``."""
+    """``scene_graph`` for ``prophec/scene_graph``."""
     return topic.name[len(NAMESPACE) + 1:]
 
 
@@ -143,6 +183,10 @@ OBSERVATION = TopicSpec(
     _topic("observation"), STRING, LATCHED_HISTORY, "Observation",
     "sim -> planner: outcome of one check (found, revealed ids, graph_seq of the delta)",
 )
+CANCEL_REQUEST = TopicSpec(
+    _topic("cancel_request"), STRING, LATCHED_LAST, "CancelRequest",
+    "user -> all: stop an episode (the planner ends it as failed, the executor stops, the sim ignores it)",
+)
 EPISODE_STATUS = TopicSpec(
     _topic("episode_status"), STRING, LATCHED_LAST, "EpisodeStatus", "planner -> user: episode state",
 )
@@ -157,9 +201,12 @@ MARKERS_BELIEF = TopicSpec(
 )
 
 ALL_TOPICS: tuple[TopicSpec, ...] = (
-    SCENE_GRAPH, SNAPSHOT_REQUEST, MAP, SEARCH_REQUEST, LEAF_GOAL, GOAL_POSE, ARRIVAL, OBSERVATION,
+    SCENE_GRAPH, SNAPSHOT_REQUEST, MAP, SEARCH_REQUEST, CANCEL_REQUEST, LEAF_GOAL, GOAL_POSE, ARRIVAL, OBSERVATION,
     EPISODE_STATUS, PATH, ROBOT_POSE, ERRORS, MARKERS_SCENE_GRAPH, MARKERS_BELIEF,
 )
+
+#: Topics the user (a search client) publishes; the nodes only subscribe to them.
+USER_TOPICS: tuple[TopicSpec, ...] = (SEARCH_REQUEST, CANCEL_REQUEST)
 
 #: Node names (also the ``/<node_name>:`` keys of the parameter YAML files).
 SIM_NODE = "household_sim"

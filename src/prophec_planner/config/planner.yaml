@@ -1,6 +1,6 @@
 # Parameters of the planner node (prophec_planner.planner_node). The planner's own parameters
 # (method, horizon, trajectories, seed, ...) travel in each search request.
-/planner:
+/**:
   ros__parameters:
     # Link-model JSON for hallucination and the domain prior; '' = the built-in generator tables.
     link_model_file: ""

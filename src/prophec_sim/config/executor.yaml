@@ -1,5 +1,5 @@
 # Parameters of the executor node (prophec_sim.nodes.executor_node).
-/executor:
+/**:
   ros__parameters:
     # Driving speed along the A* path, m/s; 0 = arrive at once (tests, batch runs).
     speed_mps: 0.5

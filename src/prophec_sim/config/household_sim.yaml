@@ -1,6 +1,6 @@
 # Parameters of the household sim node (prophec_sim.nodes.sim_node). Use with
 #   --ros-args --params-file <this file>
-/household_sim:
+/**:
   ros__parameters:
     # Seed of the generated house (used when dataset_file is empty).
     house_seed: 4

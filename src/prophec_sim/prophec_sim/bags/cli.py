@@ -112,8 +112,8 @@ def _play(args: argparse.Namespace) -> int:
                                      f"(topics: {', '.join(contents.topic_types)})")
     played = list(args.topics) if args.topics else list(contents.topic_types)
     lockstep = args.lockstep
-    if lockstep and topics.LEAF_GOAL.name in played:
-        raise storage.BagError(f"--lockstep waits for the live planner's goals: leave {topics.LEAF_GOAL.name} out of --topics")
+    if lockstep and topics.LEAF_GOAL.resolved() in played:
+        raise storage.BagError(f"--lockstep waits for the live planner's goals: leave {topics.LEAF_GOAL.resolved()} out of --topics")
     items = [m for m in contents.messages if m.topic in set(played)]
     if not items:
         raise storage.MissingTopics(f"{args.bag}: no messages on {', '.join(played)}")
@@ -141,7 +141,7 @@ def _record(args: argparse.Namespace) -> int:
               flush=True)
         from prophec_sim.bags import ros_nodes as bag_nodes
 
-        return bag_nodes.record(args.out, [s.name for s in specs], args.duration, stop=stop)
+        return bag_nodes.record(args.out, [s.resolved() for s in specs], args.duration, stop=stop)
     finally:
         restore()
 

@@ -69,7 +69,7 @@ def play_schedule(items: Sequence[BagMessage], rate: float = 1.0, start_offset_s
 
 def decision_key(item: BagMessage) -> tuple[str, int] | None:
     """(episode id, decision index) of an observation message, for lock-step play; None otherwise."""
-    if item.topic != topics.OBSERVATION.name:
+    if item.topic != topics.OBSERVATION.resolved():
         return None
     try:
         payload = item.payload()

@@ -95,10 +95,11 @@ class BagRecorder:
         self._matched: dict[str, int] = {}
         for spec in specs:
             deep = spec.qos if spec.qos.depth >= EPISODE_HISTORY_DEPTH else replace(spec.qos, depth=EPISODE_HISTORY_DEPTH)
-            self._subscriptions[spec.name] = self.node.create_subscription(
-                message_class(spec.ros_type), spec.name, self._writer_for(spec.name), qos_profile(deep), raw=True,
+            name = spec.resolved()  # bags record full names (/prophec/... from the root namespace)
+            self._subscriptions[name] = self.node.create_subscription(
+                message_class(spec.ros_type), name, self._writer_for(name), qos_profile(deep), raw=True,
             )
-            self._matched[spec.name] = 0
+            self._matched[name] = 0
 
     def _writer_for(self, topic: str) -> Callable[[bytes, Any], None]:
         def write(data: bytes, info: Any) -> None:
@@ -187,14 +188,14 @@ class BagPlayer:
         self.report = PlayReport()
         self.recorded_goals: dict[tuple[str, int], str] = {}
         if lockstep:
-            for item in contents.on(topics.LEAF_GOAL.name):
+            for item in contents.on(topics.LEAF_GOAL.resolved()):
                 try:
                     goal = messages.decode(item.text(), messages.LeafGoal)
                 except messages.MessageError:
                     continue
                 self.recorded_goals.setdefault((goal.episode_id, goal.decision_index), goal.node_id)
             spec = replace(topics.LEAF_GOAL.qos, depth=EPISODE_HISTORY_DEPTH)
-            self.node.create_subscription(String, topics.LEAF_GOAL.name, self._on_goal, qos_profile(spec))
+            self.node.create_subscription(String, topics.LEAF_GOAL.resolved(), self._on_goal, qos_profile(spec))
 
     def _on_goal(self, msg: String) -> None:
         try:

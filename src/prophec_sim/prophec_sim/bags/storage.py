@@ -65,11 +65,11 @@ NS_PER_S = 1_000_000_000
 
 
 #: Topics carrying JSON contract payloads, by name.
-JSON_TOPICS: Mapping[str, TopicSpec] = {spec.name: spec for spec in topics.ALL_TOPICS if spec.payload}
+JSON_TOPICS: Mapping[str, TopicSpec] = {spec.resolved(): spec for spec in topics.ALL_TOPICS if spec.payload}
 
 
 #: Topic specs by name.
-TOPIC_SPECS: Mapping[str, TopicSpec] = {spec.name: spec for spec in topics.ALL_TOPICS}
+TOPIC_SPECS: Mapping[str, TopicSpec] = {spec.resolved(): spec for spec in topics.ALL_TOPICS}
 
 
 class BagError(Exception):
@@ -132,7 +132,8 @@ def select_topics(names: Sequence[str] | None) -> tuple[TopicSpec, ...]:
         return topics.ALL_TOPICS
     chosen = []
     for name in names:
-        full = name if name.startswith("/") else f"{topics.NAMESPACE}/{name}"
+        relative = name if name.startswith(("/", f"{topics.NAMESPACE}/")) else f"{topics.NAMESPACE}/{name}"
+        full = topics.resolve(relative)
         spec = TOPIC_SPECS.get(full)
         if spec is None:
             raise MissingTopics(f"unknown topic {name!r} (known: {', '.join(TOPIC_SPECS)})")
@@ -202,7 +203,7 @@ class BagWriter:
                                                  f"chunk_max_age_s={self._chunk_max_age_s}")
         self._open = True
         for spec in self._specs:
-            self.add_topic(spec.name, spec.ros_type, spec.qos)
+            self.add_topic(spec.resolved(), spec.ros_type, spec.qos)
 
     def add_topic(self, name: str, ros_type: str, qos: QosSpec | None = None) -> None:
         """Register a topic (its definition and QoS go into the bag); idempotent per name."""

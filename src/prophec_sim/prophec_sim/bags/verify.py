@@ -24,7 +24,7 @@ log = logging.getLogger(__name__)
 
 
 #: Topics ``verify`` needs (the planner's inputs and its recorded outputs).
-VERIFY_TOPICS = (topics.SEARCH_REQUEST.name, topics.SCENE_GRAPH.name, topics.LEAF_GOAL.name)
+VERIFY_TOPICS = (topics.SEARCH_REQUEST.resolved(), topics.SCENE_GRAPH.resolved(), topics.LEAF_GOAL.resolved())
 
 
 #: Belief entries shown per side in a divergence report.

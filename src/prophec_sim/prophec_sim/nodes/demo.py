@@ -43,7 +43,7 @@ SUITE_NODES = 3
 RECORD_DRAIN_TIMEOUT_S = 10.0
 #: Topics the bag recorder (``--record``) must hear a node on before the request goes out: every
 #: topic except the request itself (its publisher is the demo's; latched, so a late match is harmless).
-RECORDER_WAIT_TOPICS = tuple(t.name for t in topics.ALL_TOPICS if t is not topics.SEARCH_REQUEST)
+RECORDER_WAIT_TOPICS = tuple(t.resolved() for t in topics.ALL_TOPICS if t not in topics.USER_TOPICS)
 
 
 def _steps_from_messages(goals: dict[int, messages.LeafGoal], observations: dict[int, messages.Observation],

@@ -26,8 +26,11 @@ from std_msgs.msg import String
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.ros_adapter import make_publisher, make_subscription, string_msg
 from prophec_msgs_py.scene_graph import Point
+from prophec_sim.nodes.node_specs import SUITE_NODES
 
 FASTDDS = Path(sys.executable).with_name("fastdds")
+#: ``src/`` of the checkout this module runs from (where the shipped parameter files are).
+SRC_ROOT = Path(__file__).resolve().parents[3]
 
 
 def shm_clean() -> None:
@@ -60,11 +63,16 @@ class NodeProcess:
     params: Mapping[str, Any] = field(default_factory=dict)
     remaps: Mapping[str, str] = field(default_factory=dict)
     params_file: Path | None = None
+    #: ROS namespace of the node (``-r __ns:=...``); its relative ``prophec/...`` topics resolve under it.
+    namespace: str = topics.ROOT_NAMESPACE
     process: subprocess.Popen | None = None
     _log: Any = None
 
     def start(self) -> NodeProcess:
         args = [sys.executable, "-m", self.module, "--ros-args"]
+        namespace = topics.validate_namespace(self.namespace)
+        if namespace != topics.ROOT_NAMESPACE:
+            args += ["-r", f"__ns:={namespace}"]
         if self.params_file is not None:
             args += ["--params-file", str(self.params_file)]
         for name, value in self.params.items():
@@ -139,6 +147,21 @@ class ProcessGroup:
         node.kill()
         self.killed = True
 
+    def start_suite(self, namespace: str = topics.ROOT_NAMESPACE, with_files: bool = True,
+                    params: Mapping[str, Mapping[str, Any]] | None = None) -> list[NodeProcess]:
+        """Start every node of ``node_specs.SUITE_NODES`` (what ``launch/search.launch.py`` starts) in
+        ``namespace``: each with its shipped parameter file (``with_files``) and ``params[node_name]``
+        on top."""
+        started = []
+        for spec in SUITE_NODES:
+            label = spec.node_name if namespace == topics.ROOT_NAMESPACE else f"{namespace.strip('/')}-{spec.node_name}"
+            started.append(self.start(
+                spec.module, label.replace("/", "-"), namespace=namespace,
+                params_file=spec.source_params_file(SRC_ROOT) if with_files else None,
+                params=dict((params or {}).get(spec.node_name, {})),
+            ))
+        return started
+
     def close(self) -> dict[str, int | None]:
         """Stop every node still running (signal, then kill on timeout); exit codes by log name."""
         codes: dict[str, int | None] = {}
@@ -161,10 +184,10 @@ class SuiteMonitor:
     It subscribes to every JSON topic, decodes with the contract and keeps everything it received.
     """
 
-    def __init__(self, name: str = "prophec_probe") -> None:
+    def __init__(self, name: str = "prophec_probe", namespace: str = topics.ROOT_NAMESPACE) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, context=self.context)
+        self.node = rclpy.create_node(name, namespace=topics.validate_namespace(namespace), context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.received: dict[str, list[Any]] = {}
