@@ -34,6 +34,7 @@ setup(
             "prophec_evaluate = prophec_sim.evaluation.cli:main",
             "planner_benchmark = prophec_sim.episode.planner_benchmark:main",
             "prophec_bag = prophec_sim.bags.cli:main",
+            "prophec_search = prophec_sim.nodes.search_client:main",
             "lossy_relay = prophec_sim.hardening.lossy_relay:main",
             "prophec_kill_soak = prophec_sim.hardening.kill_soak:main",
             "prophec_fuzz = prophec_sim.hardening.fuzz:main",

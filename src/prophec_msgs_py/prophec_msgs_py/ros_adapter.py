@@ -22,7 +22,14 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid as GridMsg
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -33,6 +40,7 @@ from prophec_msgs_py import messages
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Point, SceneGraph
 from prophec_msgs_py.topics import (
+    CANCEL_REQUEST,
     EPISODE_HISTORY_DEPTH,
     MAP_FRAME_ID,
     SCENE_GRAPH,
@@ -126,39 +134,92 @@ def _field_type(cls: type, name: str) -> type:
     return kind
 
 
-def declare_config(node: Node, cls: type[T]) -> T:
-    """Declare one ROS parameter per field of the frozen dataclass ``cls`` and build it from them.
+#: ROS parameter types of the config field types.
+PARAMETER_TYPES: dict[type, int] = {
+    bool: ParameterType.PARAMETER_BOOL,
+    int: ParameterType.PARAMETER_INTEGER,
+    float: ParameterType.PARAMETER_DOUBLE,
+    str: ParameterType.PARAMETER_STRING,
+}
+#: Field metadata keys read by ``declare_config``: the description, an inclusive ``(low, high)``
+#: range (published in the descriptor, so ``ros2 param describe`` shows it and rclpy enforces it),
+#: and ``runtime`` (True: a change while the node runs is applied; otherwise the parameter is read-only).
+DESCRIPTION_KEY = "description"
+RANGE_KEY = "range"
+RUNTIME_KEY = "runtime"
 
-    The description comes from the field's ``metadata["description"]``. Values are type-checked
-    here (a string given for an int parameter is named in the error), then the dataclass's own
-    ``validate()`` (if any) checks ranges. Any fault raises ``NodeConfigError`` naming the parameter.
+
+def parameter_descriptor(f: Any, kind: type, changeable: bool) -> ParameterDescriptor:
+    """The typed descriptor of config field ``f`` (type, description, range, read-only flag)."""
+    descriptor = ParameterDescriptor(
+        name=f.name, type=PARAMETER_TYPES[kind], description=str(f.metadata.get(DESCRIPTION_KEY, "")),
+        read_only=not changeable,
+    )
+    bounds = f.metadata.get(RANGE_KEY)
+    if bounds is not None:
+        low, high = bounds
+        if kind is float:
+            descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+        elif kind is int:
+            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=0)]
+    return descriptor
+
+
+def _validated(cls: type[T], values: dict[str, Any]) -> T:
+    config = cls(**values)
+    validate = getattr(config, "validate", None)
+    if callable(validate):
+        validated = validate()
+        config = validated if validated is not None else config
+    return config
+
+
+def declare_config(node: Node, cls: type[T], on_change: Callable[[T], None] | None = None) -> T:
+    """Declare one typed ROS parameter per field of the frozen dataclass ``cls`` and build it from them.
+
+    Each parameter gets its type, description, range (field metadata ``range``) and a read-only flag:
+    only fields marked ``runtime`` are changeable, and only when the node passes ``on_change``. A
+    change (``ros2 param set``) is checked by rclpy (type, range, read-only), then the whole config is
+    rebuilt and validated; it is applied (``on_change(new_config)``) or rejected with the reason.
+    A bad start value raises ``NodeConfigError`` naming the parameter.
     """
     values: dict[str, Any] = {}
+    names = []
     for f in fields(cls):  # type: ignore[arg-type]
         kind = _field_type(cls, f.name)
         default = f.default if f.default is not MISSING else kind()
-        descriptor = ParameterDescriptor(
-            name=f.name,
-            description=str(f.metadata.get("description", "")),
-            dynamic_typing=True,  # type errors are reported by us, with the parameter name
-        )
-        node.declare_parameter(f.name, default, descriptor)
-        value = node.get_parameter(f.name).value
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)  # "speed_mps:=1" is an int on the command line
-        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
-            raise NodeConfigError(
-                f"parameter {f.name!r}: expected {kind.__name__}, got {type(value).__name__} {value!r}"
-            )
-        values[f.name] = value
+        changeable = bool(f.metadata.get(RUNTIME_KEY)) and on_change is not None
+        try:
+            node.declare_parameter(f.name, default, parameter_descriptor(f, kind, changeable))
+        except InvalidParameterTypeException as exc:
+            raise NodeConfigError(f"parameter {f.name!r}: {exc} (a {kind.__name__}"
+                                  f"{', e.g. 1.0 not 1' if kind is float else ''})") from None
+        except InvalidParameterValueException as exc:
+            raise NodeConfigError(f"parameter {f.name!r}: {exc}") from None
+        values[f.name] = node.get_parameter(f.name).value
+        names.append(f.name)
     try:
-        config = cls(**values)
-        validate = getattr(config, "validate", None)
-        if callable(validate):
-            validated = validate()
-            config = validated if validated is not None else config
+        config = _validated(cls, values)
     except (ValueError, TypeError) as exc:
         raise NodeConfigError(f"invalid parameters for {node.get_name()}: {exc}") from exc
+    if on_change is not None:
+        current = [config]
+
+        def on_set(params: list[Any]) -> SetParametersResult:
+            changes = {p.name: p.value for p in params if p.name in names}
+            if not changes:
+                return SetParametersResult(successful=True)
+            try:
+                candidate = _validated(cls, {**{n: getattr(current[0], n) for n in names}, **changes})
+            except (ValueError, TypeError) as exc:
+                node.get_logger().warning(f"parameter change {changes} rejected: {exc}")
+                return SetParametersResult(successful=False, reason=str(exc))
+            current[0] = candidate
+            on_change(candidate)
+            node.get_logger().info(f"parameters changed: {changes}")
+            return SetParametersResult(successful=True)
+
+        node.add_on_set_parameters_callback(on_set)
     return config
 
 
@@ -192,6 +253,47 @@ class ErrorReporter:
         except messages.MessageError as exc:
             self.report(topic, str(exc), text)
             return None
+
+
+# -- cancel requests ------------------------------------------------------------------------------------
+
+
+#: Cancelled episode ids a node remembers (oldest forgotten first): a cancel may arrive before its
+#: request (latched topics after a restart), so the id is kept until the request comes.
+MAX_CANCELLED_EPISODES = 64
+
+
+class CancelWatch:
+    """Subscribes to ``cancel_request`` and remembers which episodes were cancelled (bounded).
+
+    Why one helper: the planner, executor and sim honour a cancel the same way (check ``cancelled``
+    before acting on an episode); ``on_cancel`` lets a node stop at once (the executor's drive).
+    """
+
+    def __init__(self, node: Node, reporter: ErrorReporter,
+                 on_cancel: Callable[[messages.CancelRequest], None] | None = None) -> None:
+        self._node = node
+        self._reporter = reporter
+        self._on_cancel = on_cancel
+        self._ids: deque[str] = deque(maxlen=MAX_CANCELLED_EPISODES)
+        self.requests: dict[str, messages.CancelRequest] = {}
+        make_subscription(node, CANCEL_REQUEST, self._on_message)
+
+    def cancelled(self, episode_id: str) -> messages.CancelRequest | None:
+        """The cancel request of ``episode_id`` (None when it was not cancelled)."""
+        return self.requests.get(episode_id)
+
+    def _on_message(self, msg: String) -> None:
+        request = self._reporter.decode(CANCEL_REQUEST.name, msg.data, messages.CancelRequest)
+        if request is None or request.episode_id in self.requests:
+            return
+        if len(self._ids) == self._ids.maxlen:
+            self.requests.pop(self._ids[0], None)
+        self._ids.append(request.episode_id)
+        self.requests[request.episode_id] = request
+        self._node.get_logger().info(f"episode {request.episode_id}: {request.summary()}")
+        if self._on_cancel is not None:
+            self._on_cancel(request)
 
 
 # -- map, pose and path conversions ---------------------------------------------------------------------
@@ -384,6 +486,15 @@ class GraphTracker:
     @property
     def graph(self) -> SceneGraph | None:
         return self._receiver.graph
+
+    @property
+    def snapshot_wait_s(self) -> float:
+        """Seconds a wait for a needed version lasts before a snapshot is requested (a node parameter)."""
+        return self._snapshot_wait_s
+
+    @snapshot_wait_s.setter
+    def snapshot_wait_s(self, value: float) -> None:
+        self._snapshot_wait_s = value
 
     @property
     def seq(self) -> int:

@@ -24,6 +24,7 @@ from prophec_msgs_py.messages import (
     MAX_STRING_LENGTH,
     MESSAGE_TYPES,
     Arrival,
+    CancelRequest,
     EpisodeStatus,
     ErrorReport,
     LeafGoal,
@@ -137,6 +138,7 @@ GOLDEN: dict[str, Message] = {
         reason="leaf_goal.belief['r1']: NaN is not a finite number", excerpt='{"schema":"prophec/leaf_goal/1","belie',
     ),
     "snapshot_request": SnapshotRequest(requester="prophec_planner", reason="gap: expected 6, got 8"),
+    "cancel_request": CancelRequest(episode_id="ep-0007-laptop", requester="prophec_search", reason="Ctrl-C"),
 }
 
 
@@ -367,6 +369,7 @@ any_message = st.one_of(
     episode_statuses(),
     st.builds(ErrorReport, node=ids, topic=ids, reason=st.text(max_size=60), excerpt=st.text(max_size=60)),
     st.builds(SnapshotRequest, requester=ids, reason=st.text(max_size=60)),
+    st.builds(CancelRequest, episode_id=ids, requester=ids, reason=st.text(max_size=60)),
 )
 
 

@@ -10,7 +10,7 @@ Per decision ``k`` (mirrors ``prophec_sim.episode.runner.run_episode``):
   ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;
   publish ``LeafGoal`` + ``goal_pose`` + belief markers and status SEARCHING.
 Terminal states: FOUND (an observation found the target), EXHAUSTED (``NoCandidateLeaves``; an
-unreachable goal is only marked tried, as in the runner), FAILED (``max_decisions`` reached; the
+unreachable goal is only marked tried, as in the runner), FAILED (a ``CancelRequest``; ``max_decisions`` reached; the
 scene-graph history changed under the episode, e.g. a sim restarted with other house parameters;
 or no new observation or goal for ``decision_timeout_s``, so an episode never hangs).
 
@@ -30,6 +30,7 @@ from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.ros_adapter import (
     Backlog,
+    CancelWatch,
     ErrorReporter,
     GraphTracker,
     NodeConfigError,
@@ -59,30 +60,36 @@ TICK_PERIOD_S = 0.05
 DEFAULT_GOAL_RESEND_S = 5.0
 #: Default seconds without progress (no new observation or goal) before the episode fails.
 DEFAULT_DECISION_TIMEOUT_S = 300.0
+#: Longest wait, re-send period or timeout accepted (s): one day.
+MAX_WAIT_S = 86_400.0
 
 
 @dataclass(frozen=True)
 class PlannerNodeConfig:
     """Parameters of the planner node (the planner's own parameters travel in the request)."""
 
+    # Read-only: the link model is loaded once, at start.
     link_model_file: str = field(
         default="", metadata={"description": "link-model JSON for hallucination/domain prior; '' = built-in tables"}
     )
     graph_wait_s: float = field(
         default=5.0,
         metadata={"description": "seconds to wait for the graph update an observation names before asking "
-                                 "the sim for a snapshot (repeated every graph_wait_s)"},
+                                 "the sim for a snapshot (repeated every graph_wait_s)",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
 
     goal_resend_s: float = field(
         default=DEFAULT_GOAL_RESEND_S,
         metadata={"description": "seconds without the observation answering the current goal before the goal "
-                                 "is re-sent (repeated every goal_resend_s)"},
+                                 "is re-sent (repeated every goal_resend_s)", "range": (0.0, MAX_WAIT_S),
+                  "runtime": True},
     )
     decision_timeout_s: float = field(
         default=DEFAULT_DECISION_TIMEOUT_S,
         metadata={"description": "seconds without progress (no new observation or goal) before the episode "
-                                 "is FAILED; must exceed the longest drive at the executor's speed"},
+                                 "is FAILED; must exceed the longest drive at the executor's speed",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
 
     def validate(self) -> PlannerNodeConfig:
@@ -107,7 +114,7 @@ def load_link_model(path: str) -> LinkModel:
 class PlannerNode(Node):
     def __init__(self) -> None:
         super().__init__(topics.PLANNER_NODE)
-        self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig)
+        self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, self._apply_config)
         self.link_model = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)
         self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
@@ -119,6 +126,7 @@ class PlannerNode(Node):
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.SCENE_GRAPH, self._on_graph)
         make_subscription(self, topics.OBSERVATION, self._on_observation)
+        self.cancels = CancelWatch(self, self.errors)
         self.request: messages.SearchRequest | None = None
         self.planner = None
         self.observations: dict[int, messages.Observation] = {}
@@ -131,6 +139,11 @@ class PlannerNode(Node):
         self._foreign_reported: set[str] = set()
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
+
+    def _apply_config(self, config: PlannerNodeConfig) -> None:
+        """A run-time parameter change (``link_model_file`` is read-only, so the model stays)."""
+        self.config = config
+        self.tracker.snapshot_wait_s = config.graph_wait_s
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -242,6 +255,10 @@ class PlannerNode(Node):
         if request is None or planner is None or self.final is not None:
             return
         k = len(self.observations)
+        cancel = self.cancels.cancelled(request.episode_id)
+        if cancel is not None:
+            self._status(EpisodeState.FAILED, f"cancelled by {cancel.requester}" + (f": {cancel.reason}" if cancel.reason else ""))
+            return
         if self.tracker.conflict:
             self._status(EpisodeState.FAILED, f"decision {k}: {self.tracker.conflict}")
             return

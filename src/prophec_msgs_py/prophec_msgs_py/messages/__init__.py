@@ -47,6 +47,7 @@ from prophec_msgs_py.messages.limits import Seconds as Seconds
 from prophec_msgs_py.messages.limits import Seed as Seed
 from prophec_msgs_py.messages.limits import Text as Text
 from prophec_msgs_py.messages.types import Arrival as Arrival
+from prophec_msgs_py.messages.types import CancelRequest as CancelRequest
 from prophec_msgs_py.messages.types import DecisionLike as DecisionLike
 from prophec_msgs_py.messages.types import EpisodeStatus as EpisodeStatus
 from prophec_msgs_py.messages.types import ErrorReport as ErrorReport

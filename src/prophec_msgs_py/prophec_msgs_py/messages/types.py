@@ -345,3 +345,21 @@ class SnapshotRequest(Message):
 
     def summary(self) -> str:
         return f"from {self.requester}: {self.reason or '-'}"
+
+
+@_register("cancel_request")
+@dataclass(frozen=True, kw_only=True)
+class CancelRequest(Message):
+    """Stop episode ``episode_id`` (the search client sends it on Ctrl-C).
+
+    Every node honours it: the planner ends the episode as failed with a reason naming the
+    requester, the executor stops driving and drops the episode's goals, the sim ignores the
+    episode's later arrivals. Cancelling an episode that already ended, or an unknown one, is a no-op.
+    """
+
+    episode_id: Id
+    requester: Id
+    reason: Text = ""
+
+    def summary(self) -> str:
+        return f"cancel episode={self.episode_id} by {self.requester}: {self.reason or '-'}"

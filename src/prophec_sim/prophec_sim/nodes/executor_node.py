@@ -11,7 +11,8 @@ request, the next decision index, a known, unexplored container of the observed 
 update carrying the previous check). Goals that cannot be judged yet (request, map or graph not
 received) wait at most ``goal_wait_s``; inconsistent goals are reported on /prophec/errors.
 A restarted executor re-executes the latched goal when it has no observation yet (the sim answers a
-repeated arrival idempotently).
+repeated arrival idempotently). A ``CancelRequest`` stops the drive where it is and drops the
+episode's goals.
 
 Lossy links and restarts: an arrival that no observation answers within ``arrival_resend_s`` is
 re-sent (the lost one may be the arrival or the observation; the sim answers a repeat with the
@@ -36,6 +37,7 @@ from prophec_msgs_py import messages, topics
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
     Backlog,
+    CancelWatch,
     DEFAULT_SNAPSHOT_WAIT_S,
     ErrorReporter,
     GraphTracker,
@@ -56,26 +58,34 @@ from prophec_sim.world.navigation import plan_path
 TICK_PERIOD_S = 0.05
 #: Default seconds an arrival may stay unanswered by an observation before it is re-sent.
 DEFAULT_ARRIVAL_RESEND_S = 2.0
+#: Highest driving speed accepted (m/s): well above any indoor robot, low enough to catch typos.
+MAX_SPEED_MPS = 10.0
+#: Longest wait or re-send period accepted (s): one day.
+MAX_WAIT_S = 86_400.0
 
 
 @dataclass(frozen=True)
 class ExecutorConfig:
     """Parameters of the executor node."""
 
-    speed_mps: float = field(default=0.0, metadata={"description": "driving speed in m/s; 0 = arrive at once"})
+    # All four are changeable at run time (``ros2 param set executor speed_mps 1.0``).
+    speed_mps: float = field(default=0.0, metadata={
+        "description": "driving speed in m/s; 0 = arrive at once", "range": (0.0, MAX_SPEED_MPS), "runtime": True})
     goal_wait_s: float = field(
         default=15.0,
-        metadata={"description": "seconds a goal may wait for the request, map and graph update it needs"},
+        metadata={"description": "seconds a goal may wait for the request, map and graph update it needs",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
     arrival_resend_s: float = field(
         default=DEFAULT_ARRIVAL_RESEND_S,
         metadata={"description": "seconds without the observation answering an arrival before it is re-sent "
-                                 "(repeated every arrival_resend_s)"},
+                                 "(repeated every arrival_resend_s)", "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
     graph_wait_s: float = field(
         default=DEFAULT_SNAPSHOT_WAIT_S,
         metadata={"description": "seconds a goal waits for the graph version it needs before the executor asks "
-                                 "the sim for a snapshot (repeated every graph_wait_s)"},
+                                 "the sim for a snapshot (repeated every graph_wait_s)",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
 
     def validate(self) -> ExecutorConfig:
@@ -109,7 +119,7 @@ class _Pending:
 class ExecutorNode(Node):
     def __init__(self) -> None:
         super().__init__(topics.EXECUTOR_NODE)
-        self.config: ExecutorConfig = declare_config(self, ExecutorConfig)
+        self.config: ExecutorConfig = declare_config(self, ExecutorConfig, self._apply_config)
         self.errors = ErrorReporter(self, topics.ERRORS)
         self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
         self.arrival_pub = make_publisher(self, topics.ARRIVAL)
@@ -120,6 +130,7 @@ class ExecutorNode(Node):
         make_subscription(self, topics.SCENE_GRAPH, self.tracker.on_message)
         make_subscription(self, topics.OBSERVATION, self._on_observation)
         make_subscription(self, topics.LEAF_GOAL, self._on_goal)
+        self.cancels = CancelWatch(self, self.errors, self._on_cancel)
         self.grid: OccupancyGrid | None = None
         self.request: messages.SearchRequest | None = None
         self.observations: dict[int, messages.Observation] = {}
@@ -131,6 +142,16 @@ class ExecutorNode(Node):
         self.drive: _Drive | None = None
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info(f"executor ready (speed {self.config.speed_mps} m/s)")
+
+    def _apply_config(self, config: ExecutorConfig) -> None:
+        """A run-time parameter change: a drive in progress keeps its position and goes on at the new speed."""
+        drive = self.drive
+        if drive is not None and config.speed_mps != self.config.speed_mps and config.speed_mps > 0:
+            travelled = drive.cumulative_m[-1] if self.config.speed_mps == 0 else (
+                (time.monotonic() - drive.started_s) * self.config.speed_mps)
+            drive.started_s = time.monotonic() - travelled / config.speed_mps
+        self.config = config
+        self.tracker.snapshot_wait_s = config.graph_wait_s
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -181,12 +202,24 @@ class ExecutorNode(Node):
 
     def _on_goal(self, msg: String) -> None:
         goal = self.errors.decode(topics.LEAF_GOAL.name, msg.data, messages.LeafGoal)
-        if goal is not None:
+        if goal is not None and self.cancels.cancelled(goal.episode_id) is None:
             self.pending.append(_Pending(goal, msg.data, time.monotonic()))
+
+    def _on_cancel(self, cancel: messages.CancelRequest) -> None:
+        """Stop driving and drop the episode's goals; its unanswered arrivals are no longer re-sent."""
+        if self.drive is not None and self.drive.goal.episode_id == cancel.episode_id:
+            self.get_logger().warning(f"episode {cancel.episode_id} cancelled: stopping at decision "
+                                      f"{self.drive.goal.decision_index}")
+            self.drive = None
+        self.pending = [p for p in self.pending if p.goal.episode_id != cancel.episode_id]
+        if self.request is not None and self.request.episode_id == cancel.episode_id:
+            self.sent = {}
 
     # -- control loop ------------------------------------------------------------------------------
 
     def _resend_unanswered(self) -> None:
+        if self.request is not None and self.cancels.cancelled(self.request.episode_id) is not None:
+            return
         now = time.monotonic()
         for index, (arrival, sent_s) in list(self.sent.items()):
             if index not in self.observations and now - sent_s > self.config.arrival_resend_s:

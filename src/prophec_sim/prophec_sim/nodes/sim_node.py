@@ -41,6 +41,7 @@ from prophec_msgs_py import messages, topics
 from prophec_msgs_py.house import House
 from prophec_msgs_py.ros_adapter import (
     Backlog,
+    CancelWatch,
     ErrorReporter,
     NodeConfigError,
     declare_config,
@@ -60,7 +61,9 @@ from prophec_sim.world.household import World, WorldError
 class SimConfig:
     """Parameters of the household sim node."""
 
-    house_seed: int = field(default=DEFAULT_HOUSE_SEED, metadata={"description": "seed of the generated house (dataset_file empty)"})
+    # Read-only (no "runtime" key): the house and scenario define the world of every episode.
+    house_seed: int = field(default=DEFAULT_HOUSE_SEED, metadata={
+        "description": "seed of the generated house (dataset_file empty)", "range": (0, messages.INT64_MAX)})
     dataset_file: str = field(default="", metadata={"description": "data-set house JSON file; '' = generated house"})
     scenario: str = field(
         default="",
@@ -127,6 +130,7 @@ class SimNode(Node):
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.ARRIVAL, self._on_arrival)
         make_subscription(self, topics.SNAPSHOT_REQUEST, self._on_snapshot_request)
+        self.cancels = CancelWatch(self, self.errors)
         self.episode: _Episode | None = None
         #: Arrivals received before their episode's request (a restarted sim's latched history).
         self.early_arrivals: Backlog[tuple[messages.Arrival, str]] = Backlog()
@@ -206,6 +210,9 @@ class SimNode(Node):
     def _on_arrival(self, msg: String) -> None:
         arrival = self.errors.decode(topics.ARRIVAL.name, msg.data, messages.Arrival)
         if arrival is None:
+            return
+        if self.cancels.cancelled(arrival.episode_id) is not None:
+            self.get_logger().info(f"arrival {arrival.decision_index} of cancelled episode {arrival.episode_id} ignored")
             return
         episode = self.episode
         if episode is None or arrival.episode_id != episode.request.episode_id:

@@ -1,0 +1,245 @@
+"""``prophec_search``: start one search on a running node suite and follow it to the end.
+
+Why a client: the suite's request subscription is reliable + transient local, and ``ros2 topic pub``
+defaults to volatile durability, which cannot match it (0 matches, an incompatible-QoS event). This
+client publishes the ``SearchRequest`` with the topic's own QoS (``prophec_msgs_py.topics``), prints
+one line per decision and observation as they happen, and on Ctrl-C (or its time limit) publishes a
+``CancelRequest`` that every node honours, then waits for the planner's final status.
+
+Exit codes: 0 found; 1 exhausted, failed, cancelled or no final status in time; 2 bad input (an
+argument, or a request a node rejected).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+import uuid
+from collections.abc import Sequence
+from dataclasses import fields
+from typing import Any
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+
+#: Exit codes.
+EXIT_FOUND = 0
+EXIT_NOT_FOUND = 1
+EXIT_BAD_INPUT = 2
+#: Node name of the client (also the ``requester`` of its cancel requests).
+CLIENT_NODE = "prophec_search"
+#: Default time limit of one search (s): start-up of a just-launched suite, model loading, decisions.
+DEFAULT_TIMEOUT_S = 600.0
+#: How long the client waits for a node to subscribe to the request before sending it anyway (s);
+#: the request is latched, so a node that comes up later still receives it.
+DEFAULT_DISCOVERY_TIMEOUT_S = 10.0
+#: How long a cancelled search waits for the planner to confirm with a final status (s).
+CANCEL_CONFIRM_TIMEOUT_S = 10.0
+#: Spin granularity (s).
+SPIN_STEP_S = 0.05
+#: Request subscribers of a complete suite (sim, planner, executor).
+SUITE_SUBSCRIBERS = 3
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="prophec_search",
+        description="Send a search request to a running prophec suite and follow the episode "
+                    "(exit 0 found, 1 exhausted/failed/cancelled, 2 bad input).",
+    )
+    parser.add_argument("--target", required=True, help="object type to find, e.g. milk")
+    parser.add_argument("--method", default=Method.PROPHEC_MD.value, choices=[m.value for m in Method])
+    parser.add_argument("--scenario", default=Scenario.PARTIALLY_OBSERVED.value, choices=[s.value for s in Scenario])
+    parser.add_argument("--start-room", default=None, help="start room id (default: the sim's choice)")
+    parser.add_argument("--namespace", default=topics.ROOT_NAMESPACE,
+                        help="namespace of the suite, e.g. /robot1 (its topics are <namespace>/prophec/...)")
+    parser.add_argument("--episode-id", default=None, help="episode id (default: search-<random hex>)")
+    parser.add_argument("--timeout-s", type=float, default=DEFAULT_TIMEOUT_S,
+                        help=f"give up (and cancel) after this many seconds (default {DEFAULT_TIMEOUT_S:g})")
+    parser.add_argument("--discovery-timeout-s", type=float, default=DEFAULT_DISCOVERY_TIMEOUT_S,
+                        help="seconds to wait for the suite's subscriptions before sending the (latched) request")
+    defaults = PlannerConfig()
+    for f in fields(PlannerConfig):
+        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(getattr(defaults, f.name)),
+                            default=getattr(defaults, f.name), help=f"planner parameter (default {getattr(defaults, f.name)})")
+    return parser
+
+
+def request_from_args(args: argparse.Namespace) -> tuple[messages.SearchRequest, str]:
+    """The validated request and namespace; ``ValueError`` naming the bad argument."""
+    namespace = topics.validate_namespace(args.namespace)
+    for name in ("timeout_s", "discovery_timeout_s"):
+        value = getattr(args, name)
+        if not value > 0 or value == float("inf"):
+            raise ValueError(f"--{name.replace('_', '-')}: {value} must be a finite number > 0")
+    config = PlannerConfig(**{f.name: getattr(args, f.name) for f in fields(PlannerConfig)})
+    request = messages.SearchRequest(
+        episode_id=args.episode_id or f"search-{uuid.uuid4().hex[:8]}", target=args.target,
+        method=Method(args.method), scenario=Scenario(args.scenario), start_room=args.start_room or None,
+        planner=config,
+    )
+    try:
+        messages.decode(messages.encode(request), messages.SearchRequest)  # the contract's own checks
+    except messages.MessageError as exc:
+        raise ValueError(f"invalid request: {exc}") from None
+    return request, namespace
+
+
+class SearchFollower:
+    """A node (private context, no rclpy signal handlers) that sends one request and follows it."""
+
+    def __init__(self, request: messages.SearchRequest, namespace: str, out: Any = sys.stdout) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        from prophec_msgs_py.ros_adapter import make_publisher, make_subscription
+
+        self.request = request
+        self.out = out
+        self.context = Context()
+        rclpy.init(args=None, context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(CLIENT_NODE, namespace=namespace, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.request_pub = make_publisher(self.node, topics.SEARCH_REQUEST)
+        self.cancel_pub = make_publisher(self.node, topics.CANCEL_REQUEST)
+        self.status: messages.EpisodeStatus | None = None
+        self.rejected = ""
+        self._printed: set[tuple[str, int]] = set()
+        deep = topics.EPISODE_HISTORY_DEPTH
+        make_subscription(self.node, topics.EPISODE_STATUS, self._on_status, min_depth=deep)
+        make_subscription(self.node, topics.LEAF_GOAL, self._on_goal, min_depth=deep)
+        make_subscription(self.node, topics.OBSERVATION, self._on_observation, min_depth=deep)
+        make_subscription(self.node, topics.ERRORS, self._on_error, min_depth=deep)
+
+    def say(self, line: str) -> None:
+        print(line, file=self.out, flush=True)
+
+    def _decoded(self, msg: Any, kind: type) -> Any:
+        try:
+            item = messages.decode(msg.data, kind)
+        except messages.MessageError:
+            return None
+        return item if getattr(item, "episode_id", None) == self.request.episode_id else None
+
+    def _on_status(self, msg: Any) -> None:
+        status = self._decoded(msg, messages.EpisodeStatus)
+        if status is not None and (self.status is None or not self.status.state.terminal):
+            self.status = status
+
+    def _once(self, kind: str, index: int) -> bool:
+        if (kind, index) in self._printed:
+            return False
+        self._printed.add((kind, index))
+        return True
+
+    def _on_goal(self, msg: Any) -> None:
+        goal = self._decoded(msg, messages.LeafGoal)
+        if goal is not None and self._once("goal", goal.decision_index):
+            self.say(f"decision {goal.decision_index}: go to {goal.node_id} at ({goal.position[0]:.2f}, "
+                     f"{goal.position[1]:.2f}) m, belief {goal.belief.get(goal.node_id, 0.0):.3f}, "
+                     f"planned in {1e3 * goal.planning_time_s:.1f} ms")
+
+    def _on_observation(self, msg: Any) -> None:
+        obs = self._decoded(msg, messages.Observation)
+        if obs is not None and self._once("observation", obs.decision_index):
+            outcome = "FOUND" if obs.found else ("not here" if obs.reached else f"unreachable: {obs.reason}")
+            self.say(f"observation {obs.decision_index}: {obs.node_reached} after {obs.path_length_m:.2f} m -> "
+                     f"{outcome}")
+
+    def _on_error(self, msg: Any) -> None:
+        try:
+            report = messages.decode(msg.data, messages.ErrorReport)
+        except messages.MessageError:
+            return
+        if report.topic == topics.SEARCH_REQUEST.name and f"{self.request.episode_id!r}" in report.reason:
+            self.rejected = self.rejected or f"{report.node} rejected the request: {report.reason}"
+
+    def spin_until(self, done: Any, timeout_s: float, stop: Any = lambda: False) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not stop():
+            if done():
+                return True
+            self.executor.spin_once(timeout_sec=SPIN_STEP_S)
+        return bool(done())
+
+    def send(self, discovery_timeout_s: float) -> None:
+        self.spin_until(lambda: self.request_pub.get_subscription_count() >= SUITE_SUBSCRIBERS, discovery_timeout_s)
+        matched = self.request_pub.get_subscription_count()
+        if matched < SUITE_SUBSCRIBERS:
+            self.say(f"warning: {matched} of {SUITE_SUBSCRIBERS} suite nodes subscribe to "
+                     f"{topics.SEARCH_REQUEST.resolved(self.node.get_namespace())}; sending anyway (latched)")
+        from prophec_msgs_py.ros_adapter import string_msg
+
+        self.request_pub.publish(string_msg(self.request))
+        self.say(f"requested: {self.request.summary()}")
+
+    def cancel(self, reason: str) -> None:
+        from prophec_msgs_py.ros_adapter import string_msg
+
+        cancel = messages.CancelRequest(episode_id=self.request.episode_id, requester=CLIENT_NODE, reason=reason)
+        self.cancel_pub.publish(string_msg(cancel))
+        self.say(f"cancelling episode {self.request.episode_id} ({reason})")
+
+    def finished(self) -> bool:
+        return bool(self.rejected) or (self.status is not None and self.status.state.terminal)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def run(request: messages.SearchRequest, namespace: str, timeout_s: float, discovery_timeout_s: float) -> int:
+    interrupted: list[int] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        interrupted.append(signum)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    follower = SearchFollower(request, namespace)
+    try:
+        follower.send(discovery_timeout_s)
+        done = follower.spin_until(follower.finished, timeout_s, stop=lambda: bool(interrupted))
+        if not done:
+            why = "interrupted" if interrupted else f"no final status within {timeout_s:g} s"
+            follower.cancel(why)
+            if not follower.spin_until(follower.finished, CANCEL_CONFIRM_TIMEOUT_S):
+                follower.say(f"no confirmation of the cancel within {CANCEL_CONFIRM_TIMEOUT_S:g} s")
+        if follower.rejected:
+            follower.say(follower.rejected)
+            follower.cancel("rejected")  # the nodes that accepted it must not wait for the others
+            follower.spin_until(lambda: follower.status is not None and follower.status.state.terminal,
+                                CANCEL_CONFIRM_TIMEOUT_S)
+            return EXIT_BAD_INPUT
+        status = follower.status
+        if status is None or not status.state.terminal:
+            follower.say(f"episode {request.episode_id}: no final status")
+            return EXIT_NOT_FOUND
+        follower.say(status.summary())
+        return EXIT_FOUND if status.state is EpisodeState.FOUND else EXIT_NOT_FOUND
+    finally:
+        follower.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)  # argparse exits 2 on a malformed command line
+    try:
+        request, namespace = request_from_args(args)
+    except ValueError as exc:
+        print(f"prophec_search: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return run(request, namespace, args.timeout_s, args.discovery_timeout_s)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
