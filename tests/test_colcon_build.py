@@ -61,6 +61,9 @@ def test_ament_index_and_scripts_installed(install_base: Path) -> None:
         assert marker.exists(), f"ament index marker missing for {pkg}"
         assert (install_base / pkg / "share" / pkg / "package.xml").exists()
     assert (install_base / "prophec_msgs_py" / "lib" / "prophec_msgs_py" / "house_info").exists()
+    # ros2 launch prophec_sim search.launch.py finds the file here; ros2 run finds the search client.
+    assert (install_base / "prophec_sim" / "share" / "prophec_sim" / "launch" / "search.launch.py").is_file()
+    assert (install_base / "prophec_sim" / "lib" / "prophec_sim" / "prophec_search").exists()
 
 
 def _ros2_run_command(install_base: Path, pkg: str, executable: str) -> tuple[list[str], dict[str, str]]:

@@ -14,7 +14,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-spacy-pip</exec_depend>
+  <!-- pip only (no rosdep key): spacy and its model wheels (README, "Full ROS 2 install"). -->
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
 
