@@ -22,7 +22,7 @@ from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 from prophec_sim.bags import cli as bag_cli
-from prophec_sim.bags import episodes, playback, storage
+from prophec_sim.bags import episodes, playback, rosbag2_mcap, storage
 
 HOUSE_SEED = 7
 TARGET = "book"
@@ -121,7 +121,7 @@ def test_recorded_bag_is_a_standard_rosbag2_mcap_bag(recorded: Recorded) -> None
     from std_msgs.msg import String
 
     assert recorded.status.state is EpisodeState.FOUND, recorded.status.summary()
-    assert (recorded.bag / "metadata.yaml").is_file() and (recorded.bag / "bag-1.mcap").is_file()
+    assert (recorded.bag / "metadata.yaml").is_file() and (recorded.bag / "bag-1_0.mcap").is_file()
     with Reader(recorded.bag) as reader:
         by_topic = {c.topic: c for c in reader.connections}
         assert set(by_topic) == {t.resolved() for t in topics.ALL_TOPICS}
@@ -139,7 +139,7 @@ def test_recorded_bag_is_a_standard_rosbag2_mcap_bag(recorded: Recorded) -> None
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    with (recorded.bag / "bag-1.mcap").open("rb") as handle:
+    with (recorded.bag / "bag-1_0.mcap").open("rb") as handle:
         reader2 = make_reader(handle, decoder_factories=[DecoderFactory()], validate_crcs=True)
         summary = reader2.get_summary()
         assert summary is not None and summary.statistics.message_count == count
@@ -327,7 +327,7 @@ def test_bag_without_the_expected_topics(tmp_path: Path, capsys: pytest.CaptureF
 def test_truncated_bags(recorded: Recorded, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     half = tmp_path / "half"
     shutil.copytree(recorded.bag, half)
-    mcap = half / "bag-1.mcap"
+    mcap = half / "bag-1_0.mcap"
     data = mcap.read_bytes()
     mcap.write_bytes(data[: len(data) * 3 // 5])
     contents = storage.read_bag(half)
@@ -397,6 +397,12 @@ def test_sigkilled_recorder_bag_is_recovered(tmp_path: Path, capsys: pytest.Capt
     run = record_episode(tmp_path, "killed-1", speed_mps=KILL_SPEED_MPS, kill_after_goal=2)
     assert run.status.state is EpisodeState.FOUND
     assert not (run.bag / "metadata.yaml").exists()  # the recorder never closed the bag
+    # What `ros2 bag reindex` does first: find the storage files by rosbag2's name pattern; the file a
+    # kill left still names its distro (metadata record written at open) and its channels' type hashes.
+    (storage_file,) = rosbag2_mcap.reindex_files(run.bag)
+    records, channels = rosbag2_mcap.storage_facts(storage_file)
+    assert records and "ros_distro: jazzy" in records[0].splitlines()
+    assert channels[topics.LEAF_GOAL.resolved()]["topic_type_hash"].startswith("RIHS01_")
     contents = storage.read_bag(run.bag)
     assert not contents.complete
     assert f"recovered {len(contents.messages)} messages up to t=" in contents.recovery_note

@@ -2,9 +2,10 @@
 
 Why a library: the live recorder and player (``prophec_sim.bags.ros_nodes``, rclpy) and the offline tools
 (``info``, ``verify`` in ``prophec_sim.bags.cli``) share one writer and one reader. Bags are standard
-rosbag2 folders written with ``rosbags`` (metadata.yaml, one ``.mcap`` file holding the message
-definitions and CDR payloads, the topics' QoS as ``offered_qos_profiles``), so ``ros2 bag info`` /
-``ros2 bag play`` of a full ROS install read them.
+rosbag2 folders written with ``rosbags`` the way rosbag2 writes them (``prophec_sim.bags.rosbag2_mcap``:
+metadata.yaml with ``ros_distro: jazzy``, one ``<bag>_0.mcap`` file holding the message definitions
+and CDR payloads, each channel's ``offered_qos_profiles`` and ``topic_type_hash``, a ``rosbag2``
+metadata record at open and at close), so ``ros2 bag info`` / ``play`` / ``reindex`` read them.
 
 Crash safety: rosbags' MCAP writer only closes a chunk every MiB and writes the summary at close, so
 a recorder killed mid-run leaves a file rosbags cannot open. ``BagWriter`` therefore closes a chunk
@@ -29,6 +30,7 @@ from typing import Any
 from prophec_msgs_py.topics import Durability, QosSpec, Reliability, TopicSpec
 
 from prophec_msgs_py import messages, topics
+from prophec_sim.bags.rosbag2_mcap import rosbag2_storage_class, with_ros_distro
 
 log = logging.getLogger(__name__)
 
@@ -176,6 +178,9 @@ class BagWriter:
         self._chunk_max_age_s = chunk_max_age_s
         self._clock = clock
         self._writer = Writer(self.path, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP)
+        # rosbag2's own file name, channel metadata and metadata records (prophec_sim.bags.rosbag2_mcap).
+        self._writer.STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS,
+                                        StoragePlugin.MCAP: rosbag2_storage_class(ROSBAG2_VERSION)}
         self._writer_error = WriterError
         self._connections: dict[str, Any] = {}
         self._chunk_opened_at: float | None = None
@@ -256,6 +261,8 @@ class BagWriter:
             return
         self._open = False
         self._writer.close()
+        metadata = self.path / METADATA_FILE
+        metadata.write_text(with_ros_distro(metadata.read_text(encoding="utf-8")), encoding="utf-8")
 
     def size_bytes(self) -> int:
         return sum(p.stat().st_size for p in self.path.iterdir() if p.is_file()) if self.path.is_dir() else 0
