@@ -11,7 +11,6 @@ import array
 from collections import deque
 import math
 import sys
-import time
 import typing
 from collections.abc import Callable, Sequence
 from dataclasses import MISSING, fields, replace
@@ -114,6 +113,18 @@ def make_subscription(  # noqa: ANN201 (rclpy Subscription)
     see every message of a depth-1 latched topic, even when it spins late, keeps more than one)."""
     spec = topic.qos if topic.qos.depth >= min_depth else replace(topic.qos, depth=min_depth)
     return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(spec))
+
+
+#: Nanoseconds per second (rclpy times are integer nanoseconds).
+NS_PER_S = 1_000_000_000
+
+
+def clock_s(node: Node) -> float:
+    """The node clock in seconds: ROS time, which is ``/clock`` under ``use_sim_time:=true``.
+
+    Why not ``time.monotonic``: driving, waits and timeouts must follow simulated time when a
+    simulator or ``ros2 bag play --clock`` drives it (and stop when it is paused)."""
+    return node.get_clock().now().nanoseconds / NS_PER_S
 
 
 def string_msg(payload: Any) -> String:
@@ -587,7 +598,7 @@ class GraphTracker:
         if self.seq >= seq and self.graph is not None:
             self._waiting_since = None
             return True
-        now = time.monotonic()
+        now = clock_s(self._node)
         if self._waiting_since is None:
             self._waiting_since = now
         elif now - self._waiting_since > self._snapshot_wait_s:

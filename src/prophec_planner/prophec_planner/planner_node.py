@@ -22,13 +22,13 @@ observation's ``graph_seq``) is asked for with a snapshot request every ``graph_
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.ros_adapter import (
+    clock_s,
     Backlog,
     CancelWatch,
     ErrorReporter,
@@ -133,8 +133,8 @@ class PlannerNode(Node):
         self.early_observations: Backlog[tuple[messages.Observation, str]] = Backlog()
         self.goals: dict[int, messages.LeafGoal] = {}  # decisions this process made
         self.final: messages.EpisodeStatus | None = None
-        self.goal_sent_s: float = 0.0  # when the current goal was last (re-)sent (monotonic s)
-        self.progress_s: float = time.monotonic()  # when the episode last moved on (monotonic s)
+        self.goal_sent_s: float = 0.0  # when the current goal was last (re-)sent (node clock s)
+        self.progress_s: float = clock_s(self)  # when the episode last moved on (node clock s)
         self.resent = 0
         self._foreign_reported: set[str] = set()
         self.create_timer(TICK_PERIOD_S, self._tick)
@@ -159,7 +159,7 @@ class PlannerNode(Node):
         self.request, self.planner = request, planner
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final = {}, {}, None
-        self.progress_s = time.monotonic()
+        self.progress_s = clock_s(self)
         for observation, text in self.early_observations.take(lambda item: True):
             self._accept(observation, text, replayed=True)
         self.get_logger().info(f"episode {request.episode_id}: {messages.describe(request)}")
@@ -213,7 +213,7 @@ class PlannerNode(Node):
             )
             return
         self.observations[index] = observation
-        self.progress_s = time.monotonic()
+        self.progress_s = clock_s(self)
 
     # -- decisions ---------------------------------------------------------------------------------
 
@@ -225,7 +225,7 @@ class PlannerNode(Node):
             reason=reason,
             decisions=len(self.observations) if state.terminal else len(self.goals_made()),
             found_at=found_at,
-            stamp_s=time.time(),
+            stamp_s=clock_s(self),
         )
         if state.terminal:
             self.final = status
@@ -235,7 +235,7 @@ class PlannerNode(Node):
     def _resend_if_unanswered(self, k: int) -> None:
         """Re-send goal ``k`` every ``goal_resend_s`` while no observation answers it: the goal or the
         arrival/observation it caused may have been lost; a restarted executor resumes from it too."""
-        if time.monotonic() - self.goal_sent_s > self.config.goal_resend_s:
+        if clock_s(self) - self.goal_sent_s > self.config.goal_resend_s:
             self.resent += 1
             self.get_logger().warning(
                 f"no observation for decision {k} ({self.goals[k].node_id}) within {self.config.goal_resend_s} s: "
@@ -244,7 +244,7 @@ class PlannerNode(Node):
             self._publish_goal(self.goals[k])
 
     def _publish_goal(self, goal: messages.LeafGoal) -> None:
-        self.goal_sent_s = time.monotonic()
+        self.goal_sent_s = clock_s(self)
         self.goal_pub.publish(string_msg(goal))
 
     def goals_made(self) -> list[int]:
@@ -262,7 +262,7 @@ class PlannerNode(Node):
         if self.tracker.conflict:
             self._status(EpisodeState.FAILED, f"decision {k}: {self.tracker.conflict}")
             return
-        if time.monotonic() - self.progress_s > self.config.decision_timeout_s:
+        if clock_s(self) - self.progress_s > self.config.decision_timeout_s:
             waiting = f"the observation of goal {k}" if k in self.goals else f"the graph version decision {k} needs"
             self._status(EpisodeState.FAILED, f"no progress for {self.config.decision_timeout_s} s waiting for {waiting} "
                                               f"({self.resent} goal re-sends, {self.tracker.snapshot_requests} snapshot "
@@ -316,7 +316,7 @@ class PlannerNode(Node):
         position = graph.node(decision.leaf).stand_point
         goal = messages.LeafGoal.from_decision(decision, episode_id=request.episode_id, decision_index=k, position=position)
         self.goals[k] = goal
-        self.progress_s = time.monotonic()
+        self.progress_s = clock_s(self)
         stamp = self.get_clock().now().to_msg()
         self._publish_goal(goal)
         self.goal_pose_pub.publish(pose_stamped(position, 0.0, stamp))

@@ -26,7 +26,6 @@ sim replays to rebuild its world.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +35,7 @@ from std_msgs.msg import String
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
+    clock_s,
     Backlog,
     CancelWatch,
     DEFAULT_SNAPSHOT_WAIT_S,
@@ -136,7 +136,7 @@ class ExecutorNode(Node):
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[messages.Observation] = Backlog()
         self.arrived: dict[int, str] = {}  # decision -> goal node of the arrivals this process published
-        self.sent: dict[int, tuple[messages.Arrival, float]] = {}  # decision -> arrival, last sent (monotonic s)
+        self.sent: dict[int, tuple[messages.Arrival, float]] = {}  # decision -> arrival, last sent (node clock s)
         self.resent = 0
         self.pending: list[_Pending] = []
         self.drive: _Drive | None = None
@@ -148,8 +148,8 @@ class ExecutorNode(Node):
         drive = self.drive
         if drive is not None and config.speed_mps != self.config.speed_mps and config.speed_mps > 0:
             travelled = drive.cumulative_m[-1] if self.config.speed_mps == 0 else (
-                (time.monotonic() - drive.started_s) * self.config.speed_mps)
-            drive.started_s = time.monotonic() - travelled / config.speed_mps
+                (clock_s(self) - drive.started_s) * self.config.speed_mps)
+            drive.started_s = clock_s(self) - travelled / config.speed_mps
         self.config = config
         self.tracker.snapshot_wait_s = config.graph_wait_s
 
@@ -203,7 +203,7 @@ class ExecutorNode(Node):
     def _on_goal(self, msg: String) -> None:
         goal = self.errors.decode(topics.LEAF_GOAL.name, msg.data, messages.LeafGoal)
         if goal is not None and self.cancels.cancelled(goal.episode_id) is None:
-            self.pending.append(_Pending(goal, msg.data, time.monotonic()))
+            self.pending.append(_Pending(goal, msg.data, clock_s(self)))
 
     def _on_cancel(self, cancel: messages.CancelRequest) -> None:
         """Stop driving and drop the episode's goals; its unanswered arrivals are no longer re-sent."""
@@ -220,7 +220,7 @@ class ExecutorNode(Node):
     def _resend_unanswered(self) -> None:
         if self.request is not None and self.cancels.cancelled(self.request.episode_id) is not None:
             return
-        now = time.monotonic()
+        now = clock_s(self)
         for index, (arrival, sent_s) in list(self.sent.items()):
             if index not in self.observations and now - sent_s > self.config.arrival_resend_s:
                 self.resent += 1
@@ -239,7 +239,7 @@ class ExecutorNode(Node):
         for pending in self.pending:
             verdict = self._judge(pending)
             if verdict == "wait":
-                if time.monotonic() - pending.received_s > self.config.goal_wait_s:
+                if clock_s(self) - pending.received_s > self.config.goal_wait_s:
                     self.errors.report(
                         topics.LEAF_GOAL.name,
                         f"goal {pending.goal.decision_index} ({pending.goal.node_id}) dropped: "
@@ -319,7 +319,7 @@ class ExecutorNode(Node):
         points = result.points
         steps = np.hypot(*np.diff(np.asarray(points, dtype=float), axis=0).T) if len(points) > 1 else np.zeros(0)
         cumulative = np.concatenate([[0.0], np.cumsum(steps)])
-        self.drive = _Drive(goal, points, cumulative, result.length_m, time.monotonic())
+        self.drive = _Drive(goal, points, cumulative, result.length_m, clock_s(self))
         self._advance()
 
     def _advance(self) -> None:
@@ -328,7 +328,7 @@ class ExecutorNode(Node):
         if self.config.speed_mps == 0.0:
             travelled = drive.cumulative_m[-1]
         else:
-            travelled = (time.monotonic() - drive.started_s) * self.config.speed_mps
+            travelled = (clock_s(self) - drive.started_s) * self.config.speed_mps
         stamp = self.get_clock().now().to_msg()
         if travelled >= drive.cumulative_m[-1]:
             end = drive.points[-1]
@@ -361,7 +361,7 @@ class ExecutorNode(Node):
         )
 
     def _publish_arrival(self, arrival: messages.Arrival) -> None:
-        self.sent[arrival.decision_index] = (arrival, time.monotonic())
+        self.sent[arrival.decision_index] = (arrival, clock_s(self))
         self.arrival_pub.publish(string_msg(arrival))
 
 
