@@ -10,7 +10,7 @@ Per decision ``k`` (mirrors ``prophec_sim.episode.runner.run_episode``):
   ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;
   publish ``LeafGoal`` + ``goal_pose`` + belief markers and status SEARCHING.
 Terminal states: FOUND (an observation found the target), EXHAUSTED (``NoCandidateLeaves``; an
-unreachable goal is only marked tried, as in the runner), FAILED (``max_decisions`` reached; the
+unreachable goal is only marked tried, as in the runner), FAILED (a ``CancelRequest``; ``max_decisions`` reached; the
 scene-graph history changed under the episode, e.g. a sim restarted with other house parameters;
 or no new observation or goal for ``decision_timeout_s``, so an episode never hangs).
 
@@ -22,7 +22,6 @@ observation's ``graph_seq``) is asked for with a snapshot request every ``graph_
 from __future__ import annotations
 
 import math
-import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +29,9 @@ from pathlib import Path
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.ros_adapter import (
+    clock_s,
     Backlog,
+    CancelWatch,
     ErrorReporter,
     GraphTracker,
     NodeConfigError,
@@ -61,30 +62,36 @@ TICK_PERIOD_S = 0.05
 DEFAULT_GOAL_RESEND_S = 5.0
 #: Default seconds without progress (no new observation or goal) before the episode fails.
 DEFAULT_DECISION_TIMEOUT_S = 300.0
+#: Longest wait, re-send period or timeout accepted (s): one day.
+MAX_WAIT_S = 86_400.0
 
 
 @dataclass(frozen=True)
 class PlannerNodeConfig:
     """Parameters of the planner node (the planner's own parameters travel in the request)."""
 
+    # Read-only: the link model is loaded once, at start.
     link_model_file: str = field(
         default="", metadata={"description": "link-model JSON for hallucination/domain prior; '' = built-in tables"}
     )
     graph_wait_s: float = field(
         default=5.0,
         metadata={"description": "seconds to wait for the graph update an observation names before asking "
-                                 "the sim for a snapshot (repeated every graph_wait_s)"},
+                                 "the sim for a snapshot (repeated every graph_wait_s)",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
 
     goal_resend_s: float = field(
         default=DEFAULT_GOAL_RESEND_S,
         metadata={"description": "seconds without the observation answering the current goal before the goal "
-                                 "is re-sent (repeated every goal_resend_s)"},
+                                 "is re-sent (repeated every goal_resend_s)", "range": (0.0, MAX_WAIT_S),
+                  "runtime": True},
     )
     decision_timeout_s: float = field(
         default=DEFAULT_DECISION_TIMEOUT_S,
         metadata={"description": "seconds without progress (no new observation or goal) before the episode "
-                                 "is FAILED; must exceed the longest drive at the executor's speed"},
+                                 "is FAILED; must exceed the longest drive at the executor's speed",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
 
     def validate(self) -> PlannerNodeConfig:
@@ -112,7 +119,7 @@ class PlannerNode(Node):
 
     def __init__(self, context: Context | None = None) -> None:
         super().__init__(topics.PLANNER_NODE, context=context)
-        self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig)
+        self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, self._apply_config)
         self.link_model = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)
         self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
@@ -124,18 +131,24 @@ class PlannerNode(Node):
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.SCENE_GRAPH, self._on_graph)
         make_subscription(self, topics.OBSERVATION, self._on_observation)
+        self.cancels = CancelWatch(self, self.errors)
         self.request: messages.SearchRequest | None = None
         self.planner = None
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[tuple[messages.Observation, str]] = Backlog()
         self.goals: dict[int, messages.LeafGoal] = {}  # decisions this process made
         self.final: messages.EpisodeStatus | None = None
-        self.goal_sent_s: float = 0.0  # when the current goal was last (re-)sent (monotonic s)
-        self.progress_s: float = time.monotonic()  # when the episode last moved on (monotonic s)
+        self.goal_sent_s: float = 0.0  # when the current goal was last (re-)sent (node clock s)
+        self.progress_s: float = clock_s(self)  # when the episode last moved on (node clock s)
         self.resent = 0
         self._foreign_reported: set[str] = set()
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
+
+    def _apply_config(self, config: PlannerNodeConfig) -> None:
+        """A run-time parameter change (``link_model_file`` is read-only, so the model stays)."""
+        self.config = config
+        self.tracker.snapshot_wait_s = config.graph_wait_s
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -151,7 +164,7 @@ class PlannerNode(Node):
         self.request, self.planner = request, planner
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final = {}, {}, None
-        self.progress_s = time.monotonic()
+        self.progress_s = clock_s(self)
         for observation, text in self.early_observations.take(lambda item: True):
             self._accept(observation, text, replayed=True)
         self.get_logger().info(f"episode {request.episode_id}: {messages.describe(request)}")
@@ -205,7 +218,7 @@ class PlannerNode(Node):
             )
             return
         self.observations[index] = observation
-        self.progress_s = time.monotonic()
+        self.progress_s = clock_s(self)
 
     # -- decisions ---------------------------------------------------------------------------------
 
@@ -217,7 +230,7 @@ class PlannerNode(Node):
             reason=reason,
             decisions=len(self.observations) if state.terminal else len(self.goals_made()),
             found_at=found_at,
-            stamp_s=time.time(),
+            stamp_s=clock_s(self),
         )
         if state.terminal:
             self.final = status
@@ -227,7 +240,7 @@ class PlannerNode(Node):
     def _resend_if_unanswered(self, k: int) -> None:
         """Re-send goal ``k`` every ``goal_resend_s`` while no observation answers it: the goal or the
         arrival/observation it caused may have been lost; a restarted executor resumes from it too."""
-        if time.monotonic() - self.goal_sent_s > self.config.goal_resend_s:
+        if clock_s(self) - self.goal_sent_s > self.config.goal_resend_s:
             self.resent += 1
             self.get_logger().warning(
                 f"no observation for decision {k} ({self.goals[k].node_id}) within {self.config.goal_resend_s} s: "
@@ -236,7 +249,7 @@ class PlannerNode(Node):
             self._publish_goal(self.goals[k])
 
     def _publish_goal(self, goal: messages.LeafGoal) -> None:
-        self.goal_sent_s = time.monotonic()
+        self.goal_sent_s = clock_s(self)
         self.goal_pub.publish(string_msg(goal))
 
     def goals_made(self) -> list[int]:
@@ -247,10 +260,14 @@ class PlannerNode(Node):
         if request is None or planner is None or self.final is not None:
             return
         k = len(self.observations)
+        cancel = self.cancels.cancelled(request.episode_id)
+        if cancel is not None:
+            self._status(EpisodeState.FAILED, f"cancelled by {cancel.requester}" + (f": {cancel.reason}" if cancel.reason else ""))
+            return
         if self.tracker.conflict:
             self._status(EpisodeState.FAILED, f"decision {k}: {self.tracker.conflict}")
             return
-        if time.monotonic() - self.progress_s > self.config.decision_timeout_s:
+        if clock_s(self) - self.progress_s > self.config.decision_timeout_s:
             waiting = f"the observation of goal {k}" if k in self.goals else f"the graph version decision {k} needs"
             self._status(EpisodeState.FAILED, f"no progress for {self.config.decision_timeout_s} s waiting for {waiting} "
                                               f"({self.resent} goal re-sends, {self.tracker.snapshot_requests} snapshot "
@@ -309,7 +326,7 @@ class PlannerNode(Node):
             self._status(EpisodeState.FAILED, f"decision {k}: {_describe(exc)}")
             return
         self.goals[k] = goal
-        self.progress_s = time.monotonic()
+        self.progress_s = clock_s(self)
         stamp = self.get_clock().now().to_msg()
         self._publish_goal(goal)
         self.goal_pose_pub.publish(pose_stamped(position, 0.0, stamp))

@@ -81,7 +81,7 @@ DecisionKey = tuple[str, int]
 
 def goal_key(item: BagMessage) -> DecisionKey | None:
     """(episode id, decision index) of a recorded leaf goal; None for any other (or unreadable) message."""
-    if item.topic != topics.LEAF_GOAL.name:
+    if item.topic != topics.LEAF_GOAL.resolved():
         return None
     try:
         payload = item.payload()
