@@ -2,7 +2,15 @@
 
 A scene graph is a tree of layers (building -> rooms -> furniture -> objects) joined by ``contains``
 edges, plus lateral edges: ``adjacent`` (room to room through a doorway) and ``near`` (furniture to
-furniture in the same room). Graphs are immutable values: updates return a new graph, so a planner
+furniture in the same room).
+
+Floors are optional: a multi-floor building puts a ``floor`` layer between the building and its
+rooms (building -> floor -> room -> furniture -> object), and ``stairs`` / ``lift`` edges join rooms
+of different floors (a stair hall to the stair hall above it, a lift lobby to the lift lobbies of the
+other floors). All floors share the map frame's x-y (a room's position is where it lies in plan view);
+a transition costs its Euclidean plan-view length plus ``TRANSITION_COST_M[relation]``, metres-
+equivalent. A graph without floor nodes and without transition edges (every house of the data set and
+of the house generator) behaves exactly as before floors existed. Graphs are immutable values: updates return a new graph, so a planner
 can hold a snapshot while the world moves on, and hallucinated completions are built as new graphs
 that share the observed graph's node objects (no deep copies).
 
@@ -36,6 +44,7 @@ class NodeClass(str, Enum):
     """Layer of a node in the hierarchy, from the root down."""
 
     BUILDING = "building"
+    FLOOR = "floor"
     ROOM = "room"
     FURNITURE = "furniture"
     OBJECT = "object"
@@ -47,12 +56,15 @@ class Relation(str, Enum):
     CONTAINS = "contains"
     ADJACENT = "adjacent"
     NEAR = "near"
+    STAIRS = "stairs"
+    LIFT = "lift"
 
 
 #: Which child classes a ``contains`` edge may lead to, per parent class.
 ALLOWED_CHILDREN: Mapping[NodeClass, frozenset[NodeClass]] = MappingProxyType(
     {
-        NodeClass.BUILDING: frozenset({NodeClass.ROOM}),
+        NodeClass.BUILDING: frozenset({NodeClass.FLOOR, NodeClass.ROOM}),
+        NodeClass.FLOOR: frozenset({NodeClass.ROOM}),
         NodeClass.ROOM: frozenset({NodeClass.FURNITURE, NodeClass.OBJECT}),
         NodeClass.FURNITURE: frozenset({NodeClass.OBJECT}),
         NodeClass.OBJECT: frozenset(),
@@ -61,8 +73,29 @@ ALLOWED_CHILDREN: Mapping[NodeClass, frozenset[NodeClass]] = MappingProxyType(
 
 #: The classes at both ends of a lateral edge.
 LATERAL_CLASS: Mapping[Relation, NodeClass] = MappingProxyType(
-    {Relation.ADJACENT: NodeClass.ROOM, Relation.NEAR: NodeClass.FURNITURE}
+    {
+        Relation.ADJACENT: NodeClass.ROOM,
+        Relation.NEAR: NodeClass.FURNITURE,
+        Relation.STAIRS: NodeClass.ROOM,
+        Relation.LIFT: NodeClass.ROOM,
+    }
 )
+
+#: Relations that move the robot between floors.
+TRANSITION_RELATIONS = frozenset({Relation.STAIRS, Relation.LIFT})
+
+#: Travel cost of one transition on top of its plan-view length, in metres-equivalent (the distance
+#: the robot would drive on the flat in the same time at its nominal speed). Stairs: one flight
+#: between consecutive floors, about 20 steps climbed at a quarter of the flat speed (~12 m of flat
+#: driving). Lift: one ride between any two floors, dominated by the wait for the car (~20 s at 1 m/s).
+STAIRS_COST_M = 12.0
+LIFT_COST_M = 20.0
+TRANSITION_COST_M: Mapping[Relation, float] = MappingProxyType(
+    {Relation.STAIRS: STAIRS_COST_M, Relation.LIFT: LIFT_COST_M}
+)
+
+#: Layers that are no place to stand: their ``contains`` edges are not traversable.
+ABSTRACT_CLASSES = frozenset({NodeClass.BUILDING, NodeClass.FLOOR})
 
 CONTAINER_CLASSES = frozenset({NodeClass.ROOM, NodeClass.FURNITURE})
 
@@ -216,6 +249,19 @@ class SceneGraph:
                     )
                 lateral[edge.source].append(edge.target)
                 lateral[edge.target].append(edge.source)
+        for edge in self._edges:
+            if edge.relation in TRANSITION_RELATIONS:
+                floor_a, floor_b = parent.get(edge.source), parent.get(edge.target)
+                same_floor = (
+                    floor_a is not None
+                    and floor_a == floor_b
+                    and self._nodes[floor_a].node_class is NodeClass.FLOOR
+                )
+                if same_floor:
+                    raise SceneGraphError(
+                        f"edge {edge.source!r} {edge.relation.value} {edge.target!r}: both rooms are on floor "
+                        f"{floor_a!r} (stairs and lifts join different floors)"
+                    )
         return _Index(
             parent=MappingProxyType(parent),
             children=MappingProxyType({k: tuple(v) for k, v in children.items()}),
@@ -315,6 +361,13 @@ class SceneGraph:
         """The context vector of labels [node, parent, ..., root] used by the language prior."""
         return tuple(self._nodes[i].label for i in self.ancestors(node_id))
 
+    def floor_of(self, node_id: str) -> str | None:
+        """The floor holding ``node_id`` (itself if it is a floor), or None in a floor-less graph."""
+        for ancestor in self.ancestors(node_id):
+            if self._nodes[ancestor].node_class is NodeClass.FLOOR:
+                return ancestor
+        return None
+
     def room_of(self, node_id: str) -> str | None:
         """The room holding ``node_id`` (itself if it is a room), or None."""
         for ancestor in self.ancestors(node_id):
@@ -333,15 +386,17 @@ class SceneGraph:
     # -- metric structure ------------------------------------------------------------------------
 
     def traversable_edges(self) -> Iterator[Edge]:
-        """Edges the robot can move along: all but building -> room (the building is no place)."""
+        """Edges the robot can move along: all but the ``contains`` edges of the building and its
+        floors (building -> floor -> room: neither is a place to stand)."""
         for edge in self._edges:
-            if self._nodes[edge.source].node_class is not NodeClass.BUILDING:
+            if self._nodes[edge.source].node_class not in ABSTRACT_CLASSES:
                 yield edge
 
     def distance_matrix(self) -> tuple[tuple[str, ...], np.ndarray]:
         """All-pairs shortest-path distances (metres) over traversable edges.
 
-        Edge weight is the Euclidean distance between the two nodes' positions; Dijkstra runs once
+        Edge weight is the Euclidean distance between the two nodes' positions (``edge_weight_m``:
+        plus the transition cost for stairs and lifts); Dijkstra runs once
         per graph (scipy, vectorised) and the result is cached on this immutable graph. Unreachable
         pairs are ``inf``. Returns the node ids in matrix order and the matrix.
         """
@@ -353,9 +408,7 @@ class SceneGraph:
             position = {nid: i for i, nid in enumerate(ids)}
             rows, cols, weights = [], [], []
             for edge in self.traversable_edges():
-                a, b = self._nodes[edge.source].position, self._nodes[edge.target].position
-                # A zero-length edge would vanish from the sparse matrix: keep a tiny positive weight.
-                weight = max(math.dist(a, b), _MIN_EDGE_M)
+                weight = edge_weight_m(self._nodes[edge.source], self._nodes[edge.target], edge.relation)
                 rows.append(position[edge.source])
                 cols.append(position[edge.target])
                 weights.append(weight)
@@ -377,6 +430,13 @@ class SceneGraph:
 
 #: Smallest edge weight kept in the distance graph (metres): coincident nodes stay connected.
 _MIN_EDGE_M = 1e-6
+
+
+def edge_weight_m(a: Node, b: Node, relation: Relation) -> float:
+    """Travel cost of one traversable edge in metres(-equivalent): the plan-view distance (at least
+    ``_MIN_EDGE_M``, so a zero-length edge does not vanish from a sparse matrix) plus the transition
+    cost of stairs and lifts."""
+    return max(math.dist(a.position, b.position), _MIN_EDGE_M) + TRANSITION_COST_M.get(relation, 0.0)
 
 
 @dataclass(frozen=True)

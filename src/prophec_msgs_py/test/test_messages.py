@@ -472,8 +472,8 @@ def test_truncated_json() -> None:
 def test_wrong_types_name_the_path() -> None:
     wire = json.loads(golden_text("scene_graph_update_snapshot"))
     wire["nodes"][3]["class"] = "rooom"
-    err = rejects(text_of(wire), "scene_graph_update.nodes[3].class", "'rooom' is not one of building, room, furniture, object")
-    assert str(err) == "scene_graph_update.nodes[3].class: 'rooom' is not one of building, room, furniture, object"
+    err = rejects(text_of(wire), "scene_graph_update.nodes[3].class", "'rooom' is not one of building, floor, room, furniture, object")
+    assert str(err) == "scene_graph_update.nodes[3].class: 'rooom' is not one of building, floor, room, furniture, object"
     wire = json.loads(golden_text("scene_graph_update_snapshot"))
     wire["nodes"][1]["contour"][2] = [6.0, "7.5"]
     rejects(text_of(wire), "scene_graph_update.nodes[1].contour[2][1]", "expected a number, got a string '7.5'")

@@ -14,12 +14,13 @@ from geometry_msgs.msg import Point as PointMsg
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from prophec_msgs_py.scene_graph import NodeClass, Relation, SceneGraph
+from prophec_msgs_py.scene_graph import TRANSITION_RELATIONS, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.topics import MAP_FRAME_ID
 
 #: Height (m) at which each layer is drawn above the map.
 LAYER_HEIGHT_M: Mapping[NodeClass, float] = {
     NodeClass.BUILDING: 4.0,
+    NodeClass.FLOOR: 3.2,
     NodeClass.ROOM: 2.5,
     NodeClass.FURNITURE: 1.2,
     NodeClass.OBJECT: 0.4,
@@ -27,6 +28,7 @@ LAYER_HEIGHT_M: Mapping[NodeClass, float] = {
 #: Sphere diameter (m) per layer.
 NODE_SIZE_M: Mapping[NodeClass, float] = {
     NodeClass.BUILDING: 0.6,
+    NodeClass.FLOOR: 0.5,
     NodeClass.ROOM: 0.45,
     NodeClass.FURNITURE: 0.3,
     NodeClass.OBJECT: 0.18,
@@ -34,6 +36,7 @@ NODE_SIZE_M: Mapping[NodeClass, float] = {
 #: RGBA per layer; unexplored containers are drawn with ``UNEXPLORED_ALPHA``.
 NODE_COLOUR: Mapping[NodeClass, tuple[float, float, float]] = {
     NodeClass.BUILDING: (0.6, 0.6, 0.6),
+    NodeClass.FLOOR: (0.75, 0.75, 0.75),
     NodeClass.ROOM: (0.2, 0.45, 0.9),
     NodeClass.FURNITURE: (0.95, 0.6, 0.1),
     NodeClass.OBJECT: (0.2, 0.75, 0.3),
@@ -42,6 +45,8 @@ EDGE_COLOUR: Mapping[Relation, tuple[float, float, float]] = {
     Relation.CONTAINS: (0.5, 0.5, 0.5),
     Relation.ADJACENT: (0.1, 0.3, 0.8),
     Relation.NEAR: (0.8, 0.5, 0.1),
+    Relation.STAIRS: (0.6, 0.2, 0.8),
+    Relation.LIFT: (0.2, 0.7, 0.7),
 }
 EXPLORED_ALPHA = 1.0
 UNEXPLORED_ALPHA = 0.35
@@ -105,7 +110,10 @@ def scene_graph_markers(graph: SceneGraph, stamp: Any = None) -> MarkerArray:
             alpha = UNEXPLORED_ALPHA if node.is_container and not node.explored else EXPLORED_ALPHA
             spheres.colors.append(_colour(NODE_COLOUR[node_class], alpha))
         markers.append(spheres)
+    present = {edge.relation for edge in graph.edges}
     for relation in Relation:
+        if relation in TRANSITION_RELATIONS and relation not in present:
+            continue  # floor-less graphs keep the marker ids they had before floors existed
         lines = _marker(SCENE_GRAPH_NS, next_id, Marker.LINE_LIST, stamp)
         next_id += 1
         lines.scale.x = EDGE_WIDTH_M

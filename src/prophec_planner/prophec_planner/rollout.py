@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from prophec_msgs_py.scene_graph import NodeClass, Relation, SceneGraph
+from prophec_msgs_py.scene_graph import TRANSITION_COST_M, TRANSITION_RELATIONS, NodeClass, Relation, SceneGraph
 
 #: Smallest remaining belief mass used as a renormalisation denominator (avoids 0/0 when a
 #: trajectory has already collected almost all mass); dimensionless.
@@ -210,13 +210,15 @@ def _hierarchical_metric(
     near: list[tuple[str, str]] = []
     rows: list[int] = []
     cols: list[int] = []
-    for edge in graph.edges:  # building -> room edges are not traversable but harmless here
+    extra: list[float] = []  # transition cost of stairs and lifts on top of the plan-view length
+    for edge in graph.edges:  # building -> (floor ->) room edges are not traversable but harmless here
         relation = edge.relation
         if relation is Relation.CONTAINS:
             parent[edge.target] = edge.source
-        elif relation is Relation.ADJACENT:
+        elif relation is Relation.ADJACENT or relation in TRANSITION_RELATIONS:
             rows.append(index[edge.source])
             cols.append(index[edge.target])
+            extra.append(TRANSITION_COST_M.get(relation, 0.0))
         else:
             near.append((edge.source, edge.target))
     near_pairs: dict[str, int] = {}
@@ -240,6 +242,8 @@ def _hierarchical_metric(
     port_nodes = [i for i in range(n) if node_class[i] not in (NodeClass.FURNITURE, NodeClass.OBJECT)]
     port_of_node = {node: p for p, node in enumerate(port_nodes)}
     weights = np.maximum(np.hypot(*(positions[rows] - positions[cols]).T), _MIN_EDGE_M) if rows else []
+    if rows and any(extra):
+        weights = weights + np.asarray(extra)
     adjacency = coo_matrix(
         (weights, ([port_of_node[r] for r in rows], [port_of_node[c] for c in cols])),
         shape=(len(port_nodes), len(port_nodes)),

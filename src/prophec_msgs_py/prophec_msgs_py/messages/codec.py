@@ -18,7 +18,7 @@ from bags: a size limit before anything else, a linear-time nesting pre-scan bef
 ``NaN``/``Infinity`` tokens and overflowing literals such as ``1e999`` are rejected), ints are ints
 (``true`` is not 1), no unknown or duplicated keys, no unknown schema versions. Every fault raises
 ``MessageError`` whose message names the field path, e.g.
-``scene_graph_update.nodes[3].class: 'rooom' is not one of building, room, furniture, object``.
+``scene_graph_update.nodes[3].class: 'rooom' is not one of building, floor, room, furniture, object``.
 
 Wire-optional fields: every field is required on the wire, except fields typed ``X | None`` whose
 default is ``None`` (``Node.approach``, ``SearchRequest.start_room``, ...); those may be omitted and

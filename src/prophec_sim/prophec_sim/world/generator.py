@@ -223,9 +223,12 @@ class _Cells:
         )
 
 
-def _split_footprint(rng: np.random.Generator, n_rooms: int, cells: _Cells, config: GeneratorConfig) -> list[_Rect]:
-    """Recursive guillotine split: the area-weighted choice keeps room sizes even-ish."""
-    rects = [_Rect(0, cells.height, 0, cells.width)]
+def _split_footprint(
+    rng: np.random.Generator, n_rooms: int, cells: _Cells, config: GeneratorConfig, bounds: _Rect | None = None
+) -> list[_Rect]:
+    """Recursive guillotine split of ``bounds`` (default: the whole footprint): the area-weighted
+    choice keeps room sizes even-ish."""
+    rects = [bounds if bounds is not None else _Rect(0, cells.height, 0, cells.width)]
     while len(rects) < n_rooms:
         longest = np.array([max(r.height, r.width) for r in rects])
         splittable = longest >= 2 * cells.min_side
@@ -400,32 +403,12 @@ def _attempt(
         if k in in_tree or (plausible and extra_draws[k] < config.extra_door_probability):
             doors.append(p)
 
-    # Grid: everything occupied, then floors and doorway gaps carved out (numpy slicing).
-    m = cells.margin
-    occupied = np.ones((cells.height + 2 * m, cells.width + 2 * m), dtype=bool)
-    for f in floors:
-        occupied[m + f.r0 : m + f.r1, m + f.c0 : m + f.c1] = False
-    door_points: list[Point] = []
-    band0 = -cells.wall_low
-    for d in doors:
-        start = int(rng.integers(d.lo + cells.corner, d.hi - cells.corner - cells.door + 1))
-        w0, w1 = d.at + band0, d.at + band0 + cells.wall
-        if d.vertical:
-            occupied[m + start : m + start + cells.door, m + w0 : m + w1] = False
-            door_points.append(_point((m + (w0 + w1) / 2) * res, (m + start + cells.door / 2) * res))
-        else:
-            occupied[m + w0 : m + w1, m + start : m + start + cells.door] = False
-            door_points.append(_point((m + start + cells.door / 2) * res, (m + (w0 + w1) / 2) * res))
+    occupied, door_points = _carve_plan(rng, floors, doors, cells, res)
 
     # Nodes and edges.
-    instance: dict[str, int] = {}
-
-    def new_id(label: str) -> str:
-        n = instance.get(label, 0)
-        instance[label] = n + 1
-        return f"{label}{n}"
-
+    new_id = _IdMaker()
     room_ids = [new_id(t) for t in types]
+    m = cells.margin
     width_m, height_m = cells.width * res, cells.height * res
     # The building is no place to stand: no approach point (consumers skip it when navigating).
     building_centre = _point(m * res + width_m / 2, m * res + height_m / 2)
@@ -444,37 +427,7 @@ def _attempt(
     furniture_nodes: list[Node] = []
     object_nodes: list[Node] = []
     for rid, label, f in zip(room_ids, types, floors):
-        kinds = tables.furniture[label].sample(rng)
-        furniture_box = _box_m(f, cells, res, config.furniture_clearance_m)
-        spots = _spread_points(rng, furniture_box, len(kinds), config.furniture_spacing_m)
-        ox0, ox1, oy0, oy1 = _box_m(f, cells, res, config.object_clearance_m)
-        fids = []
-        for kind, (fx, fy) in zip(kinds, spots):
-            fid = new_id(kind)
-            fids.append(fid)
-            pos = _point(fx, fy)
-            furniture_nodes.append(Node(fid, NodeClass.FURNITURE, kind, pos, pos))
-            edges.append(Edge(rid, fid, Relation.CONTAINS))
-            objects = tables.objects_on_furniture[kind].sample(rng)
-            if objects:
-                angle = rng.uniform(0.0, 2 * math.pi, len(objects))
-                xs = np.clip(fx + config.object_offset_m * np.cos(angle), ox0, ox1)
-                ys = np.clip(fy + config.object_offset_m * np.sin(angle), oy0, oy1)
-                for obj, x, y in zip(objects, xs, ys):
-                    oid = new_id(obj)
-                    opos = _point(x, y)
-                    object_nodes.append(Node(oid, NodeClass.OBJECT, obj, opos, opos))
-                    edges.append(Edge(fid, oid, Relation.CONTAINS))
-        edges.extend(Edge(fids[i], fids[j], Relation.NEAR) for i in range(len(fids)) for j in range(i + 1, len(fids)))
-        lying = tables.objects_in_room[label].sample(rng)
-        if lying:
-            bx0, bx1, by0, by1 = furniture_box
-            xs, ys = rng.uniform(bx0, bx1, len(lying)), rng.uniform(by0, by1, len(lying))
-            for obj, x, y in zip(lying, xs, ys):
-                oid = new_id(obj)
-                opos = _point(x, y)
-                object_nodes.append(Node(oid, NodeClass.OBJECT, obj, opos, opos))
-                edges.append(Edge(rid, oid, Relation.CONTAINS))
+        _furnish_room(rng, rid, label, f, cells, config, tables, new_id, furniture_nodes, object_nodes, edges)
     nodes.extend(furniture_nodes)
     nodes.extend(object_nodes)
 
@@ -489,6 +442,90 @@ def _attempt(
         "room_tree": [[room_ids[parent], room_ids[child]] for _, parent, child in tree],
     }
     return graph, grid, meta
+
+
+class _IdMaker:
+    """Node ids ``<label><n>``, numbered per label in creation order."""
+
+    def __init__(self) -> None:
+        self._instance: dict[str, int] = {}
+
+    def __call__(self, label: str) -> str:
+        n = self._instance.get(label, 0)
+        self._instance[label] = n + 1
+        return f"{label}{n}"
+
+
+def _carve_plan(
+    rng: np.random.Generator, floors: list[_Rect], doors: list[_Neighbours], cells: _Cells, res: float
+) -> tuple[np.ndarray, list[Point]]:
+    """The occupancy array (everything occupied, then floors and doorway gaps carved out with numpy
+    slicing) and each doorway's centre point, in ``doors`` order (one position draw per door)."""
+    m = cells.margin
+    occupied = np.ones((cells.height + 2 * m, cells.width + 2 * m), dtype=bool)
+    for f in floors:
+        occupied[m + f.r0 : m + f.r1, m + f.c0 : m + f.c1] = False
+    door_points: list[Point] = []
+    band0 = -cells.wall_low
+    for d in doors:
+        start = int(rng.integers(d.lo + cells.corner, d.hi - cells.corner - cells.door + 1))
+        w0, w1 = d.at + band0, d.at + band0 + cells.wall
+        if d.vertical:
+            occupied[m + start : m + start + cells.door, m + w0 : m + w1] = False
+            door_points.append(_point((m + (w0 + w1) / 2) * res, (m + start + cells.door / 2) * res))
+        else:
+            occupied[m + w0 : m + w1, m + start : m + start + cells.door] = False
+            door_points.append(_point((m + start + cells.door / 2) * res, (m + (w0 + w1) / 2) * res))
+    return occupied, door_points
+
+
+def _furnish_room(
+    rng: np.random.Generator,
+    rid: str,
+    label: str,
+    f: _Rect,
+    cells: _Cells,
+    config: GeneratorConfig,
+    tables: HouseholdTables,
+    new_id: _IdMaker,
+    furniture_nodes: list[Node],
+    object_nodes: list[Node],
+    edges: list[Edge],
+) -> None:
+    """Furniture, objects on it and objects lying in room ``rid`` (floor rectangle ``f``), sampled
+    from ``tables`` and appended to the given lists."""
+    res = config.resolution_m
+    kinds = tables.furniture[label].sample(rng)
+    furniture_box = _box_m(f, cells, res, config.furniture_clearance_m)
+    spots = _spread_points(rng, furniture_box, len(kinds), config.furniture_spacing_m)
+    ox0, ox1, oy0, oy1 = _box_m(f, cells, res, config.object_clearance_m)
+    fids = []
+    for kind, (fx, fy) in zip(kinds, spots):
+        fid = new_id(kind)
+        fids.append(fid)
+        pos = _point(fx, fy)
+        furniture_nodes.append(Node(fid, NodeClass.FURNITURE, kind, pos, pos))
+        edges.append(Edge(rid, fid, Relation.CONTAINS))
+        objects = tables.objects_on_furniture[kind].sample(rng)
+        if objects:
+            angle = rng.uniform(0.0, 2 * math.pi, len(objects))
+            xs = np.clip(fx + config.object_offset_m * np.cos(angle), ox0, ox1)
+            ys = np.clip(fy + config.object_offset_m * np.sin(angle), oy0, oy1)
+            for obj, x, y in zip(objects, xs, ys):
+                oid = new_id(obj)
+                opos = _point(x, y)
+                object_nodes.append(Node(oid, NodeClass.OBJECT, obj, opos, opos))
+                edges.append(Edge(fid, oid, Relation.CONTAINS))
+    edges.extend(Edge(fids[i], fids[j], Relation.NEAR) for i in range(len(fids)) for j in range(i + 1, len(fids)))
+    lying = tables.objects_in_room[label].sample(rng)
+    if lying:
+        bx0, bx1, by0, by1 = furniture_box
+        xs, ys = rng.uniform(bx0, bx1, len(lying)), rng.uniform(by0, by1, len(lying))
+        for obj, x, y in zip(lying, xs, ys):
+            oid = new_id(obj)
+            opos = _point(x, y)
+            object_nodes.append(Node(oid, NodeClass.OBJECT, obj, opos, opos))
+            edges.append(Edge(rid, oid, Relation.CONTAINS))
 
 
 def _check_reachable(grid: OccupancyGrid, nodes: list[Node]) -> None:

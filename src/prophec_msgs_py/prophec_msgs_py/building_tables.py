@@ -1,0 +1,119 @@
+"""The building generator's tables: office wings (a complete household-format table set) and the
+floor rules of multi-floor homes, and the office link model derived from them.
+
+Why here and not beside the generator: the planner's domain prior and hallucination need the office
+link model exactly as the household one (``household_tables.default_link_model``), and the planner
+may not import ``prophec_sim``. The office section is parsed by ``parse_household_tables`` and turned
+into a link model by ``build_link_model``: same format, same sampling, same exact shares, no second
+parser. Data: ``building_tables.json`` beside this module (its ``notes`` say what each part means).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+from prophec_msgs_py.household_tables import (
+    HouseholdTables,
+    HouseholdTablesError,
+    ItemTable,
+    _item_table,
+    build_link_model,
+    parse_household_tables,
+)
+from prophec_msgs_py.link_model import LinkModel
+
+#: Resource name of the tables inside this package.
+BUILDING_TABLES_RESOURCE = "building_tables.json"
+
+#: Format tag the JSON must carry.
+BUILDING_TABLES_FORMAT = "prophec-building-tables/1"
+
+#: ``LinkModel.source`` of the office link model.
+OFFICE_LINK_MODEL_SOURCE = "prophec office tables v1"
+
+
+@dataclass(frozen=True)
+class HomeFloorRules:
+    """How a multi-floor home draws its floors from the household tables.
+
+    ``upper_floor_room_types``: the only drawn room types above the ground floor;
+    ``upper_floor_requires_any_of``: an upper floor holds at least one of these;
+    ``structural_objects``: objects lying in the structural rooms (stair hall, hallway) per label.
+    """
+
+    upper_floor_room_types: frozenset[str]
+    upper_floor_requires_any_of: frozenset[str]
+    structural_objects: Mapping[str, ItemTable]
+
+
+@dataclass(frozen=True)
+class BuildingTables:
+    """The parsed, validated building tables."""
+
+    name: str
+    office: HouseholdTables
+    home: HomeFloorRules
+
+
+def _section(data: Mapping[str, Any], name: str) -> Any:
+    try:
+        return data[name]
+    except KeyError:
+        raise HouseholdTablesError(f"building tables: missing section {name!r}") from None
+
+
+def parse_building_tables(data: Mapping[str, Any], household: HouseholdTables) -> BuildingTables:
+    """Parse and check the tables; raises ``HouseholdTablesError`` naming the first fault.
+
+    ``household`` is needed to check that the home rules name household room types.
+    """
+    if not isinstance(data, Mapping) or data.get("format") != BUILDING_TABLES_FORMAT:
+        got = data.get("format") if isinstance(data, Mapping) else type(data).__name__
+        raise HouseholdTablesError(f"building tables format: {got!r} is not {BUILDING_TABLES_FORMAT!r}")
+    try:
+        office = parse_household_tables(_section(data, "office"))
+    except HouseholdTablesError as err:
+        raise HouseholdTablesError(f"building tables office.{err}") from None
+    home = _section(data, "home")
+    if not isinstance(home, Mapping):
+        raise HouseholdTablesError("building tables home: expected an object")
+    upper = frozenset(_section(home, "upper_floor_room_types"))
+    requires = frozenset(_section(home, "upper_floor_requires_any_of"))
+    unknown = sorted((upper | requires) - set(household.room_types))
+    if unknown or not requires or not requires <= upper:
+        raise HouseholdTablesError(
+            f"building tables home: upper-floor types {sorted(upper)} / requirement {sorted(requires)} must be "
+            f"household room types with the requirement among them (unknown: {unknown})"
+        )
+    structural_raw = _section(home, "structural_objects")
+    if not isinstance(structural_raw, Mapping):
+        raise HouseholdTablesError("building tables home.structural_objects: expected an object keyed by room label")
+    structural = {
+        label: _item_table(f"building tables home.structural_objects[{label!r}]", entry)
+        for label, entry in structural_raw.items()
+    }
+    return BuildingTables(str(data.get("name", "")), office, HomeFloorRules(upper, requires, structural))
+
+
+@functools.cache
+def load_building_tables() -> BuildingTables:
+    """The embedded building tables (parsed once per process)."""
+    from prophec_msgs_py.household_tables import load_household_tables
+
+    text = resources.files("prophec_msgs_py").joinpath(BUILDING_TABLES_RESOURCE).read_text(encoding="utf-8")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise HouseholdTablesError(f"{BUILDING_TABLES_RESOURCE} is not JSON: {err}") from None
+    return parse_building_tables(data, load_household_tables())
+
+
+@functools.cache
+def office_link_model() -> LinkModel:
+    """The link model of generated offices (what the planner should know when searching one)."""
+    return build_link_model(load_building_tables().office, OFFICE_LINK_MODEL_SOURCE)
