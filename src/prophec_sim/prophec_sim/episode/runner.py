@@ -3,7 +3,8 @@
 This is the reference loop that the ROS node suite must reproduce decision for decision: the
 planner sees only ``World.observed``; decision ``k`` is planned with ``decision_index=k``; the robot
 stands at the last checked leaf (the start room at first); tried = checked (or unreachable) leaves.
-A* distances are measured on the occupancy grid between stand points; graph distances over the
+A* distances are measured on the occupancy grid between stand points (in a multi-floor building: A*
+per floor plus the stairs/lift costs, ``world.building_navigation``); graph distances over the
 ground-truth scene graph.
 """
 
@@ -26,7 +27,7 @@ from prophec_planner.factory import make_planner
 
 from prophec_sim.episode.record import EpisodeResult, Problem, Step, StepCallback
 from prophec_sim.world.household import World
-from prophec_sim.world.navigation import plan_path, plan_paths_from
+from prophec_sim.world.building_navigation import plan_route, route_costs_from
 
 log = logging.getLogger(__name__)
 
@@ -39,10 +40,8 @@ def oracle_distances(house: House, start_room: str, containers: Sequence[str]) -
     """Graph and A* distance from the start straight to the nearest true container of the target."""
     if not containers:
         return math.inf, math.inf
-    start = house.graph.node(start_room).stand_point
     graph_m = min(house.graph.distance(start_room, c) for c in containers)
-    goals = [house.graph.node(c).stand_point for c in containers]
-    astar_m = min(r.length_m for r in plan_paths_from(house.grid, start, goals))
+    astar_m = min(route_costs_from(house, start_room, containers))
     return graph_m, astar_m
 
 
@@ -71,9 +70,7 @@ def run_episode(
         except NoCandidateLeaves:
             outcome, reason = EpisodeState.EXHAUSTED, "no untried leaf remains"
             break
-        start = house.graph.node(robot_node).stand_point
-        goal = house.graph.node(decision.leaf).stand_point
-        path = plan_path(house.grid, start, goal)
+        path = plan_route(house, robot_node, decision.leaf)
         tried.add(decision.leaf)
         if path.ok:
             reveal = world.check(decision.leaf)
@@ -84,7 +81,7 @@ def run_episode(
                 reached=True,
                 found=reveal.found,
                 revealed=reveal.revealed_ids,
-                astar_m=path.length_m,
+                astar_m=path.cost_m,
                 graph_m=house.graph.distance(state.robot_node, decision.leaf),
                 planning_time_s=decision.planning_time_s,
                 path=path.points,

@@ -450,6 +450,12 @@ class _IdMaker:
     def __init__(self) -> None:
         self._instance: dict[str, int] = {}
 
+    def fork(self) -> _IdMaker:
+        """A copy that numbers on from here (a failed attempt's ids are dropped with its copy)."""
+        copy = _IdMaker()
+        copy._instance = dict(self._instance)
+        return copy
+
     def __call__(self, label: str) -> str:
         n = self._instance.get(label, 0)
         self._instance[label] = n + 1

@@ -18,6 +18,17 @@ Revealing rules (the project's shared "world semantics"):
   the robot never was there (fully known scenario).
 * a check's ``found`` = the target type is among the objects that this check revealed (perfect sensing).
 
+Multi-floor buildings (floor nodes between the building and its rooms) add two rules, and nothing
+changes for floor-less houses:
+
+* a floor becomes known together with the first of its rooms that becomes known (the floor node,
+  its building->floor edge and the floor->room edges of its known rooms); in the fully known
+  scenario every floor is known at the start;
+* ``stairs`` and ``lift`` edges are doorways to other floors: entering a stair hall reveals the stair
+  halls above and below it, entering a lift lobby the lift lobbies of every other floor (as
+  unexplored rooms, with their floors). The robot therefore discovers another floor only by going to
+  its stair hall or lift lobby, as a person would.
+
 Every check returns a ``Reveal`` holding exactly the added/updated nodes and the added edges, so a
 ROS simulator can publish it as a delta: ``previous.with_changes(reveal.nodes, reveal.edges)`` is the
 new observed graph.
@@ -34,6 +45,10 @@ from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGr
 from prophec_msgs_py.search import Scenario
 
 LOG = logging.getLogger(__name__)
+
+
+#: Lateral relations a robot in a room sees through: doorways, and stairs and lifts to other floors.
+_DOORWAY_RELATIONS = frozenset({Relation.ADJACENT, Relation.STAIRS, Relation.LIFT})
 
 
 class WorldError(ValueError):
@@ -64,8 +79,9 @@ class _RoomTruth:
     contains_edges: tuple[Edge, ...]  # room -> furniture
     near_edges: tuple[Edge, ...]  # among this room's furniture
     object_edges: tuple[Edge, ...]  # room -> object
-    adjacent: tuple[tuple[str, Edge], ...]  # (neighbour room, adjacent edge)
-    building_edge: Edge | None
+    adjacent: tuple[tuple[str, Edge], ...]  # (neighbour room, adjacent / stairs / lift edge)
+    parent_edges: tuple[Edge, ...]  # building -> room, or floor -> room then building -> floor
+    floor: str | None  # the floor node holding the room (None in a floor-less house)
 
 
 class World:
@@ -118,16 +134,19 @@ class World:
         near: dict[str, list[Edge]] = {}
         adjacent: dict[str, list[tuple[str, Edge]]] = {}
         building: dict[str, Edge] = {}
+        floor_edge: dict[str, Edge] = {}
         for edge in truth.edges:
             src, dst = truth.node(edge.source), truth.node(edge.target)
             if edge.relation is Relation.CONTAINS:
                 if src.node_class is NodeClass.BUILDING:
                     building[dst.id] = edge
+                elif src.node_class is NodeClass.FLOOR:
+                    floor_edge[dst.id] = edge
                 elif src.node_class is NodeClass.ROOM and dst.node_class is NodeClass.FURNITURE:
                     contains.setdefault(src.id, []).append(edge)
                 elif src.node_class is NodeClass.ROOM and dst.node_class is NodeClass.OBJECT:
                     objects.setdefault(src.id, []).append(edge)
-            elif edge.relation is Relation.ADJACENT:
+            elif edge.relation in _DOORWAY_RELATIONS:
                 adjacent.setdefault(edge.source, []).append((edge.target, edge))
                 adjacent.setdefault(edge.target, []).append((edge.source, edge))
             elif edge.relation is Relation.NEAR:
@@ -137,6 +156,12 @@ class World:
         rooms: dict[str, _RoomTruth] = {}
         for node in truth.of_class(NodeClass.ROOM):
             rid = node.id
+            on_floor = floor_edge.get(rid)
+            if on_floor is not None:
+                up = building.get(on_floor.source)
+                parent_edges: tuple[Edge, ...] = (on_floor,) if up is None else (on_floor, up)
+            else:
+                parent_edges = (building[rid],) if rid in building else ()
             rooms[rid] = _RoomTruth(
                 furniture=tuple(e.target for e in contains.get(rid, ())),
                 objects=tuple(e.target for e in objects.get(rid, ())),
@@ -144,7 +169,8 @@ class World:
                 near_edges=tuple(near.get(rid, ())),
                 object_edges=tuple(objects.get(rid, ())),
                 adjacent=tuple(adjacent.get(rid, ())),
-                building_edge=building.get(rid),
+                parent_edges=parent_edges,
+                floor=on_floor.source if on_floor is not None else None,
             )
         return rooms
 
@@ -187,6 +213,8 @@ class World:
         if root is not None:
             nodes[root] = self._truth.node(root)
         if self._scenario is Scenario.FULLY_KNOWN:
+            for floor in self._truth.of_class(NodeClass.FLOOR):
+                nodes[floor.id] = floor
             for rid, room in self._rooms.items():
                 nodes[rid] = self._as_known(rid, explored=False)
                 for fid in room.furniture:
@@ -213,7 +241,6 @@ class World:
         self._entered.add(room_id)
         observed = self._observed
         known_edges = {edge.key for edge in observed.edges} | pending_edge_keys
-        with_building = self._truth.root is not None
         nodes: dict[str, Node] = {room_id: self._as_known(room_id, explored=True)}
         edges: list[Edge] = []
 
@@ -225,8 +252,13 @@ class World:
                 known_edges.add(edge.key)
                 edges.append(edge)
 
-        if with_building:
-            add_edge(room.building_edge)
+        def add_parents(of: _RoomTruth) -> None:
+            if of.floor is not None and unknown(of.floor):
+                nodes[of.floor] = self._truth.node(of.floor)
+            for parent_edge in of.parent_edges:
+                add_edge(parent_edge)
+
+        add_parents(room)
         for fid in room.furniture:
             if unknown(fid):
                 nodes[fid] = self._as_known(fid, explored=False)
@@ -235,8 +267,7 @@ class World:
         for neighbour, edge in room.adjacent:
             if unknown(neighbour):
                 nodes[neighbour] = self._as_known(neighbour, explored=False)
-                if with_building:
-                    add_edge(self._rooms[neighbour].building_edge)
+                add_parents(self._rooms[neighbour])
             add_edge(edge)
         found = False
         for oid in room.objects:

@@ -1,0 +1,286 @@
+"""Routes through a multi-floor building: A* on each floor's grid, joined by stairs and lifts.
+
+A route from a node to a node is a sequence of *legs* (one A* path on one floor's grid, from
+``prophec_sim.world.navigation``) joined by *transitions* (a ``stairs`` or ``lift`` edge of the
+ground-truth scene graph, from the stand point of the room at one end to the stand point of the room
+at the other). Its cost is the metres driven plus each transition's cost as the scene graph counts it
+(``scene_graph.edge_weight_m``: plan-view length plus ``TRANSITION_COST_M``), so A* costs and
+scene-graph distances stay comparable.
+
+How: the transition ends are *portals*; one A* tree per portal (tcod grows one tree for many goals)
+gives the driven length between every two portals of a floor, cached per house; a route adds the
+start and the goal to that small portal graph and runs Dijkstra over it (heapq), then re-plans the
+chosen legs to return their cells. This is exact: any route through the layered grid (floors joined
+at the portals) splits at the portals it uses into single-floor pieces, and each piece is at best
+its A* length. ``reference_route_cost`` is the slow readable twin the tests compare against: one
+Dijkstra over every cell of every floor plus the portal links.
+
+A floor-less house has one grid and no portals: ``plan_route`` is then exactly ``plan_path`` on
+``House.grid`` (one leg), so houses drive as before.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import weakref
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from prophec_msgs_py.house import House
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.scene_graph import TRANSITION_RELATIONS, Point, Relation, edge_weight_m
+
+from prophec_sim.world.navigation import SNAP_RADIUS_M, SQRT2, PathResult, plan_path, plan_paths_from
+
+
+@dataclass(frozen=True)
+class Leg:
+    """One A* path on one floor (``floor`` None in a floor-less house)."""
+
+    floor: str | None
+    path: PathResult
+
+
+@dataclass(frozen=True)
+class Transition:
+    """Stairs or a lift ride between the stand points of two rooms on different floors."""
+
+    relation: Relation
+    from_room: str
+    to_room: str
+    cost_m: float
+
+
+@dataclass(frozen=True)
+class Route:
+    """A route from one node to another: legs and transitions alternate (legs first and last).
+
+    ``driven_m`` sums the legs' A* lengths; ``cost_m`` adds the transitions' costs
+    (metres-equivalent). ``ok`` False carries the reason (unplaceable point, no way between floors).
+    """
+
+    ok: bool
+    legs: tuple[Leg, ...]
+    transitions: tuple[Transition, ...]
+    driven_m: float
+    cost_m: float
+    reason: str = ""
+
+    @property
+    def points(self) -> tuple[Point, ...]:
+        """Every leg's points in order (floors follow ``legs``)."""
+        return tuple(p for leg in self.legs for p in leg.path.points)
+
+    @classmethod
+    def failure(cls, reason: str) -> Route:
+        return cls(False, (), (), math.inf, math.inf, reason)
+
+
+@dataclass(frozen=True)
+class _Portal:
+    room: str
+    floor: str
+    point: Point
+
+
+@dataclass(frozen=True)
+class _PortalGraph:
+    portals: tuple[_Portal, ...]
+    links: tuple[tuple[int, int, Relation, float], ...]  # transitions (portal, portal, relation, cost)
+    same_floor: dict[tuple[int, int], float]  # driven metres between two portals of one floor
+
+
+_PORTAL_GRAPHS: weakref.WeakKeyDictionary[House, _PortalGraph] = weakref.WeakKeyDictionary()
+
+
+def _portal_graph(house: House) -> _PortalGraph:
+    cached = _PORTAL_GRAPHS.get(house)
+    if cached is not None:
+        return cached
+    graph = house.graph
+    index: dict[str, int] = {}
+    portals: list[_Portal] = []
+    links: list[tuple[int, int, Relation, float]] = []
+    for edge in graph.edges:
+        if edge.relation not in TRANSITION_RELATIONS:
+            continue
+        ends = []
+        for room in (edge.source, edge.target):
+            if room not in index:
+                floor = graph.floor_of(room)
+                if floor is None:
+                    raise ValueError(f"house {house.id!r}: {edge.relation.value} room {room!r} lies on no floor")
+                index[room] = len(portals)
+                portals.append(_Portal(room, floor, graph.node(room).stand_point))
+            ends.append(index[room])
+        cost = edge_weight_m(graph.node(edge.source), graph.node(edge.target), edge.relation)
+        links.append((ends[0], ends[1], edge.relation, cost))
+    same_floor: dict[tuple[int, int], float] = {}
+    for i, portal in enumerate(portals):
+        others = [j for j, p in enumerate(portals) if j != i and p.floor == portal.floor]
+        if not others:
+            continue
+        results = plan_paths_from(house.floor_grids[portal.floor], portal.point, [portals[j].point for j in others])
+        for j, result in zip(others, results):
+            if result.ok:
+                same_floor[(i, j)] = result.length_m
+    built = _PortalGraph(tuple(portals), tuple(links), same_floor)
+    _PORTAL_GRAPHS[house] = built
+    return built
+
+
+def plan_route(house: House, from_node: str, to_node: str) -> Route:
+    """The cheapest route between two nodes' stand points (floors from the scene graph)."""
+    graph = house.graph
+    start, goal = graph.node(from_node).stand_point, graph.node(to_node).stand_point
+    if not house.is_multi_floor:
+        path = plan_path(house.grid, start, goal)
+        if not path.ok:
+            return Route(False, (Leg(None, path),), (), math.inf, math.inf, path.reason)
+        return Route(True, (Leg(None, path),), (), path.length_m, path.length_m)
+    start_floor, goal_floor = graph.floor_of(from_node), graph.floor_of(to_node)
+    if start_floor is None or goal_floor is None:
+        missing = from_node if start_floor is None else to_node
+        return Route.failure(f"node {missing!r} lies on no floor of house {house.id!r}")
+    return _route_between(house, (start_floor, start), (goal_floor, goal))
+
+
+def _route_between(house: House, start: tuple[str, Point], goal: tuple[str, Point]) -> Route:
+    portal_graph = _portal_graph(house)
+    portals = portal_graph.portals
+    n = len(portals)
+    source, sink = n, n + 1  # vertex ids of the start and the goal
+    floor_of = [p.floor for p in portals] + [start[0], goal[0]]
+    point_of = [p.point for p in portals] + [start[1], goal[1]]
+    edges: dict[int, list[tuple[int, float, object]]] = {v: [] for v in range(n + 2)}
+    for (i, j), length in portal_graph.same_floor.items():
+        edges[i].append((j, length, None))
+    for a, b, relation, cost in portal_graph.links:
+        edges[a].append((b, cost, relation))
+        edges[b].append((a, cost, relation))
+    for (floor, point), what in ((start, "start"), (goal, "goal")):
+        probe = plan_path(house.floor_grids[floor], point, point)
+        if not probe.ok:
+            return Route.failure(f"{what} on {floor}: {probe.reason}")
+    on_start = [i for i in range(n) if floor_of[i] == start[0]]
+    same = [goal[1]] if goal[0] == start[0] else []
+    from_start = plan_paths_from(house.floor_grids[start[0]], start[1], [point_of[i] for i in on_start] + same)
+    for i, result in zip(on_start, from_start):
+        if result.ok:
+            edges[source].append((i, result.length_m, None))
+    if same and from_start[-1].ok:
+        edges[source].append((sink, from_start[-1].length_m, None))
+    on_goal = [i for i in range(n) if floor_of[i] == goal[0]]
+    to_goal = plan_paths_from(house.floor_grids[goal[0]], goal[1], [point_of[i] for i in on_goal])
+    for i, result in zip(on_goal, to_goal):
+        if result.ok:  # 8-connected paths without corner cutting are symmetric
+            edges[i].append((sink, result.length_m, None))
+    best = {source: 0.0}
+    previous: dict[int, tuple[int, object]] = {}
+    heap = [(0.0, source)]
+    done: set[int] = set()
+    while heap:
+        cost, v = heapq.heappop(heap)
+        if v in done:
+            continue
+        done.add(v)
+        if v == sink:
+            break
+        for w, weight, relation in edges[v]:
+            if cost + weight < best.get(w, math.inf):
+                best[w] = cost + weight
+                previous[w] = (v, relation)
+                heapq.heappush(heap, (cost + weight, w))
+    if sink not in done:
+        return Route.failure(f"no way from floor {start[0]!r} to {goal[0]!r} (stairs and lifts included)")
+    chain = [sink]
+    while chain[-1] != source:
+        chain.append(previous[chain[-1]][0])
+    chain.reverse()
+    legs: list[Leg] = []
+    transitions: list[Transition] = []
+    for v, w in zip(chain, chain[1:]):
+        relation = previous[w][1]
+        if isinstance(relation, Relation):
+            transitions.append(Transition(relation, portals[v].room, portals[w].room, best[w] - best[v]))
+        else:
+            legs.append(Leg(floor_of[v], plan_path(house.floor_grids[floor_of[v]], point_of[v], point_of[w])))
+    driven = sum(leg.path.length_m for leg in legs)
+    return Route(True, tuple(legs), tuple(transitions), driven, driven + sum(t.cost_m for t in transitions))
+
+
+# -- the slow readable twin ---------------------------------------------------------------------
+
+
+def _snapped_cell(grid: OccupancyGrid, point: Point) -> tuple[int, int] | None:
+    """The cell ``plan_path`` starts from for ``point`` (the point's own free cell, or the nearest one)."""
+    probe = plan_path(grid, point, point, snap_radius_m=SNAP_RADIUS_M)
+    return None if not probe.ok else grid.cell_of(probe.points[0])
+
+
+def reference_route_cost(house: House, from_node: str, to_node: str) -> float:
+    """The same cost as ``plan_route(...).cost_m``, by one plain Dijkstra over every free cell of every
+    floor (8-connected, no corner cutting, steps of 1 or sqrt(2) cells) plus one link per transition
+    between its two portal cells. Slow: for tests on small buildings."""
+    graph = house.graph
+    floors = house.floors()
+    grids = [house.floor_grids[f] for f in floors]
+    floor_index = {f: k for k, f in enumerate(floors)}
+    links: dict[tuple[int, int, int], list[tuple[tuple[int, int, int], float]]] = {}
+    for edge in graph.edges:
+        if edge.relation in TRANSITION_RELATIONS:
+            ends = []
+            for room in (edge.source, edge.target):
+                k = floor_index[graph.floor_of(room)]  # type: ignore[index]
+                cell = _snapped_cell(grids[k], graph.node(room).stand_point)
+                ends.append(None if cell is None else (k, *cell))
+            if None in ends:
+                continue
+            cost = edge_weight_m(graph.node(edge.source), graph.node(edge.target), edge.relation)
+            a, b = ends
+            links.setdefault(a, []).append((b, cost))  # type: ignore[arg-type]
+            links.setdefault(b, []).append((a, cost))  # type: ignore[arg-type]
+    start_k = floor_index[graph.floor_of(from_node)]  # type: ignore[index]
+    goal_k = floor_index[graph.floor_of(to_node)]  # type: ignore[index]
+    start_cell = _snapped_cell(grids[start_k], graph.node(from_node).stand_point)
+    goal_cell = _snapped_cell(grids[goal_k], graph.node(to_node).stand_point)
+    if start_cell is None or goal_cell is None:
+        return math.inf
+    start, goal = (start_k, *start_cell), (goal_k, *goal_cell)
+    frees = [(~grid.occupied).tolist() for grid in grids]
+    moves = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
+    best = {start: 0.0}
+    heap = [(0.0, start)]
+    while heap:
+        cost, here = heapq.heappop(heap)
+        if here == goal:
+            return cost
+        if cost > best[here]:
+            continue
+        k, row, col = here
+        free = frees[k]
+        res = grids[k].resolution_m
+        steps = []
+        for dr, dc in moves:
+            r, c = row + dr, col + dc
+            if not (0 <= r < len(free) and 0 <= c < len(free[0])) or not free[r][c]:
+                continue
+            if dr and dc and not (free[row + dr][col] and free[row][col + dc]):
+                continue
+            steps.append(((k, r, c), (SQRT2 if dr and dc else 1.0) * res))
+        steps.extend(links.get(here, ()))
+        for there, weight in steps:
+            if cost + weight < best.get(there, math.inf):
+                best[there] = cost + weight
+                heapq.heappush(heap, (cost + weight, there))
+    return math.inf
+
+
+def route_costs_from(house: House, from_node: str, to_nodes: Sequence[str]) -> tuple[float, ...]:
+    """``plan_route(...).cost_m`` to each of ``to_nodes`` (inf where unreachable)."""
+    if not house.is_multi_floor:
+        start = house.graph.node(from_node).stand_point
+        goals = [house.graph.node(n).stand_point for n in to_nodes]
+        return tuple(r.length_m for r in plan_paths_from(house.grid, start, goals))
+    return tuple(plan_route(house, from_node, n).cost_m for n in to_nodes)
