@@ -283,19 +283,20 @@ def test_lockstep_holds_every_input_a_recorded_goal_caused(recorded: Recorded, t
 
 
 def test_lockstep_gates_follow_the_recorded_causal_order() -> None:
-    """Every played message waits for the last recorded goal before it (the goal that caused it)."""
+    """Every played message waits for the last recorded goal before it (the goal that caused it).
+    Bags hold resolved names (``/prophec/...``)."""
     def goal(k: int) -> str:
         return messages.encode(messages.LeafGoal(
             episode_id="e", decision_index=k, node_id=f"leaf{k}", position=(0.0, 0.0), method=METHOD,
             belief={f"leaf{k}": 1.0}))
 
-    timeline = [(topics.SEARCH_REQUEST.name, "request"), (topics.SCENE_GRAPH.name, "snapshot"),
-                (topics.LEAF_GOAL.name, goal(0)), (topics.SCENE_GRAPH.name, "delta 1"),
-                (topics.OBSERVATION.name, "obs 0"), (topics.LEAF_GOAL.name, goal(1)),
-                (topics.LEAF_GOAL.name, goal(1)), (topics.SCENE_GRAPH.name, "delta 2")]
+    timeline = [(topics.SEARCH_REQUEST.resolved(), "request"), (topics.SCENE_GRAPH.resolved(), "snapshot"),
+                (topics.LEAF_GOAL.resolved(), goal(0)), (topics.SCENE_GRAPH.resolved(), "delta 1"),
+                (topics.OBSERVATION.resolved(), "obs 0"), (topics.LEAF_GOAL.resolved(), goal(1)),
+                (topics.LEAF_GOAL.resolved(), goal(1)), (topics.SCENE_GRAPH.resolved(), "delta 2")]
     items = [storage.BagMessage(name, topics.STRING, 1_000 * (i + 1), storage.string_cdr(text)) for i, (name, text) in
              enumerate(timeline)]
-    played = [m for m in items if m.topic != topics.LEAF_GOAL.name]
+    played = [m for m in items if m.topic != topics.LEAF_GOAL.resolved()]
     gates = playback.lockstep_gates(playback.play_schedule(played), items)
     assert gates == [None, None, ("e", 0), ("e", 0), ("e", 1)]
 

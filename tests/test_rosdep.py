@@ -32,6 +32,10 @@ ROSDEP_KEYS: dict[str, str | None] = {
     "tcod": None,
     "pyastar2d": None,
     "mcap": None,
+    "spark_dsg": None,
+    "fastparquet": None,
+    "onnxruntime": None,
+    "tokenizers": None,
 }
 #: ROS packages imported as Python modules (declared under their own names).
 ROS_PACKAGES = {"rclpy", "std_msgs", "geometry_msgs", "nav_msgs", "visualization_msgs", "rcl_interfaces",

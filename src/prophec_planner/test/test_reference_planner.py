@@ -33,6 +33,20 @@ from prophec_sim.world.household import World
 #: over differently built graphs, so the last bits differ).
 REL_TOL = 1e-9
 ABS_TOL = 1e-9
+#: Rounding of a belief entry (a few ulps of the softmax and its renormalisation).
+BELIEF_ROUNDING = 1e-15
+
+
+def value_tolerance(belief: tuple[float, ...], trajectory: tuple[int, ...]) -> float:
+    """Absolute tolerance of a trajectory value: each step divides by the mass not yet collected, so
+    rounding in the beliefs grows by 1 / (smallest remaining mass) when a trajectory collects nearly
+    all of it (the paper's leaf rule renormalises after zeroing rooms, the reference softmaxes over the
+    kept leaves: equal in exact arithmetic, a few ulps apart in floating point)."""
+    remaining, smallest = 1.0, 1.0
+    for a in trajectory[:-1]:
+        remaining -= belief[a]
+        smallest = min(smallest, max(remaining, 1e-300))
+    return ABS_TOL + BELIEF_ROUNDING * len(trajectory) / smallest
 #: Data-set houses the properties draw from (the whole data set: a test, not tuning).
 DATASET_HOUSES = 700
 #: Checks made before the decision under test (states deeper into an episode).
@@ -129,7 +143,10 @@ def assert_same(fast: DecisionTrace, slow: ReferenceTrace) -> None:
         assert [fast.candidates[a] for a in f.executable] == list(s.anchors), f"anchors, completion {i}"
         assert [tuple(t) for t in f.trajectories.tolist()] == list(s.trajectories), f"trajectories, completion {i}"
         for j, (fv, sv) in enumerate(zip(f.values.tolist(), s.values)):
-            assert _close(fv, sv), f"value of trajectory {j}, completion {i}: fast {fv} reference {sv}"
+            tolerance = value_tolerance(s.belief, s.trajectories[j])
+            assert fv == sv or math.isclose(fv, sv, rel_tol=REL_TOL, abs_tol=tolerance), (
+                f"value of trajectory {j}, completion {i}: fast {fv} reference {sv} (tolerance {tolerance:.1e})"
+            )
         top = s.values[s.best]
         if f.best != s.best:
             assert _close(s.values[f.best], top), f"best trajectory, completion {i}"

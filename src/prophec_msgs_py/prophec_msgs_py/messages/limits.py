@@ -48,6 +48,7 @@ MAX_PAYLOAD_BYTES_BY_MESSAGE: dict[str, int] = {
     "episode_status": MAX_SMALL_MESSAGE_BYTES,
     "error_report": MAX_SMALL_MESSAGE_BYTES,
     "snapshot_request": MAX_SMALL_MESSAGE_BYTES,
+    "cancel_request": MAX_SMALL_MESSAGE_BYTES,
 }
 
 #: Largest accepted payload of any type, in UTF-8 bytes (checked before the type is known).

@@ -24,6 +24,8 @@ from typing import Any
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
+from prophec_sim.episode.runner import DEFAULT_METHOD
+
 #: Exit codes.
 EXIT_FOUND = 0
 EXIT_NOT_FOUND = 1
@@ -50,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "(exit 0 found, 1 exhausted/failed/cancelled, 2 bad input).",
     )
     parser.add_argument("--target", required=True, help="object type to find, e.g. milk")
-    parser.add_argument("--method", default=Method.PROPHEC_MD.value, choices=[m.value for m in Method])
+    parser.add_argument("--method", default=DEFAULT_METHOD.value, choices=[m.value for m in Method])
     parser.add_argument("--scenario", default=Scenario.PARTIALLY_OBSERVED.value, choices=[s.value for s in Scenario])
     parser.add_argument("--start-room", default=None, help="start room id (default: the sim's choice)")
     parser.add_argument("--namespace", default=topics.ROOT_NAMESPACE,
