@@ -263,14 +263,18 @@ class SuiteMonitor:
     def wait_for_episode(self, episode_id: str, timeout_s: float,
                          trailing_s: float = TRAILING_MESSAGE_TIMEOUT_S) -> Any:
         """The episode's terminal status (None on timeout), once the goals and observations of all its
-        decisions have arrived too (they travel on other topics and may be processed after the status;
-        at most ``trailing_s`` more)."""
+        decisions, and the scene-graph updates those observations name (``graph_seq``), have arrived
+        too (they travel on other topics and may be processed after the status; at most
+        ``trailing_s`` more)."""
         status = self.spin_until(lambda: self.terminal_status(episode_id), timeout_s)
         if status is not None:
             def complete() -> bool:
                 goals = distinct_by_index(self.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
                 observations = distinct_by_index(self.of(topics.OBSERVATION, messages.Observation, episode_id))
-                return min(len(goals), len(observations)) >= status.decisions
+                if min(len(goals), len(observations)) < status.decisions:
+                    return False
+                seqs = {u.seq for u in self.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, episode_id)}
+                return all(o.graph_seq in seqs for o in observations.values() if o.graph_seq)
 
             self.spin_until(complete, trailing_s)
         return status
