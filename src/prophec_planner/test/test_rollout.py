@@ -178,3 +178,36 @@ def test_single_room_distances_are_straight_lines() -> None:
     metric = GraphMetric.from_graph(graph)
     i, j = metric.index["a2"], metric.index["a3"]
     assert _all_pairs(metric)[i, j] == pytest.approx(math.dist((-1.0, 2.0), (0.0, -2.0)))
+
+
+def _two_floor_building() -> SceneGraph:
+    """The house above on the ground floor, and a first floor (d above a, e beside it) joined to it
+    by stairs a -- d and a lift b -- e."""
+    base = _house()
+    nodes = [Node(n.id, n.node_class, n.label, n.position) for n in base if n.id != "house"]
+    nodes += [
+        Node("house", NodeClass.BUILDING, "house", (0.0, 0.0)),
+        Node("f0", NodeClass.FLOOR, "ground_floor", (0.0, 0.0)),
+        Node("f1", NodeClass.FLOOR, "first_floor", (0.0, 0.0)),
+        Node("d", NodeClass.ROOM, "stair_hall", (0.0, 0.0)),
+        Node("e", NodeClass.ROOM, "bedroom", (5.0, 0.5)),
+        Node("e1", NodeClass.FURNITURE, "bed", (6.0, 2.0)),
+    ]
+    edges = [e for e in base.edges if e.source != "house"]
+    edges += [Edge("house", "f0", Relation.CONTAINS), Edge("house", "f1", Relation.CONTAINS)]
+    edges += [Edge("f0", r, Relation.CONTAINS) for r in "abc"] + [Edge("f1", r, Relation.CONTAINS) for r in "de"]
+    edges += [Edge("d", "e", Relation.ADJACENT), Edge("e", "e1", Relation.CONTAINS)]
+    edges += [Edge("a", "d", Relation.STAIRS), Edge("b", "e", Relation.LIFT)]
+    return SceneGraph(nodes, edges)
+
+
+def test_graph_metric_equals_dijkstra_across_floors() -> None:
+    """The room-graph metric carries the stairs and lift costs exactly as the scene graph does."""
+    graph = _two_floor_building()
+    metric = GraphMetric.from_graph(graph)
+    assert metric.hierarchical
+    ids, reference = graph.distance_matrix()
+    containers = [i for i, nid in enumerate(ids) if graph.node(nid).is_container]
+    mine = _all_pairs(metric)[np.ix_(containers, containers)]
+    np.testing.assert_allclose(mine, reference[np.ix_(containers, containers)], atol=1e-5)
+    assert np.isfinite(mine).all()
