@@ -31,6 +31,7 @@ setup(
             "prophec_demo = prophec_sim.nodes.demo:main",
             "navigation_benchmark = prophec_sim.world.navigation_benchmark:main",
             "generator_benchmark = prophec_sim.world.generator_benchmark:main",
+            "building_benchmark = prophec_sim.episode.building_benchmark:main",
             "prophec_evaluate = prophec_sim.evaluation.cli:main",
             "planner_benchmark = prophec_sim.episode.planner_benchmark:main",
             "prophec_bag = prophec_sim.bags.cli:main",

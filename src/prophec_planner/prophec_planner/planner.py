@@ -123,7 +123,10 @@ class ProphecPlanner:
         )
         one = slice(robot, robot + 1)
         robot_points = (metric.port[one], metric.offset[one], metric.group[one], np.full(1, -1), metric.positions[one])
-        plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((1, 1)))
+        # Frontier rooms keep their slots even when a completion adds nothing (frontier rooms the
+        # link model gives no furniture, no extra rooms): a zero shared-distance row per slot.
+        no_shared = np.zeros((frontier_idx.size + 1, frontier_idx.size + 1))
+        plain_points = _point_set(known_points, robot_points, None, metric, no_shared)
         plain_belief = self._softmax(known_logits, config.temperature)
 
         first: list[int] = []

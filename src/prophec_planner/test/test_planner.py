@@ -311,3 +311,22 @@ def test_make_planner_maps_methods() -> None:
     assert isinstance(planner, ProphecPlanner)
     decision = planner.decide(state(partially_observed(), robot="k"))
     assert decision.method is Method.PROPHEC_DOMAIN and decision.leaf in partially_observed().candidate_leaves()
+
+
+def test_frontier_rooms_without_hallucinated_furniture_or_extra_rooms() -> None:
+    """Frontier rooms whose type the link model gives no furniture (a stair hall, a hallway), and no
+    room left to imagine: every completion is empty, and deciding still works (it once indexed the
+    frontier's slots into a 1 x 1 shared-distance matrix)."""
+    nodes = [
+        Node("house", NodeClass.BUILDING, "house", (0.0, 0.0)),
+        Node("kitchen0", NodeClass.ROOM, "kitchen", (0.0, 0.0), explored=True),
+        Node("stair_hall0", NodeClass.ROOM, "stair_hall", (4.0, 0.0)),
+        Node("hallway0", NodeClass.ROOM, "hallway", (0.0, 4.0)),
+    ]
+    edges = [Edge("house", r.id, Relation.CONTAINS) for r in nodes[1:]]
+    edges += [Edge("kitchen0", "stair_hall0", Relation.ADJACENT), Edge("kitchen0", "hallway0", Relation.ADJACENT)]
+    graph = SceneGraph(nodes, edges)
+    planner = make_planner(Method.PROPHEC_DOMAIN, PlannerConfig(max_rooms=3))
+    decision = planner.decide(SearchState(graph, "kitchen0", "laptop", frozenset(), 0))
+    assert decision.leaf in ("stair_hall0", "hallway0")
+    assert sum(decision.belief.values()) == pytest.approx(1.0)
