@@ -270,3 +270,36 @@ def test_presets_cover_the_issue_sizes() -> None:
     assert {name: (c.rooms, c.floors) for name, c in PRESETS.items() if c.kind is BuildingKind.OFFICE} == {
         "office36": (36, 3), "office100": (100, 4), "office200": (200, 5),
     }
+
+
+# -- picture and demo -------------------------------------------------------------------------------
+
+
+def test_episode_picture_has_one_panel_per_floor(tmp_path) -> None:
+    import matplotlib.image
+
+    from prophec_sim.episode.picture import draw_episode
+
+    house = generate_preset("office36", 0)
+    start = rooms_labelled(house, "corridor")[0]
+    result = run_episode(house, Problem(start, "laptop", Scenario.FULLY_KNOWN), Method.GREEDY_DOMAIN,
+                         PlannerConfig(), link_model=office_link_model())
+    one_floor = generate_house(4)
+    flat = run_episode(one_floor, Problem(one_floor.rooms()[0], "laptop"), Method.GREEDY_DOMAIN, PlannerConfig())
+    tall = matplotlib.image.imread(draw_episode(house, result, tmp_path / "building.png"))
+    square = matplotlib.image.imread(draw_episode(one_floor, flat, tmp_path / "house.png"))
+    # Three near-square floor panels stacked (under a wide title); a house's single plan is square-ish.
+    assert tall.shape[0] > 1.4 * tall.shape[1]
+    assert square.shape[0] < 1.2 * square.shape[1]
+
+
+def test_demo_runs_a_building_through_the_runner(tmp_path) -> None:
+    import json
+
+    from prophec_sim.nodes import demo
+
+    code = demo.main(["--building", "office36", "--method", "greedy_domain", "--target", "mug",
+                      "--out-dir", str(tmp_path)])
+    record = json.loads((tmp_path / "result.json").read_text(encoding="utf-8"))
+    assert code == 0 and record["transport"] == "runner" and record["floors"] == ["floor0", "floor1", "floor2"]
+    assert record["outcome"] == "found" and (tmp_path / "episode.png").stat().st_size > 0

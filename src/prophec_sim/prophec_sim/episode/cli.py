@@ -22,8 +22,13 @@ from prophec_sim.world.generator import DEFAULT_HOUSE_SEED
 log = logging.getLogger(__name__)
 
 
-def load_house_from_args(seed: int | None, dataset_file: str | None) -> House:
-    """The house named on a command line: a data-set file, else a generated house (default seed)."""
+def load_house_from_args(seed: int | None, dataset_file: str | None, building: str | None = None) -> House:
+    """The house named on a command line: a data-set file, a generated multi-floor building
+    (``--building`` preset, seeded by ``--house-seed``, default 0), else a generated house (default seed)."""
+    if building:
+        from prophec_sim.world.building_generator import generate_preset
+
+        return generate_preset(building, 0 if seed is None else seed)
     if dataset_file:
         from prophec_msgs_py.dataset import load_house
 
@@ -45,6 +50,10 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by the episode CLI and the demo."""
     parser.add_argument("--house-seed", type=int, default=None, help=f"generated house seed (default {DEFAULT_HOUSE_SEED})")
     parser.add_argument("--dataset-file", default=None, help="a data-set house_NNNN.json instead of a generated house")
+    from prophec_sim.world.building_generator import PRESETS
+
+    parser.add_argument("--building", default=None, choices=sorted(PRESETS),
+                        help="a generated multi-floor building instead of a house (seed: --house-seed, default 0)")
     parser.add_argument("--start-room", default=None, help="start room id (default: the first room)")
     parser.add_argument("--target", default=DEFAULT_TARGET, help="object type to find")
     parser.add_argument("--scenario", default=Scenario.PARTIALLY_OBSERVED.value, choices=[s.value for s in Scenario])
@@ -69,7 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
-        house = load_house_from_args(args.house_seed, args.dataset_file)
+        house = load_house_from_args(args.house_seed, args.dataset_file, args.building)
         config = config_from_args(args)
         problem = Problem(args.start_room or default_start_room(house), args.target, Scenario(args.scenario))
     except (ValueError, OSError) as err:
@@ -83,7 +92,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
 
     started = time.perf_counter()
-    result = run_episode(house, problem, Method(args.method), config, on_step=report)
+    from prophec_sim.world.building_generator import link_model_for
+
+    result = run_episode(house, problem, Method(args.method), config, link_model_for(house), on_step=report)
     log.info(
         "%s: %s after %d leaf steps, %.2f m A* (oracle %.2f m), %.2f s",
         result.outcome.value, result.reason, result.leaf_steps, result.astar_distance_m,

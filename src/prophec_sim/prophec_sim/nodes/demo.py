@@ -4,6 +4,10 @@ Starts the household sim, the planner and the executor on a private ROS_DOMAIN_I
 limited to this host, sends the search request, prints each decision and observation as it
 happens, writes the result JSON and the episode picture, stops the nodes cleanly and exits 0 when
 the episode reached a terminal state (found or exhausted).
+
+With ``--building NAME`` (a multi-floor building) the episode runs through the pure-Python runner
+instead: the nodes do not serve multi-floor buildings yet (one ``/prophec/map`` per floor, the
+executor's routes across floors). Same outputs, ``"transport": "runner"`` in the result JSON.
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.search import EpisodeState, Method, Scenario
+from prophec_msgs_py.house import House
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 from prophec_sim.episode.cli import (
     add_problem_arguments,
     config_from_args,
@@ -63,6 +68,40 @@ def _steps_from_messages(goals: dict[int, messages.LeafGoal], observations: dict
     return tuple(steps)
 
 
+def _run_building_episode(args: argparse.Namespace, house: House, config: PlannerConfig, start_room: str) -> int:
+    """The ``--building`` episode through ``episode.runner`` (printing each decision as it comes)."""
+    from prophec_sim.episode.picture import draw_episode
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.building_generator import link_model_for
+
+    log.info("prophec demo: %s (%s, %d floors, %d rooms), find %r from %s, %s, %s; pure-Python runner",
+             house.id, house.source, len(house.floors()), len(house.rooms()), args.target, start_room,
+             args.scenario, args.method)
+
+    def report(step: Step) -> None:
+        floor = house.graph.floor_of(step.leaf)
+        log.info("decision %d: go to %s on %s (%.2f m with stairs/lift, planned in %.1f ms) -> %s", step.index,
+                 step.leaf, floor, step.astar_m, 1e3 * step.planning_time_s,
+                 "FOUND" if step.found else ("not here" if step.reached else "unreachable"))
+
+    started = time.monotonic()
+    problem = Problem(start_room, args.target, Scenario(args.scenario))
+    result = run_episode(house, problem, Method(args.method), config, link_model_for(house), on_step=report)
+    elapsed = time.monotonic() - started
+    out_dir: Path = args.out_dir
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result_path = out_dir / "result.json"
+    record = {**result.to_dict(with_paths=True), "wall_time_s": elapsed, "transport": "runner",
+              "floors": list(house.floors())}
+    result_path.write_text(json.dumps(record, indent=1), encoding="utf-8")
+    picture = draw_episode(house, result, out_dir / "episode.png")
+    log.info("%s: %s; %d leaf steps, %.2f m; %.1f s wall time", result.outcome.value, result.reason,
+             result.leaf_steps, result.astar_distance_m, elapsed)
+    log.info("wrote %s and %s", result_path, picture)
+    return 0 if result.outcome in (EpisodeState.FOUND, EpisodeState.EXHAUSTED) else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Run one prophec search episode through the ROS 2 node suite.")
     add_problem_arguments(parser)
@@ -74,10 +113,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
-        house = load_house_from_args(args.house_seed, args.dataset_file)
+        house = load_house_from_args(args.house_seed, args.dataset_file, args.building)
         config = config_from_args(args)
     except (ValueError, OSError) as err:
         parser.exit(2, f"prophec_demo: {err}\n")
+    if args.building:
+        if args.record is not None:
+            parser.exit(2, "prophec_demo: --record needs the nodes, which do not serve --building yet\n")
+        start_room = args.start_room or default_start_room(house)
+        if start_room not in house.rooms():
+            parser.exit(2, f"prophec_demo: start room {start_room!r} is not a room of {house.id}\n")
+        return _run_building_episode(args, house, config, start_room)
     if args.record is not None and args.record.exists():
         parser.exit(2, f"prophec_demo: --record {args.record}: exists already; a bag is never overwritten\n")
     if args.record is not None:

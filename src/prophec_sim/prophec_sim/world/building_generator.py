@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from prophec_msgs_py.building_tables import load_building_tables
+from prophec_msgs_py.building_tables import load_building_tables, office_link_model
 from prophec_msgs_py.house import House
+from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.household_tables import HouseholdTables, load_household_tables
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
@@ -477,3 +478,11 @@ def measure_office_statistics(seeds: Iterable[int], config: BuildingConfig = PRE
         "room_type_counts": {t: n for t, n in room_counts.items() if n},
         "doorway_counts": {t: {u: n for u, n in row.items() if n} for t, row in doorways.items()},
     }
+
+
+def link_model_for(house: House) -> LinkModel | None:
+    """The link model a planner should use on ``house``: the office one for generated offices, else
+    None (the planner's default, the household tables'; homes are drawn from those)."""
+    if house.meta.get("kind") == BuildingKind.OFFICE.value:
+        return office_link_model()
+    return None
