@@ -1,8 +1,10 @@
 """RViz MarkerArray builders for the observed scene graph and the planner's belief.
 
 Why layered heights: a 3D scene graph reads best with each layer (building, rooms, furniture,
-objects) drawn at its own height above the floor plan, joined by the graph's edges. Every array
-starts with a DELETEALL marker so a shrinking graph or a new episode leaves no stale markers.
+objects) drawn at its own height above the floor plan, joined by the graph's edges. In a
+multi-floor building each floor's layers are lifted by ``FLOOR_SPACING_M`` per floor (ground floor
+at zero, floors in graph order), so floors stack like the building; floor-less graphs are unchanged.
+Every array starts with a DELETEALL marker so a shrinking graph or a new episode leaves no stale markers.
 """
 
 from __future__ import annotations
@@ -48,6 +50,8 @@ EDGE_COLOUR: Mapping[Relation, tuple[float, float, float]] = {
     Relation.STAIRS: (0.6, 0.2, 0.8),
     Relation.LIFT: (0.2, 0.7, 0.7),
 }
+#: Height (m) between the drawings of two consecutive floors of a building.
+FLOOR_SPACING_M = 6.0
 EXPLORED_ALPHA = 1.0
 UNEXPLORED_ALPHA = 0.35
 EDGE_WIDTH_M = 0.03
@@ -92,9 +96,23 @@ def _delete_all(ns: str, stamp: Any) -> Marker:
     return marker
 
 
+def floor_lifts(graph: SceneGraph) -> dict[str, float]:
+    """Extra drawing height (m) of every node on a floor above the ground floor (absent: 0)."""
+    levels = {floor.id: k for k, floor in enumerate(graph.of_class(NodeClass.FLOOR))}
+    if not levels:
+        return {}
+    lifts: dict[str, float] = {}
+    for node in graph:
+        floor = graph.floor_of(node.id)
+        if floor is not None and levels[floor]:
+            lifts[node.id] = levels[floor] * FLOOR_SPACING_M
+    return lifts
+
+
 def scene_graph_markers(graph: SceneGraph, stamp: Any = None) -> MarkerArray:
     """One sphere list per layer, one line list per relation, one label per container."""
     markers = [_delete_all(SCENE_GRAPH_NS, stamp)]
+    lift = floor_lifts(graph)
     next_id = 1
     for node_class in NodeClass:
         nodes = graph.of_class(node_class)
@@ -106,7 +124,7 @@ def scene_graph_markers(graph: SceneGraph, stamp: Any = None) -> MarkerArray:
         spheres.scale.x = spheres.scale.y = spheres.scale.z = size
         height = LAYER_HEIGHT_M[node_class]
         for node in nodes:
-            spheres.points.append(_point(node.position[0], node.position[1], height))
+            spheres.points.append(_point(node.position[0], node.position[1], height + lift.get(node.id, 0.0)))
             alpha = UNEXPLORED_ALPHA if node.is_container and not node.explored else EXPLORED_ALPHA
             spheres.colors.append(_colour(NODE_COLOUR[node_class], alpha))
         markers.append(spheres)
@@ -123,7 +141,8 @@ def scene_graph_markers(graph: SceneGraph, stamp: Any = None) -> MarkerArray:
                 continue
             for end in (edge.source, edge.target):
                 node = graph.nodes[end]
-                lines.points.append(_point(node.position[0], node.position[1], LAYER_HEIGHT_M[node.node_class]))
+                lines.points.append(_point(node.position[0], node.position[1],
+                                           LAYER_HEIGHT_M[node.node_class] + lift.get(end, 0.0)))
         if lines.points:
             markers.append(lines)
     for node in graph:
@@ -132,7 +151,7 @@ def scene_graph_markers(graph: SceneGraph, stamp: Any = None) -> MarkerArray:
         text = _marker(SCENE_GRAPH_NS, next_id, Marker.TEXT_VIEW_FACING, stamp)
         next_id += 1
         text.pose.position = _point(
-            node.position[0], node.position[1], LAYER_HEIGHT_M[node.node_class] + TEXT_OFFSET_M
+            node.position[0], node.position[1], LAYER_HEIGHT_M[node.node_class] + TEXT_OFFSET_M + lift.get(node.id, 0.0)
         )
         text.scale.z = TEXT_HEIGHT_M
         text.color = _colour((1.0, 1.0, 1.0))
@@ -146,13 +165,14 @@ def belief_markers(
 ) -> MarkerArray:
     """A bar per candidate leaf, height proportional to its belief; the chosen leaf is highlighted."""
     markers = [_delete_all(BELIEF_NS, stamp)]
+    lift = floor_lifts(graph)
     for marker_id, (leaf, probability) in enumerate(sorted(belief.items()), start=1):
         if leaf not in graph:
             continue
         node = graph.nodes[leaf]
         height = max(BELIEF_MIN_HEIGHT_M, BELIEF_FULL_HEIGHT_M * float(probability))
         bar = _marker(BELIEF_NS, marker_id, Marker.CYLINDER, stamp)
-        bar.pose.position = _point(node.stand_point[0], node.stand_point[1], height / 2.0)
+        bar.pose.position = _point(node.stand_point[0], node.stand_point[1], height / 2.0 + lift.get(leaf, 0.0))
         bar.scale.x = bar.scale.y = BELIEF_BAR_DIAMETER_M
         bar.scale.z = height
         bar.color = _colour(CHOSEN_COLOUR if leaf == chosen else BELIEF_COLOUR)

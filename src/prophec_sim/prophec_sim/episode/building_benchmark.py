@@ -22,7 +22,7 @@ from prophec_msgs_py.messages import delta_between, encode, snapshot_of
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_planner.factory import make_planner
 
-from prophec_sim.episode.planner_benchmark import episodes, repeat
+from prophec_sim.episode.planner_benchmark import episodes, repeat, rss_mb
 from prophec_sim.world.building_generator import PRESETS, generate_preset, measure_office_statistics
 from prophec_sim.world.household import World
 
@@ -117,6 +117,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"leaves_median={np.median(leaves):.0f} median_ms={np.median(times) * 1e3:.2f} "
                 f"p95_ms={np.percentile(times, 95) * 1e3:.2f}\n"
             )
+    current, peak = rss_mb()
+    sys.stdout.write(f"memory: this process (generator, world and planner together) rss_mib={current:.0f} "
+                     f"peak_rss_mib={peak:.0f}\n")
     return 0
 
 
