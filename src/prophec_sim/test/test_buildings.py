@@ -153,6 +153,10 @@ def test_home_upper_floors_hold_only_upper_floor_rooms() -> None:
         (BuildingConfig(kind=BuildingKind.HOME, rooms=12, floors=None), "a home draws its own"),
         (BuildingConfig(kind="castle"), "kind"),
         (BuildingConfig(band_depth_m=0.5), "band_depth_m"),
+        (BuildingConfig(kind=BuildingKind.HOME, rooms=None, floors=None, home_floor_weights=(0.0, 0.0)),
+         "home_floor_weights"),
+        (BuildingConfig(kind=BuildingKind.HOME, rooms=None, floors=None, home_max_wing_rooms=(6, 1)),
+         "home_max_wing_rooms"),
     ],
 )
 def test_bad_building_config_is_named(config: BuildingConfig, fragment: str) -> None:

@@ -85,6 +85,12 @@ OFFICE_CORE_ROOMS = 5
 HOME_CORE_ROOMS = 2
 #: Least wing rooms per office floor (one per wing).
 OFFICE_MIN_WING_ROOMS = 2
+#: Corridor segments of an office band (west of the stair hall, between stair hall and lift lobby, east).
+OFFICE_CORRIDORS = 3
+#: Floor counts a home draws from (weights: ``BuildingConfig.home_floor_weights``).
+HOME_FLOOR_CHOICES = (2, 3)
+#: Chance that a home's stair hall sits at the west end of its band (else the east end).
+HOME_STAIRS_WEST_PROBABILITY = 0.5
 
 BUILDING_IDS = {"home": "house", "office": "building"}
 BUILDING_LABELS = {"home": "house", "office": "office_building"}
@@ -110,7 +116,7 @@ class BuildingConfig:
         wing_depth_m: depth of a wing (offices: each side of the corridor; homes: above the band).
         office_room_area_m2: mean floor area wanted per office wing room (sets the footprint width).
         home_width_m: footprint width of a home.
-        home_floor_weights: P(2 floors), P(3 floors) of a home.
+        home_floor_weights: P(2 floors), P(3 floors) of a home (``HOME_FLOOR_CHOICES``).
         home_max_wing_rooms: most wing rooms per home floor, for 2 and for 3 floors (keeps 8-20 rooms).
     """
 
@@ -153,6 +159,14 @@ class BuildingConfig:
                 raise GeneratorError(f"rooms: {rooms!r} must be a whole number >= {least} for {floors} office floors")
         elif self.rooms is not None or self.floors is not None:
             raise GeneratorError("rooms, floors: a home draws its own (leave them None)")
+        weights = self.home_floor_weights
+        if (len(weights) != len(HOME_FLOOR_CHOICES) or not all(math.isfinite(w) and w >= 0 for w in weights)
+                or sum(weights) <= 0):
+            raise GeneratorError(f"home_floor_weights: {weights!r} must be {len(HOME_FLOOR_CHOICES)} weights >= 0, not all 0")
+        least = load_household_tables().room_count.min
+        most = self.home_max_wing_rooms
+        if len(most) != len(HOME_FLOOR_CHOICES) or not all(isinstance(n, int) and n >= least for n in most):
+            raise GeneratorError(f"home_max_wing_rooms: {most!r} must be {len(HOME_FLOOR_CHOICES)} whole numbers >= {least}")
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -188,7 +202,7 @@ def _office_plan(rng: np.random.Generator, config: BuildingConfig) -> _Plan:
     wing_rooms = tuple((n - OFFICE_CORE_ROOMS) // 2 for n in per_floor)
     wing_rooms_2 = tuple((a, n - OFFICE_CORE_ROOMS - a) for a, n in zip(wing_rooms, per_floor))
     most = max(max(w) for w in wing_rooms_2)
-    core_width = config.stair_hall_width_m + config.lift_lobby_width_m + 3 * config.layout.min_room_side_m
+    core_width = config.stair_hall_width_m + config.lift_lobby_width_m + OFFICE_CORRIDORS * config.layout.min_room_side_m
     width_m = max(core_width, most * config.office_room_area_m2 / config.wing_depth_m)
     height_m = 2 * config.wing_depth_m + config.band_depth_m
     cells = _cells(config, width_m, height_m)
@@ -196,8 +210,8 @@ def _office_plan(rng: np.random.Generator, config: BuildingConfig) -> _Plan:
     b0 = round(config.wing_depth_m / res)
     b1 = b0 + round(config.band_depth_m / res)
     stair_w, lift_w = round(config.stair_hall_width_m / res), round(config.lift_lobby_width_m / res)
-    free = cells.width - stair_w - lift_w - 3 * cells.min_side  # slack shared by the three corridors
-    cuts = np.sort(rng.uniform(0.0, free, 2)).round().astype(int)
+    free = cells.width - stair_w - lift_w - OFFICE_CORRIDORS * cells.min_side  # slack shared by the corridors
+    cuts = np.sort(rng.uniform(0.0, free, OFFICE_CORRIDORS - 1)).round().astype(int)
     s0 = cells.min_side + int(cuts[0])
     l0 = s0 + stair_w + cells.min_side + int(cuts[1] - cuts[0])
     band = (
@@ -213,15 +227,16 @@ def _office_plan(rng: np.random.Generator, config: BuildingConfig) -> _Plan:
 
 def _home_plan(rng: np.random.Generator, config: BuildingConfig, tables: HouseholdTables) -> _Plan:
     weights = np.asarray(config.home_floor_weights, dtype=float)
-    floors = 2 + int(rng.choice(2, p=weights / weights.sum()))
-    counts = tables.room_count.truncated(config.home_max_wing_rooms[floors - 2])
+    choice = int(rng.choice(len(HOME_FLOOR_CHOICES), p=weights / weights.sum()))
+    floors = HOME_FLOOR_CHOICES[choice]
+    counts = tables.room_count.truncated(config.home_max_wing_rooms[choice])
     wing_rooms = tuple((counts.sample(rng),) for _ in range(floors))
     height_m = config.wing_depth_m + config.band_depth_m
     cells = _cells(config, config.home_width_m, height_m)
     res = config.layout.resolution_m
     b1 = round(config.band_depth_m / res)
     stair_w = round(config.stair_hall_width_m / res)
-    if rng.random() < 0.5:
+    if rng.random() < HOME_STAIRS_WEST_PROBABILITY:
         band = ((_Rect(0, b1, 0, stair_w), STAIR_HALL), (_Rect(0, b1, stair_w, cells.width), HALLWAY))
     else:
         band = ((_Rect(0, b1, 0, cells.width - stair_w), HALLWAY), (_Rect(0, b1, cells.width - stair_w, cells.width), STAIR_HALL))
