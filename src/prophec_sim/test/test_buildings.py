@@ -180,7 +180,8 @@ def test_routes_equal_the_layered_grid_dijkstra(config: BuildingConfig) -> None:
     rng = np.random.default_rng(3)
     containers = [n.id for n in house.graph if n.is_container]
     crossing = 0
-    for _ in range(5):
+    pairs = 8
+    for _ in range(pairs):
         a, b = (containers[i] for i in rng.choice(len(containers), 2, replace=False))
         route = plan_route(house, a, b)
         reference = reference_route_cost(house, a, b)
@@ -190,7 +191,7 @@ def test_routes_equal_the_layered_grid_dijkstra(config: BuildingConfig) -> None:
         assert len(route.legs) == len(route.transitions) + 1
         assert route.legs[0].floor == house.graph.floor_of(a) and route.legs[-1].floor == house.graph.floor_of(b)
         crossing += house.graph.floor_of(a) != house.graph.floor_of(b)
-    assert crossing, "some sampled pairs lie on different floors"
+    assert 0 < crossing < pairs, "the sampled pairs include routes within a floor and across floors"
 
 
 def test_route_in_a_floor_less_house_is_the_plain_path() -> None:

@@ -24,6 +24,7 @@ from prophec_planner.factory import make_planner
 
 from prophec_sim.episode.planner_benchmark import episodes, repeat, rss_mb
 from prophec_sim.world.building_generator import PRESETS, generate_preset, measure_office_statistics
+from prophec_sim.world.building_navigation import plan_route
 from prophec_sim.world.household import World
 
 #: Buildings timed per preset by default.
@@ -36,6 +37,8 @@ DECISION_PRESETS = ("office36", "office200")
 BENCHMARK_SEED = 0
 #: Checks replayed to measure delta sizes.
 DELTA_CHECKS = 10
+#: Routes timed per office (random container pairs, seeded).
+ROUTES = 50
 
 
 def time_generation(name: str, seeds: Sequence[int]) -> np.ndarray:
@@ -69,6 +72,23 @@ def message_sizes(name: str) -> dict[str, float]:
     sizes["delta_bytes_max"] = float(max(deltas))
     sizes["delta_bytes_median"] = float(np.median(deltas))
     return sizes
+
+
+def route_times(name: str, routes: int) -> tuple[float, np.ndarray, float]:
+    """(first route, which builds the portal graph, ms; later routes, ms; share of later routes that
+    change floors) between random containers of one office."""
+    house = generate_preset(name, BENCHMARK_SEED)
+    containers = [n.id for n in house.graph if n.is_container]
+    rng = np.random.default_rng(BENCHMARK_SEED)
+    pairs = [tuple(containers[i] for i in rng.choice(len(containers), 2, replace=False)) for _ in range(routes + 1)]
+    times = np.empty(len(pairs))
+    crossing = 0
+    for k, (a, b) in enumerate(pairs):
+        start = time.perf_counter()
+        route = plan_route(house, a, b)
+        times[k] = (time.perf_counter() - start) * 1000.0
+        crossing += bool(route.transitions) and k > 0
+    return float(times[0]), times[1:], crossing / routes
 
 
 def decision_times(name: str, scenario: Scenario, method: Method, decisions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -105,6 +125,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name in DECISION_PRESETS:
         sizes = message_sizes(name)
         sys.stdout.write(f"messages {name}: " + " ".join(f"{k}={v:.0f}" for k, v in sizes.items()) + "\n")
+    for name in DECISION_PRESETS:
+        first, times, crossing = route_times(name, ROUTES)
+        sys.stdout.write(f"routes {name}: first_ms={first:.1f} (builds the portal graph) routes={times.size} "
+                         f"median_ms={np.median(times):.1f} p95_ms={np.percentile(times, 95):.1f} "
+                         f"changing_floors={crossing:.0%}\n")
     method = Method(args.method)
     for name in DECISION_PRESETS:
         for scenario in Scenario:

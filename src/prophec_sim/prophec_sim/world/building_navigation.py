@@ -31,7 +31,14 @@ from prophec_msgs_py.house import House
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import TRANSITION_RELATIONS, Point, Relation, edge_weight_m
 
-from prophec_sim.world.navigation import SNAP_RADIUS_M, SQRT2, PathResult, plan_path, plan_paths_from
+from prophec_sim.world.navigation import (
+    SNAP_RADIUS_M,
+    SQRT2,
+    PathResult,
+    nearest_free_point,
+    plan_path,
+    plan_paths_from,
+)
 
 
 @dataclass(frozen=True)
@@ -160,22 +167,29 @@ def _route_between(house: House, start: tuple[str, Point], goal: tuple[str, Poin
         edges[a].append((b, cost, relation))
         edges[b].append((a, cost, relation))
     for (floor, point), what in ((start, "start"), (goal, "goal")):
-        probe = plan_path(house.floor_grids[floor], point, point)
-        if not probe.ok:
-            return Route.failure(f"{what} on {floor}: {probe.reason}")
+        if nearest_free_point(house.floor_grids[floor], point, SNAP_RADIUS_M) is None:
+            return Route.failure(f"{what} ({point[0]:.3f}, {point[1]:.3f}) m on {floor}: no free cell within "
+                                 f"{SNAP_RADIUS_M:.2f} m")
+    planned: dict[tuple[int, int], PathResult] = {}  # legs already searched, reused for the answer
     on_start = [i for i in range(n) if floor_of[i] == start[0]]
     same = [goal[1]] if goal[0] == start[0] else []
     from_start = plan_paths_from(house.floor_grids[start[0]], start[1], [point_of[i] for i in on_start] + same)
-    for i, result in zip(on_start, from_start):
+    for i, result in zip([*on_start, sink], from_start):
         if result.ok:
             edges[source].append((i, result.length_m, None))
-    if same and from_start[-1].ok:
-        edges[source].append((sink, from_start[-1].length_m, None))
-    on_goal = [i for i in range(n) if floor_of[i] == goal[0]]
-    to_goal = plan_paths_from(house.floor_grids[goal[0]], goal[1], [point_of[i] for i in on_goal])
-    for i, result in zip(on_goal, to_goal):
-        if result.ok:  # 8-connected paths without corner cutting are symmetric
-            edges[i].append((sink, result.length_m, None))
+            planned[(source, i)] = result
+    # Leaving the floor costs at least the nearest portal plus the cheapest transition: a direct path
+    # no longer than that is the answer, and the search back from the goal is skipped.
+    leave = min((planned[(source, i)].length_m for i in on_start if (source, i) in planned), default=math.inf)
+    leave += min((cost for _, _, _, cost in portal_graph.links), default=math.inf)
+    direct = planned.get((source, sink))
+    if direct is None or direct.length_m > leave:
+        on_goal = [i for i in range(n) if floor_of[i] == goal[0]]
+        to_goal = plan_paths_from(house.floor_grids[goal[0]], goal[1], [point_of[i] for i in on_goal])
+        for i, result in zip(on_goal, to_goal):
+            if result.ok:  # 8-connected paths without corner cutting are symmetric: drive it backwards
+                edges[i].append((sink, result.length_m, None))
+                planned[(i, sink)] = _reversed(result)
     best = {source: 0.0}
     previous: dict[int, tuple[int, object]] = {}
     heap = [(0.0, source)]
@@ -205,9 +219,16 @@ def _route_between(house: House, start: tuple[str, Point], goal: tuple[str, Poin
         if isinstance(relation, Relation):
             transitions.append(Transition(relation, portals[v].room, portals[w].room, best[w] - best[v]))
         else:
-            legs.append(Leg(floor_of[v], plan_path(house.floor_grids[floor_of[v]], point_of[v], point_of[w])))
+            path = planned.get((v, w)) or plan_path(house.floor_grids[floor_of[v]], point_of[v], point_of[w])
+            legs.append(Leg(floor_of[v], path))
     driven = sum(leg.path.length_m for leg in legs)
     return Route(True, tuple(legs), tuple(transitions), driven, driven + sum(t.cost_m for t in transitions))
+
+
+def _reversed(path: PathResult) -> PathResult:
+    """The same path driven the other way (same cells, same length)."""
+    cells = None if path.cells is None else path.cells[::-1].copy()
+    return PathResult(path.ok, cells, path.points[::-1], path.length_m, path.reason, path.goal, path.start, path.backend)
 
 
 # -- the slow readable twin ---------------------------------------------------------------------
