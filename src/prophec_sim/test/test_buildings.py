@@ -26,7 +26,7 @@ from prophec_sim.world.building_generator import (
     generate_preset,
 )
 from prophec_sim.world.building_navigation import plan_route, reference_route_cost
-from prophec_sim.world.generator import GeneratorConfig, GeneratorError, generate_house
+from prophec_sim.world.generator import GenerationFailed, GeneratorConfig, GeneratorError, generate_house
 from prophec_sim.world.household import World
 from prophec_sim.world.navigation import plan_path
 
@@ -85,10 +85,17 @@ def check_valid(house: House) -> None:
     assert all(math.isfinite(graph.distance(rooms[0], r)) for r in rooms)
 
 
-@pytest.mark.parametrize("name", ["home", "office36"])
-def test_generated_buildings_are_valid(name: str) -> None:
-    for seed in range(6):
+@pytest.mark.parametrize(("name", "buildings"), [("home", 40), ("office36", 15), ("office100", 2), ("office200", 2)])
+def test_generated_buildings_are_valid(name: str, buildings: int) -> None:
+    for seed in range(buildings):
         check_valid(generate_preset(name, seed))
+
+
+def test_an_impossible_floor_plan_fails_with_its_reason() -> None:
+    """17 wing rooms on a strip too short for them: every attempt of floor 0 fails, and the error says why."""
+    cramped = BuildingConfig(rooms=40, floors=1, office_room_area_m2=1.0, layout=GeneratorConfig(max_attempts=3))
+    with pytest.raises(GenerationFailed, match=r"floor 0: no valid plan in 3 attempts .*cannot split the footprint"):
+        generate_building(0, cramped)
 
 
 def test_stairs_join_consecutive_floors_at_one_place_and_lifts_join_all() -> None:
