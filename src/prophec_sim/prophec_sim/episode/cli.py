@@ -24,14 +24,23 @@ log = logging.getLogger(__name__)
 
 
 def load_house_from_args(
-    seed: int | None, dataset_file: str | None, dsg_file: str | None = None, container_list: str | None = None
+    seed: int | None,
+    dataset_file: str | None,
+    dsg_file: str | None = None,
+    container_list: str | None = None,
+    building: str | None = None,
 ) -> House:
-    """The house named on a command line: a Spark-DSG graph (no grid), a data-set file, else a
+    """The house named on a command line: a Spark-DSG graph (no grid), a data-set file, a generated
+    multi-floor building (``--building`` preset, seeded by ``--house-seed``, default 0), else a
     generated house (default seed)."""
     if dsg_file:
         from prophec_msgs_py.spark_dsg_convert import ImportRules, house_from_dsg_file
 
         return house_from_dsg_file(Path(dsg_file), ImportRules.from_yaml(container_list) if container_list else None)
+    if building:
+        from prophec_sim.world.building_generator import generate_preset
+
+        return generate_preset(building, 0 if seed is None else seed)
     if dataset_file:
         from prophec_msgs_py.dataset import load_house
 
@@ -53,6 +62,10 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by the episode CLI and the demo."""
     parser.add_argument("--house-seed", type=int, default=None, help=f"generated house seed (default {DEFAULT_HOUSE_SEED})")
     parser.add_argument("--dataset-file", default=None, help="a data-set house_NNNN.json instead of a generated house")
+    from prophec_sim.world.building_generator import PRESETS
+
+    parser.add_argument("--building", default=None, choices=sorted(PRESETS),
+                        help="a generated multi-floor building instead of a house (seed: --house-seed, default 0)")
     parser.add_argument("--start-room", default=None, help="start room id (default: the first room)")
     parser.add_argument("--target", default=DEFAULT_TARGET, help="object type to find")
     parser.add_argument("--scenario", default=Scenario.PARTIALLY_OBSERVED.value, choices=[s.value for s in Scenario])
@@ -81,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
-        house = load_house_from_args(args.house_seed, args.dataset_file, args.dsg_file, args.container_list)
+        house = load_house_from_args(args.house_seed, args.dataset_file, args.dsg_file, args.container_list, args.building)
         config = config_from_args(args)
         problem = Problem(args.start_room or default_start_room(house), args.target, Scenario(args.scenario))
     except (ValueError, OSError) as err:
@@ -97,8 +110,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
 
     started = time.perf_counter()
-    # data-set houses: the link model fitted on the tuning split; generated houses: the generator's tables
-    link_model = dataset_link_model() if args.dataset_file else None
+    # data-set houses: the link model fitted on the tuning split; generated offices: the office tables;
+    # other generated houses and homes: the generator's household tables (None = the default)
+    from prophec_sim.world.building_generator import link_model_for
+
+    link_model = dataset_link_model() if args.dataset_file else link_model_for(house)
     result = run_episode(house, problem, Method(args.method), config, link_model, on_step=report)
     log.info(
         "%s: %s after %d leaf steps, %.2f m %s (oracle %.2f m), %.2f s",
