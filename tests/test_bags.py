@@ -201,6 +201,28 @@ def test_verify_detects_a_changed_planner_parameter(recorded: Recorded, capsys: 
     assert divergence["got_first_actions"] != divergence["expected_first_actions"]  # ... other evidence
     code, out, _ = run_cli("verify", recorded.bag, "--method", "greedy_domain", capsys=capsys)
     assert code == 1 and "DIVERGENCE at decision 0" in out and "recorded belief:" in out and "replayed belief:" in out
+    _, as_json, _ = run_cli("verify", recorded.bag, "--method", "greedy_domain", "--json", capsys=capsys)
+    greedy = json.loads(as_json)["results"][0]["divergence"]
+    goal = recorded.goals[0]
+    if greedy["got"] == goal.node_id:  # the same leaf: say what differs, never "expected X ..., got X"
+        assert f"the same goal {goal.node_id}, other first actions: recorded {', '.join(goal.first_actions)}, " \
+               "replayed none (the method samples no rollouts)" in out, out
+    else:
+        assert f"expected {goal.node_id}" in out and f"got {greedy['got']}" in out, out
+
+
+def test_a_divergence_at_the_same_goal_says_what_differs() -> None:
+    """Greedy re-deciding a PROPHE-C bag often picks the same leaf: the report names the first actions
+    that differ, never "expected chair0 ..., got chair0"."""
+    from prophec_sim.bags.verify import Divergence
+
+    same = Divergence(0, "chair0", "chair0", ("chair0", "sofa0"), (), {"chair0": 0.6, "sofa0": 0.4}, {"chair0": 0.7})
+    text = same.describe()
+    assert text.startswith("decision 0: the same goal chair0, other first actions: recorded chair0, sofa0, "
+                           "replayed none (the method samples no rollouts)"), text
+    assert "got chair0" not in text
+    other = Divergence(2, "sofa0", "chair0", ("sofa0",), ("chair0",)).describe()
+    assert other.startswith("decision 2: expected sofa0 (first actions sofa0), got chair0 (first actions chair0)")
 
 
 @pytest.mark.ros

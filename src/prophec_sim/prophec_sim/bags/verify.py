@@ -31,6 +31,11 @@ VERIFY_TOPICS = (topics.SEARCH_REQUEST.name, topics.SCENE_GRAPH.name, topics.LEA
 BELIEF_TOP_K = 5
 
 
+def _action_list(actions: tuple[str, ...]) -> str:
+    """First actions for a report; a method without rollouts (greedy, random) has none."""
+    return ", ".join(actions) if actions else "none (the method samples no rollouts)"
+
+
 @dataclass(frozen=True)
 class Divergence:
     """The first decision where the replayed planner disagrees with the bag."""
@@ -55,8 +60,13 @@ class Divergence:
             best = sorted(belief.items(), key=lambda kv: (-kv[1], kv[0]))[:BELIEF_TOP_K]
             return ", ".join(f"{k} {v:.3f}" for k, v in best) or "-"
 
-        return (f"decision {self.decision_index}: expected {self.expected}{actions(self.expected_first_actions)}, "
-                f"got {self.got}{actions(self.got_first_actions)}\n"
+        if self.expected != self.got:
+            what = (f"expected {self.expected}{actions(self.expected_first_actions)}, "
+                    f"got {self.got}{actions(self.got_first_actions)}")
+        else:  # the same goal: say what differs instead of "expected X, got X"
+            what = (f"the same goal {self.expected}, other first actions: recorded "
+                    f"{_action_list(self.expected_first_actions)}, replayed {_action_list(self.got_first_actions)}")
+        return (f"decision {self.decision_index}: {what}\n"
                 f"  recorded belief: {top(self.expected_belief)}\n  replayed belief: {top(self.got_belief)}")
 
     def to_dict(self) -> dict[str, Any]:
