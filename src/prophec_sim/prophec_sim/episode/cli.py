@@ -11,12 +11,15 @@ import time
 from collections.abc import Sequence
 from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 from prophec_msgs_py.house import House
+from prophec_msgs_py.scene_graph import NodeClass
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
 from prophec_sim.episode.record import Problem, Step
 from prophec_sim.episode.runner import DEFAULT_TARGET, run_episode
+from prophec_sim.episode.wording import counted, metres
 from prophec_sim.world.generator import DEFAULT_HOUSE_SEED
 
 log = logging.getLogger(__name__)
@@ -46,9 +49,11 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--house-seed", type=int, default=None, help=f"generated house seed (default {DEFAULT_HOUSE_SEED})")
     parser.add_argument("--dataset-file", default=None, help="a data-set house_NNNN.json instead of a generated house")
     parser.add_argument("--start-room", default=None, help="start room id (default: the first room)")
-    parser.add_argument("--target", default=DEFAULT_TARGET, help="object type to find")
-    parser.add_argument("--scenario", default=Scenario.PARTIALLY_OBSERVED.value, choices=[s.value for s in Scenario])
-    parser.add_argument("--method", default=Method.PROPHEC_MD.value, choices=[m.value for m in Method])
+    parser.add_argument("--target", default=DEFAULT_TARGET, help="object type to find (default %(default)s)")
+    parser.add_argument("--scenario", default=Scenario.PARTIALLY_OBSERVED.value, choices=[s.value for s in Scenario],
+                        help="what the robot knows at the start (default %(default)s)")
+    parser.add_argument("--method", default=Method.PROPHEC_MD.value, choices=[m.value for m in Method],
+                        help="search method (default %(default)s)")
     defaults = PlannerConfig()
     for f in fields(PlannerConfig):
         parser.add_argument(
@@ -57,8 +62,22 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
         )
 
 
+def absent_target_warning(house: House, target: str) -> str | None:
+    """The warning to print before searching for a target the house does not hold (the search can only
+    end exhausted); None when it is there. Lists the object types the house holds."""
+    present = sorted({node.label for node in house.graph.of_class(NodeClass.OBJECT)})
+    if target in present:
+        return None
+    return f"warning: {target} is not in this house (objects here: {', '.join(present) or 'none'})"
+
+
 def config_from_args(args: argparse.Namespace) -> PlannerConfig:
     return PlannerConfig(**{f.name: getattr(args, f.name) for f in fields(PlannerConfig)})
+
+
+def record_json(record: dict[str, Any]) -> str:
+    """The result record as strict JSON (a non-finite number is a bug, never a bare ``NaN``)."""
+    return json.dumps(record, indent=1, allow_nan=False)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -75,22 +94,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, OSError) as err:
         parser.exit(2, f"episode: {err}\n")
 
+    warning = absent_target_warning(house, problem.target)
+    if warning:
+        log.warning(warning)
+
     def report(step: Step) -> None:
         log.info(
-            "decision %d: go to %s (%.2f m A*, planned in %.1f ms) -> %s",
-            step.index, step.leaf, step.astar_m, 1e3 * step.planning_time_s,
+            "decision %d: go to %s (%s A*, planned in %.1f ms) -> %s",
+            step.index, step.leaf, metres(step.astar_m), 1e3 * step.planning_time_s,
             "FOUND" if step.found else ("unreachable" if not step.reached else "not here"),
         )
 
     started = time.perf_counter()
     result = run_episode(house, problem, Method(args.method), config, on_step=report)
     log.info(
-        "%s: %s after %d leaf steps, %.2f m A* (oracle %.2f m), %.2f s",
-        result.outcome.value, result.reason, result.leaf_steps, result.astar_distance_m,
-        result.oracle_astar_m, time.perf_counter() - started,
+        "%s: %s after %s, %s A* (oracle %s), %.2f s",
+        result.outcome.value, result.reason, counted(result.leaf_steps, "leaf step"), metres(result.astar_distance_m),
+        metres(result.oracle_astar_m), time.perf_counter() - started,
     )
     if args.out_json:
-        Path(args.out_json).write_text(json.dumps(result.to_dict(with_paths=True), indent=1), encoding="utf-8")
+        Path(args.out_json).write_text(record_json(result.to_dict(with_paths=True)), encoding="utf-8")
     if args.out_png:
         from prophec_sim.episode.picture import draw_episode
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import math
+import dataclasses
 from collections.abc import Sequence
 
 from prophec_msgs_py.house import House
@@ -115,4 +116,35 @@ def run_episode(
         steps=tuple(steps),
         oracle_graph_m=oracle_graph_m,
         oracle_astar_m=oracle_astar_m,
+    )
+
+
+def record_of_steps(
+    house: House,
+    problem: Problem,
+    method: Method,
+    config: PlannerConfig,
+    outcome: EpisodeState,
+    reason: str,
+    steps: Sequence[Step],
+) -> EpisodeResult:
+    """The record ``run_episode`` writes, for steps decided and driven elsewhere (the ROS nodes).
+
+    Why: one record format. The nodes report leaves, reveals and A* metres; the graph distance of each
+    step (from the last reached leaf, the start room at first) and the oracle distances are filled in
+    exactly as ``run_episode`` computes them, so the same decisions give the same record.
+    """
+    world = World(house, problem.scenario, problem.start_room, problem.target)
+    oracle_graph_m, oracle_astar_m = oracle_distances(house, problem.start_room, world.target_containers())
+    robot_node = problem.start_room
+    filled = []
+    for step in steps:
+        graph_m = house.graph.distance(robot_node, step.leaf) if step.reached else math.inf
+        filled.append(dataclasses.replace(step, graph_m=graph_m, astar_m=step.astar_m if step.reached else math.inf))
+        if step.reached:
+            robot_node = step.leaf
+    return EpisodeResult(
+        house_id=house.id, house_source=house.source, start_room=problem.start_room, target=problem.target,
+        scenario=problem.scenario, method=method, config=config, outcome=outcome, reason=reason,
+        steps=tuple(filled), oracle_graph_m=oracle_graph_m, oracle_astar_m=oracle_astar_m,
     )

@@ -9,7 +9,6 @@ the episode reached a terminal state (found or exhausted).
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import sys
@@ -17,16 +16,21 @@ import time
 import uuid
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, Scenario
 from prophec_sim.episode.cli import (
+    absent_target_warning,
     add_problem_arguments,
     config_from_args,
     default_start_room,
     load_house_from_args,
+    record_json,
 )
-from prophec_sim.episode.record import EpisodeResult, Step
+from prophec_sim.episode.record import Problem, Step
+from prophec_sim.episode.runner import record_of_steps
+from prophec_sim.episode.wording import counted, metres
 from prophec_sim.nodes.ros_env import claim_domain, private_ros_environment
 
 log = logging.getLogger("prophec_demo")
@@ -37,6 +41,9 @@ DEFAULT_TIMEOUT_S = 120.0
 DISCOVERY_TIMEOUT_S = 30.0
 #: Where results go by default (relative to the working directory).
 DEFAULT_OUT_DIR = Path("out") / "demo"
+#: File names of the result record and the episode picture inside the output folder.
+RESULT_FILE = "result.json"
+PICTURE_FILE = "episode.png"
 #: Subscribers of the search request that must be matched (sim, planner, executor).
 SUITE_NODES = 3
 #: How long the recorder gets to write the episode's last messages before it is stopped (s).
@@ -46,19 +53,33 @@ RECORD_DRAIN_TIMEOUT_S = 10.0
 RECORDER_WAIT_TOPICS = tuple(t.name for t in topics.ALL_TOPICS if t is not topics.SEARCH_REQUEST)
 
 
+def decision_of_goal(goal: messages.LeafGoal) -> dict[str, Any]:
+    """The decision entry of a step, as the runner writes it (``Decision.to_dict``), from the goal."""
+    return {
+        "leaf": goal.node_id,
+        "method": goal.method.value,
+        "belief": {k: float(v) for k, v in goal.belief.items()},
+        "first_actions": list(goal.first_actions),
+        "best_values": [float(v) if math.isfinite(v) else None for v in goal.best_values],
+        "planning_time_s": float(goal.planning_time_s),
+        "seed": int(goal.seed),
+    }
+
+
 def _steps_from_messages(goals: dict[int, messages.LeafGoal], observations: dict[int, messages.Observation],
                          paths: list[tuple[tuple[float, float], ...]]) -> tuple[Step, ...]:
+    """Steps from the goals and observations; graph distances are filled in by ``record_of_steps``."""
     steps = []
+    driven = iter(paths)  # the executor publishes one path per reached goal, in order
     for index, goal in goals.items():
         obs = observations.get(index)
         if obs is None:
             continue
-        path = paths[index] if index < len(paths) else ()
+        path = next(driven, ()) if obs.reached else ()
         steps.append(Step(
             index=index, leaf=goal.node_id, reached=obs.reached, found=obs.found,
             revealed=tuple(obs.revealed_node_ids), astar_m=obs.path_length_m if obs.reached else math.inf,
-            graph_m=math.nan, planning_time_s=goal.planning_time_s, path=path,
-            decision={"leaf": goal.node_id, "seed": goal.seed, "first_actions": list(goal.first_actions)},
+            graph_m=math.inf, planning_time_s=goal.planning_time_s, path=path, decision=decision_of_goal(goal),
         ))
     return tuple(steps)
 
@@ -86,7 +107,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if start_room not in house.rooms():
         parser.exit(2, f"prophec_demo: start room {start_room!r} is not a room of {house.id}: {house.rooms()}\n")
 
+    warning = absent_target_warning(house, args.target)
+    if warning:
+        log.warning(warning)
     out_dir: Path = args.out_dir
+    earlier = [out_dir / name for name in (RESULT_FILE, PICTURE_FILE) if (out_dir / name).exists()]
+    if earlier:
+        log.info("note: replacing %s of an earlier run (--out-dir DIR keeps them)",
+                 " and ".join(str(path) for path in earlier))
     out_dir.mkdir(parents=True, exist_ok=True)
     domain, _lock = claim_domain()
     private_ros_environment(domain, out_dir / "ros_log")
@@ -144,8 +172,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if index not in printed_obs:
                     printed_obs.add(index)
                     outcome = "FOUND" if obs.found else ("not here" if obs.reached else f"unreachable: {obs.reason}")
-                    log.info("observation %d: %s after %.2f m -> %s (revealed %d nodes)", index, obs.node_reached,
-                             obs.path_length_m, outcome, len(obs.revealed_node_ids))
+                    log.info("observation %d: %s after %.2f m -> %s (revealed %s)", index, obs.node_reached,
+                             obs.path_length_m, outcome, counted(len(obs.revealed_node_ids), "node"))
             return monitor.terminal_status(episode_id)
 
         status = monitor.spin_until(progress, args.timeout_s)
@@ -170,20 +198,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         codes = group.close()
     elapsed = time.monotonic() - started
     steps = _steps_from_messages(goals, observations, paths)
-    result = EpisodeResult(
-        house_id=house.id, house_source=house.source, start_room=start_room, target=args.target,
-        scenario=Scenario(args.scenario), method=Method(args.method), config=config, outcome=status.state,
-        reason=status.reason, steps=steps, oracle_graph_m=math.nan, oracle_astar_m=math.nan,
-    )
+    problem = Problem(start_room, args.target, Scenario(args.scenario))
+    result = record_of_steps(house, problem, Method(args.method), config, status.state, status.reason, steps)
     record = {**result.to_dict(with_paths=True), "episode_id": episode_id, "wall_time_s": elapsed,
               "ros_domain_id": domain, "node_exit_codes": codes, "transport": "ros2"}
-    result_path = out_dir / "result.json"
-    result_path.write_text(json.dumps(record, indent=1), encoding="utf-8")
+    result_path = out_dir / RESULT_FILE
+    result_path.write_text(record_json(record), encoding="utf-8")
     from prophec_sim.episode.picture import draw_episode
 
-    picture = draw_episode(house, result, out_dir / "episode.png")
-    log.info("%s: %s; %d leaf steps, %.2f m; %.1f s wall time", status.state.value, status.reason,
-             result.leaf_steps, result.astar_distance_m, elapsed)
+    picture = draw_episode(house, result, out_dir / PICTURE_FILE)
+    log.info("%s: %s; %s, %s; %.1f s wall time", status.state.value, status.reason,
+             counted(result.leaf_steps, "leaf step"), metres(result.astar_distance_m), elapsed)
     log.info("wrote %s and %s; nodes stopped with exit codes %s", result_path, picture, codes)
     if args.record is not None:
         log.info("recorded the episode into %s (inspect with: prophec_bag info %s)", args.record, args.record)
