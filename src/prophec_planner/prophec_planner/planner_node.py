@@ -14,6 +14,10 @@ unreachable goal is only marked tried, as in the runner), FAILED (``max_decision
 scene-graph history changed under the episode, e.g. a sim restarted with other house parameters;
 or no new observation or goal for ``decision_timeout_s``, so an episode never hangs).
 
+Silence: a request is acknowledged at once (REQUESTED); after ``WAITING_REPORT_S`` without the first
+scene graph, or with a goal no executor node subscribes to, a status says what the planner waits for;
+without a first graph for ``first_graph_timeout_s`` the episode is FAILED (is a sim running?).
+
 Lossy links: the current goal is re-sent every ``goal_resend_s`` while no observation answers it
 (the executor ignores a goal it already executed), and a missing graph version (named by the last
 observation's ``graph_seq``) is asked for with a snapshot request every ``graph_wait_s``.
@@ -59,6 +63,10 @@ TICK_PERIOD_S = 0.05
 DEFAULT_GOAL_RESEND_S = 5.0
 #: Default seconds without progress (no new observation or goal) before the episode fails.
 DEFAULT_DECISION_TIMEOUT_S = 300.0
+#: Default seconds a request waits for its episode's first scene graph before the episode fails.
+DEFAULT_FIRST_GRAPH_TIMEOUT_S = 30.0
+#: Seconds of waiting after which the planner says what it waits for (once per wait, in a status).
+WAITING_REPORT_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -85,8 +93,14 @@ class PlannerNodeConfig:
                                  "is FAILED; must exceed the longest drive at the executor's speed"},
     )
 
+    first_graph_timeout_s: float = field(
+        default=DEFAULT_FIRST_GRAPH_TIMEOUT_S,
+        metadata={"description": "seconds a request waits for its episode's first scene graph (is a "
+                                 "household_sim running?) before the episode is FAILED"},
+    )
+
     def validate(self) -> PlannerNodeConfig:
-        for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s"):
+        for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s", "first_graph_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: {value} must be a finite number > 0")
@@ -128,6 +142,8 @@ class PlannerNode(Node):
         self.goal_sent_s: float = 0.0  # when the current goal was last (re-)sent (monotonic s)
         self.progress_s: float = time.monotonic()  # when the episode last moved on (monotonic s)
         self.resent = 0
+        self.requested_s: float = time.monotonic()  # when the current request arrived (monotonic s)
+        self.waiting_said: set[str] = set()  # what this episode's statuses already said it waits for
         self._foreign_reported: set[str] = set()
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
@@ -146,10 +162,14 @@ class PlannerNode(Node):
         self.request, self.planner = request, planner
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final = {}, {}, None
-        self.progress_s = time.monotonic()
+        self.progress_s = self.requested_s = time.monotonic()
+        self.waiting_said = set()
         for observation, text in self.early_observations.take(lambda item: True):
             self._accept(observation, text, replayed=True)
         self.get_logger().info(f"episode {request.episode_id}: {messages.describe(request)}")
+        # Acknowledge at once (the first decision may wait for the sim's graph).
+        self._status(EpisodeState.REQUESTED, "received" if self.tracker.graph is not None else
+                     f"received; waiting for the scene graph of episode {request.episode_id} from the household_sim")
 
     def _on_graph(self, msg: String) -> None:
         if self.tracker.on_message(msg) and self.tracker.graph is not None:
@@ -219,6 +239,36 @@ class PlannerNode(Node):
             self.get_logger().info(f"episode {status.summary()}")
         self.status_pub.publish(string_msg(status))
 
+    def _say_waiting(self, what: str, state: EpisodeState, reason: str) -> None:
+        """Say once per episode, in a status and the log, what the planner waits for (``what``)."""
+        if what in self.waiting_said:
+            return
+        self.waiting_said.add(what)
+        self.get_logger().warning(reason)
+        self._status(state, reason)
+
+    def _executor_listens(self) -> bool:
+        """Whether an executor node subscribes to the goals (monitors and recorders do not count)."""
+        return any(info.node_name == topics.EXECUTOR_NODE
+                   for info in self.get_subscriptions_info_by_topic(topics.LEAF_GOAL.name))
+
+    def _first_graph_overdue(self) -> bool:
+        """Before the first graph: say what is missing after ``WAITING_REPORT_S``, fail the episode after
+        ``first_graph_timeout_s``. True when the episode failed."""
+        assert self.request is not None
+        waited = time.monotonic() - self.requested_s
+        timeout = self.config.first_graph_timeout_s
+        if waited > timeout:
+            self._status(EpisodeState.FAILED, f"no scene graph of episode {self.request.episode_id} within "
+                                              f"{timeout:g} s (first_graph_timeout_s): is a household_sim running on "
+                                              "this ROS domain?")
+            return True
+        if waited > WAITING_REPORT_S:
+            self._say_waiting("graph", EpisodeState.REQUESTED,
+                              f"no scene graph yet after {waited:.0f} s: waiting for the household_sim "
+                              f"(the episode fails after {timeout:g} s)")
+        return False
+
     def _resend_if_unanswered(self, k: int) -> None:
         """Re-send goal ``k`` every ``goal_resend_s`` while no observation answers it: the goal or the
         arrival/observation it caused may have been lost; a restarted executor resumes from it too."""
@@ -257,7 +307,16 @@ class PlannerNode(Node):
                 self._status(EpisodeState.FOUND, f"{request.target} found at {last.node_reached}", last.node_reached)
                 return
         if k in self.goals:
+            checked = f"executor checked {k}"  # once per decision: a graph query, not every tick
+            if checked not in self.waiting_said and time.monotonic() - self.progress_s > WAITING_REPORT_S:
+                self.waiting_said.add(checked)
+                if not self._executor_listens():
+                    self._say_waiting(f"executor {k}", EpisodeState.SEARCHING,
+                                      f"decision {k}: {self.goals[k].node_id}; waiting for an executor (no node "
+                                      f"{topics.EXECUTOR_NODE!r} subscribes to {topics.LEAF_GOAL.name})")
             self._resend_if_unanswered(k)  # waiting for the observation of decision k
+            return
+        if self.tracker.graph is None and not self.goals_made() and self._first_graph_overdue():
             return
         needed_seq = self.observations[k - 1].graph_seq if k > 0 else 0
         if not self.tracker.wait_for(needed_seq, f"decision {k}"):
