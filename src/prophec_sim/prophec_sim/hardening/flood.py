@@ -34,7 +34,6 @@ from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
 from prophec_sim.hardening.long_run import EPISODE_TIMEOUT_S, EpisodeOutcome, ProcessSample, SuiteSession, mib
 
-log = logging.getLogger(__name__)
 
 #: Messages per flooded topic (the issue's reproduction used 50 snapshots).
 DEFAULT_COUNT = 50
