@@ -14,6 +14,7 @@ import pytest
 from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
 
 from prophec_msgs_py import messages, topics
+from prophec_msgs_py.scene_graph import NodeClass
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
 HOUSE_SEED = 7
@@ -25,6 +26,10 @@ SEND_PERIOD_S = 0.2
 #: The bridge's quiet-time rule set far beyond the test: checks here complete by the explicit mark.
 SETTLE_S = 60.0
 STARTUP_TIMEOUT_S = 30.0
+#: The quiet-time rule of the static-file test (s): a file never changes, so checks end by it.
+QUIET_SETTLE_S = 0.2
+#: Exit code of a node whose parameters are bad (``prophec_msgs_py.ros_adapter``).
+EXIT_BAD_CONFIG = 2
 
 BRIDGE = "prophec_sim.nodes.dsg_bridge_node"
 EXECUTOR = "prophec_sim.nodes.executor_node"
@@ -115,3 +120,60 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
         group.close()
         sender._socket.close(linger=0)
         context.term()
+
+
+def test_parameter_file_matches_the_bridge_config() -> None:
+    import yaml
+
+    from prophec_sim.nodes.dsg_bridge_node import NODE_NAME, BridgeConfig
+
+    path = Path(__file__).resolve().parent.parent / "src/prophec_sim/config/dsg_bridge.yaml"
+    params = yaml.safe_load(path.read_text(encoding="utf-8"))[f"/{NODE_NAME}"]["ros__parameters"]
+    assert set(params) == set(BridgeConfig.__dataclass_fields__)
+    assert BridgeConfig(**params).validate() is not None
+
+
+@pytest.mark.ros
+def test_a_bad_graph_file_stops_the_bridge_with_a_clear_reason(group: ProcessGroup, tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text("{nope", encoding="utf-8")
+    node = group.start(BRIDGE, "bridge", params={"dsg_file": str(bad)})
+    assert node.wait(STARTUP_TIMEOUT_S) == EXIT_BAD_CONFIG
+    assert "bad.json: not a readable Spark-DSG graph" in node.output()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_episode_on_a_static_graph_file_checks_complete_when_the_graph_stays_quiet(
+    group: ProcessGroup, tmp_path: Path
+) -> None:
+    """A file never changes, so every check completes by the quiet-time rule: with no object in the
+    graph nothing is found and the planner checks every container (exhausted)."""
+    from prophec_msgs_py.spark_dsg_convert import save_dsg, to_spark_dsg
+    from prophec_sim.world.generator import generate_house
+    from prophec_sim.world.household import World
+
+    house = generate_house(HOUSE_SEED)
+    known = World(house, Scenario.FULLY_KNOWN, house.rooms()[0], TARGET).observed
+    graph = tmp_path / "known.json"
+    save_dsg(to_spark_dsg(known, house.id), graph)
+    probe = Probe()
+    try:
+        group.start(BRIDGE, "bridge", params={"dsg_file": str(graph), "settle_s": QUIET_SETTLE_S})
+        group.start(EXECUTOR, "executor", params={"speed_mps": 0.0})
+        group.start(PLANNER, "planner")
+        request = messages.SearchRequest(episode_id="file-1", target=TARGET, method=Method.GREEDY_DOMAIN,
+                                         scenario=Scenario.FULLY_KNOWN, start_room=house.rooms()[0])
+        assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+        probe.publish(topics.SEARCH_REQUEST, request)
+        status = probe.wait_for_episode("file-1", EPISODE_TIMEOUT_S)
+        assert status is not None, group.logs()
+        assert status.state is EpisodeState.EXHAUSTED, status.summary()
+        observations = distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, "file-1"))
+        reached = {o.node_reached for o in observations.values()}
+        assert reached <= set(known.candidate_leaves())
+        assert {n.id for n in known.of_class(NodeClass.FURNITURE)} <= reached, "every piece was checked"
+        assert not any(o.found for o in observations.values())
+        assert probe.of(topics.ERRORS, messages.ErrorReport) == []
+    finally:
+        probe.close()

@@ -27,6 +27,7 @@ setup(
         "console_scripts": [
             "household_sim = prophec_sim.nodes.sim_node:main",
             "executor = prophec_sim.nodes.executor_node:main",
+            "dsg_bridge = prophec_sim.nodes.dsg_bridge_node:main",
             "prophec_episode = prophec_sim.episode.cli:main",
             "prophec_dsg = prophec_sim.hydra.cli:main",
             "prophec_demo = prophec_sim.nodes.demo:main",
