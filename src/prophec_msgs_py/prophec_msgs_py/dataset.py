@@ -263,9 +263,12 @@ def load_house(path: str | Path, dataset_dir: str | Path | None = None) -> House
                 approach = to_map(reader.point(reader.get(raw, "approach", list, where), f"{where}.approach"))
             if not reader.get(raw, "approach_reachable", bool, where):
                 unreachable.append(node_id)
+        furnished: bool | None = None
         if node_class is NodeClass.ROOM:
             contour = tuple(to_map(p) for p in reader.points(raw, "contour", where))
             doorways = tuple(to_map(p) for p in reader.points(raw, "doorways", where))
+            if "furnished" in raw:
+                furnished = reader.get(raw, "furnished", bool, where)
         elif node_class in (NodeClass.FURNITURE, NodeClass.OBJECT):
             declared[node_id] = {"room": reader.text(raw, "room", where)}
             if node_class is NodeClass.OBJECT:
@@ -284,6 +287,7 @@ def load_house(path: str | Path, dataset_dir: str | Path | None = None) -> House
                     explored=False,
                     contour=contour,
                     doorways=doorways,
+                    furnished=furnished,
                 )
             )
         except SceneGraphError as err:
@@ -422,6 +426,8 @@ def house_to_json(house: House, source: str | None = None) -> dict[str, Any]:
         if node.node_class is NodeClass.ROOM:
             raw["contour"] = [point(p) for p in node.contour]
             raw["doorways"] = [point(p) for p in node.doorways]
+            if node.furnished is not None:
+                raw["furnished"] = node.furnished
         elif node.node_class in (NodeClass.FURNITURE, NodeClass.OBJECT):
             raw["room"] = graph.room_of(node.id)
             if node.node_class is NodeClass.OBJECT:

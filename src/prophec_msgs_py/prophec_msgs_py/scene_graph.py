@@ -77,6 +77,12 @@ class Node:
 
     ``approach`` is where the robot stands to check the node (defaults to ``position``): data-set
     positions can lie on walls, so navigation always targets the approach point.
+
+    ``furnished`` (rooms only) says explicitly whether the room's furniture in the graph is all
+    there is (True) or not known yet (False); None leaves it to the sim's convention (a known
+    contour, furniture children, no doorways: see ``SceneGraph.furniture_known`` and
+    ``SceneGraph.is_frontier_room``). Graphs from Hydra carry no contour or doorways, so the
+    ``dsg_bridge`` sets it on every room.
     """
 
     id: str
@@ -87,6 +93,7 @@ class Node:
     explored: bool = False
     contour: tuple[Point, ...] = ()
     doorways: tuple[Point, ...] = ()
+    furnished: bool | None = None
 
     def __post_init__(self) -> None:
         if not self.id:
@@ -103,8 +110,8 @@ class Node:
             for point in getattr(self, name):
                 if not _finite_point(point):
                     raise SceneGraphError(f"node {self.id!r}: {name} point {point!r} is not finite")
-        if (self.contour or self.doorways) and self.node_class is not NodeClass.ROOM:
-            raise SceneGraphError(f"node {self.id!r}: only rooms carry a contour or doorways")
+        if (self.contour or self.doorways or self.furnished is not None) and self.node_class is not NodeClass.ROOM:
+            raise SceneGraphError(f"node {self.id!r}: only rooms carry a contour, doorways or a furnished flag")
 
     @property
     def stand_point(self) -> Point:
@@ -325,6 +332,25 @@ class SceneGraph:
     def leaves(self) -> tuple[str, ...]:
         """Hierarchy leaves: nodes without children, in insertion order."""
         return tuple(nid for nid, kids in self._index.children.items() if not kids)
+
+    def furniture_known(self, room_id: str) -> bool:
+        """Whether the room's furniture is in the graph: its explicit ``furnished`` flag, else (the
+        sim's convention) a known contour or a furniture child."""
+        node = self.node(room_id)
+        if node.furnished is not None:
+            return node.furnished
+        if node.contour:
+            return True
+        return any(self._nodes[c].node_class is NodeClass.FURNITURE for c in self._index.children[room_id])
+
+    def is_frontier_room(self, node_id: str) -> bool:
+        """A room whose contents were never observed (the planner invents furniture for it):
+        unexplored, no known children, and not ``furnished`` (None: no known doorways, the sim's
+        convention; in its fully known scenario unexplored rooms have doorways and furniture)."""
+        node = self.node(node_id)
+        if node.node_class is not NodeClass.ROOM or node.explored or self._index.children[node_id]:
+            return False
+        return not node.furnished if node.furnished is not None else not node.doorways
 
     def candidate_leaves(self) -> tuple[str, ...]:
         """Search actions: rooms and furniture whose contents are not yet observed."""

@@ -9,8 +9,8 @@ edge. This module maps that structure onto prophec's building -> room -> furnitu
 with a room-room edge per ``adjacent`` edge, furniture and objects -> objects layer (``O<i>``);
 semantic labels index one label space per layer (``household_labelspace``: every room, furniture
 and object type of the household tables, then any other label of the graph). Every node keeps its
-prophec fields in ``metadata["prophec"]`` (id, class, parent, explored, approach, contour, doorways,
-order) and every edge its relation in ``metadata["relation"]``, so the export imports back to an
+prophec fields in ``metadata["prophec"]`` (id, class, parent, explored, furnished, approach, contour,
+doorways, order) and every edge its relation in ``metadata["relation"]``, so the export imports back to an
 equal graph; containment is also an edge (room -> object interlayer, furniture - object intralayer),
 and objects on furniture get an extra room -> object edge (``relation: room_of``) so Hydra tools see
 every object under its room. z comes from ``NOMINAL_Z_M`` per class; room bounding boxes span their
@@ -31,8 +31,10 @@ read back exactly from the metadata. Any other graph (Hydra's) goes through ``Im
 5. a small object hangs off the nearest furniture of its room within ``support_distance_m`` (x-y),
    else off the room (lying on its floor); furniture of a room are joined pairwise by ``near`` edges
    (as in the data set);
-6. ``explored`` is ``metadata["explored"]`` when present (else False); nodes marked
-   ``is_predicted`` are dropped with a warning (a hallucination is no observation).
+6. ``explored`` is ``metadata["explored"]`` when present (else False); a room's ``furnished`` (its
+   furniture in the graph is complete) is ``metadata["furnished"]`` when present, else its
+   ``explored``; nodes marked ``is_predicted`` are dropped with a warning (a hallucination is no
+   observation).
 
 What the rules lose: places, meshes, agents, bounding boxes and z; object-object relations other than
 containment; a small object stacked on another small object (it goes to the furniture or floor);
@@ -211,12 +213,15 @@ def save_dsg(graph: spark_dsg.DynamicSceneGraph, path: str | Path) -> None:
 
 
 def house_from_dsg_file(path: str | Path, rules: ImportRules | None = None) -> House:
-    """A ground-truth ``House`` (no occupancy grid) from a Spark-DSG file: every node unexplored (the
-    world decides what is observed), the import's warnings in ``meta["dsg_warnings"]``."""
+    """A ground-truth ``House`` (no occupancy grid) from a Spark-DSG file: every node unexplored and no
+    ``furnished`` flag (observation state: the world decides what is observed), the import's warnings
+    in ``meta["dsg_warnings"]``."""
     dsg = load_dsg(path)
     imported = from_spark_dsg(dsg, rules)
     tag = imported_tag(dsg)
-    graph = SceneGraph([replace(n, explored=False) if n.explored else n for n in imported.graph], imported.graph.edges)
+    truth = [replace(n, explored=False, furnished=None) if n.explored or n.furnished is not None else n
+             for n in imported.graph]
+    graph = SceneGraph(truth, imported.graph.edges)
     house_id = str(tag.get("house_id") or Path(path).stem)
     meta = MappingProxyType({"format": DSG_FORMAT if imported.exact else "spark-dsg", "file": str(path),
                              "dsg_exact": imported.exact, "dsg_warnings": imported.warnings})
@@ -278,7 +283,7 @@ def to_spark_dsg(
             attrs.bounding_box = spark_dsg.BoundingBox(dims, centre)
         attrs.metadata.set({"prophec": {
             "id": node.id, "class": node.node_class.value, "label": node.label, "order": order,
-            "parent": graph.parent(node.id), "explored": node.explored,
+            "parent": graph.parent(node.id), "explored": node.explored, "furnished": node.furnished,
             "approach": None if node.approach is None else _points([node.approach])[0],
             "contour": _points(node.contour), "doorways": _points(node.doorways),
         }})
@@ -372,6 +377,7 @@ def _import_exact(dsg: Any) -> SceneGraph:
                     explored=bool(meta["explored"]),
                     contour=tuple(_pair(p) for p in meta["contour"]),
                     doorways=tuple(_pair(p) for p in meta["doorways"]),
+                    furnished=None if meta.get("furnished") is None else bool(meta["furnished"]),
                 )
                 order = int(meta["order"])
             except (KeyError, TypeError, ValueError) as err:
@@ -456,8 +462,9 @@ def _import_by_rules(dsg: Any, rules: ImportRules) -> DsgImport:
     boxes: dict[str, Any] = {}
     room_of_symbol: dict[int, str] = {}
     for raw in raw_rooms:
+        explored = _explored(raw)
         node = Node(_symbol(raw), NodeClass.ROOM, _label(raw, room_labels, warnings), _xy(raw),
-                    explored=_explored(raw))
+                    explored=explored, furnished=_flag(raw, "furnished", explored))
         rooms[node.id] = node
         room_of_symbol[int(raw.id.value)] = node.id
         if raw.attributes.bounding_box.is_valid():
@@ -526,10 +533,15 @@ def _import_by_rules(dsg: Any, rules: ImportRules) -> DsgImport:
     return DsgImport(graph, exact=False, warnings=tuple(warnings))
 
 
+def _flag(raw: Any, name: str, default: bool) -> bool:
+    """An explicit boolean ``metadata[name]`` of a Hydra node, else ``default``."""
+    meta = raw.attributes.metadata.get()
+    return bool(meta.get(name, default)) if isinstance(meta, Mapping) else default
+
+
 def _explored(raw: Any) -> bool:
     """An explicit ``metadata["explored"]`` (set by whoever knows a container was checked), else False."""
-    meta = raw.attributes.metadata.get()
-    return bool(meta.get("explored", False)) if isinstance(meta, Mapping) else False
+    return _flag(raw, "explored", False)
 
 
 def _dropped_predicted(raw: Any, warnings: list[str]) -> bool:

@@ -88,7 +88,7 @@ def small_house_after_bedroom() -> SceneGraph:
     graph = small_house()
     bedroom = replace(
         graph.node("bedroom0"), explored=True, contour=((6.5, 1.0), (11.0, 1.0), (11.0, 7.0), (6.5, 7.0)),
-        doorways=((6.0, 4.0),),
+        doorways=((6.0, 4.0),), furnished=True,
     )
     bed = Node("bed0", NodeClass.FURNITURE, "bed", (9.5, 5.0), approach=(9.0, 5.0))
     return graph.with_changes([bedroom, bed], [Edge("bedroom0", "bed0", Relation.CONTAINS)])
@@ -211,7 +211,9 @@ def test_every_registered_message_has_a_golden_sample() -> None:
 def test_golden_wire_form_of_node_and_edge() -> None:
     wire = json.loads(golden_text("scene_graph_update_snapshot"))
     kitchen = next(n for n in wire["nodes"] if n["id"] == "kitchen0")
-    assert list(kitchen) == ["id", "class", "label", "position", "approach", "explored", "contour", "doorways"]
+    assert list(kitchen) == ["id", "class", "label", "position", "approach", "explored", "contour", "doorways",
+                             "furnished"]
+    assert kitchen["furnished"] is None  # not set: the planner infers it from the contour (sim convention)
     assert kitchen["position"] == [3.5, 4.25] and kitchen["doorways"] == [[6.0, 4.0]]
     assert next(n for n in wire["nodes"] if n["id"] == "house")["approach"] is None
     assert wire["edges"][0] == {"source": "house", "target": "kitchen0", "relation": "contains"}

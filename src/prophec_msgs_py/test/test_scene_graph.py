@@ -125,3 +125,25 @@ def test_core_modules_do_not_import_rclpy() -> None:
         "assert 'rclpy' not in sys.modules, 'rclpy imported'; assert 'spacy' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_an_explicit_furnished_flag_overrides_the_sim_convention() -> None:
+    """Without the flag a room's furniture counts as known by its contour or furniture children and a
+    frontier room is one without doorways; with it (Hydra graphs carry neither) the flag decides."""
+    bare = Node("r", NodeClass.ROOM, "kitchen", (0.0, 0.0))
+    with_contour = Node("r", NodeClass.ROOM, "kitchen", (0.0, 0.0), contour=((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)),
+                        doorways=((1.0, 0.5),))
+    cases = [  # node, furniture_known, is_frontier_room
+        (bare, False, True),
+        (with_contour, True, False),
+        (Node("r", NodeClass.ROOM, "kitchen", (0.0, 0.0), furnished=True), True, False),
+        (Node("r", NodeClass.ROOM, "kitchen", (0.0, 0.0), furnished=False, contour=with_contour.contour,
+              doorways=with_contour.doorways), False, True),
+    ]
+    for node, known, frontier in cases:
+        graph = SceneGraph([node])
+        assert (graph.furniture_known("r"), graph.is_frontier_room("r")) == (known, frontier), node
+    seen = SceneGraph([bare, Node("f", NodeClass.FURNITURE, "fridge", (0.5, 0.5))], [Edge("r", "f", Relation.CONTAINS)])
+    assert seen.furniture_known("r") and not seen.is_frontier_room("r")
+    with pytest.raises(SceneGraphError, match="furnished"):
+        Node("f", NodeClass.FURNITURE, "fridge", (0.0, 0.0), furnished=True)

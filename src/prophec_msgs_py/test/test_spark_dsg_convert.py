@@ -4,6 +4,7 @@ rooms, no containment) imports by the documented rules, and bad graphs fail nami
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +42,7 @@ def small_graph() -> SceneGraph:
             Node("house", NodeClass.BUILDING, "house", (5.0, 5.0)),
             Node("kitchen0", NodeClass.ROOM, "kitchen", (2.0, 2.0), approach=(2.1, 2.0), explored=True,
                  contour=((0.0, 0.0), (4.0, 0.0), (4.0, 4.0)), doorways=((4.0, 2.0),)),
-            Node("bedroom0", NodeClass.ROOM, "bedroom", (7.0, 2.0)),
+            Node("bedroom0", NodeClass.ROOM, "bedroom", (7.0, 2.0), furnished=False),
             Node("fridge0", NodeClass.FURNITURE, "fridge", (1.0, 1.0), approach=(1.2, 1.0)),
             Node("sink0", NodeClass.FURNITURE, "sink", (3.0, 1.0)),
             Node("milk0", NodeClass.OBJECT, "milk", (1.1, 1.3)),
@@ -91,21 +92,16 @@ def test_export_imports_back_exactly(tmp_path: Path, suffix: str) -> None:
     assert list(imported.graph.nodes) == list(graph.nodes)
     house = house_from_dsg_file(path)
     assert house.id == "h1" and house.grid is None
-    assert not any(n.explored for n in house.graph), "a ground-truth house starts unexplored"
+    assert not any(n.explored or n.furnished is not None for n in house.graph), "ground truth holds no observation state"
 
 
 def test_grid_less_house_file_round_trip(tmp_path: Path) -> None:
     graph = small_graph()
     house = House("h1", graph, None, "test")
     loaded = load_house(save_house(house, tmp_path / "h1.json"))
-    expected = SceneGraph([n if not n.explored else Node(**{**_fields(n), "explored": False}) for n in graph],
-                          graph.edges)
+    expected = SceneGraph([replace(n, explored=False) for n in graph], graph.edges)  # files hold ground truth
     assert loaded.grid is None and loaded.graph == expected
     assert house_to_json(house)["grid"] is None
-
-
-def _fields(node: Node) -> dict[str, object]:
-    return {f: getattr(node, f) for f in node.__slots__}
 
 
 # -- a hand-built Hydra-style graph ----------------------------------------------------------------------
@@ -126,12 +122,14 @@ def hydra_graph() -> spark_dsg.DynamicSceneGraph:
     """kitchen R0 (box 0..4 x 0..4) and living room R1 (box 4..10 x 0..4), joined; places p0 in R0,
     p1 in R1; fridge O0, milk O1 (0.4 m from it) and cup O2 (3 m from it) under p0; couch O3 under p1;
     tv_remote O4 with no parent, inside R1's box 0.5 m from the couch; book O5 with no parent 40 m away;
-    a predicted cup O6."""
+    a predicted cup O6. R1 is marked explored in its metadata."""
     s = spark_dsg
     dsg = s.DynamicSceneGraph()
     R0, R1, p0, p1 = s.NodeSymbol("R", 0), s.NodeSymbol("R", 1), s.NodeSymbol("p", 0), s.NodeSymbol("p", 1)
     for symbol, label, centre, size in ((R0, 0, (2.0, 2.0), 4.0), (R1, 1, (7.0, 2.0), 6.0)):
         room = s.RoomNodeAttributes()
+        if symbol == R1:
+            room.metadata.set({"explored": True})  # a perception module says it has looked
         room.bounding_box = s.BoundingBox(np.array([size, 4.0, 2.5], dtype=np.float32),
                                           np.array([centre[0], centre[1], 1.25], dtype=np.float32))
         _add(dsg, ROOMS_LAYER, symbol, room, label, (*centre, 1.0))
@@ -162,8 +160,8 @@ def test_hydra_graph_imports_by_the_documented_rules() -> None:
     expected = SceneGraph(
         [
             Node(b, NodeClass.BUILDING, BUILDING_LABEL, (4.5, 2.0)),  # mean room position
-            Node("R0", NodeClass.ROOM, "kitchen", (2.0, 2.0)),
-            Node("R1", NodeClass.ROOM, "living_room", (7.0, 2.0)),
+            Node("R0", NodeClass.ROOM, "kitchen", (2.0, 2.0), furnished=False),  # not explored: not complete
+            Node("R1", NodeClass.ROOM, "living_room", (7.0, 2.0), explored=True, furnished=True),
             Node("O0", NodeClass.FURNITURE, "fridge", (1.0, 1.0)),
             Node("O3", NodeClass.FURNITURE, "couch", (8.0, 1.0)),
             Node("O1", NodeClass.OBJECT, "milk", (1.0, 1.4)),

@@ -31,9 +31,7 @@ LeafKey = tuple[NodeClass, tuple[str, ...], bool]
 def leaf_key(graph: SceneGraph, leaf: str) -> LeafKey:
     """The cache key of a leaf's logit (see ``LeafKey``)."""
     node = graph.nodes[leaf]
-    furnished = node.node_class is NodeClass.ROOM and (
-        bool(node.contour) or any(graph.nodes[c].node_class is NodeClass.FURNITURE for c in graph.children(leaf))
-    )
+    furnished = node.node_class is NodeClass.ROOM and graph.furniture_known(leaf)
     return (node.node_class, graph.context(leaf), furnished)
 
 
@@ -172,7 +170,7 @@ class _Structure:
 
 class StructureCache:
     """Holds the structure data of the last graph and reuses it for a new graph whose containers
-    (ids, classes, labels, positions, contour known) are unchanged and whose edges extend the old
+    (ids, classes, labels, positions, contour known, furnished flag) are unchanged and whose edges extend the old
     ones by object edges only (checking a leaf marks it explored and reveals objects, which are dead
     ends of the distance graph and nobody's context). Cheap: ``with_changes`` keeps the edge order,
     so the old edges are a prefix, and unchanged nodes share their field objects."""
@@ -185,7 +183,8 @@ class StructureCache:
         nodes = graph.nodes
         obj = NodeClass.OBJECT
         signature = [
-            (nid, n.node_class, n.label, n.position, bool(n.contour)) for nid, n in nodes.items() if n.node_class is not obj
+            (nid, n.node_class, n.label, n.position, bool(n.contour), n.furnished)
+            for nid, n in nodes.items() if n.node_class is not obj
         ]
         last = self._last
         if last is not None and last.signature == signature:

@@ -58,15 +58,8 @@ PROPHEC_METHODS = frozenset({Method.PROPHEC_SM, Method.PROPHEC_MD, Method.PROPHE
 
 
 def is_frontier_room(graph: SceneGraph, node_id: str) -> bool:
-    """A room whose contents were never observed: unexplored, no known children, no known doorways
-    (in the fully known scenario unexplored rooms have furniture and doorways: nothing to invent)."""
-    node = graph.nodes[node_id]
-    return (
-        node.node_class is NodeClass.ROOM
-        and not node.explored
-        and not node.doorways
-        and not graph.children(node_id)
-    )
+    """A room whose contents were never observed (``SceneGraph.is_frontier_room``)."""
+    return graph.is_frontier_room(node_id)
 
 
 # -- PROPHE-C -------------------------------------------------------------------------------------

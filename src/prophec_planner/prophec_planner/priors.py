@@ -35,9 +35,9 @@ the belief the planners sample from is ``softmax_belief(logits, temperature)``. 
   - room leaf whose furniture is known: ``p = P(o | R) * d`` (objects lying directly in the room);
   - room leaf whose furniture is unknown (an unexplored room of the partially observed scenario):
     ``p = P(o | R) * d + P(o | R) * (1 - d) = P(o | R)``, adding the chance that the target is on some
-    furniture of it. A room's furniture counts as known when the graph holds furniture in it or knows
-    its contour (the fully known scenario gives every room its contour, unexplored partially observed
-    rooms have none).
+    furniture of it. A room's furniture counts as known when its ``furnished`` flag says so, else
+    when the graph holds furniture in it or knows its contour (the fully known scenario gives every
+    room its contour, unexplored partially observed rooms have none): ``SceneGraph.furniture_known``.
 
   ``logits = log(max(p, PROBABILITY_FLOOR))``. Types missing from a table count as probability 0 (the
   floor). A target that is not an object type of the link model gives uniform logits (all zeros) and
@@ -344,11 +344,8 @@ def domain_probabilities(
 
 
 def _furniture_known(graph: SceneGraph, room_id: str) -> bool:
-    """Whether a room's furniture is in the graph: furniture children, or a known contour."""
-    nodes = graph.nodes
-    if nodes[room_id].contour:
-        return True
-    return any(nodes[c].node_class is NodeClass.FURNITURE for c in graph.children(room_id))
+    """Whether a room's furniture is in the graph (``SceneGraph.furniture_known``)."""
+    return graph.furniture_known(room_id)
 
 
 class DomainPrior:

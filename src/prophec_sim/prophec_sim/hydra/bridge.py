@@ -21,7 +21,9 @@ Then ``C`` (and, for a furniture check, its room) is marked explored, the delta 
 published, and the observation's ``found`` is whether an object of the target type now hangs off
 ``C`` (for a room: lies directly in it), computed from the graph itself. An unreachable arrival is
 answered at once (no check, no delta). The start room counts as explored at episode start (the
-robot's map already covers it). A live graph that drops a node (Hydra merged two objects) cannot be
+robot's map already covers it). A room the bridge marks explored is also marked ``furnished``: both
+flags travel explicitly in the contract (``Node.explored``, ``Node.furnished``), so the planner needs
+no contour or doorways to tell a frontier room from a furnished one. A live graph that drops a node (Hydra merged two objects) cannot be
 a delta: the bridge then publishes a snapshot under the new seq.
 """
 
@@ -83,8 +85,12 @@ class BridgeEpisode:
         return messages.snapshot_of(self.published, self.seq, self.house_id, episode_id=self.request.episode_id)
 
     def _with_flags(self, graph: SceneGraph) -> SceneGraph:
-        """``graph`` with the bridge's explored flags set (a flag once set is never cleared)."""
-        changed = [replace(graph.node(i), explored=True) for i in self.explored if i in graph and not graph.node(i).explored]
+        """``graph`` with the bridge's explored flags set (a flag once set is never cleared); a room
+        the bridge marks explored is also ``furnished`` (the robot has seen its furniture)."""
+        changed = [
+            replace(node, explored=True, furnished=True if node.node_class is NodeClass.ROOM else None)
+            for node in (graph.node(i) for i in self.explored if i in graph) if not node.explored
+        ]
         return graph.with_changes(changed) if changed else graph
 
     # -- inputs ----------------------------------------------------------------------------------
