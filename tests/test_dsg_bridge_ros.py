@@ -60,6 +60,7 @@ def group(tmp_path: Path) -> Iterator[ProcessGroup]:
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", list(Scenario))
 def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Scenario) -> None:
+    import spark_dsg
     import zmq
     from spark_dsg.zmq import DsgSender
 
@@ -89,6 +90,11 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
         assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
         probe.publish(topics.SEARCH_REQUEST, request)
 
+        def bad_graph_reported() -> bool:
+            sender.send(spark_dsg.DynamicSceneGraph())  # no rooms: reported, the request waits for a good one
+            return bool(probe.of(topics.ERRORS, messages.ErrorReport))
+
+        assert probe.spin_until(bad_graph_reported, STARTUP_TIMEOUT_S), group.logs()
         checked: set[int] = set()
         last_send = 0.0
         deadline = time.monotonic() + EPISODE_TIMEOUT_S
@@ -114,7 +120,8 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
         assert [observations[s.index].found for s in expected.steps] == [s.found for s in expected.steps]
         for step in expected.steps:
             assert set(observations[step.index].revealed_node_ids) == set(step.revealed)
-        assert probe.of(topics.ERRORS, messages.ErrorReport) == []
+        reports = probe.of(topics.ERRORS, messages.ErrorReport)
+        assert reports and all(r.node == "dsg_bridge" and "no room" in r.reason for r in reports), reports
     finally:
         probe.close()
         group.close()

@@ -137,10 +137,11 @@ class DsgBridgeNode(Node):
             self.map_pub.publish(grid_to_msg(grid, self.get_clock().now().to_msg()))
 
     def _tick(self) -> None:
-        if self.receiver is not None and self.receiver.recv(0):
+        if self.receiver is not None:
             try:
-                self._set_live(self.receiver.graph)
-            except DsgConvertError as exc:
+                if self.receiver.recv(0):
+                    self._set_live(self.receiver.graph)
+            except (DsgConvertError, RuntimeError, ValueError) as exc:  # a corrupt binary fails inside recv
                 self.errors.report(ZMQ_SOURCE, f"graph from {self.config.zmq_url} not converted: {exc}")
         if self.waiting_request is not None and self.live is not None:
             request, self.waiting_request = self.waiting_request, None
