@@ -140,7 +140,7 @@ def test_observed_reuses_ground_truth_nodes(house: House) -> None:
     assert world.observed.node("painting0") is truth.node("painting0")
     assert world.observed.node("house") is truth.node("house")
     assert world.observed.node("fridge0") is truth.node("fridge0")  # explored=False in both
-    assert world.observed.node("kitchen0") == replace(truth.node("kitchen0"), explored=True)
+    assert world.observed.node("kitchen0") == replace(truth.node("kitchen0"), explored=True, furnished=True)
 
 
 def test_initial_reveal_is_a_snapshot(house: House) -> None:
@@ -265,8 +265,10 @@ def test_absent_target_sweep_explores_everything_and_never_finds(house: House, s
     assert set(world.checked) == containers - {"bedroom0"} and len(world.checked) == len(set(world.checked))
     assert all(world.observed.node(c).explored for c in containers)
     assert set(world.observed.nodes) == set(house.graph.nodes) and keys(world.observed) == keys(house.graph)
-    for node in world.observed:  # every node is the ground-truth node (explored flag aside)
-        assert replace(node, explored=False) == replace(house.graph.node(node.id), explored=False)
+    for node in world.observed:  # every node is the ground-truth node (explored and furnished flags aside)
+        truth = house.graph.node(node.id)
+        assert replace(node, explored=False, furnished=truth.furnished) == replace(truth, explored=False)
+        assert node.furnished is (True if node.node_class is NodeClass.ROOM else None)
     replayed = apply_reveals(SceneGraph(world.initial_reveal().nodes, world.initial_reveal().edges), reveals)
     assert replayed == world.observed
 

@@ -12,6 +12,8 @@ Revealing rules (the project's shared "world semantics"):
 * partially observed: the building, the start room, and the neighbours through its doorways as
   unexplored room nodes (id, label, position only) with the start room's adjacent edges.
 * the start room is explored at the start in both scenarios.
+* every observed room carries an explicit ``furnished`` flag (its furniture is known): True in the
+  fully known scenario and for entered rooms, False for rooms seen only through a doorway.
 * entering a room for the first time reveals its furniture (+ near edges), its doorways (neighbour
   rooms appear as unexplored room nodes with adjacent and building->room edges) and the objects lying
   directly in it; checking a furniture piece reveals the objects on it, and enters its room first if
@@ -163,17 +165,17 @@ class World:
         """The ground-truth node with the given explored flag, as the robot may know it.
 
         Rooms not yet entered in the partially observed scenario lose contour and doorways: those
-        are only seen from inside.
+        are only seen from inside. Every room says explicitly whether its furniture is known
+        (``furnished``): in the fully known scenario always, else once entered.
         """
         node = self._truth.node(node_id)
-        hide_geometry = (
-            node.node_class is NodeClass.ROOM
-            and not explored
-            and self._scenario is Scenario.PARTIALLY_OBSERVED
-            and (node.contour or node.doorways)
-        )
-        if hide_geometry:
-            return replace(node, explored=False, contour=(), doorways=())
+        if node.node_class is NodeClass.ROOM:
+            furnished = explored or self._scenario is Scenario.FULLY_KNOWN
+            if not furnished and (node.contour or node.doorways):
+                return replace(node, explored=False, contour=(), doorways=(), furnished=False)
+            if node.explored != explored or node.furnished is not furnished:
+                return replace(node, explored=explored, furnished=furnished)
+            return node
         if node.is_container and node.explored != explored:
             return replace(node, explored=explored)
         return node
