@@ -64,3 +64,35 @@ def test_an_episode_on_a_dsg_file_decides_like_the_dataset_house(dataset_dir: Pa
     start = on_graph["start_room"]
     first = on_graph["steps"][0]
     assert math.isclose(first["astar_m"], house.graph.distance(start, first["leaf"])), "graph travel without a grid"
+
+
+@pytest.mark.dataset
+def test_commands_on_a_graph_that_did_not_come_from_the_export(
+    dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An export with every prophec tag stripped reads as a foreign graph: the rules apply (rooms from
+    their symbols, objects to rooms through their room edges, small objects to the nearest furniture),
+    info says so, and a search runs on it."""
+    import spark_dsg
+    from prophec_msgs_py.spark_dsg_convert import household_labelspace, load_dsg, save_dsg, to_spark_dsg
+
+    house = load_house(dataset_dir / HOUSE)
+    dsg = to_spark_dsg(house.graph, house.id)
+    dsg.metadata.set({})  # drops the prophec tag (and the label-space copies kept in the metadata)
+    for layer in (2, 4, 5):
+        for node in dsg.get_layer(layer).nodes:
+            node.attributes.metadata.set({})
+    for layer in (2, 4, 5):  # the label spaces are what a Hydra user provides
+        dsg.set_labelspace(spark_dsg.Labelspace(household_labelspace()), layer)
+    graph = tmp_path / "foreign.json"
+    save_dsg(dsg, graph)
+    assert load_dsg(graph).metadata.get().get("prophec") is None
+    assert dsg_main(["info", str(graph)]) == 0
+    out = capsys.readouterr().out
+    assert "read as: foreign graph (import rules)" in out
+    imported = house_from_dsg_file(graph)
+    assert sorted(n.label for n in imported.graph) == sorted(n.label for n in house.graph)
+    assert episode_main(["--dsg-file", str(graph), "--method", "greedy_domain", "--target", "cup",
+                         "--out-json", str(tmp_path / "r.json")]) == 0
+    assert json.loads((tmp_path / "r.json").read_text())["outcome"] == "found"
+
