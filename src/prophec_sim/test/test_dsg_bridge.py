@@ -144,3 +144,16 @@ def test_an_episode_fed_by_world_graphs_reproduces_the_sim(scenario: Scenario) -
             assert set(observation.revealed_node_ids) == set(step.revealed)
         now += 1.0
     assert result.outcome.value == "found"
+
+
+def test_the_converter_and_the_bridge_core_import_no_rclpy() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, prophec_msgs_py.spark_dsg_convert as c, prophec_sim.hydra.bridge, prophec_sim.hydra.cli; "
+        "from prophec_sim.world.generator import generate_house; "
+        "g = generate_house(1).graph; assert c.from_spark_dsg(c.to_spark_dsg(g)).graph == g; "
+        "assert 'rclpy' not in sys.modules, 'rclpy imported'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

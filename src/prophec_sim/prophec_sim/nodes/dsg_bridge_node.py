@@ -43,6 +43,8 @@ NODE_NAME = topics.DSG_BRIDGE_NODE
 LIVE_HOUSE_ID = "hydra"
 #: The ZMQ topic pseudo-name used in error reports about received graphs.
 ZMQ_SOURCE = "zmq"
+#: ZMQ poll timeout per timer tick (ms): 0 = never block inside the callback.
+ZMQ_POLL_TIMEOUT_MS = 0
 
 
 @dataclass(frozen=True)
@@ -139,7 +141,7 @@ class DsgBridgeNode(Node):
     def _tick(self) -> None:
         if self.receiver is not None:
             try:
-                if self.receiver.recv(0):
+                if self.receiver.recv(ZMQ_POLL_TIMEOUT_MS):
                     self._set_live(self.receiver.graph)
             except (DsgConvertError, RuntimeError, ValueError) as exc:  # a corrupt binary fails inside recv
                 self.errors.report(ZMQ_SOURCE, f"graph from {self.config.zmq_url} not converted: {exc}")
