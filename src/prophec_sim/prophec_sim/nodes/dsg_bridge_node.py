@@ -43,6 +43,8 @@ NODE_NAME = topics.DSG_BRIDGE_NODE
 LIVE_HOUSE_ID = "hydra"
 #: The ZMQ topic pseudo-name used in error reports about received graphs.
 ZMQ_SOURCE = "zmq"
+#: ZMQ poll timeout per timer tick (ms): 0 = never block inside the callback.
+ZMQ_POLL_TIMEOUT_MS = 0
 
 
 @dataclass(frozen=True)
@@ -137,10 +139,11 @@ class DsgBridgeNode(Node):
             self.map_pub.publish(grid_to_msg(grid, self.get_clock().now().to_msg()))
 
     def _tick(self) -> None:
-        if self.receiver is not None and self.receiver.recv(0):
+        if self.receiver is not None:
             try:
-                self._set_live(self.receiver.graph)
-            except DsgConvertError as exc:
+                if self.receiver.recv(ZMQ_POLL_TIMEOUT_MS):
+                    self._set_live(self.receiver.graph)
+            except (DsgConvertError, RuntimeError, ValueError) as exc:  # a corrupt binary fails inside recv
                 self.errors.report(ZMQ_SOURCE, f"graph from {self.config.zmq_url} not converted: {exc}")
         if self.waiting_request is not None and self.live is not None:
             request, self.waiting_request = self.waiting_request, None
