@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
+from prophec_msgs_py.scene_graph import LeafRule, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import (
