@@ -158,6 +158,8 @@ PARAMETER_TYPES: dict[type, int] = {
 DESCRIPTION_KEY = "description"
 RANGE_KEY = "range"
 RUNTIME_KEY = "runtime"
+#: Node attribute holding the on-set-parameters callback ``declare_config`` registered.
+CONFIG_CALLBACK_ATTRIBUTE = "_prophec_config_callback"
 
 
 def parameter_descriptor(f: Any, kind: type, changeable: bool) -> ParameterDescriptor:
@@ -200,6 +202,10 @@ def declare_config(node: Node, cls: type[T], on_change: Callable[[T], None] | No
         kind = _field_type(cls, f.name)
         default = f.default if f.default is not MISSING else kind()
         changeable = bool(f.metadata.get(RUNTIME_KEY)) and on_change is not None
+        if node.has_parameter(f.name):  # configured again after a lifecycle cleanup: keep the value
+            values[f.name] = node.get_parameter(f.name).value
+            names.append(f.name)
+            continue
         try:
             node.declare_parameter(f.name, default, parameter_descriptor(f, kind, changeable))
         except InvalidParameterTypeException as exc:
@@ -230,7 +236,10 @@ def declare_config(node: Node, cls: type[T], on_change: Callable[[T], None] | No
             node.get_logger().info(f"parameters changed: {changes}")
             return SetParametersResult(successful=True)
 
-        node.add_on_set_parameters_callback(on_set)
+        previous = getattr(node, CONFIG_CALLBACK_ATTRIBUTE, None)
+        if previous is not None:  # a second configure replaces the first one's callback
+            node.remove_on_set_parameters_callback(previous)
+        setattr(node, CONFIG_CALLBACK_ATTRIBUTE, node.add_on_set_parameters_callback(on_set))
     return config
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.ros_adapter import (
     clock_s,
     Backlog,
@@ -42,7 +43,6 @@ from prophec_msgs_py.ros_adapter import (
     string_msg,
 )
 from prophec_msgs_py.search import EpisodeState
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
@@ -111,9 +111,12 @@ def load_link_model(path: str) -> LinkModel:
         raise NodeConfigError(f"link_model_file {path!r}: {exc}") from exc
 
 
-class PlannerNode(Node):
+class PlannerNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__(topics.PLANNER_NODE)
+
+    def configure(self) -> None:
+        """Parameters, resources, publishers, subscriptions and timers (lifecycle ``configure``)."""
         self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, self._apply_config)
         self.link_model = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)

@@ -29,11 +29,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.ros_adapter import (
     clock_s,
     Backlog,
@@ -116,9 +116,12 @@ class _Pending:
     received_s: float
 
 
-class ExecutorNode(Node):
+class ExecutorNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__(topics.EXECUTOR_NODE)
+
+    def configure(self) -> None:
+        """Parameters, resources, publishers, subscriptions and timers (lifecycle ``configure``)."""
         self.config: ExecutorConfig = declare_config(self, ExecutorConfig, self._apply_config)
         self.errors = ErrorReporter(self, topics.ERRORS)
         self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)

@@ -34,11 +34,11 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.house import House
+from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.ros_adapter import (
     Backlog,
     CancelWatch,
@@ -111,9 +111,12 @@ class _Episode:
     ahead: dict[int, tuple[messages.Arrival, str]] = field(default_factory=dict)
 
 
-class SimNode(Node):
+class SimNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__(topics.SIM_NODE)
+
+    def configure(self) -> None:
+        """Parameters, resources, publishers, subscriptions and timers (lifecycle ``configure``)."""
         self.config: SimConfig = declare_config(self, SimConfig)
         self.house = load_house(self.config)
         rooms = self.house.rooms()
@@ -135,11 +138,14 @@ class SimNode(Node):
         #: Arrivals received before their episode's request (a restarted sim's latched history).
         self.early_arrivals: Backlog[tuple[messages.Arrival, str]] = Backlog()
         self._foreign_reported: set[str] = set()
-        self.map_pub.publish(grid_to_msg(self.house.grid, self.get_clock().now().to_msg()))
         self.get_logger().info(
             f"house {self.house.id} ({self.house.source}): {len(rooms)} rooms, "
             f"{len(self.house.graph)} nodes; waiting for a search request on {topics.SEARCH_REQUEST.name}"
         )
+
+    def on_activated(self) -> None:
+        """The floor plan goes out once the node is active (latched: late subscribers get it)."""
+        self.map_pub.publish(grid_to_msg(self.house.grid, self.get_clock().now().to_msg()))
 
     # -- episode start ----------------------------------------------------------------------------
 
