@@ -86,6 +86,9 @@ def test_launch_file_starts_the_suites_executables_with_its_parameter_files(monk
     arguments = {a.args[0]: a.kwargs["default_value"] for a in actions if type(a).__name__ == "DeclareLaunchArgument"}
     nodes = [a for a in actions if type(a).__name__ == "Node"]
     assert arguments["namespace"] == ""
+    from prophec_msgs_py.managed_node import AUTOSTART_DEFAULT
+
+    assert arguments["autostart"] == str(AUTOSTART_DEFAULT).lower()  # the nodes' default: the suite passes none
 
     started: list[tuple[str, Path | None, str]] = []
 
@@ -101,7 +104,8 @@ def test_launch_file_starts_the_suites_executables_with_its_parameter_files(monk
         assert (kwargs["package"], kwargs["executable"], kwargs["name"]) == (spec.package, spec.executable,
                                                                                spec.node_name)
         assert console_scripts(spec.package)[spec.executable] == module == spec.module
-        (parameters,) = kwargs["parameters"]
+        parameters, autostart = kwargs["parameters"]
+        assert autostart == {"autostart": LaunchConfiguration("autostart")}
         shipped = arguments[parameters.args[0]]
         assert shipped == f"{FAKE_SHARE}/{spec.package}/config/{spec.params_file}"
         assert params_file == SRC_ROOT / spec.package / "config" / spec.params_file and params_file.is_file()

@@ -88,3 +88,17 @@ def test_shipped_play_qos_overrides_match_the_topics() -> None:
 def test_unexpected_metadata_text_is_refused(text: str) -> None:
     with pytest.raises(ValueError, match="ros_distro: rosbags"):
         rosbag2_mcap.with_ros_distro(text)
+
+
+def test_a_bag_in_the_layout_written_before_still_reads(tmp_path: Path) -> None:
+    """Bags recorded before this format change: ``<bag>.mcap``, ``ros_distro: rosbags``, the same
+    absolute topic names (``/prophec/...``, what relative names resolve to in the root namespace)."""
+    bag = storage.write_bag(tmp_path / "old", _request_items(4), topics.ALL_TOPICS)
+    (bag / "old_0.mcap").rename(bag / "old.mcap")
+    metadata = bag / "metadata.yaml"
+    metadata.write_text(metadata.read_text().replace("old_0.mcap", "old.mcap").replace(
+        "ros_distro: jazzy", "ros_distro: rosbags"))
+    contents = storage.read_bag(bag)
+    assert contents.complete and len(contents.messages) == 4
+    assert {m.topic for m in contents.messages} == {topics.EPISODE_STATUS.resolved()} == {"/prophec/episode_status"}
+    assert rosbag2_mcap.reindex_files(bag) == []  # why the new name matters: reindex never saw these files

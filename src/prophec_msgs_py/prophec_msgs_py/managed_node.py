@@ -27,6 +27,7 @@ from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
 
 #: Parameter saying whether a node configures and activates itself at start.
 AUTOSTART_PARAMETER = "autostart"
+AUTOSTART_DEFAULT = True
 #: Messages kept while a node is configured but not active (all subscriptions together).
 INACTIVE_BUFFER_MESSAGES = 4 * EPISODE_HISTORY_DEPTH
 
@@ -46,7 +47,7 @@ class ManagedNode(LifecycleNode):
             name=AUTOSTART_PARAMETER, type=ParameterType.PARAMETER_BOOL, read_only=True,
             description="configure and activate at start (false: wait for lifecycle transitions)",
         )
-        self.declare_parameter(AUTOSTART_PARAMETER, True, descriptor)
+        self.declare_parameter(AUTOSTART_PARAMETER, AUTOSTART_DEFAULT, descriptor)
         if self.get_parameter(AUTOSTART_PARAMETER).value:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise NodeConfigError(self.config_error or f"{node_name}: configure failed")

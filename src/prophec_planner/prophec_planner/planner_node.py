@@ -29,12 +29,12 @@ from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.ros_adapter import (
-    clock_s,
     Backlog,
     CancelWatch,
     ErrorReporter,
     GraphTracker,
     NodeConfigError,
+    clock_s,
     declare_config,
     main_for,
     make_publisher,

@@ -1,12 +1,13 @@
 """Launch one prophec search suite: household sim, planner and executor.
 
-    ros2 launch prophec_sim search.launch.py [namespace:=/robot1]
+    ros2 launch prophec_sim search.launch.py [namespace:=/robot1] [autostart:=false]
         [household_sim_params_file:=FILE] [planner_params_file:=FILE] [executor_params_file:=FILE]
 
 The nodes are the ones ``prophec_sim.nodes.node_specs.SUITE_NODES`` lists (the demo and tests start
 the same list); each gets its shipped parameter file from ``share/<package>/config`` unless the
 matching ``<node>_params_file`` argument names another (the files are keyed ``/**`` so they apply
-under any namespace). Start a search with ``prophec_search --target milk --namespace /robot1``.
+under any namespace). ``autostart:=false`` leaves the (lifecycle) nodes unconfigured for a lifecycle
+manager. Start a search with ``ros2 run prophec_sim prophec_search --target milk --namespace /robot1``.
 """
 
 from ament_index_python.packages import get_package_share_directory
@@ -18,6 +19,7 @@ from launch_ros.actions import Node
 from prophec_sim.nodes.node_specs import SUITE_NODES
 
 NAMESPACE_ARGUMENT = "namespace"
+AUTOSTART_ARGUMENT = "autostart"  # the nodes' parameter of the same name (prophec_msgs_py.managed_node)
 
 
 def params_file_argument(node_name: str) -> str:
@@ -27,7 +29,9 @@ def params_file_argument(node_name: str) -> str:
 
 def generate_launch_description() -> LaunchDescription:
     actions = [DeclareLaunchArgument(NAMESPACE_ARGUMENT, default_value="",
-                                     description="namespace of the whole suite, e.g. /robot1 ('' = root)")]
+                                     description="namespace of the whole suite, e.g. /robot1 ('' = root)"),
+               DeclareLaunchArgument(AUTOSTART_ARGUMENT, default_value="true",
+                                     description="configure and activate every node at start")]
     for spec in SUITE_NODES:
         default = f"{get_package_share_directory(spec.package)}/config/{spec.params_file}"
         actions.append(DeclareLaunchArgument(params_file_argument(spec.node_name), default_value=default,
@@ -36,7 +40,8 @@ def generate_launch_description() -> LaunchDescription:
         actions.append(Node(
             package=spec.package, executable=spec.executable, name=spec.node_name,
             namespace=LaunchConfiguration(NAMESPACE_ARGUMENT),
-            parameters=[LaunchConfiguration(params_file_argument(spec.node_name))],
+            parameters=[LaunchConfiguration(params_file_argument(spec.node_name)),
+                        {AUTOSTART_ARGUMENT: LaunchConfiguration(AUTOSTART_ARGUMENT)}],
             output="screen",
         ))
     return LaunchDescription(actions)

@@ -32,15 +32,15 @@ import numpy as np
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.managed_node import ManagedNode
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
-    clock_s,
     Backlog,
     CancelWatch,
     DEFAULT_SNAPSHOT_WAIT_S,
     ErrorReporter,
     GraphTracker,
+    clock_s,
     declare_config,
     grid_from_msg,
     main_for,
