@@ -138,3 +138,18 @@ def test_ctrl_c_cancels_the_episode_in_every_node(group: ProcessGroup) -> None:
             client.kill()
             client.wait()
         probe.close()
+
+
+def test_readme_ros2_topic_pub_payloads_decode() -> None:
+    """The documented ``ros2 topic pub`` forms carry payloads the contract accepts (YAML as ros2 parses it)."""
+    import re
+
+    import yaml
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
+    found = re.findall(r"ros2 topic pub --once --qos-durability transient_local --qos-reliability reliable "
+                       r"(\S+) std_msgs/msg/String \\\n  '(.+)'", readme)
+    assert [topic for topic, _ in found] == [topics.SEARCH_REQUEST.resolved(), topics.CANCEL_REQUEST.resolved()]
+    search, cancel = (messages.decode(yaml.safe_load(argument)["data"]) for _, argument in found)
+    assert isinstance(search, messages.SearchRequest) and search.target == "milk"
+    assert isinstance(cancel, messages.CancelRequest) and cancel.episode_id == search.episode_id
