@@ -30,6 +30,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -398,6 +399,11 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except rclpy_implementation.RCLError:
+        # SIGINT's handler shut the context down while the executor was building its wait set
+        # (rclpy 7.1.6 raises RCLError "context is not valid" then): a normal stop, not a fault.
+        if rclpy.ok():
+            raise
     except NodeConfigError as exc:
         rclpy.logging.get_logger("prophec").fatal(str(exc))
         code = EXIT_BAD_CONFIG
