@@ -208,7 +208,7 @@ ALL_TOPICS: tuple[TopicSpec, ...] = (
 #: Topics the user (a search client) publishes; the nodes only subscribe to them.
 USER_TOPICS: tuple[TopicSpec, ...] = (SEARCH_REQUEST, CANCEL_REQUEST)
 
-#: Node names (also the ``/<node_name>:`` keys of the parameter YAML files).
+#: Node names (the parameter YAML files are keyed ``/**:``, so they apply under any name and namespace).
 SIM_NODE = "household_sim"
 EXECUTOR_NODE = "executor"
 PLANNER_NODE = "planner"
