@@ -106,10 +106,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from prophec_sim.bags.ros_nodes import start_recorder
 
             recorder = start_recorder(group, args.record)
-        group.start("prophec_sim.nodes.sim_node", "household_sim",
-                    params={**house_params, "scenario": args.scenario, "start_room": start_room})
-        group.start("prophec_planner.planner_node", "planner")
-        group.start("prophec_sim.nodes.executor_node", "executor", params={"speed_mps": args.speed_mps})
+        group.start_suite(with_files=False, params={  # the nodes of launch/search.launch.py
+            topics.SIM_NODE: {**house_params, "scenario": args.scenario, "start_room": start_room},
+            topics.EXECUTOR_NODE: {"speed_mps": args.speed_mps},
+        })
         monitor = SuiteMonitor("prophec_demo")
         if recorder is not None:
             from prophec_sim.bags.ros_nodes import wait_recorder
