@@ -32,13 +32,14 @@ from pathlib import Path
 
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.ros_adapter import (
-    clock_s,
     Backlog,
     CancelWatch,
     ErrorReporter,
     GraphTracker,
     NodeConfigError,
+    clock_s,
     declare_config,
     main_for,
     make_publisher,
@@ -48,7 +49,6 @@ from prophec_msgs_py.ros_adapter import (
 )
 from prophec_msgs_py.search import EpisodeState
 from rclpy.context import Context
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
@@ -128,12 +128,15 @@ def load_link_model(path: str) -> LinkModel:
         raise NodeConfigError(f"link_model_file {path!r}: {exc}") from exc
 
 
-class PlannerNode(Node):
+class PlannerNode(ManagedNode):
     """``context``: the rclpy context to live in (None = the process default; in-process tests and
     composition pass their own)."""
 
     def __init__(self, context: Context | None = None) -> None:
         super().__init__(topics.PLANNER_NODE, context=context)
+
+    def configure(self) -> None:
+        """Parameters, resources, publishers, subscriptions and timers (lifecycle ``configure``)."""
         self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, self._apply_config)
         self.link_model = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)

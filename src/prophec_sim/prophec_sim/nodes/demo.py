@@ -181,12 +181,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             from prophec_sim.bags.ros_nodes import start_recorder
 
             recorder = start_recorder(group, args.record)
-        group.start("prophec_sim.nodes.sim_node", "household_sim",
-                    params={**house_params, "scenario": args.scenario, "start_room": start_room})
         # data-set houses: the link model fitted on the tuning split (as prophec_episode and the evaluation)
         planner_params = {"link_model_file": str(dataset_link_model_path())} if args.dataset_file else {}
-        group.start("prophec_planner.planner_node", "planner", params=planner_params)
-        group.start("prophec_sim.nodes.executor_node", "executor", params={"speed_mps": args.speed_mps})
+        group.start_suite(with_files=False, params={  # the nodes of launch/search.launch.py
+            topics.SIM_NODE: {**house_params, "scenario": args.scenario, "start_room": start_room},
+            topics.PLANNER_NODE: planner_params,
+            topics.EXECUTOR_NODE: {"speed_mps": args.speed_mps},
+        })
         monitor = SuiteMonitor("prophec_demo")
         if recorder is not None:
             from prophec_sim.bags.ros_nodes import wait_recorder
