@@ -22,7 +22,7 @@ from prophec_sim.nodes import node_specs
 from prophec_sim.nodes.suite import SRC_ROOT, ProcessGroup
 
 ROOT = Path(__file__).resolve().parent.parent
-LAUNCH_FILE = ROOT / "src/prophec_sim/launch/search.launch.py"
+LAUNCH_FILE = ROOT / "src/prophec_sim/prophec_sim/launch/search.launch.py"
 #: Where the stand-in ament index says a package's share folder is.
 FAKE_SHARE = "/opt/fake_install/share"
 
