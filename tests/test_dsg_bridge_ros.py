@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import socket
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.scene_graph import NodeClass
@@ -40,20 +39,6 @@ def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
-
-
-@pytest.fixture
-def group(tmp_path: Path) -> Iterator[ProcessGroup]:
-    processes = ProcessGroup(tmp_path / "logs")
-    try:
-        yield processes
-    finally:
-        processes.close()
 
 
 @pytest.mark.ros

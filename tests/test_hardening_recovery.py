@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ros_harness import configure_ros_environment
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method
@@ -44,11 +43,6 @@ OTHER_HOUSE_SEED = 8
 #: Draws for the drop-share estimate, and its tolerance (about 5 standard deviations).
 DRAWS = 4000
 SHARE_TOLERANCE = 0.03
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
 
 
 # -- the relay's drop policy (no ROS traffic) ------------------------------------------------------------

@@ -19,7 +19,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
@@ -76,11 +76,6 @@ class InProcessPlanner:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
         self.thread.join(THREAD_JOIN_S)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
 
 
 @pytest.fixture

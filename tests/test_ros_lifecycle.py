@@ -6,13 +6,11 @@ shutdown behave; a configure with a bad parameter fails and leaves the node aliv
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
@@ -26,20 +24,6 @@ INACTIVE_LISTEN_S = 2.0
 #: Node-graph updates (a destroyed publisher disappearing) take about 1.7 s here.
 GRAPH_UPDATE_TIMEOUT_S = 15.0
 HOUSE_SEED = 7
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
-
-
-@pytest.fixture
-def group(tmp_path: Path) -> Iterator[ProcessGroup]:
-    processes = ProcessGroup(tmp_path / "logs")
-    try:
-        yield processes
-    finally:
-        processes.close()
 
 
 class Lifecycle:

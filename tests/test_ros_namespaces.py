@@ -9,12 +9,10 @@ with the pure-Python runner per robot. A probe in the root namespace must hear n
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
@@ -52,20 +50,6 @@ def test_bad_namespaces_are_rejected_with_the_token(bad: str) -> None:
 
 
 # -- two suites on one domain ------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
-
-
-@pytest.fixture
-def group(tmp_path: Path) -> Iterator[ProcessGroup]:
-    processes = ProcessGroup(tmp_path / "logs")
-    try:
-        yield processes
-    finally:
-        processes.close()
 
 
 def _runner_leaves(house_seed: int, request: messages.SearchRequest) -> tuple[list[str], EpisodeState]:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
@@ -123,11 +123,6 @@ class Suite:
     def errors(self, node: str | None = None) -> list[messages.ErrorReport]:
         reports = self.probe.of(topics.ERRORS, messages.ErrorReport)
         return [r for r in reports if node is None or r.node == node]
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
 
 
 @pytest.fixture

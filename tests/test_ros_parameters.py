@@ -7,32 +7,16 @@ The executor and planner run as real processes; a probe calls their standard par
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import Probe, ProcessGroup
 
 from prophec_msgs_py import topics
 
 STARTUP_TIMEOUT_S = 60.0
 SERVICE_TIMEOUT_S = 10.0
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
-
-
-@pytest.fixture
-def group(tmp_path: Path) -> Iterator[ProcessGroup]:
-    processes = ProcessGroup(tmp_path / "logs")
-    try:
-        yield processes
-    finally:
-        processes.close()
 
 
 class ParameterProbe:

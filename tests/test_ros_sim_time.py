@@ -9,12 +9,10 @@ times longer in sim time, so the check does not depend on how loaded the machine
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
@@ -36,20 +34,6 @@ EPISODE_TIMEOUT_S = 120.0
 #: Wall seconds between /clock messages.
 CLOCK_STEP_S = 0.02
 NS_PER_S = 1_000_000_000
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
-
-
-@pytest.fixture
-def group(tmp_path: Path) -> Iterator[ProcessGroup]:
-    processes = ProcessGroup(tmp_path / "logs")
-    try:
-        yield processes
-    finally:
-        processes.close()
 
 
 def stamp_s(msg: object) -> float:

@@ -10,12 +10,11 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState
@@ -59,20 +58,6 @@ def test_bad_input_exits_2_naming_the_argument(args: list[str], named: str) -> N
 
 
 # -- against a running suite ---------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module", autouse=True)
-def ros_environment() -> None:
-    configure_ros_environment()
-
-
-@pytest.fixture
-def group(tmp_path: Path) -> Iterator[ProcessGroup]:
-    processes = ProcessGroup(tmp_path / "logs")
-    try:
-        yield processes
-    finally:
-        processes.close()
 
 
 def start_suite(group: ProcessGroup, speed_mps: float = 0.0) -> None:

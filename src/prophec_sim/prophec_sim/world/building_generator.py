@@ -45,6 +45,7 @@ from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 
 from prophec_sim.world.generator import (
+    room_statistics,
     GenerationFailed,
     GeneratorConfig,
     GeneratorError,
@@ -474,25 +475,8 @@ def measure_office_statistics(seeds: Iterable[int], config: BuildingConfig = PRE
     ``doorway_counts[T][U]`` counts, over every doorway of every room of type T, the rooms of type U
     on the other side (each adjacent pair counted once from each end; stairs and lifts are not doorways).
     """
-    room_types = load_building_tables().office.room_types
-    room_counts = {t: 0 for t in room_types}
-    doorways = {t: {u: 0 for u in room_types} for t in room_types}
-    buildings = 0
-    for seed in seeds:
-        graph = generate_building(seed, config).graph
-        buildings += 1
-        for room in graph.of_class(NodeClass.ROOM):
-            room_counts[room.label] += 1
-        for edge in graph.edges:
-            if edge.relation is Relation.ADJACENT:
-                a, b = graph.node(edge.source).label, graph.node(edge.target).label
-                doorways[a][b] += 1
-                doorways[b][a] += 1
-    return {
-        "houses": buildings,
-        "room_type_counts": {t: n for t, n in room_counts.items() if n},
-        "doorway_counts": {t: {u: n for u, n in row.items() if n} for t, row in doorways.items()},
-    }
+    graphs = (generate_building(seed, config).graph for seed in seeds)
+    return room_statistics(graphs, load_building_tables().office.room_types)
 
 
 def link_model_for(house: House) -> LinkModel | None:

@@ -30,7 +30,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import asdict, dataclass, fields
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -580,12 +580,15 @@ def measure_room_statistics(seeds: Iterable[int], config: GeneratorConfig = Gene
     ``doorway_counts[T][U]`` counts, over every doorway of every room of type T, the rooms of type U
     on the other side (each adjacent pair counted once from each end).
     """
-    tables = load_household_tables()
-    room_counts = {t: 0 for t in tables.room_types}
-    doorways = {t: {u: 0 for u in tables.room_types} for t in tables.room_types}
+    return room_statistics((generate_house(seed, config).graph for seed in seeds), load_household_tables().room_types)
+
+
+def room_statistics(graphs: Iterable[SceneGraph], room_types: Sequence[str]) -> dict[str, Any]:
+    """Room-type counts and doorway counts (``adjacent`` edges, from each end) over ``graphs``."""
+    room_counts = {t: 0 for t in room_types}
+    doorways = {t: {u: 0 for u in room_types} for t in room_types}
     houses = 0
-    for seed in seeds:
-        graph = generate_house(seed, config).graph
+    for graph in graphs:
         houses += 1
         for room in graph.of_class(NodeClass.ROOM):
             room_counts[room.label] += 1

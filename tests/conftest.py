@@ -1,0 +1,27 @@
+"""Fixtures shared by the cross-package tests: the private ROS environment and a process group that
+always ends the nodes it started."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from ros_harness import ProcessGroup, configure_ros_environment
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros_environment() -> None:
+    """Private domain and loopback discovery for every process a test starts (idempotent; the test
+    runner has usually set both already)."""
+    configure_ros_environment()
+
+
+@pytest.fixture
+def group(tmp_path: Path, ros_environment: None) -> Iterator[ProcessGroup]:
+    """A process group whose nodes are stopped (SIGINT, then SIGKILL) when the test ends."""
+    processes = ProcessGroup(tmp_path / "logs")
+    try:
+        yield processes
+    finally:
+        processes.close()
