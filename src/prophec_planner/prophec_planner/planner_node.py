@@ -51,6 +51,7 @@ from prophec_planner.decision import (
     observed_target_container,
 )
 from prophec_planner.factory import make_planner
+from prophec_planner.prior_errors import PriorError
 from prophec_planner.markers import belief_markers, scene_graph_markers
 
 #: Period of the planner's decision loop (s).
@@ -292,7 +293,8 @@ class PlannerNode(Node):
             reason = "no untried leaf remains" + (f" ({unreached} goals were unreachable)" if unreached else "")
             self._status(EpisodeState.EXHAUSTED, reason)
             return
-        except ValueError as exc:  # PlannerError: a state the planner refuses; fail loudly, keep running
+        except (ValueError, PriorError) as exc:  # a state the planner refuses, or a language model that
+            # cannot load or fails its self-check: fail the episode loudly, keep running
             self.errors.report(topics.OBSERVATION.name, f"decision {k} impossible: {exc}")
             self._status(EpisodeState.FAILED, f"decision {k}: {exc}")
             return
