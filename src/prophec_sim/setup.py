@@ -36,6 +36,7 @@ setup(
             "generator_benchmark = prophec_sim.world.generator_benchmark:main",
             "building_benchmark = prophec_sim.episode.building_benchmark:main",
             "prophec_evaluate = prophec_sim.evaluation.cli:main",
+            "prophec_context_choice = prophec_sim.evaluation.context_choice:main",
             "planner_benchmark = prophec_sim.episode.planner_benchmark:main",
             "prophec_bag = prophec_sim.bags.cli:main",
             "prophec_search = prophec_sim.nodes.search_client:main",
