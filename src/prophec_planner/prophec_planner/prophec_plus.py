@@ -36,7 +36,7 @@ from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import Decision, SearchState, derived_seed
 from prophec_planner.planner import CompletionBuilder, CompletionView, mean_belief, mode_of_first_actions
-from prophec_planner.rollout import rollout_values, step_distances, top_k_trajectories
+from prophec_planner.rollout import DistanceFn, rollout_values, step_distances, top_k_trajectories
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -65,6 +65,24 @@ class Search(str, Enum):
     EXACT = "exact"  # every sequence over a shortlist
 
 
+class Metric(str, Enum):
+    GRAPH = "graph"  # scene-graph shortest paths (PROPHE-C's): through room centroids
+    STRAIGHT = "straight"  # straight lines between stand points (inf where the graph has no path)
+
+
+def _metric(view: CompletionView, metric: Metric | None) -> DistanceFn:
+    graph = view.points.pair_distance
+    if metric is None or metric is Metric.GRAPH:
+        return graph
+    positions = view.points.positions
+
+    def straight(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        delta = positions[u] - positions[v]
+        return np.where(np.isinf(graph(u, v)), math.inf, np.hypot(delta[:, 0], delta[:, 1]))
+
+    return straight
+
+
 class Aggregate(str, Enum):
     MODE = "mode"  # most frequent per-completion best first action (PROPHE-C)
     MEAN = "mean"  # lowest mean cost over the completions (particles)
@@ -82,6 +100,7 @@ class PlusRule:
     search: Search = Search.EXACT
     aggregate: Aggregate = Aggregate.MEAN
     shortlist: int = SHORTLIST
+    metric: Metric = Metric.GRAPH
 
     def __post_init__(self) -> None:
         if self.aggregate is Aggregate.MEAN and self.search is not Search.EXACT:
@@ -134,99 +153,107 @@ def _terminal_set(belief: np.ndarray, shortlist: int) -> np.ndarray:
     return order[: max(TERMINAL_LEAVES, shortlist)]
 
 
-def exact_costs(view: CompletionView, horizon: int, shortlist: int) -> np.ndarray:
+def _continue_greedily(
+    cost: np.ndarray, collected: np.ndarray, here: np.ndarray, visited: np.ndarray, d_to_t: np.ndarray,
+    b_t: np.ndarray, terminal: np.ndarray,
+) -> np.ndarray:
+    """Add, per sequence, the expected travel of visiting the unvisited terminal leaves in decreasing
+    belief after the sequence's last point (the base policy the look-ahead improves on).
+
+    ``cost``, ``collected`` (belief mass visited), ``here`` (last point): (N,); ``visited``: (N, |T|);
+    ``d_to_t``: (L + 1, |T|) distances from every point to the terminal leaves."""
+    for t in range(terminal.size):
+        todo = ~visited[:, t]
+        leg = d_to_t[here, t]
+        cost = cost + np.where(todo, (1.0 - collected) * leg, 0.0)
+        collected = collected + np.where(todo, b_t[t], 0.0)
+        here = np.where(todo, terminal[t], here)
+    return cost
+
+
+def _distances_to_terminal(view: CompletionView, terminal: np.ndarray, metric: Metric | None) -> np.ndarray:
+    """(L + 1, |T|) distances from every point (the robot last) to the terminal leaves."""
+    points = view.robot + 1
+    distance = _metric(view, metric)
+    return distance(np.repeat(np.arange(points), terminal.size), np.tile(terminal, points)).reshape(points, -1)
+
+
+def exact_costs(view: CompletionView, horizon: int, shortlist: int, metric: Metric | None = None) -> np.ndarray:
     """Best expected-travel cost (metres) of a sequence starting at each leaf point of ``view``.
 
-    A sequence is a first point f (any of the L leaf points) and r later steps s_1..s_r, an ordered
-    choice among the K shortlisted leaves without f (``sequence_plan``). Its cost is
-    d(robot, f) + (1 - b_f) d(f, s_1) + sum_{j>1} (1 - b_f - sum_{i<j} b_{s_i}) d(s_{j-1}, s_j)
-    + sum over the terminal set T, minus the visited leaves, of b_a d(s_r, a). Vectorised over
-    (first points) x (ordered choices); unreachable legs make a cost inf.
+    A sequence is a first point f (any of the L leaf points), r later steps among the K shortlisted
+    leaves without f (``sequence_plan``), then the remaining terminal leaves in decreasing belief.
+    Its cost is sum_k P(not found before step k) d(step k-1, step k) from the robot. Vectorised over
+    (first points) x (ordered shortlist choices); unreachable legs make a cost inf.
     """
     belief = view.belief
     count = belief.size
     size, rest = sequence_plan(count, horizon, shortlist)
     terminal = _terminal_set(belief, size)
-    everyone = np.arange(count)
-    # d(x, T[t]) for every leaf point x (T starts with the shortlist), and d(robot, x).
-    d_ft = view.points.pair_distance(np.repeat(everyone, terminal.size), np.tile(terminal, count))
-    d_ft = d_ft.reshape(count, terminal.size)
-    d_rf = view.points.pair_distance(np.full(count, view.robot), everyone)
+    d_to_t = _distances_to_terminal(view, terminal, metric)
+    d_rf = _metric(view, metric)(np.full(count, view.robot), np.arange(count))
+    b_t = belief[terminal]
+    # (Q, r) T positions of the later steps; one empty choice when there are none
+    perms = np.array(list(permutations(range(size), rest)), dtype=int) if rest else np.zeros((1, 0), dtype=int)
+    q = perms.shape[0]
+    first = np.repeat(np.arange(count), q)
+    later = np.tile(perms, (count, 1))  # (N, r)
+    in_t = np.full(count, -1)
+    in_t[terminal] = np.arange(terminal.size)
+    visited = np.zeros((first.size, terminal.size), dtype=bool)
+    rows = np.arange(first.size)
+    first_t = in_t[first]
+    visited[rows[first_t >= 0], first_t[first_t >= 0]] = True
+    repeats = np.zeros(first.size, dtype=bool)
     with np.errstate(invalid="ignore"):
-        w_t = d_ft @ belief[terminal]  # terminal sum from each point (its own term is d(x, x) = 0)
-        if rest == 0:
-            cost = d_rf + w_t
-            return np.where(np.isnan(cost), math.inf, cost)
-        short = terminal[:size]
-        b_s = belief[short]
-        d_ss = d_ft[short][:, :size]
-        perms = np.array(list(permutations(range(size), rest)), dtype=int)  # (Q, r) shortlist positions
-        steps = np.zeros(perms.shape[0])  # legs s_1 -> ... -> s_r, weighted, without f's share
-        collected = b_s[perms[:, 0]]
-        for j in range(1, rest):
-            steps = steps + (1.0 - collected) * d_ss[perms[:, j - 1], perms[:, j]]
-            collected = collected + b_s[perms[:, j]]
-        last = perms[:, -1]
-        tail = w_t[short[last]]  # terminal sum from s_r ...
-        for j in range(rest - 1):  # ... minus the shortlisted leaves already visited
-            tail = tail - b_s[perms[:, j]] * d_ss[perms[:, j], last]
-        b_f = belief[:, None]
-        # f's belief lowers every later leg's weight, and f leaves the terminal sum when it is in T
-        later_legs = d_ss[perms[:, :-1], perms[:, 1:]].sum(axis=1) if rest > 1 else np.zeros(perms.shape[0])
-        in_t = np.zeros(count, dtype=bool)
-        in_t[terminal] = True
-        cost = (
-            d_rf[:, None]
-            + (1.0 - b_f) * d_ft[:, perms[:, 0]]
-            + steps[None, :]
-            - b_f * later_legs[None, :]
-            + tail[None, :]
-            - np.where(in_t[:, None], b_f * d_ft[:, last], 0.0)
-        )
-        position = np.full(count, -1)
-        position[short] = np.arange(size)
-        repeats = (perms[None, :, :] == position[:, None, None]).any(axis=2)
-        cost = np.where(repeats | np.isnan(cost), math.inf, cost)
-    return cost.min(axis=1)
+        cost = d_rf[first]
+        collected = belief[first]
+        here = first
+        for j in range(rest):
+            step = later[:, j]
+            repeats |= visited[rows, step]
+            visited[rows, step] = True
+            cost = cost + (1.0 - collected) * d_to_t[here, step]
+            collected = collected + b_t[step]
+            here = terminal[step]
+        cost = _continue_greedily(cost, collected, here, visited, d_to_t, b_t, terminal)
+    cost = np.where(repeats | np.isnan(cost), math.inf, cost)
+    return cost.reshape(count, q).min(axis=1)
 
 
-def sequence_cost(view: CompletionView, sequence: list[int], terminal: np.ndarray) -> float:
-    """The expected-travel cost of one sequence of leaf points, written plainly (the twin of
-    ``exact_costs`` and the scorer of sampled trajectories)."""
+def sequence_cost(view: CompletionView, sequence: list[int], terminal: np.ndarray, metric: Metric | None = None) -> float:
+    """The expected-travel cost of one sequence of leaf points followed by the unvisited terminal
+    leaves in decreasing belief, written plainly (the twin of ``exact_costs`` and ``sampled_costs``)."""
     belief = view.belief
-    distance = view.points.pair_distance
+    distance = _metric(view, metric)
+    visited = set(sequence)
+    order = list(sequence) + [a for a in terminal.tolist() if a not in visited]
     cost = 0.0
     searching = 1.0
     here = view.robot
-    for point in sequence:
-        leg = float(distance(np.array([here]), np.array([point]))[0])
-        cost += searching * leg
+    for point in order:
+        cost += searching * float(distance(np.array([here]), np.array([point]))[0])
         searching -= float(belief[point])
         here = point
-    visited = set(sequence)
-    for a in terminal.tolist():
-        if a not in visited:
-            cost += float(belief[a]) * float(distance(np.array([here]), np.array([a]))[0])
     return math.inf if math.isnan(cost) else cost
 
 
-def sampled_costs(view: CompletionView, horizon: int) -> tuple[np.ndarray, np.ndarray]:
-    """PROPHE-C's sampled trajectories of ``view`` and their expected-travel costs (vectorised
-    ``sequence_cost``, terminal set of the default shortlist)."""
+def sampled_costs(view: CompletionView, horizon: int, metric: Metric | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """PROPHE-C's sampled trajectories of ``view`` and their expected-travel costs (``sequence_cost``
+    vectorised, terminal set of the default shortlist)."""
     belief = view.belief
     trajectories = top_k_trajectories(belief, view.noise, horizon)
     terminal = _terminal_set(belief, SHORTLIST)
-    rows, k = trajectories.shape
-    legs = step_distances(trajectories, view.robot, view.points.pair_distance)
+    rows = trajectories.shape[0]
+    legs = step_distances(trajectories, view.robot, _metric(view, metric))
     mass = belief[trajectories]
     searching = 1.0 - np.concatenate([np.zeros((rows, 1)), np.cumsum(mass[:, :-1], axis=1)], axis=1)
-    last = trajectories[:, -1]
-    d_last = view.points.pair_distance(np.repeat(last, terminal.size), np.tile(terminal, rows)).reshape(rows, -1)
     visited = (trajectories[:, :, None] == terminal[None, None, :]).any(axis=1)  # (m, |T|)
+    d_to_t = _distances_to_terminal(view, terminal, metric)
     with np.errstate(invalid="ignore"):
-        tail = np.where(visited, 0.0, d_last * belief[terminal][None, :]).sum(axis=1)
-        costs = (searching * legs).sum(axis=1) + tail
-    return trajectories, np.where(np.isnan(costs), math.inf, costs)
+        cost = (searching * legs).sum(axis=1)
+        cost = _continue_greedily(cost, mass.sum(axis=1), trajectories[:, -1], visited, d_to_t, belief[terminal], terminal)
+    return trajectories, np.where(np.isnan(cost), math.inf, cost)
 
 
 # -- the planner ----------------------------------------------------------------------------------
@@ -253,16 +280,16 @@ class ProphecPlusPlanner:
         config, rule = self.config, self.rule
         per_candidate = np.full(count, math.inf)
         if rule.search is Search.EXACT:
-            per_point = exact_costs(view, config.horizon, rule.shortlist)
+            per_point = exact_costs(view, config.horizon, rule.shortlist, rule.metric)
             np.minimum.at(per_candidate, view.executable, per_point)
             best_point = int(np.argmin(per_point))
             return CompletionCosts(per_candidate, int(view.executable[best_point]), float(per_point[best_point]))
         if rule.objective is Objective.PAPER:
             trajectories = top_k_trajectories(view.belief, view.noise, config.horizon)
-            values = rollout_values(trajectories, view.belief, view.robot, view.points.pair_distance, config.eta_per_m)
+            values = rollout_values(trajectories, view.belief, view.robot, _metric(view, rule.metric), config.eta_per_m)
             costs = -values
         else:
-            trajectories, costs = sampled_costs(view, config.horizon)
+            trajectories, costs = sampled_costs(view, config.horizon, rule.metric)
         best = int(np.argmin(costs))  # the first among equal costs
         first = int(view.executable[trajectories[best, 0]])
         per_candidate[first] = costs[best]
