@@ -48,6 +48,8 @@ TERMINAL_LEAVES = 32
 #: Sequences scored per completion at most (first points x ordered shortlist choices); keeps a
 #: decision within its 20 ms budget on data-set houses and bounded for long horizons.
 MAX_SEQUENCES = 60_000
+#: Smallest belief mass a ratio-scored sequence is divided by (dimensionless; avoids 0/0).
+MIN_COVERED_MASS = 1e-12
 
 #: PROPHE-C+ methods: every method named ``prophec_plus_<prior>`` (a new prior only needs its Method
 #: and its row in ``priors``' method table).
@@ -83,6 +85,13 @@ def _metric(view: CompletionView, metric: Metric | None) -> DistanceFn:
     return straight
 
 
+class Tail(str, Enum):
+    """What a sequence's cost says about the belief mass left after its last step."""
+
+    GREEDY = "greedy"  # + the unvisited terminal leaves visited in decreasing belief (a base policy)
+    RATIO = "ratio"  # no continuation: expected travel of the sequence per unit of belief it covers
+
+
 class Aggregate(str, Enum):
     MODE = "mode"  # most frequent per-completion best first action (PROPHE-C)
     MEAN = "mean"  # lowest mean cost over the completions (particles)
@@ -101,6 +110,10 @@ class PlusRule:
     aggregate: Aggregate = Aggregate.MEAN
     shortlist: int = SHORTLIST
     metric: Metric = Metric.GRAPH
+    tail: Tail = Tail.GREEDY
+    #: Exact search: may a hallucinated node be the first step (executed through its anchor)? The
+    #: best of many randomly placed hallucinated nodes is optimistically biased (optimiser's curse).
+    hallucinated_first: bool = False
 
     def __post_init__(self) -> None:
         if self.aggregate is Aggregate.MEAN and self.search is not Search.EXACT:
@@ -132,13 +145,15 @@ class CompletionCosts:
 # -- exact search ---------------------------------------------------------------------------------
 
 
-def sequence_plan(points: int, horizon: int, shortlist: int) -> tuple[int, int]:
-    """(shortlist size K, later steps r) for ``points`` leaf points: r = min(horizon, points) - 1 and
-    K = min(shortlist, points), with r < K (a shortlisted first step still has continuations), K then
-    r shrunk until points x K!/(K-r)! <= MAX_SEQUENCES."""
+def sequence_plan(points: int, horizon: int, shortlist: int, firsts: int | None = None) -> tuple[int, int]:
+    """(shortlist size K, later steps r) for ``points`` leaf points of which ``firsts`` (default all)
+    may start a sequence: r = min(horizon, points) - 1 and K = min(shortlist, points), with r < K (a
+    shortlisted first step still has continuations), K then r shrunk until
+    firsts x K!/(K-r)! <= MAX_SEQUENCES."""
+    firsts = points if firsts is None else firsts
     size = min(shortlist, points)
     rest = min(max(min(horizon, points) - 1, 0), size - 1)
-    while points * math.perm(size, rest) > MAX_SEQUENCES and rest > 0:
+    while firsts * math.perm(size, rest) > MAX_SEQUENCES and rest > 0:
         if size > rest + 1:
             size -= 1
         else:
@@ -178,26 +193,32 @@ def _distances_to_terminal(view: CompletionView, terminal: np.ndarray, metric: M
     return distance(np.repeat(np.arange(points), terminal.size), np.tile(terminal, points)).reshape(points, -1)
 
 
-def exact_costs(view: CompletionView, horizon: int, shortlist: int, metric: Metric | None = None) -> np.ndarray:
+def exact_costs(
+    view: CompletionView, horizon: int, shortlist: int, metric: Metric | None = None, tail: Tail = Tail.GREEDY,
+    first_points: int | None = None,
+) -> np.ndarray:
     """Best expected-travel cost (metres) of a sequence starting at each leaf point of ``view``.
 
     A sequence is a first point f (any of the L leaf points), r later steps among the K shortlisted
     leaves without f (``sequence_plan``), then the remaining terminal leaves in decreasing belief.
-    Its cost is sum_k P(not found before step k) d(step k-1, step k) from the robot. Vectorised over
-    (first points) x (ordered shortlist choices); unreachable legs make a cost inf.
+    Its cost is sum_k P(not found before step k) d(step k-1, step k) from the robot (``Tail.RATIO``:
+    without the continuation, divided by the belief the sequence covers). ``first_points``: only the
+    first that many points may start a sequence (the known candidates come first; None: all).
+    Vectorised over (first points) x (ordered shortlist choices); unreachable legs make a cost inf.
     """
     belief = view.belief
-    count = belief.size
-    size, rest = sequence_plan(count, horizon, shortlist)
+    firsts = belief.size if first_points is None else min(first_points, belief.size)
+    size, rest = sequence_plan(belief.size, horizon, shortlist, firsts)
     terminal = _terminal_set(belief, size)
     d_to_t = _distances_to_terminal(view, terminal, metric)
+    count = belief.size
     d_rf = _metric(view, metric)(np.full(count, view.robot), np.arange(count))
     b_t = belief[terminal]
     # (Q, r) T positions of the later steps; one empty choice when there are none
     perms = np.array(list(permutations(range(size), rest)), dtype=int) if rest else np.zeros((1, 0), dtype=int)
     q = perms.shape[0]
-    first = np.repeat(np.arange(count), q)
-    later = np.tile(perms, (count, 1))  # (N, r)
+    first = np.repeat(np.arange(firsts), q)
+    later = np.tile(perms, (firsts, 1))  # (N, r)
     in_t = np.full(count, -1)
     in_t[terminal] = np.arange(terminal.size)
     visited = np.zeros((first.size, terminal.size), dtype=bool)
@@ -216,18 +237,26 @@ def exact_costs(view: CompletionView, horizon: int, shortlist: int, metric: Metr
             cost = cost + (1.0 - collected) * d_to_t[here, step]
             collected = collected + b_t[step]
             here = terminal[step]
-        cost = _continue_greedily(cost, collected, here, visited, d_to_t, b_t, terminal)
+        if tail is Tail.GREEDY:
+            cost = _continue_greedily(cost, collected, here, visited, d_to_t, b_t, terminal)
+        else:
+            cost = cost / np.maximum(collected, MIN_COVERED_MASS)
     cost = np.where(repeats | np.isnan(cost), math.inf, cost)
-    return cost.reshape(count, q).min(axis=1)
+    return cost.reshape(firsts, q).min(axis=1)
 
 
-def sequence_cost(view: CompletionView, sequence: list[int], terminal: np.ndarray, metric: Metric | None = None) -> float:
+def sequence_cost(
+    view: CompletionView, sequence: list[int], terminal: np.ndarray, metric: Metric | None = None,
+    tail: Tail = Tail.GREEDY,
+) -> float:
     """The expected-travel cost of one sequence of leaf points followed by the unvisited terminal
     leaves in decreasing belief, written plainly (the twin of ``exact_costs`` and ``sampled_costs``)."""
     belief = view.belief
     distance = _metric(view, metric)
     visited = set(sequence)
-    order = list(sequence) + [a for a in terminal.tolist() if a not in visited]
+    order = list(sequence)
+    if tail is Tail.GREEDY:
+        order += [a for a in terminal.tolist() if a not in visited]
     cost = 0.0
     searching = 1.0
     here = view.robot
@@ -235,10 +264,14 @@ def sequence_cost(view: CompletionView, sequence: list[int], terminal: np.ndarra
         cost += searching * float(distance(np.array([here]), np.array([point]))[0])
         searching -= float(belief[point])
         here = point
+    if tail is Tail.RATIO:
+        cost /= max(float(sum(belief[a] for a in sequence)), MIN_COVERED_MASS)
     return math.inf if math.isnan(cost) else cost
 
 
-def sampled_costs(view: CompletionView, horizon: int, metric: Metric | None = None) -> tuple[np.ndarray, np.ndarray]:
+def sampled_costs(
+    view: CompletionView, horizon: int, metric: Metric | None = None, tail: Tail = Tail.GREEDY
+) -> tuple[np.ndarray, np.ndarray]:
     """PROPHE-C's sampled trajectories of ``view`` and their expected-travel costs (``sequence_cost``
     vectorised, terminal set of the default shortlist)."""
     belief = view.belief
@@ -252,7 +285,12 @@ def sampled_costs(view: CompletionView, horizon: int, metric: Metric | None = No
     d_to_t = _distances_to_terminal(view, terminal, metric)
     with np.errstate(invalid="ignore"):
         cost = (searching * legs).sum(axis=1)
-        cost = _continue_greedily(cost, mass.sum(axis=1), trajectories[:, -1], visited, d_to_t, belief[terminal], terminal)
+        if tail is Tail.GREEDY:
+            cost = _continue_greedily(
+                cost, mass.sum(axis=1), trajectories[:, -1], visited, d_to_t, belief[terminal], terminal
+            )
+        else:
+            cost = cost / np.maximum(mass.sum(axis=1), MIN_COVERED_MASS)
     return trajectories, np.where(np.isnan(cost), math.inf, cost)
 
 
@@ -280,8 +318,9 @@ class ProphecPlusPlanner:
         config, rule = self.config, self.rule
         per_candidate = np.full(count, math.inf)
         if rule.search is Search.EXACT:
-            per_point = exact_costs(view, config.horizon, rule.shortlist, rule.metric)
-            np.minimum.at(per_candidate, view.executable, per_point)
+            firsts = None if rule.hallucinated_first else count
+            per_point = exact_costs(view, config.horizon, rule.shortlist, rule.metric, rule.tail, firsts)
+            np.minimum.at(per_candidate, view.executable[: per_point.size], per_point)
             best_point = int(np.argmin(per_point))
             return CompletionCosts(per_candidate, int(view.executable[best_point]), float(per_point[best_point]))
         if rule.objective is Objective.PAPER:
@@ -289,7 +328,7 @@ class ProphecPlusPlanner:
             values = rollout_values(trajectories, view.belief, view.robot, _metric(view, rule.metric), config.eta_per_m)
             costs = -values
         else:
-            trajectories, costs = sampled_costs(view, config.horizon, rule.metric)
+            trajectories, costs = sampled_costs(view, config.horizon, rule.metric, rule.tail)
         best = int(np.argmin(costs))  # the first among equal costs
         first = int(view.executable[trajectories[best, 0]])
         per_candidate[first] = costs[best]

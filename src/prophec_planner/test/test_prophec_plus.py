@@ -31,6 +31,7 @@ from prophec_planner.prophec_plus import (
     PlusRuleError,
     ProphecPlusPlanner,
     Search,
+    Tail,
     _terminal_set,
     exact_costs,
     sampled_costs,
@@ -66,15 +67,16 @@ def _views(house_name: str, scenario: Scenario, start: int, config: PlannerConfi
     return builder.build(SearchState(world.observed, world.robot_node, "laptop"), config).views
 
 
-def brute_force(view: CompletionView, horizon: int, shortlist: int, metric: Metric) -> np.ndarray:
+def brute_force(view: CompletionView, horizon: int, shortlist: int, metric: Metric, tail: Tail,
+                firsts: int) -> np.ndarray:
     """Every first point x every ordered choice of later steps among the shortlist, plainly."""
     count = view.belief.size
-    size, rest = sequence_plan(count, horizon, shortlist)
+    size, rest = sequence_plan(count, horizon, shortlist, firsts)
     terminal = _terminal_set(view.belief, size)
     short = terminal[:size].tolist()
     best = []
-    for first in range(count):
-        costs = [sequence_cost(view, [first, *later], terminal, metric)
+    for first in range(firsts):
+        costs = [sequence_cost(view, [first, *later], terminal, metric, tail)
                  for later in permutations([s for s in short if s != first], rest)]
         best.append(min(costs))
     return np.array(best)
@@ -88,16 +90,20 @@ houses = st.one_of(st.integers(0, 10_000).map(lambda s: f"generated:{s}"),
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(house=houses, scenario=st.sampled_from(list(Scenario)), start=st.integers(0, 20),
        horizon=st.integers(1, 3), shortlist=st.integers(1, 6), metric=st.sampled_from(list(Metric)),
+       tail=st.sampled_from(list(Tail)),
        seed=st.integers(0, 2**32), kind=st.sampled_from([PriorKind.DOMAIN, PriorKind.UNIFORM]))
 def test_exact_search_equals_brute_force(dataset_dir: Path, house: str, scenario: Scenario, start: int, horizon: int,
-                                         shortlist: int, metric: Metric, seed: int, kind: PriorKind) -> None:
+                                         shortlist: int, metric: Metric, tail: Tail, seed: int,
+                                         kind: PriorKind) -> None:
     config = PlannerConfig(hallucinations=1, trajectories=7, horizon=horizon, seed=seed)
     for view in _views(house, scenario, start, config, dataset_dir, kind):
-        fast = exact_costs(view, horizon, shortlist, metric)
-        np.testing.assert_allclose(fast, brute_force(view, horizon, shortlist, metric), rtol=1e-9, atol=1e-9)
-        trajectories, costs = sampled_costs(view, horizon, metric)
+        for firsts in (view.belief.size, int(view.executable.max()) + 1):  # all points, known candidates
+            fast = exact_costs(view, horizon, shortlist, metric, tail, firsts)
+            plain = brute_force(view, horizon, shortlist, metric, tail, firsts)
+            np.testing.assert_allclose(fast, plain, rtol=1e-9, atol=1e-9)
+        trajectories, costs = sampled_costs(view, horizon, metric, tail)
         terminal = _terminal_set(view.belief, 8)
-        plain = [sequence_cost(view, row, terminal, metric) for row in trajectories.tolist()]
+        plain = [sequence_cost(view, row, terminal, metric, tail) for row in trajectories.tolist()]
         np.testing.assert_allclose(costs, plain, rtol=1e-9, atol=1e-9)
 
 

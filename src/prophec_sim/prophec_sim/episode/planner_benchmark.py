@@ -30,8 +30,9 @@ from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
-from prophec_planner.decision import NoCandidateLeaves, SearchState
+from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
 from prophec_planner.planner import ProphecPlanner
+from prophec_planner.prophec_plus import ProphecPlusPlanner
 
 LOG = logging.getLogger(__name__)
 
@@ -50,6 +51,9 @@ SYNTHETIC_SEED = 20230
 
 PRIOR_METHOD = {"domain": Method.PROPHEC_DOMAIN, "spacy_sm": Method.PROPHEC_SM, "spacy_md": Method.PROPHEC_MD,
                 "uniform": Method.PROPHEC_DOMAIN}
+#: The PROPHE-C+ method timed with ``--rule plus`` per prior (the rule does not depend on the prior).
+PLUS_PRIOR_METHOD = {"domain": Method.PROPHEC_PLUS_DOMAIN, "spacy_sm": Method.PROPHEC_PLUS_SM, "spacy_md": Method.PROPHEC_PLUS_SM,
+                     "uniform": Method.PROPHEC_PLUS_DOMAIN}
 
 
 @dataclass
@@ -204,6 +208,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--houses", type=int, default=200, help="data-set houses to draw episodes from, at most")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--skip-large", action="store_true", help="skip the 100-room building")
+    parser.add_argument("--rule", choices=("prophec", "plus"), default="prophec",
+                        help="the paper's PROPHE-C or PROPHE-C+ (prophec_plus_*)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
@@ -212,12 +218,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     link_model = default_link_model()
     config = PlannerConfig(seed=args.seed)
     prior = make_prior(args.prior, link_model, config.similarity_scale)
-    method = PRIOR_METHOD[args.prior]
+    method = PRIOR_METHOD[args.prior] if args.rule == "prophec" else PLUS_PRIOR_METHOD[args.prior]
 
-    def factory() -> ProphecPlanner:
+    def factory() -> SearchPlanner:
+        if args.rule == "plus":
+            return ProphecPlusPlanner(method, config, prior, link_model)
         return ProphecPlanner(method, config, prior, link_model)
 
-    print(f"PROPHE-C planning time, prior={args.prior}, g={config.hallucinations} m={config.trajectories} "
+    title = "PROPHE-C" if args.rule == "prophec" else "PROPHE-C+"
+    print(f"{title} planning time, prior={args.prior}, g={config.hallucinations} m={config.trajectories} "
           f"n={config.horizon} eta={config.eta_per_m}/m")
     started = time.perf_counter()
     results: list[Timings] = []

@@ -39,7 +39,7 @@ from prophec_planner.baselines import GreedyPlanner
 from prophec_planner.decision import SearchPlanner
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.priors import PriorKind, make_prior
-from prophec_planner.prophec_plus import Aggregate, Metric, Objective, PlusRule, ProphecPlusPlanner, Search
+from prophec_planner.prophec_plus import Aggregate, Metric, Objective, PlusRule, ProphecPlusPlanner, Search, Tail
 
 from prophec_sim.episode.record import Problem
 from prophec_sim.episode.runner import oracle_distances, run_episode
@@ -67,11 +67,15 @@ PRIOR_METHODS: dict[str, tuple[Method, Method, Method]] = {
 VARIANTS: dict[str, PlusRule | None] = {
     "greedy": None,
     "prophec (paper)": None,
-    "+travel": PlusRule(Objective.EXPECTED_TRAVEL, Search.SAMPLED, Aggregate.MODE),
-    "+exact": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MODE),
-    "+particles": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN),
-    "+straight (PROPHE-C+)": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN, metric=Metric.STRAIGHT),
-    "travel+straight sampled": PlusRule(Objective.EXPECTED_TRAVEL, Search.SAMPLED, Aggregate.MODE, metric=Metric.STRAIGHT),
+    "ratio sampled straight": PlusRule(Objective.EXPECTED_TRAVEL, Search.SAMPLED, Aggregate.MODE,
+                                       metric=Metric.STRAIGHT, tail=Tail.RATIO),
+    "ratio exact-known mean straight": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN,
+                                                metric=Metric.STRAIGHT, tail=Tail.RATIO),
+    "ratio exact-known mean graph": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN, tail=Tail.RATIO),
+    "greedytail exact-known mean straight": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN,
+                                                     metric=Metric.STRAIGHT),
+    "ratio exact-known mode straight": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MODE,
+                                                metric=Metric.STRAIGHT, tail=Tail.RATIO),
 }
 PAPER, GREEDY = "prophec (paper)", "greedy"
 
