@@ -1,21 +1,27 @@
-"""PROPHE-C+: the paper's structure (hallucinate, belief, look ahead n leaves, choose a first action)
-with three fixes, each switchable (``PlusRule``) so an ablation can measure what each one gives.
+"""PROPHE-C+: the paper's structure (hallucinate g completions, belief, look ahead n leaves, execute
+the mode of the per-completion best first actions) with a better-founded score, and the candidate
+fixes measured beside it, each switchable (``PlusRule``) so an ablation can tell what each gives.
 
-1. *Objective* (``Objective.EXPECTED_TRAVEL``): a sequence a_1..a_n from the robot a_0 costs its
-   expected travel, sum_k P(not found before a_k) d(a_{k-1}, a_k) with P = 1 - sum_{j<k} b(a_j)
-   under the completion's belief b, plus a terminal estimate for the mass left after a_n: the
-   belief-weighted distance from a_n to the most likely remaining leaves,
-   sum_{a in T, a not visited} b(a) d(a_n, a) (T: the ``TERMINAL_LEAVES`` most likely leaves). This is
-   the quantity the prior-optimal bound minimises; the paper's value, sum_k b_k(a_k) - eta d_k,
-   trades belief against metres at a fixed exchange rate instead. ``Objective.PAPER`` keeps it.
-2. *Search* (``Search.EXACT``): instead of m sampled trajectories, every first step (each leaf point,
-   known or hallucinated) followed by every ordered choice of n - 1 leaves among the ``shortlist``
-   most likely ones, vectorised; where that exceeds ``MAX_SEQUENCES`` the shortlist (then the depth)
-   shrinks. ``Search.SAMPLED`` uses PROPHE-C's draws (``sampling``).
-3. *Aggregation* (``Aggregate.MEAN``): completions are particles: each candidate's cost is its best
-   sequence cost averaged over the g completions, and the cheapest candidate is executed (a
-   hallucinated first step counts for its anchor). ``Aggregate.MODE`` is the paper's mode of the
-   per-completion best first actions (needs no per-candidate value, so it works with sampling).
+The rule of the ``prophec_plus_*`` methods (``PROPHEC_PLUS_RULE``, chosen on the tuning split, see
+``prophec_sim.evaluation.plus_ablation``):
+
+- *Objective* ``EXPECTED_TRAVEL`` with ``Tail.RATIO``: a trajectory a_1..a_n from the robot a_0 is
+  scored by its expected travel sum_k P(not found before a_k) d(a_{k-1}, a_k), P = 1 - sum_{j<k}
+  b(a_j) under the completion's belief, divided by the belief it covers, sum_k b(a_k): metres per
+  unit of probability of finding the target (for n = 1, the classic d/p index of optimal search),
+  lower is better. The paper's value, sum_k b_k(a_k) - eta d_k, trades belief against metres at a
+  fixed exchange rate instead (``Objective.PAPER``).
+- *Metric* ``STRAIGHT``: straight lines between stand points (inf where the scene graph has no
+  path). Scene-graph paths run through room centres, which makes checking the room on the way to a
+  piece of furniture look free; the robot drives A* paths that do not pass room centres.
+- *Search* ``SAMPLED`` and *aggregate* ``MODE``: PROPHE-C's m trajectories and mode (same draws).
+
+Measured and not chosen (they lost on the tuning split): ``Tail.GREEDY`` (continue after a_n with the
+unvisited terminal leaves in decreasing belief, a rollout over greedy); ``Search.EXACT`` (every first
+point followed by every ordered choice of n - 1 leaves among the ``shortlist`` most likely, vectorised,
+shrunk to ``MAX_SEQUENCES``; first steps at known candidates only unless ``hallucinated_first``);
+``Aggregate.MEAN`` (completions as particles: each candidate's best cost averaged over the g
+completions, the cheapest executed). ``Metric.GRAPH`` is PROPHE-C's metric.
 
 The completions, beliefs and point sets are PROPHE-C's own (``planner.CompletionBuilder``, same
 draws). Priors plug in through ``priors.prior_for_method`` like every other method.
@@ -106,11 +112,11 @@ class PlusRule:
     """Which fixes a ``ProphecPlusPlanner`` applies (defaults: all of them, PROPHE-C+)."""
 
     objective: Objective = Objective.EXPECTED_TRAVEL
-    search: Search = Search.EXACT
-    aggregate: Aggregate = Aggregate.MEAN
+    search: Search = Search.SAMPLED
+    aggregate: Aggregate = Aggregate.MODE
     shortlist: int = SHORTLIST
-    metric: Metric = Metric.GRAPH
-    tail: Tail = Tail.GREEDY
+    metric: Metric = Metric.STRAIGHT
+    tail: Tail = Tail.RATIO
     #: Exact search: may a hallucinated node be the first step (executed through its anchor)? The
     #: best of many randomly placed hallucinated nodes is optimistically biased (optimiser's curse).
     hallucinated_first: bool = False
@@ -281,11 +287,11 @@ def sampled_costs(
     legs = step_distances(trajectories, view.robot, _metric(view, metric))
     mass = belief[trajectories]
     searching = 1.0 - np.concatenate([np.zeros((rows, 1)), np.cumsum(mass[:, :-1], axis=1)], axis=1)
-    visited = (trajectories[:, :, None] == terminal[None, None, :]).any(axis=1)  # (m, |T|)
-    d_to_t = _distances_to_terminal(view, terminal, metric)
     with np.errstate(invalid="ignore"):
         cost = (searching * legs).sum(axis=1)
         if tail is Tail.GREEDY:
+            visited = (trajectories[:, :, None] == terminal[None, None, :]).any(axis=1)  # (m, |T|)
+            d_to_t = _distances_to_terminal(view, terminal, metric)
             cost = _continue_greedily(
                 cost, mass.sum(axis=1), trajectories[:, -1], visited, d_to_t, belief[terminal], terminal
             )

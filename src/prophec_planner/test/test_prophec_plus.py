@@ -140,16 +140,21 @@ def line_graph() -> SceneGraph:
 
 
 def test_expected_travel_checks_the_near_leaf_first_where_greedy_goes_far() -> None:
-    """b(desk) = 0.4 at 1 m, b(bed) = 0.6 at 10 m, desk to bed 11 m through the room nodes: desk
-    first costs 1 + 0.6 * 11 = 7.6 m expected, bed first 10 + 0.4 * 11 = 14.4 m, so PROPHE-C+ goes to
-    the desk, greedy to the bed."""
+    """b(desk) = 0.4 at 1 m, b(bed) = 0.6 at 10 m (9 m apart in a straight line, 11 m through the
+    room nodes). Ratio tail, straight lines (PROPHE-C+): desk first (1 + 0.6 * 9) / 1 = 6.4 m per
+    unit of belief, bed first 10 + 0.4 * 9 = 13.6. Greedy tail, graph metric, exact search: desk
+    first 1 + 0.6 * 11 = 7.6 m, bed first 10 + 0.4 * 11 = 14.4 m. Greedy goes to the bed."""
     prior = LabelPrior({"desk": math.log(0.4), "bed": math.log(0.6)})
     config = PlannerConfig(seed=1)
     state = SearchState(line_graph(), "r", "laptop")
-    plus = ProphecPlusPlanner(Method.PROPHEC_PLUS_DOMAIN, config, prior, default_link_model())
-    decision = plus.decide(state)
-    assert decision.leaf == "desk"
-    assert decision.best_values[0] == pytest.approx(-(1.0 + 0.6 * 11.0))
+    link_model = default_link_model()
+    plus = ProphecPlusPlanner(Method.PROPHEC_PLUS_DOMAIN, config, prior, link_model).decide(state)
+    assert plus.leaf == "desk"
+    assert plus.best_values == pytest.approx((-6.4,) * config.hallucinations)
+    exact_rule = PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN, metric=Metric.GRAPH, tail=Tail.GREEDY)
+    exact = ProphecPlusPlanner(Method.PROPHEC_PLUS_DOMAIN, config, prior, link_model, exact_rule).decide(state)
+    assert exact.leaf == "desk"
+    assert exact.best_values == pytest.approx((-7.6,) * config.hallucinations)
     assert GreedyPlanner(Method.GREEDY_DOMAIN, config, prior).decide(state).leaf == "bed"
 
 

@@ -26,6 +26,7 @@ from prophec_planner.decision import SearchState
 from prophec_planner.planner import DecisionTrace, ProphecPlanner
 from prophec_planner.priors import PriorKind, make_prior
 from prophec_planner.reference_planner import ReferencePlanner, ReferenceTrace
+from prophec_planner.rollout import MIN_REMAINING_MASS
 from prophec_sim.world.generator import generate_house
 from prophec_sim.world.household import World
 
@@ -33,6 +34,8 @@ from prophec_sim.world.household import World
 #: over differently built graphs, so the last bits differ).
 REL_TOL = 1e-9
 ABS_TOL = 1e-9
+#: Rounding of a belief computed two ways (softmax over differently ordered sums), absolute.
+BELIEF_ROUNDING = 1e-15
 #: Data-set houses the properties draw from (the whole data set: a test, not tuning).
 DATASET_HOUSES = 700
 #: Checks made before the decision under test (states deeper into an episode).
@@ -128,14 +131,25 @@ def assert_same(fast: DecisionTrace, slow: ReferenceTrace) -> None:
         np.testing.assert_allclose(f.belief, s.belief, rtol=REL_TOL, atol=1e-15, err_msg=f"belief, completion {i}")
         assert [fast.candidates[a] for a in f.executable] == list(s.anchors), f"anchors, completion {i}"
         assert [tuple(t) for t in f.trajectories.tolist()] == list(s.trajectories), f"trajectories, completion {i}"
+        tolerances = []
         for j, (fv, sv) in enumerate(zip(f.values.tolist(), s.values)):
-            assert _close(fv, sv), f"value of trajectory {j}, completion {i}: fast {fv} reference {sv}"
+            # b_k / (1 - mass before k) amplifies rounding of the beliefs by 1 / (1 - mass before k)
+            remaining = 1.0 - np.concatenate([[0.0], np.cumsum([s.belief[a] for a in s.trajectories[j]])[:-1]])
+            amplification = 1.0 / max(float(remaining.min()), MIN_REMAINING_MASS)
+            tolerance = max(ABS_TOL + BELIEF_ROUNDING * amplification, REL_TOL * abs(sv))
+            tolerances.append(tolerance)
+            assert fv == sv or abs(fv - sv) <= tolerance, f"value of trajectory {j}, completion {i}: fast {fv} reference {sv}"
         top = s.values[s.best]
+        slack = 2.0 * max(tolerances)
+
+        def tied_with_top(v: float) -> bool:
+            return v == top or abs(v - top) <= slack
+
         if f.best != s.best:
-            assert _close(s.values[f.best], top), f"best trajectory, completion {i}"
+            assert tied_with_top(s.values[f.best]), f"best trajectory, completion {i}"
             near_tie = True
-        tied = {s.trajectories[j][0] for j, v in enumerate(s.values) if _close(v, top) and v != top}
-        near_tie = near_tie or len(tied) > 0
+        tied = {s.trajectories[j][0] for j, v in enumerate(s.values) if tied_with_top(v) and v != top}
+        near_tie = near_tie or len(tied) > 0 or slack > 1e-6
     summed: dict[str, float] = {}
     for leaf, value in zip(slow.decision.first_actions, slow.decision.best_values):
         summed[leaf] = summed.get(leaf, 0.0) + value

@@ -2,14 +2,12 @@
 
 Each problem (house, start room, target not visible at the start, planner seed) is drawn from
 ``SeedSequence([seed, i])`` among houses 0..499; every variant and baseline runs on the same
-problems (paired) through the episode runner (A* metres on the occupancy grid). Variants, each
-adding one change to the one above it:
-
-  greedy           the greedy max-likelihood baseline with the same prior
-  prophec (paper)  PROPHE-C: sampled trajectories, the paper's value, mode of first actions
-  +travel          expected-travel objective, sampled trajectories, mode
-  +exact           expected-travel objective, exact shortlist search, mode
-  +particles       ... and mean cost over the completions: PROPHE-C+ (``prophec_plus_*``)
+problems (paired) through the episode runner (A* metres on the occupancy grid). Variants: greedy and the
+paper's PROPHE-C with the same prior; then PROPHE-C+'s path, one change at a time (``+travel``:
+expected-travel objective with a greedy continuation; ``+ratio tail``: expected metres per unit of
+belief covered instead of the continuation; ``+straight``: straight-line metres instead of
+scene-graph paths through room centres = ``prophec_plus_*``); then the rejected candidates (exact
+search over the shortlist, and completions as particles).
 
 Prints (and with ``--out`` writes) a Markdown table per prior and scenario: mean A* metres with 95%
 bootstrap intervals, the paired difference to the paper's PROPHE-C and to greedy, leaf steps, and
@@ -48,6 +46,8 @@ from prophec_sim.evaluation.summary import bootstrap_mean
 
 LOG = logging.getLogger(__name__)
 
+EXPECTED = Objective.EXPECTED_TRAVEL
+
 #: The tuning split: data-set houses 0 .. TUNING_HOUSES - 1 (500..699 are the test split).
 TUNING_HOUSES = 500
 DEFAULT_DATASET_DIR = Path("/work/shared/data/houses")
@@ -67,15 +67,17 @@ PRIOR_METHODS: dict[str, tuple[Method, Method, Method]] = {
 VARIANTS: dict[str, PlusRule | None] = {
     "greedy": None,
     "prophec (paper)": None,
-    "ratio sampled straight": PlusRule(Objective.EXPECTED_TRAVEL, Search.SAMPLED, Aggregate.MODE,
-                                       metric=Metric.STRAIGHT, tail=Tail.RATIO),
-    "ratio exact-known mean straight": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN,
-                                                metric=Metric.STRAIGHT, tail=Tail.RATIO),
-    "ratio exact-known mean graph": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN, tail=Tail.RATIO),
-    "greedytail exact-known mean straight": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MEAN,
-                                                     metric=Metric.STRAIGHT),
-    "ratio exact-known mode straight": PlusRule(Objective.EXPECTED_TRAVEL, Search.EXACT, Aggregate.MODE,
-                                                metric=Metric.STRAIGHT, tail=Tail.RATIO),
+    # the chosen path, one change at a time (sampled trajectories, mode of first actions)
+    "+travel": PlusRule(EXPECTED, Search.SAMPLED, Aggregate.MODE, metric=Metric.GRAPH, tail=Tail.GREEDY),
+    "+ratio tail": PlusRule(EXPECTED, Search.SAMPLED, Aggregate.MODE, metric=Metric.GRAPH, tail=Tail.RATIO),
+    "+straight = PROPHE-C+": PlusRule(EXPECTED, Search.SAMPLED, Aggregate.MODE, metric=Metric.STRAIGHT, tail=Tail.RATIO),
+    # measured and rejected: exact search, completions as particles
+    "exact (ratio, straight)": PlusRule(EXPECTED, Search.EXACT, Aggregate.MODE, metric=Metric.STRAIGHT, tail=Tail.RATIO,
+                                        hallucinated_first=True),
+    "exact + particles (ratio, straight)": PlusRule(EXPECTED, Search.EXACT, Aggregate.MEAN, metric=Metric.STRAIGHT,
+                                                    tail=Tail.RATIO, hallucinated_first=True),
+    "exact + particles (greedy tail, graph)": PlusRule(EXPECTED, Search.EXACT, Aggregate.MEAN, metric=Metric.GRAPH,
+                                                       tail=Tail.GREEDY, hallucinated_first=True),
 }
 PAPER, GREEDY = "prophec (paper)", "greedy"
 
