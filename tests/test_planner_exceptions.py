@@ -118,9 +118,10 @@ def nodes(tmp_path: Path, raising_factory: list[RaisingPlanner]) -> Iterator[tup
         probe.close()
 
 
-def _request(probe: Probe, group: ProcessGroup, episode_id: str, seed: int) -> None:
+def _request(probe: Probe, group: ProcessGroup, episode_id: str, seed: int,
+             method: Method = Method.PROPHEC_DOMAIN) -> None:
     request = messages.SearchRequest(
-        episode_id=episode_id, target=TARGET, method=Method.PROPHEC_DOMAIN, scenario=Scenario.PARTIALLY_OBSERVED,
+        episode_id=episode_id, target=TARGET, method=method, scenario=Scenario.PARTIALLY_OBSERVED,
         start_room="living_room0", planner=PlannerConfig(seed=seed),
     )
     assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
@@ -145,7 +146,7 @@ def test_a_raising_planner_fails_its_episode_and_the_node_serves_the_next(
 
     assert probe.spin_until(reported, REPORT_TIMEOUT_S), probe.of(topics.ERRORS)
 
-    _request(probe, group, "after", 3)
+    _request(probe, group, "after", 3, Method.PROPHEC_PLUS_DOMAIN)  # PROPHE-C+ over the nodes too
     status = probe.wait_for_episode("after", EPISODE_TIMEOUT_S)
     assert status is not None, group.logs()
     assert status.state is EpisodeState.FOUND, status.summary()

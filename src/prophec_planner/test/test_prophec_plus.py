@@ -172,3 +172,15 @@ def test_plus_methods_are_planners_everywhere() -> None:
     assert sum(decision.belief.values()) == pytest.approx(1.0)
     again = make_planner(Method.PROPHEC_PLUS_DOMAIN, PlannerConfig(seed=5)).decide(state)
     assert decision.same_choice(again)
+
+
+def test_plus_episode_through_the_runner_is_found_and_repeatable() -> None:
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+
+    house = generate_house(4)
+    problem = Problem(house.rooms()[0], "laptop", Scenario.PARTIALLY_OBSERVED)
+    a = run_episode(house, problem, Method.PROPHEC_PLUS_DOMAIN, PlannerConfig(seed=2))
+    b = run_episode(house, problem, Method.PROPHEC_PLUS_DOMAIN, PlannerConfig(seed=2))
+    assert a.found, a.reason
+    assert a.leaves_visited == b.leaves_visited
