@@ -5,23 +5,27 @@ fixes measured beside it, each switchable (``PlusRule``) so an ablation can tell
 The rule of the ``prophec_plus_*`` methods (``PROPHEC_PLUS_RULE``, chosen on the tuning split, see
 ``prophec_sim.evaluation.plus_ablation``):
 
-- *Objective* ``EXPECTED_TRAVEL`` with ``Tail.RATIO``: a trajectory a_1..a_n from the robot a_0 is
+- *Objective* ``EXPECTED_TRAVEL`` with ``Tail.RATIO``: a sequence a_1..a_n from the robot a_0 is
   scored by its expected travel sum_k P(not found before a_k) d(a_{k-1}, a_k), P = 1 - sum_{j<k}
   b(a_j) under the completion's belief, divided by the belief it covers, sum_k b(a_k): metres per
-  unit of probability of finding the target (for n = 1, the classic d/p index of optimal search),
+  unit of probability of finding the target (for n = 1 the classic d/p index of optimal search);
   lower is better. The paper's value, sum_k b_k(a_k) - eta d_k, trades belief against metres at a
   fixed exchange rate instead (``Objective.PAPER``).
 - *Metric* ``STRAIGHT``: straight lines between stand points (inf where the scene graph has no
   path). Scene-graph paths run through room centres, which makes checking the room on the way to a
   piece of furniture look free; the robot drives A* paths that do not pass room centres.
-- *Search* ``SAMPLED`` and *aggregate* ``MODE``: PROPHE-C's m trajectories and mode (same draws).
+- *Search* ``EXACT``: instead of m sampled trajectories, every first point (known or hallucinated,
+  a hallucinated one executed through its anchor) followed by every ordered choice of n - 1 leaves
+  among the ``shortlist`` most likely ones, vectorised; where that exceeds ``MAX_SEQUENCES`` the
+  shortlist (then the depth) shrinks.
+- *Aggregate* ``MODE``: the paper's mode of the g per-completion best first actions.
 
-Measured and not chosen (they lost on the tuning split): ``Tail.GREEDY`` (continue after a_n with the
-unvisited terminal leaves in decreasing belief, a rollout over greedy); ``Search.EXACT`` (every first
-point followed by every ordered choice of n - 1 leaves among the ``shortlist`` most likely, vectorised,
-shrunk to ``MAX_SEQUENCES``; first steps at known candidates only unless ``hallucinated_first``);
-``Aggregate.MEAN`` (completions as particles: each candidate's best cost averaged over the g
-completions, the cheapest executed). ``Metric.GRAPH`` is PROPHE-C's metric.
+Measured and not chosen (see the ablation): ``Aggregate.MEAN`` (completions as particles: each
+candidate's best cost averaged over the g completions, the cheapest executed; it over-explores
+frontier rooms under partial observation), ``Tail.GREEDY`` (continue after a_n with the unvisited
+terminal leaves in decreasing belief, a rollout over greedy), ``hallucinated_first=False`` (first
+steps at known candidates only), ``Search.SAMPLED`` with the new score. ``Metric.GRAPH`` is
+PROPHE-C's metric.
 
 The completions, beliefs and point sets are PROPHE-C's own (``planner.CompletionBuilder``, same
 draws). Priors plug in through ``priors.prior_for_method`` like every other method.
@@ -112,14 +116,14 @@ class PlusRule:
     """Which fixes a ``ProphecPlusPlanner`` applies (defaults: all of them, PROPHE-C+)."""
 
     objective: Objective = Objective.EXPECTED_TRAVEL
-    search: Search = Search.SAMPLED
+    search: Search = Search.EXACT
     aggregate: Aggregate = Aggregate.MODE
     shortlist: int = SHORTLIST
     metric: Metric = Metric.STRAIGHT
     tail: Tail = Tail.RATIO
     #: Exact search: may a hallucinated node be the first step (executed through its anchor)? The
     #: best of many randomly placed hallucinated nodes is optimistically biased (optimiser's curse).
-    hallucinated_first: bool = False
+    hallucinated_first: bool = True
 
     def __post_init__(self) -> None:
         if self.aggregate is Aggregate.MEAN and self.search is not Search.EXACT:

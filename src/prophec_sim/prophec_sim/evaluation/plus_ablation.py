@@ -4,10 +4,11 @@ Each problem (house, start room, target not visible at the start, planner seed) 
 ``SeedSequence([seed, i])`` among houses 0..499; every variant and baseline runs on the same
 problems (paired) through the episode runner (A* metres on the occupancy grid). Variants: greedy and the
 paper's PROPHE-C with the same prior; then PROPHE-C+'s path, one change at a time (``+travel``:
-expected-travel objective with a greedy continuation; ``+ratio tail``: expected metres per unit of
-belief covered instead of the continuation; ``+straight``: straight-line metres instead of
-scene-graph paths through room centres = ``prophec_plus_*``); then the rejected candidates (exact
-search over the shortlist, and completions as particles).
+expected-travel objective with a greedy continuation, sampled trajectories; ``+ratio tail``:
+expected metres per unit of belief covered instead of the continuation; ``+straight``: straight-line
+metres instead of scene-graph paths through room centres; ``+exact``: exact shortlist search instead
+of sampling = ``prophec_plus_*``); then the rejected candidates (completions as particles, with the
+chosen score and with the greedy continuation on the graph metric).
 
 Prints (and with ``--out`` writes) a Markdown table per prior and scenario: mean A* metres with 95%
 bootstrap intervals, the paired difference to the paper's PROPHE-C and to greedy, leaf steps, and
@@ -37,7 +38,16 @@ from prophec_planner.baselines import GreedyPlanner
 from prophec_planner.decision import SearchPlanner
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.priors import PriorKind, make_prior
-from prophec_planner.prophec_plus import Aggregate, Metric, Objective, PlusRule, ProphecPlusPlanner, Search, Tail
+from prophec_planner.prophec_plus import (
+    PROPHEC_PLUS_RULE,
+    Aggregate,
+    Metric,
+    Objective,
+    PlusRule,
+    ProphecPlusPlanner,
+    Search,
+    Tail,
+)
 
 from prophec_sim.episode.record import Problem
 from prophec_sim.episode.runner import oracle_distances, run_episode
@@ -67,17 +77,15 @@ PRIOR_METHODS: dict[str, tuple[Method, Method, Method]] = {
 VARIANTS: dict[str, PlusRule | None] = {
     "greedy": None,
     "prophec (paper)": None,
-    # the chosen path, one change at a time (sampled trajectories, mode of first actions)
+    # the chosen path, one change at a time
     "+travel": PlusRule(EXPECTED, Search.SAMPLED, Aggregate.MODE, metric=Metric.GRAPH, tail=Tail.GREEDY),
     "+ratio tail": PlusRule(EXPECTED, Search.SAMPLED, Aggregate.MODE, metric=Metric.GRAPH, tail=Tail.RATIO),
-    "+straight = PROPHE-C+": PlusRule(EXPECTED, Search.SAMPLED, Aggregate.MODE, metric=Metric.STRAIGHT, tail=Tail.RATIO),
-    # measured and rejected: exact search, completions as particles
-    "exact (ratio, straight)": PlusRule(EXPECTED, Search.EXACT, Aggregate.MODE, metric=Metric.STRAIGHT, tail=Tail.RATIO,
-                                        hallucinated_first=True),
-    "exact + particles (ratio, straight)": PlusRule(EXPECTED, Search.EXACT, Aggregate.MEAN, metric=Metric.STRAIGHT,
-                                                    tail=Tail.RATIO, hallucinated_first=True),
+    "+straight": PlusRule(EXPECTED, Search.SAMPLED, Aggregate.MODE, metric=Metric.STRAIGHT, tail=Tail.RATIO),
+    "+exact = PROPHE-C+": PROPHEC_PLUS_RULE,
+    # measured and rejected: completions as particles
+    "+particles": PlusRule(EXPECTED, Search.EXACT, Aggregate.MEAN, metric=Metric.STRAIGHT, tail=Tail.RATIO),
     "exact + particles (greedy tail, graph)": PlusRule(EXPECTED, Search.EXACT, Aggregate.MEAN, metric=Metric.GRAPH,
-                                                       tail=Tail.GREEDY, hallucinated_first=True),
+                                                       tail=Tail.GREEDY),
 }
 PAPER, GREEDY = "prophec (paper)", "greedy"
 
