@@ -417,6 +417,8 @@ def test_prior_for_method_covers_every_method() -> None:
         Method.PROPHEC_SM: PriorKind.SPACY_SM,
         Method.GREEDY_LANG_MD: PriorKind.SPACY_MD,
         Method.PROPHEC_MD: PriorKind.SPACY_MD,
+        Method.PROPHEC_PLUS_SM: PriorKind.SPACY_SM,
+        Method.PROPHEC_PLUS_DOMAIN: PriorKind.DOMAIN,
     }
     assert {m: prior_for_method(m) for m in Method} == expected
     assert prior_for_method("prophec_md") is PriorKind.SPACY_MD
