@@ -39,7 +39,7 @@ def test_help_shows_the_defaults_of_target_method_and_scenario() -> None:
     parser = argparse.ArgumentParser()
     cli.add_problem_arguments(parser)
     text = " ".join(parser.format_help().split())
-    for default in (f"(default {cli.DEFAULT_TARGET})", f"(default {Method.PROPHEC_MD.value})",
+    for default in (f"(default {cli.DEFAULT_TARGET})", f"(default {cli.DEFAULT_METHOD.value})",
                     f"(default {Scenario.PARTIALLY_OBSERVED.value})"):
         assert default in text, text
 

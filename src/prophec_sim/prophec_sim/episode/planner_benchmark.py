@@ -33,10 +33,11 @@ from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
-from prophec_planner.decision import NoCandidateLeaves, SearchState
+from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
 from prophec_planner.methods import PlannerFamily, methods_with_prior
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.priors import Prior, PriorKind, make_prior
+from prophec_planner.prophec_plus import ProphecPlusPlanner
 
 LOG = logging.getLogger(__name__)
 
@@ -53,8 +54,8 @@ SYNTHETIC_OBJECTS_PER_FURNITURE = 1
 #: Fixed seed of the synthetic buildings.
 SYNTHETIC_SEED = 20230
 
-#: The method label of the uniform prior's runs (no PROPHE-C method uses it).
-UNIFORM_METHOD = Method.PROPHEC_DOMAIN
+#: The method label of the uniform prior's runs (no PROPHE-C method uses it), per rule.
+UNIFORM_METHOD = {"prophec": Method.PROPHEC_DOMAIN, "plus": Method.PROPHEC_PLUS_DOMAIN}
 
 
 @dataclass
@@ -220,6 +221,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--houses", type=int, default=200, help="data-set houses to draw episodes from, at most")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--skip-large", action="store_true", help="skip the 100-room building")
+    parser.add_argument("--rule", choices=("prophec", "plus"), default="prophec",
+                        help="the paper's PROPHE-C or PROPHE-C+ (prophec_plus_*)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
@@ -230,14 +233,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     prior = load_prior(args.prior, link_model, config)
     load_s = time.perf_counter() - loading
     rss_after, _ = rss_mb()
-    methods = methods_with_prior(args.prior, PlannerFamily.PROPHEC)
-    method = methods[0] if methods else UNIFORM_METHOD
+    family = PlannerFamily.PROPHEC if args.rule == "prophec" else PlannerFamily.PROPHEC_PLUS
+    methods = methods_with_prior(args.prior, family)
+    method = methods[0] if methods else UNIFORM_METHOD[args.rule]
 
-    def factory() -> ProphecPlanner:
+    def factory() -> SearchPlanner:
+        if args.rule == "plus":
+            return ProphecPlusPlanner(method, config, prior, link_model)
         return ProphecPlanner(method, config, prior, link_model)
 
     context = getattr(prior, "context", None)
-    print(f"PROPHE-C planning time, prior={args.prior}{f' (context {context.value})' if context else ''}, "
+    title = "PROPHE-C" if args.rule == "prophec" else "PROPHE-C+"
+    print(f"{title} planning time, prior={args.prior}{f' (context {context.value})' if context else ''}, "
           f"g={config.hallucinations} m={config.trajectories} n={config.horizon} eta={config.eta_per_m}/m")
     print(f"prior {args.prior}: loaded in {load_s:.2f} s, resident memory +{rss_after - rss_before:.0f} MiB "
           f"({rss_before:.0f} -> {rss_after:.0f} MiB)", flush=True)
