@@ -26,6 +26,22 @@ def default_house():
     return generate_house(DEFAULT_HOUSE_SEED)
 
 
+def test_a_shared_path_memo_changes_no_result(default_house) -> None:
+    from prophec_sim.world.navigation import PathMemo
+
+    memo = PathMemo(default_house.grid)
+    for scenario in Scenario:
+        problem = Problem(default_start_room(default_house), "laptop", scenario)
+        for method in FAST_METHODS:
+            plain = run_episode(default_house, problem, method)
+            shared = run_episode(default_house, problem, method, paths=memo)
+            assert [(s.leaf, s.astar_m, s.found) for s in shared.steps] == [(s.leaf, s.astar_m, s.found) for s in plain.steps]
+            assert (shared.oracle_astar_m, shared.outcome) == (plain.oracle_astar_m, plain.outcome)
+    assert len(memo) > 0
+    with pytest.raises(ValueError, match="another grid"):
+        run_episode(generate_house(DEFAULT_HOUSE_SEED + 1), problem, Method.RANDOM, paths=memo)
+
+
 def test_default_household_episode_finds_the_laptop(default_house) -> None:
     problem = Problem(default_start_room(default_house), "laptop", Scenario.PARTIALLY_OBSERVED)
     result = run_episode(default_house, problem, Method.PROPHEC_DOMAIN)

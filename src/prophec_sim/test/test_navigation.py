@@ -12,6 +12,7 @@ from prophec_sim.world.navigation import (
     CORRECT_BACKENDS,
     DEFAULT_BACKEND,
     NavigationError,
+    PathMemo,
     nearest_free_point,
     path_length_m,
     path_violations,
@@ -217,6 +218,26 @@ def test_many_goals_from_one_start_match_single_paths() -> None:
         alone = plan_path(grid, start, goal, backend="python")
         assert result.ok == alone.ok
         assert result.length_m == pytest.approx(alone.length_m, rel=1e-6) or math.isinf(alone.length_m)
+
+
+def test_path_memo_returns_the_plain_results_and_computes_each_query_once() -> None:
+    rng = np.random.default_rng(5)
+    grid = random_grid(rng, (40, 40), 0.25)
+    free = np.argwhere(~grid.occupied)
+    points = [centre(grid, *p) for p in free[rng.choice(len(free), size=6, replace=False)]]
+    memo = PathMemo(grid)
+    for a in points:
+        for b in points:
+            plain, memoised = plan_path(grid, a, b), memo.plan_path(a, b)
+            assert (memoised.ok, memoised.reason) == (plain.ok, plain.reason)
+            assert memoised.length_m == plain.length_m or (math.isinf(plain.length_m) and math.isinf(memoised.length_m))
+            assert memo.plan_path(a, b) is memoised  # the second query is the stored result
+        together = memo.plan_paths_from(a, points)
+        assert [r.length_m for r in together] == [r.length_m for r in plan_paths_from(grid, a, points)]
+        assert memo.plan_paths_from(a, points) is together
+    assert len(memo) == 6 * 6 + 6
+    with pytest.raises(NavigationError, match="OccupancyGrid"):
+        PathMemo("not a grid")  # type: ignore[arg-type]
 
 
 def test_path_violations_reports_cut_corners_and_jumps() -> None:

@@ -26,7 +26,7 @@ from prophec_planner.factory import make_planner
 
 from prophec_sim.episode.record import EpisodeResult, Problem, Step, StepCallback
 from prophec_sim.world.household import World
-from prophec_sim.world.navigation import plan_path, plan_paths_from
+from prophec_sim.world.navigation import PathMemo
 
 log = logging.getLogger(__name__)
 
@@ -35,14 +35,19 @@ log = logging.getLogger(__name__)
 DEFAULT_TARGET = "laptop"
 
 
-def oracle_distances(house: House, start_room: str, containers: Sequence[str]) -> tuple[float, float]:
-    """Graph and A* distance from the start straight to the nearest true container of the target."""
+def oracle_distances(
+    house: House, start_room: str, containers: Sequence[str], paths: PathMemo | None = None
+) -> tuple[float, float]:
+    """Graph and A* distance from the start straight to the nearest true container of the target.
+
+    ``paths``: a memo of the house's grid to reuse (the evaluation shares one per house)."""
     if not containers:
         return math.inf, math.inf
+    paths = PathMemo(house.grid) if paths is None else paths
     start = house.graph.node(start_room).stand_point
     graph_m = min(house.graph.distance(start_room, c) for c in containers)
     goals = [house.graph.node(c).stand_point for c in containers]
-    astar_m = min(r.length_m for r in plan_paths_from(house.grid, start, goals))
+    astar_m = min(r.length_m for r in paths.plan_paths_from(start, goals))
     return graph_m, astar_m
 
 
@@ -54,11 +59,17 @@ def run_episode(
     link_model: LinkModel | None = None,
     planner: SearchPlanner | None = None,
     on_step: StepCallback | None = None,
+    paths: PathMemo | None = None,
 ) -> EpisodeResult:
-    """Search for ``problem.target`` until found, exhausted, or ``config.max_decisions`` decisions."""
+    """Search for ``problem.target`` until found, exhausted, or ``config.max_decisions`` decisions.
+
+    ``paths``: a ``PathMemo`` of ``house.grid`` shared between episodes of the house (A* once per pair)."""
     world = World(house, problem.scenario, problem.start_room, problem.target)
     planner = planner or make_planner(method, config, link_model)
-    oracle_graph_m, oracle_astar_m = oracle_distances(house, problem.start_room, world.target_containers())
+    if paths is not None and paths.grid is not house.grid:
+        raise ValueError(f"paths: a memo of another grid than house {house.id}'s")
+    paths = PathMemo(house.grid) if paths is None else paths
+    oracle_graph_m, oracle_astar_m = oracle_distances(house, problem.start_room, world.target_containers(), paths)
     steps: list[Step] = []
     tried: set[str] = set()
     robot_node = problem.start_room
@@ -73,7 +84,7 @@ def run_episode(
             break
         start = house.graph.node(robot_node).stand_point
         goal = house.graph.node(decision.leaf).stand_point
-        path = plan_path(house.grid, start, goal)
+        path = paths.plan_path(start, goal)
         tried.add(decision.leaf)
         if path.ok:
             reveal = world.check(decision.leaf)

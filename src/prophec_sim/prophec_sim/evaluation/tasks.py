@@ -26,12 +26,14 @@ from prophec_sim.evaluation.bounds import (
     nearest_neighbour_completion,
 )
 from prophec_sim.evaluation.problems import (
+    HOUSE_CACHE_SIZE,
     EvaluationError,
     HouseSource,
     ProblemSpec,
     _HouseCache,
 )
 from prophec_sim.evaluation.results import LIST_SEPARATOR
+from prophec_sim.world.navigation import PathMemo
 
 #: Ratios with a denominator below this (metres) are not reported (a target next to the start).
 RATIO_MIN_DENOMINATOR_M = 1e-6
@@ -102,6 +104,7 @@ class _WorkerState:
     priors: dict[str, Any]
     houses: _HouseCache
     bounds: OrderedDict[tuple[str, str], LayoutBound] = field(default_factory=OrderedDict)
+    paths: OrderedDict[str, PathMemo] = field(default_factory=OrderedDict)  # per house ref, LRU
 
 
 _STATE: _WorkerState | None = None
@@ -147,6 +150,18 @@ def _bound_for(state: _WorkerState, house: House, spec: ProblemSpec, kind: str) 
     return bound
 
 
+def _paths_for(state: _WorkerState, ref: str, house: House) -> PathMemo:
+    """The house's A* memo: every method and scenario of a problem shares its paths."""
+    memo = state.paths.get(ref)
+    if memo is None or memo.grid is not house.grid:
+        memo = state.paths[ref] = PathMemo(house.grid)
+        while len(state.paths) > HOUSE_CACHE_SIZE:
+            state.paths.popitem(last=False)
+    else:
+        state.paths.move_to_end(ref)
+    return memo
+
+
 def _ratio(numerator: float, denominator: float) -> float:
     if not (math.isfinite(numerator) and math.isfinite(denominator)) or denominator < RATIO_MIN_DENOMINATOR_M:
         return math.nan
@@ -167,7 +182,8 @@ def run_task(spec: ProblemSpec, scenario: str, method: str) -> dict[str, Any]:
     house = state.houses.get(spec.house_ref)
     config = replace(state.base_config, seed=spec.seed)
     result = run_episode(
-        house, Problem(spec.start_room, spec.target, Scenario(scenario)), Method(method), config, state.link_model
+        house, Problem(spec.start_room, spec.target, Scenario(scenario)), Method(method), config, state.link_model,
+        paths=_paths_for(state, spec.house_ref, house),
     )
     episode_s = time.perf_counter() - started
     bound = _bound_for(state, house, spec, prior_for_method(Method(method)).value)

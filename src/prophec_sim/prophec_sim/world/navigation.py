@@ -411,3 +411,37 @@ def path_violations(grid: OccupancyGrid, cells: np.ndarray) -> list[str]:
         elif dr and dc and not (grid.is_free((int(r0) + dr, int(c0))) and grid.is_free((int(r0), int(c0) + dc))):
             problems.append(f"step ({r0}, {c0}) -> ({r1}, {c1}) cuts a corner")
     return problems
+
+
+class PathMemo:
+    """``plan_path`` / ``plan_paths_from`` on one grid, each distinct query computed once.
+
+    The evaluation runs every method and scenario of a problem back to back in one house: the same
+    stand-point pairs (start -> container, container -> container) recur, and A* is 90 % of an
+    episode's time. Results are immutable ``PathResult`` values, so sharing them is safe; the plain
+    functions are the reference the memo is tested against.
+    """
+
+    def __init__(self, grid: OccupancyGrid) -> None:
+        if not isinstance(grid, OccupancyGrid):
+            raise NavigationError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        self.grid = grid
+        self._single: dict[tuple[Point, Point], PathResult] = {}
+        self._many: dict[tuple[Point, tuple[Point, ...]], tuple[PathResult, ...]] = {}
+
+    def plan_path(self, start: Point, goal: Point) -> PathResult:
+        key = (tuple(start), tuple(goal))
+        result = self._single.get(key)
+        if result is None:
+            result = self._single[key] = plan_path(self.grid, start, goal)
+        return result
+
+    def plan_paths_from(self, start: Point, goals: Sequence[Point]) -> tuple[PathResult, ...]:
+        key = (tuple(start), tuple(tuple(g) for g in goals))
+        results = self._many.get(key)
+        if results is None:
+            results = self._many[key] = plan_paths_from(self.grid, start, goals)
+        return results
+
+    def __len__(self) -> int:
+        return len(self._single) + len(self._many)
