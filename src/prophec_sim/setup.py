@@ -32,6 +32,7 @@ setup(
             "navigation_benchmark = prophec_sim.world.navigation_benchmark:main",
             "generator_benchmark = prophec_sim.world.generator_benchmark:main",
             "prophec_evaluate = prophec_sim.evaluation.cli:main",
+            "prophec_tune = prophec_sim.evaluation.tune:main",
             "planner_benchmark = prophec_sim.episode.planner_benchmark:main",
             "prophec_bag = prophec_sim.bags.cli:main",
             "lossy_relay = prophec_sim.hardening.lossy_relay:main",

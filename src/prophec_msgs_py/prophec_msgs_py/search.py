@@ -11,6 +11,11 @@ from dataclasses import dataclass, fields
 from enum import Enum
 
 from prophec_msgs_py.scene_graph import LeafRule
+from prophec_msgs_py.tuned import tuned_parameters
+
+#: eta, similarity scale and temperature as ``prophec_tune`` chose them on the tuning split
+#: (``prophec_msgs_py/tuned_parameters.json``, with their provenance).
+_TUNED = tuned_parameters().planner
 
 
 class Method(str, Enum):
@@ -65,16 +70,19 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """PROPHE-C and baseline parameters (defaults from the paper where it gives them).
+    """PROPHE-C and baseline parameters.
 
     Attributes:
-        horizon: leaves per sampled trajectory, n (paper: 3).
-        trajectories: sampled trajectories per hallucinated graph, m (paper: 50).
-        hallucinations: hallucinated complete graphs per decision, g (paper: 10).
-        eta_per_m: weight of travelled distance against belief in a trajectory's value, 1/metre.
-        temperature: softmax temperature applied to similarity scores (dimensionless).
+        horizon: leaves per sampled trajectory, n (3: the paper's value).
+        trajectories: sampled trajectories per hallucinated graph, m (50: the reference code's value;
+            the paper does not give it).
+        hallucinations: hallucinated complete graphs per decision, g (10: the reference code's value;
+            the paper does not give it).
+        eta_per_m: weight of travelled distance against belief in a trajectory's value, 1/metre
+            (default: tuned on the tuning split, ``tuned_parameters.json``).
+        temperature: softmax temperature applied to similarity scores (dimensionless; tuned).
         similarity_scale: factor applied to similarities before the softmax (the reference code used
-            10 on absolute cosine values).
+            10 on absolute cosine values; tuned).
         max_rooms: hallucination stops adding rooms beyond this many rooms in the house.
         max_furniture_per_room: hallucinated furniture per unexplored room, at most.
         max_decisions: an episode fails after this many decisions.
@@ -89,9 +97,9 @@ class PlannerConfig:
     horizon: int = 3
     trajectories: int = 50
     hallucinations: int = 10
-    eta_per_m: float = 0.02
-    temperature: float = 1.0
-    similarity_scale: float = 10.0
+    eta_per_m: float = _TUNED["eta_per_m"]
+    temperature: float = _TUNED["temperature"]
+    similarity_scale: float = _TUNED["similarity_scale"]
     max_rooms: int = 6
     max_furniture_per_room: int = 8
     max_decisions: int = 200

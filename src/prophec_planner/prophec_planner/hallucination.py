@@ -37,17 +37,31 @@ import numpy as np
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import PlannerConfig
+from prophec_msgs_py.tuned import tuned_parameters
 
 LOG = logging.getLogger(__name__)
 
-#: Radius (metres) of the disc around a room's position in which hallucinated furniture is placed.
-#: Data set: furniture-to-room-centroid distance median 3.1 m (10th-90th percentile 1.8-5.1 m); a
-#: uniform disc of 4.5 m has a mean distance of 3.0 m.
-FURNITURE_RADIUS_M = 4.5
+#: Radius (metres) of the disc around a room's position in which hallucinated furniture is placed,
+#: and distance (metres) from a room to a hallucinated room hanging off it: both from
+#: ``tuned_parameters.json`` (prophec_tune, tuning split). For scale, in the data set furniture lie a
+#: median 3.1 m from their room's centroid (a uniform 4.5 m disc: mean 3.0 m) and adjacent room
+#: centroids are 6.8 m apart.
+FURNITURE_RADIUS_M = tuned_parameters().hallucination["furniture_radius_m"]
+ROOM_OFFSET_M = tuned_parameters().hallucination["room_offset_m"]
 
-#: Distance (metres) from a room to a hallucinated room hanging off it. Data set: adjacent room
-#: centroids are 6.8 m apart (median; 10th-90th percentile 4.8-8.3 m).
-ROOM_OFFSET_M = 6.5
+
+@dataclass(frozen=True)
+class HallucinationGeometry:
+    """Where hallucinated nodes are placed (metres); the defaults are the tuned ones."""
+
+    furniture_radius_m: float = FURNITURE_RADIUS_M
+    room_offset_m: float = ROOM_OFFSET_M
+
+    def __post_init__(self) -> None:
+        for name in ("furniture_radius_m", "room_offset_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise HallucinationError(f"{name}: {value!r} must be a finite number of metres >= 0")
 
 
 class HallucinationError(ValueError):
@@ -72,8 +86,9 @@ class HallucinationTables:
     ``room_type`` distribution. Rooms the model knows without an adjacency row use that marginal too.
     """
 
-    def __init__(self, link_model: LinkModel) -> None:
+    def __init__(self, link_model: LinkModel, geometry: HallucinationGeometry | None = None) -> None:
         self.link_model = link_model
+        self.geometry = HallucinationGeometry() if geometry is None else geometry
         vocabulary: dict[str, None] = {}
         for name in link_model.room_type:
             vocabulary[name] = None
@@ -243,16 +258,17 @@ def hallucinate(
             values, cdf = distribution
             extra = values[bisect_right(cdf, rng.random())]
             if extra:
+                room_offset_m = tables.geometry.room_offset_m
                 all_positions = frontier_positions.tolist()
                 adjacency = tables.adjacency_cdf_rows
                 for parent_u, type_u, angle_u in rng.random((extra, 3)).tolist():
                     parent = min(int(parent_u * len(slot_row)), len(slot_row) - 1)
                     angle = 2.0 * math.pi * angle_u
                     px, py = all_positions[parent]
-                    position = (px + ROOM_OFFSET_M * math.cos(angle), py + ROOM_OFFSET_M * math.sin(angle))
+                    position = (px + room_offset_m * math.cos(angle), py + room_offset_m * math.sin(angle))
                     slot_parent.append(parent)
                     slot_row.append(bisect_right(adjacency[slot_row[parent]], type_u))
-                    slot_offset.append(slot_offset[parent] + ROOM_OFFSET_M)
+                    slot_offset.append(slot_offset[parent] + room_offset_m)
                     slot_anchor.append(slot_anchor[parent])
                     all_positions.append(position)
                     extra_positions.append(position)
@@ -273,7 +289,7 @@ def hallucinate(
     if pieces:
         draws = rng.random((pieces, 3))
         columns = (tables.furniture_cdf[rows[furniture_slot]] <= draws[:, :1]).sum(axis=1)
-        radius = FURNITURE_RADIUS_M * np.sqrt(draws[:, 1])
+        radius = tables.geometry.furniture_radius_m * np.sqrt(draws[:, 1])
         angle = (2.0 * math.pi) * draws[:, 2]
         furniture_pos = positions[furniture_slot]
         furniture_pos[:, 0] += radius * np.cos(angle)

@@ -45,7 +45,7 @@ from prophec_planner.decision import (
     derived_seed,
     untried_candidates,
 )
-from prophec_planner.hallucination import Completion, HallucinationTables, hallucinate
+from prophec_planner.hallucination import Completion, HallucinationGeometry, HallucinationTables, hallucinate
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
 from prophec_planner.rollout import GraphMetric, PointSet, best_rollout
@@ -83,11 +83,12 @@ class ProphecPlanner:
         config: PlannerConfig,
         prior: Prior,
         link_model: LinkModel,
+        geometry: HallucinationGeometry | None = None,
     ) -> None:
         self.method = Method(method)
         self.config = config
         self.prior = prior
-        self.tables = HallucinationTables(link_model)
+        self.tables = HallucinationTables(link_model, geometry)
         self.scorer = ContextScorer(prior)
         self._structures = StructureCache()
         self._softmax = softmax_belief

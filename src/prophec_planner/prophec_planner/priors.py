@@ -61,7 +61,7 @@ import numpy as np
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 from prophec_msgs_py.household_tables import default_link_model
-from prophec_msgs_py.search import Method
+from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.embeddings import (
     EmbeddingModel,
@@ -100,8 +100,9 @@ LOGGER = logging.getLogger(__name__)
 COSINE_FLOOR = 0.01
 #: Smallest probability the domain prior takes the log of, so logits stay finite.
 PROBABILITY_FLOOR = 1e-6
-#: Factor from similarity to logit (the reference code's value, calibrated on absolute cosines).
-DEFAULT_SIMILARITY_SCALE = 10.0
+#: Factor from similarity to logit: the PlannerConfig default (tuned on the tuning split; the reference
+#: code used 10 on absolute cosines).
+DEFAULT_SIMILARITY_SCALE = PlannerConfig().similarity_scale
 
 
 class PriorKind(str, Enum):
