@@ -40,22 +40,43 @@ def test_malformed_tuned_files_are_named() -> None:
         parse_tuned({**good, "hallucination": {"furniture_radius_m": 4.5, "room_offset_m": -1.0}})
 
 
-def test_one_at_a_time_configurations_start_from_the_current_values() -> None:
-    grids = {"eta_per_m": (0.0, 0.02, 0.05), "room_offset_m": (5.0, 8.0)}
-    configs = tune.sweep_configurations(CURRENT, grids)
-    # the current values once (0.02 is both the current eta and a grid value), then 2 + 2 variations
-    assert configs == [values(), values(eta_per_m=0.0), values(eta_per_m=0.05), values(room_offset_m=5.0), values(room_offset_m=8.0)]
+def test_stage_configurations_hold_the_current_value_first() -> None:
+    configs = tune.stage_configurations(CURRENT, "eta_per_m", (0.0, 0.02, 0.05))
+    # the current 0.02 once (it is also a grid value), first
+    assert configs == [values(), values(eta_per_m=0.0), values(eta_per_m=0.05)]
     with pytest.raises(tune.EvaluationError, match="not a tuned parameter"):
-        tune.sweep_configurations(CURRENT, {"horizon": (3.0,)})
+        tune.stage_configurations(CURRENT, "horizon", (3.0,))
 
 
-def test_choice_prefers_success_then_fewer_metres() -> None:
-    grids = {"eta_per_m": (0.0, 0.02, 0.05), "temperature": (0.5, 1.0)}
-    metres = {values(): 20.0, values(eta_per_m=0.0): 25.0, values(eta_per_m=0.05): 12.0,
-              values(temperature=0.5): 10.0}
-    success = {values(temperature=0.5): 0.9}  # fewest metres but fails some episodes: not chosen
-    scores = {v: tune.Score(v, m, {}, success.get(v, 1.0), 4) for v, m in metres.items()}
-    assert tune.choose(CURRENT, grids, scores) == {**CURRENT, "eta_per_m": 0.05}
+def synthetic_score(configs: list[tune.Values]) -> dict[tune.Values, tune.Score]:
+    """Metres known in closed form: best at eta 0.05 and at scale / temperature = 20 (they interact);
+    temperature 2 also loses some episodes."""
+    out = {}
+    for config in configs:
+        v = dict(config)
+        metres = 10.0 + 100.0 * (v["eta_per_m"] - 0.05) ** 2 + (v["similarity_scale"] / v["temperature"] - 20.0) ** 2
+        out[config] = tune.Score(config, metres, {}, 0.5 if v["temperature"] == 2.0 else 1.0, 4)
+    return out
+
+
+def test_coordinate_descent_follows_the_interaction_a_one_at_a_time_sweep_misses() -> None:
+    grids = {"eta_per_m": (0.0, 0.05), "similarity_scale": (10.0, 20.0), "temperature": (0.5, 1.0, 2.0)}
+    best, stages = tune.descend(CURRENT, grids, synthetic_score)
+    # eta -> 0.05; scale at temperature 1 -> 20; temperature at scale 20 -> 1 (20 / 1 = 20). Swept apart,
+    # scale 20 and temperature 0.5 would each look best from (10, 1), and together give 40: worse.
+    assert best == {**CURRENT, "eta_per_m": 0.05, "similarity_scale": 20.0, "temperature": 1.0}
+    assert [name for name, _ in stages] == list(grids)
+    assert [len(scores) for _, scores in stages] == [3, 2, 3]  # current value + grid, repeats once
+    calls: list[int] = []
+
+    def counting(configs: list[tune.Values]) -> dict[tune.Values, tune.Score]:
+        calls.append(len(configs))
+        return synthetic_score(configs)
+
+    tune.descend(CURRENT, grids, counting)
+    assert sum(calls) == 3 + 1 + 2  # configurations already scored in an earlier stage are not rerun
+    table = tune.sweep_table(stages, best, [])
+    assert "| 2 | similarity_scale | 20 |" in table and table.count("kept") == 3
 
 
 def test_tiny_sweep_reads_only_the_tuning_split_and_writes_a_loadable_file(dataset_dir: Path, tmp_path: Path,

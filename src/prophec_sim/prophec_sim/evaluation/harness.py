@@ -4,12 +4,14 @@ Protocol (one master seed makes the whole run reproduce):
 
 * **Problems.** Problem ``i`` is drawn from its own stream ``SeedSequence([seed, i])``, so the first N
   problems do not depend on how many are asked for (a run can be extended). A draw picks a house of
-  the source (data-set files, or generator seeds ``0 .. house_pool-1``), a start room, and a target
-  object type present in the house but not lying directly in the start room (it must not be visible
-  at the start), whose nearest container is reachable by A* from the start (else the draw is
-  repeated). The same problems are used in both scenarios and by every method (paired comparisons).
-  The planner seed of the problem (``PlannerConfig.seed``) comes from the same stream and is written
-  into the CSV.
+  the source (the data set's TEST split by default, houses 500..699; or generator seeds
+  ``0 .. house_pool-1``), a start room, and a target object type held by furniture in that house (the
+  paper's draw), not lying directly in the start room (visible at the start), whose nearest
+  container is reachable by A* (else the draw is repeated). ``floor_problems`` more problems draw
+  targets lying on a room's floor from ``SeedSequence([seed, 1, i])``; they are summarised as
+  separate rows. The same problems are used in both scenarios and by every method (paired
+  comparisons: ``prophec_sim.evaluation.paired``). The planner seed of the problem
+  (``PlannerConfig.seed``) comes from the same stream and is written into the CSV.
 * **Episodes** run through ``prophec_sim.episode.runner.run_episode`` (the reference loop the ROS nodes
   reproduce) until the target is observed, with the paper's parameters (``PlannerConfig`` defaults:
   horizon 3, 50 trajectories, 10 hallucinations).
@@ -18,7 +20,7 @@ Protocol (one master seed makes the whole run reproduce):
   and furniture piece: the fully known start, in BOTH scenarios, because the partially observed robot
   does not know the full leaf set and no order over unknown leaves can be scored) but not the
   object: belief = ``softmax_belief(prior logits on the layout graph, temperature)`` over the
-  candidate leaves (all containers but the explored start room), minimised over visiting orders by
+  candidate leaves of the planners' leaf rule (``PlannerConfig.leaf_rule``), minimised over visiting orders by
   the exact programme of ``prophec_sim.evaluation.bounds`` (metric: the ground-truth scene-graph distance,
   ``SceneGraph.distance_matrix``, the metric of the episode's ``graph_distance_m``). Above
   ``bound_max_leaves`` leaves it is a certified interval; a ratio is reported only when the

@@ -4,13 +4,15 @@ one tuned-parameters file (``prophec_msgs_py/tuned_parameters.json``) that the `
 defaults and the hallucination read.
 
 Protocol: seeded problems of the tuning split (the evaluation's draw: targets held by furniture),
-both scenarios, the given PROPHE-C methods. A one-at-a-time sweep around the current values: each
-parameter takes each value of its grid while the others keep their current value (so every
-configuration is known up front and the problems run back to back, sharing houses and A* paths).
-Score of a configuration = mean A* metres over all its episodes (every method and scenario, failed
-episodes included at what they travelled), lower is better; per parameter the best value is chosen,
-then the combination is run once more and printed beside the current values (it is only written
-when it is no worse there: a one-at-a-time sweep can miss interactions).
+both scenarios, the given PROPHE-C methods. Coordinate descent, one pass in the order of
+``DEFAULT_GRIDS``: each parameter takes each value of its grid (and its current value) while the
+others keep the best values found so far, and the best is kept before the next parameter is swept
+(the problems of a stage run back to back, sharing houses and A* paths). Sequential, because the
+parameters interact: the similarity scale and the temperature both sharpen the belief, and an
+independent one-at-a-time sweep chose scale 20 and temperature 0.5 separately, whose combination
+was worse than either. Score of a configuration = mean A* metres over all its episodes (every
+method and scenario), the success rate first; lower metres are better. The written values are
+never worse on these problems than the values they replace (those are scored in the first stage).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import multiprocessing
 import os
 import sys
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -124,19 +126,6 @@ def current_values(tuned: TunedParameters) -> dict[str, float]:
     return {**tuned.planner, **tuned.hallucination}
 
 
-def sweep_configurations(current: Mapping[str, float], grids: Mapping[str, Sequence[float]]) -> list[Values]:
-    """The current values, then each parameter's grid values with the others at their current value."""
-    keys = (*PLANNER_KEYS, *HALLUCINATION_KEYS)
-    base = tuple((k, float(current[k])) for k in keys)
-    configs: dict[Values, None] = {base: None}
-    for name, grid in grids.items():
-        if name not in keys:
-            raise EvaluationError(f"grid {name!r}: not a tuned parameter ({', '.join(keys)})")
-        for value in grid:
-            configs[tuple((k, float(value) if k == name else v) for k, v in base)] = None
-    return list(configs)
-
-
 def score_configurations(
     configs: Sequence[Values],
     problems: Sequence[ProblemSpec],
@@ -187,29 +176,55 @@ def score_configurations(
     return scores
 
 
-def choose(current: Mapping[str, float], grids: Mapping[str, Sequence[float]], scores: Mapping[Values, Score]) -> dict[str, float]:
-    """Per parameter, the grid value whose configuration scored best (highest success, then fewest metres)."""
-    chosen = dict(current)
-    base = tuple((k, float(v)) for k, v in current.items())
-    for name, grid in grids.items():
-        candidates = [tuple((k, float(value) if k == name else v) for k, v in base) for value in grid]
-        best = min(candidates, key=lambda c: (-scores[c].success, scores[c].mean_m))
-        chosen[name] = dict(best)[name]
-    return chosen
+def stage_configurations(best: Mapping[str, float], name: str, grid: Sequence[float]) -> list[Values]:
+    """``name`` at its current value and at each grid value, the other parameters at ``best``."""
+    keys = (*PLANNER_KEYS, *HALLUCINATION_KEYS)
+    if name not in keys:
+        raise EvaluationError(f"grid {name!r}: not a tuned parameter ({', '.join(keys)})")
+    configs: dict[Values, None] = {}
+    for value in (best[name], *grid):
+        configs[tuple((k, float(value) if k == name else float(best[k])) for k in keys)] = None
+    return list(configs)
 
 
-def sweep_table(current: Mapping[str, float], grids: Mapping[str, Sequence[float]], scores: Mapping[Values, Score],
-                chosen: Mapping[str, float], scenarios: Sequence[Scenario]) -> str:
-    """The printed table: one row per swept value."""
-    base = tuple((k, float(v)) for k, v in current.items())
-    head = "| parameter | value | " + " | ".join(f"{s.value} m" for s in scenarios) + " | mean m | success % | |"
-    lines = [head, "|" + "---|" * (len(scenarios) + 5)]
+def better(a: Score, b: Score) -> bool:
+    """``a`` beats ``b``: a higher success rate, or the same and fewer metres."""
+    return (-a.success, a.mean_m) < (-b.success, b.mean_m)
+
+
+def descend(
+    current: Mapping[str, float], grids: Mapping[str, Sequence[float]], score: Callable[[list[Values]], dict[Values, Score]]
+) -> tuple[dict[str, float], list[tuple[str, list[Score]]]]:
+    """One coordinate-descent pass (see the module docstring): the best values and each stage's scores."""
+    best = {k: float(v) for k, v in current.items()}
+    stages = []
+    seen: dict[Values, Score] = {}
     for name, grid in grids.items():
-        for value in grid:
-            score = scores[tuple((k, float(value) if k == name else v) for k, v in base)]
-            mark = "chosen" if float(value) == chosen[name] else ("current" if float(value) == current[name] else "")
+        configs = stage_configurations(best, name, grid)
+        missing = [c for c in configs if c not in seen]
+        if missing:
+            seen.update(score(missing))
+        scores = [seen[c] for c in configs]
+        winner = scores[0]
+        for candidate in scores[1:]:
+            if better(candidate, winner):
+                winner = candidate
+        best = dict(winner.values)
+        stages.append((name, scores))
+    return best, stages
+
+
+def sweep_table(stages: Sequence[tuple[str, Sequence[Score]]], best: Mapping[str, float], scenarios: Sequence[Scenario]) -> str:
+    """The printed table: one row per swept value, stage by stage (the others at the best so far)."""
+    head = "| stage | parameter | value | " + " | ".join(f"{s.value} m" for s in scenarios) + " | mean m | success % | |"
+    lines = [head, "|" + "---|" * (len(scenarios) + 6)]
+    for number, (name, scores) in enumerate(stages, 1):
+        kept = min(scores, key=lambda sc: (-sc.success, sc.mean_m))
+        for index, score in enumerate(scores):
+            value = dict(score.values)[name]
+            mark = "kept" if score is kept else ("start" if index == 0 else "")
             cells = " | ".join(f"{score.by_scenario_m[s.value]:.2f}" for s in scenarios)
-            lines.append(f"| {name} | {value:g} | {cells} | {score.mean_m:.2f} | {100 * score.success:.1f} | {mark} |")
+            lines.append(f"| {number} | {name} | {value:g} | {cells} | {score.mean_m:.2f} | {100 * score.success:.1f} | {mark} |")
     return "\n".join(lines)
 
 
@@ -256,32 +271,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         current = current_values(tuned)
         scenarios = tuple(Scenario)
         problems = sample_problems(source, args.problems, args.seed)
-        configs = sweep_configurations(current, grids)
         base = PlannerConfig()
-        scores = score_configurations(configs, problems, methods, scenarios, source, base, args.workers, not args.no_progress)
-        chosen = choose(current, grids, scores)
-        combined = tuple((k, float(chosen[k])) for k in current)
-        if combined not in scores:
-            scores.update(score_configurations([combined], problems, methods, scenarios, source, base, args.workers,
-                                               not args.no_progress))
+
+        def score(configs: list[Values]) -> dict[Values, Score]:
+            return score_configurations(configs, problems, methods, scenarios, source, base, args.workers, not args.no_progress)
+
+        best, stages = descend(current, grids, score)
     except (EvaluationError, ValueError, OSError) as err:
         parser.exit(2, f"prophec_tune: {err}\n")
-    baseline = scores[tuple((k, float(v)) for k, v in current.items())]
-    final = scores[combined]
-    keep = final.success >= baseline.success and final.mean_m <= baseline.mean_m
+    scored = {sc.values: sc for _, scores in stages for sc in scores}
+    start_values = tuple((k, float(v)) for k, v in current.items())
+    combined = tuple((k, float(best[k])) for k in current)
+    baseline = scored.get(start_values)
+    final = scored[combined]
     wall_s = time.perf_counter() - started
     split = describe_split(Split.TUNING)
     sys.stdout.write(
         f"prophec_tune: {split}, {len(problems)} problems x {len(scenarios)} scenarios x {len(methods)} methods "
-        f"({', '.join(m.value for m in methods)}), {len(configs)} configurations, {wall_s:.0f} s with {args.workers} worker(s)\n\n"
-        + sweep_table(current, grids, scores, chosen, scenarios) + "\n\n"
-        f"current values {dict(current)}: mean {baseline.mean_m:.2f} m, success {100 * baseline.success:.1f} %\n"
-        f"chosen values  {dict(combined)}: mean {final.mean_m:.2f} m, success {100 * final.success:.1f} %\n"
-        + ("" if keep else "the combination is worse than the current values: keeping the current values\n")
+        f"({', '.join(m.value for m in methods)}), {len(scored)} configurations, {wall_s:.0f} s with {args.workers} worker(s)\n\n"
+        + sweep_table(stages, best, scenarios) + "\n\n"
+        + (f"previous values {dict(current)}: mean {baseline.mean_m:.2f} m, success {100 * baseline.success:.1f} %\n" if baseline else "")
+        + f"chosen values   {dict(combined)}: mean {final.mean_m:.2f} m, success {100 * final.success:.1f} %\n"
     )
     if args.dry_run:
         return 0
-    written = dict(combined) if keep else dict(current)
+    written = dict(combined)
     data = {
         "format": "prophec-tuned/1",
         "planner": {k: written[k] for k in PLANNER_KEYS},
@@ -295,14 +309,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             "problem_seed": args.seed,
             "scenarios": [s.value for s in scenarios],
             "methods": [m.value for m in methods],
-            "objective": "mean A* metres over every episode (one-at-a-time sweep around the previous values)",
+            "objective": "success rate, then mean A* metres over every episode; one coordinate-descent pass "
+                         f"in the order {list(grids)}",
             "previous": dict(current),
-            "previous_mean_m": round(baseline.mean_m, 3),
-            "written_mean_m": round(final.mean_m if keep else baseline.mean_m, 3),
+            "previous_mean_m": round(baseline.mean_m, 3) if baseline else None,
+            "written_mean_m": round(final.mean_m, 3),
             "sweep": [
-                {"values": dict(s.values), "mean_m": round(s.mean_m, 3), "success": round(s.success, 4),
-                 **{f"{k}_m": round(v, 3) for k, v in s.by_scenario_m.items()}}
-                for s in scores.values()
+                {"stage": name, "values": dict(sc.values), "mean_m": round(sc.mean_m, 3), "success": round(sc.success, 4),
+                 **{f"{k}_m": round(v, 3) for k, v in sc.by_scenario_m.items()}}
+                for name, scores in stages for sc in scores
             ],
         },
     }
