@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from prophec_msgs_py.dataset import Split
+from prophec_msgs_py.scene_graph import LeafRule
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
 from prophec_sim.evaluation.bounds import (
@@ -86,6 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--fresh", dest="resume", action="store_false", help="delete earlier results in --out and start over")
     parser.add_argument("--bound-max-leaves", type=int, default=DEFAULT_MAX_LEAVES, help=f"exact DP up to this many leaves (default {DEFAULT_MAX_LEAVES}, at most {HARD_MAX_LEAVES})")
     parser.add_argument("--bootstrap-resamples", type=int, default=BOOTSTRAP_RESAMPLES, help=f"bootstrap resamples per interval (default {BOOTSTRAP_RESAMPLES})")
+    parser.add_argument(
+        "--leaf-rule", choices=[r.value for r in LeafRule], default=PlannerConfig().leaf_rule.value,
+        help="which unexplored containers are actions (default paper: furniture and rooms without furniture)",
+    )
     parser.add_argument("--max-decisions", type=int, default=PlannerConfig().max_decisions, help="decisions before an episode fails")
     parser.add_argument("--via-ros", type=int, default=0, metavar="K", help="also run the first K problems through the ROS nodes and compare")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -111,7 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             resume=args.resume,
             bound_max_leaves=args.bound_max_leaves,
             bootstrap_resamples=args.bootstrap_resamples,
-            config=replace(PlannerConfig(), max_decisions=args.max_decisions),
+            config=replace(PlannerConfig(), max_decisions=args.max_decisions, leaf_rule=LeafRule(args.leaf_rule)),
             progress=not args.no_progress,
             log_level=level,
         ).validate()

@@ -9,8 +9,9 @@ both scenarios, the given PROPHE-C methods. Coordinate descent, one pass in the 
 others keep the best values found so far, and the best is kept before the next parameter is swept
 (the problems of a stage run back to back, sharing houses and A* paths). Sequential, because the
 parameters interact: the similarity scale and the temperature both sharpen the belief, and an
-independent one-at-a-time sweep chose scale 20 and temperature 0.5 separately, whose combination
-was worse than either. Score of a configuration = mean A* metres over all its episodes (every
+independent one-at-a-time sweep chose scale 20 and temperature 0.5 separately, and their
+combination (29.21 m) was worse than the values it would have replaced (28.38 m). Score of a
+configuration = mean A* metres over all its episodes (every
 method and scenario), the success rate first; lower metres are better. The written values are
 never worse on these problems than the values they replace (those are scored in the first stage).
 """
