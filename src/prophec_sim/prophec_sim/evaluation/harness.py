@@ -45,6 +45,7 @@ and bounds.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import logging
 import multiprocessing
@@ -89,7 +90,7 @@ from prophec_sim.evaluation.summary import (
     markdown_summary,
     summarise,
 )
-from prophec_sim.evaluation.tasks import init_worker, run_task
+from prophec_sim.evaluation.tasks import init_worker, run_batch, run_task
 
 LOG = logging.getLogger(__name__)
 
@@ -252,8 +253,8 @@ def _execute(
     init_args = (options.source, options.config, options.bound_max_leaves, methods, options.log_level)
     bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not options.progress, smoothing=0.05)
 
-    def failed(task: Task, err: BaseException) -> None:
-        message = f"{task[0].problem_id} {task[1]} {task[2]}: {type(err).__name__}: {err}"
+    def failed(task: Task, why: str) -> None:
+        message = f"{task[0].problem_id} {task[1]} {task[2]}: {why}"
         LOG.error("episode failed: %s", message)
         errors.append(message)
 
@@ -264,31 +265,41 @@ def _execute(
                 try:
                     on_row(run_task(*task))
                 except Exception as err:  # one broken episode must not lose the run
-                    failed(task, err)
+                    failed(task, f"{type(err).__name__}: {err}")
                 bar.update()
             return
+        # One submission per problem: its episodes share the worker's house, A* memo and bounds.
+        batches = [list(group) for _, group in itertools.groupby(tasks, key=lambda t: t[0].problem_id)]
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(options.workers, mp_context=context, initializer=init_worker, initargs=init_args) as pool:
-            pending: dict[Future[dict[str, Any]], Task] = {}
-            queue = iter(tasks)
-            window = 4 * options.workers  # bounded queue: an interrupt loses little, Ctrl-C is quick
+            pending: dict[Future[list[tuple[dict[str, Any] | None, str]]], list[Task]] = {}
+            queue = iter(batches)
+            window = 2 * options.workers  # bounded queue: an interrupt loses little, Ctrl-C is quick
             try:
-                for task in queue:
-                    pending[pool.submit(run_task, *task)] = task
+                for batch in queue:
+                    pending[pool.submit(run_batch, batch)] = batch
                     if len(pending) >= window:
                         break
                 while pending:
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)
                     for future in done:
-                        task = pending.pop(future)
+                        batch = pending.pop(future)
                         try:
-                            on_row(future.result())
-                        except Exception as err:
-                            failed(task, err)
-                        bar.update()
+                            outcomes = future.result()
+                        except Exception as err:  # the worker itself died
+                            outcomes = [(None, f"{type(err).__name__}: {err}")] * len(batch)
+                        for task, (row, error) in zip(batch, outcomes):
+                            if row is None:
+                                failed(task, error)
+                            else:
+                                try:
+                                    on_row(row)
+                                except Exception as err:
+                                    failed(task, f"{type(err).__name__}: {err}")
+                        bar.update(len(batch))
                         nxt = next(queue, None)
                         if nxt is not None:
-                            pending[pool.submit(run_task, *nxt)] = nxt
+                            pending[pool.submit(run_batch, nxt)] = nxt
             except BaseException:
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise

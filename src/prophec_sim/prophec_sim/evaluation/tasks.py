@@ -229,3 +229,16 @@ def run_task(spec: ProblemSpec, scenario: str, method: str) -> dict[str, Any]:
         "leaves_visited": LIST_SEPARATOR.join(result.leaves_visited),
         "planning_ms": LIST_SEPARATOR.join(f"{t:.3f}" for t in times_ms),
     }
+
+
+def run_batch(batch: Sequence[tuple[ProblemSpec, str, str]]) -> list[tuple[dict[str, Any] | None, str]]:
+    """Episodes of one problem in this worker, back to back (they share its house, A* memo and bound).
+
+    Per task (row, "") or (None, why it failed): one broken episode must not lose the others."""
+    out: list[tuple[dict[str, Any] | None, str]] = []
+    for spec, scenario, method in batch:
+        try:
+            out.append((run_task(spec, scenario, method), ""))
+        except Exception as err:  # reported by the harness with the task's name
+            out.append((None, f"{type(err).__name__}: {err}"))
+    return out
