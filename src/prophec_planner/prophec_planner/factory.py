@@ -8,6 +8,7 @@ from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner import baselines, priors
 from prophec_planner.decision import SearchPlanner
+from prophec_planner.hallucination import HallucinationGeometry
 from prophec_planner.methods import PlannerFamily, method_spec
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.prophec_plus import ProphecPlusPlanner
@@ -18,12 +19,15 @@ def make_planner(
     config: PlannerConfig,
     link_model: LinkModel | None = None,
     prior: priors.Prior | None = None,
+    geometry: HallucinationGeometry | None = None,
 ) -> SearchPlanner:
     """The planner for ``method`` (``methods.METHODS``) with its prior.
 
     ``link_model`` defaults to ``household_tables.default_link_model()`` where a method needs one
     (hallucination, domain prior). ``prior`` replaces the method's default prior (e.g. a language
-    prior with another context mode); language models load on first use only.
+    prior with another context mode); language models load on first use only. ``geometry``: the
+    hallucination distances of PROPHE-C and PROPHE-C+ (default: the tuned ones; ``prophec_tune``
+    sweeps them).
     """
     method = Method(method)
     spec = method_spec(method)
@@ -37,8 +41,8 @@ def make_planner(
         prior = priors.make_prior(spec.prior, link_model, config.similarity_scale)
     if spec.planner is PlannerFamily.PROPHEC:
         assert link_model is not None
-        return ProphecPlanner(method, config, prior, link_model)
+        return ProphecPlanner(method, config, prior, link_model, geometry)
     if spec.planner is PlannerFamily.PROPHEC_PLUS:
         assert link_model is not None
-        return ProphecPlusPlanner(method, config, prior, link_model)
+        return ProphecPlusPlanner(method, config, prior, link_model, geometry=geometry)
     return baselines.GreedyPlanner(method, config, prior)

@@ -46,7 +46,7 @@ from prophec_planner.decision import (
     derived_seed,
     untried_candidates,
 )
-from prophec_planner.hallucination import Completion, HallucinationTables
+from prophec_planner.hallucination import Completion, HallucinationGeometry, HallucinationTables
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
 from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
@@ -93,9 +93,9 @@ class CompletionBuilder:
     """Steps 1-3 of the module doc: candidates, g completions (``sampling.draw_completions``) and
     each completion's belief and points, as array overlays on the observed graph."""
 
-    def __init__(self, prior: Prior, link_model: LinkModel) -> None:
+    def __init__(self, prior: Prior, link_model: LinkModel, geometry: HallucinationGeometry | None = None) -> None:
         self.prior = prior
-        self.tables = HallucinationTables(link_model)
+        self.tables = HallucinationTables(link_model, geometry)
         self.scorer = ContextScorer(prior)
         self._structures = StructureCache()
         self._softmax = softmax_belief
@@ -185,11 +185,14 @@ class ProphecPlanner:
         config: PlannerConfig,
         prior: Prior,
         link_model: LinkModel,
+        geometry: HallucinationGeometry | None = None,
     ) -> None:
+        """``geometry``: where hallucinated nodes go (default: the tuned distances; ``prophec_tune``
+        sweeps them)."""
         self.method = Method(method)
         self.config = config
         self.prior = prior
-        self.completions = CompletionBuilder(prior, link_model)
+        self.completions = CompletionBuilder(prior, link_model, geometry)
 
     @property
     def tables(self) -> HallucinationTables:

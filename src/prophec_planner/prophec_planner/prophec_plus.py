@@ -45,6 +45,7 @@ from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import Decision, SearchState, derived_seed
+from prophec_planner.hallucination import HallucinationGeometry
 from prophec_planner.planner import CompletionBuilder, CompletionView, mean_belief, mode_of_first_actions
 from prophec_planner.rollout import DistanceFn, rollout_values, step_distances, top_k_trajectories
 
@@ -311,12 +312,13 @@ class ProphecPlusPlanner:
         prior: Prior,
         link_model: LinkModel,
         rule: PlusRule = PROPHEC_PLUS_RULE,
+        geometry: HallucinationGeometry | None = None,
     ) -> None:
         self.method = Method(method)
         self.config = config
         self.prior = prior
         self.rule = rule
-        self.completions = CompletionBuilder(prior, link_model)
+        self.completions = CompletionBuilder(prior, link_model, geometry)
 
     def _costs(self, view: CompletionView, count: int) -> CompletionCosts:
         config, rule = self.config, self.rule

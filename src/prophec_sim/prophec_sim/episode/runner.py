@@ -30,6 +30,7 @@ from prophec_planner.factory import make_planner
 from prophec_sim.episode.record import EpisodeResult, Problem, Step, StepCallback
 from prophec_sim.world.household import World
 from prophec_sim.world.building_navigation import plan_route, route_costs_from
+from prophec_sim.world.navigation import PathMemo
 
 log = logging.getLogger(__name__)
 
@@ -41,12 +42,16 @@ DEFAULT_TARGET = "laptop"
 DEFAULT_METHOD = Method.PROPHEC_MINILM
 
 
-def oracle_distances(house: House, start_room: str, containers: Sequence[str]) -> tuple[float, float]:
-    """Graph and A* distance from the start straight to the nearest true container of the target."""
+def oracle_distances(
+    house: House, start_room: str, containers: Sequence[str], paths: PathMemo | None = None
+) -> tuple[float, float]:
+    """Graph and A* distance from the start straight to the nearest true container of the target.
+
+    ``paths``: a memo of a one-floor house's grid to reuse (the evaluation shares one per house)."""
     if not containers:
         return math.inf, math.inf
     graph_m = min(house.graph.distance(start_room, c) for c in containers)
-    astar_m = min(route_costs_from(house, start_room, containers))
+    astar_m = min(route_costs_from(house, start_room, containers, paths))
     return graph_m, astar_m
 
 
@@ -58,11 +63,18 @@ def run_episode(
     link_model: LinkModel | None = None,
     planner: SearchPlanner | None = None,
     on_step: StepCallback | None = None,
+    paths: PathMemo | None = None,
 ) -> EpisodeResult:
-    """Search for ``problem.target`` until found, exhausted, or ``config.max_decisions`` decisions."""
+    """Search for ``problem.target`` until found, exhausted, or ``config.max_decisions`` decisions.
+
+    ``paths``: a ``PathMemo`` of ``house.grid`` shared between episodes of the house (A* once per pair)."""
     world = World(house, problem.scenario, problem.start_room, problem.target)
     planner = planner or make_planner(method, config, link_model)
-    oracle_graph_m, oracle_astar_m = oracle_distances(house, problem.start_room, world.target_containers())
+    if paths is not None and paths.grid is not house.grid:
+        raise ValueError(f"paths: a memo of another grid than house {house.id}'s")
+    if paths is None and house.grid is not None and not house.is_multi_floor:
+        paths = PathMemo(house.grid)
+    oracle_graph_m, oracle_astar_m = oracle_distances(house, problem.start_room, world.target_containers(), paths)
     steps: list[Step] = []
     tried: set[str] = set()
     robot_node = problem.start_room
@@ -75,7 +87,7 @@ def run_episode(
         except NoCandidateLeaves:
             outcome, reason = EpisodeState.EXHAUSTED, "no untried leaf remains"
             break
-        path = plan_route(house, robot_node, decision.leaf)
+        path = plan_route(house, robot_node, decision.leaf, paths)
         tried.add(decision.leaf)
         if path.ok:
             reveal = world.check(decision.leaf)

@@ -4,12 +4,14 @@ Protocol (one master seed makes the whole run reproduce):
 
 * **Problems.** Problem ``i`` is drawn from its own stream ``SeedSequence([seed, i])``, so the first N
   problems do not depend on how many are asked for (a run can be extended). A draw picks a house of
-  the source (data-set files, or generator seeds ``0 .. house_pool-1``), a start room, and a target
-  object type present in the house but not lying directly in the start room (it must not be visible
-  at the start), whose nearest container is reachable by A* from the start (else the draw is
-  repeated). The same problems are used in both scenarios and by every method (paired comparisons).
-  The planner seed of the problem (``PlannerConfig.seed``) comes from the same stream and is written
-  into the CSV.
+  the source (the data set's TEST split by default, houses 500..699; or generator seeds
+  ``0 .. house_pool-1``), a start room, and a target object type held by furniture in that house (the
+  paper's draw), not lying directly in the start room (visible at the start), whose nearest
+  container is reachable by A* (else the draw is repeated). ``floor_problems`` more problems draw
+  targets lying on a room's floor from ``SeedSequence([seed, 1, i])``; they are summarised as
+  separate rows. The same problems are used in both scenarios and by every method (paired
+  comparisons: ``prophec_sim.evaluation.paired``). The planner seed of the problem
+  (``PlannerConfig.seed``) comes from the same stream and is written into the CSV.
 * **Episodes** run through ``prophec_sim.episode.runner.run_episode`` (the reference loop the ROS nodes
   reproduce) until the target is observed, with the paper's parameters (``PlannerConfig`` defaults:
   horizon 3, 50 trajectories, 10 hallucinations).
@@ -18,7 +20,7 @@ Protocol (one master seed makes the whole run reproduce):
   and furniture piece: the fully known start, in BOTH scenarios, because the partially observed robot
   does not know the full leaf set and no order over unknown leaves can be scored) but not the
   object: belief = ``softmax_belief(prior logits on the layout graph, temperature)`` over the
-  candidate leaves (all containers but the explored start room), minimised over visiting orders by
+  candidate leaves of the planners' leaf rule (``PlannerConfig.leaf_rule``), minimised over visiting orders by
   the exact programme of ``prophec_sim.evaluation.bounds`` (metric: the ground-truth scene-graph distance,
   ``SceneGraph.distance_matrix``, the metric of the episode's ``graph_distance_m``). Above
   ``bound_max_leaves`` leaves it is a certified interval; a ratio is reported only when the
@@ -43,6 +45,7 @@ and bounds.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import logging
 import multiprocessing
@@ -87,7 +90,7 @@ from prophec_sim.evaluation.summary import (
     markdown_summary,
     summarise,
 )
-from prophec_sim.evaluation.tasks import init_worker, run_task
+from prophec_sim.evaluation.tasks import init_worker, run_batch, run_task
 
 LOG = logging.getLogger(__name__)
 
@@ -252,8 +255,8 @@ def _execute(
     init_args = (options.source, options.config, options.bound_max_leaves, methods, options.log_level)
     bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not options.progress, smoothing=0.05)
 
-    def failed(task: Task, err: BaseException) -> None:
-        message = f"{task[0].problem_id} {task[1]} {task[2]}: {type(err).__name__}: {err}"
+    def failed(task: Task, why: str) -> None:
+        message = f"{task[0].problem_id} {task[1]} {task[2]}: {why}"
         LOG.error("episode failed: %s", message)
         errors.append(message)
 
@@ -264,31 +267,41 @@ def _execute(
                 try:
                     on_row(run_task(*task))
                 except Exception as err:  # one broken episode must not lose the run
-                    failed(task, err)
+                    failed(task, f"{type(err).__name__}: {err}")
                 bar.update()
             return
+        # One submission per problem: its episodes share the worker's house, A* memo and bounds.
+        batches = [list(group) for _, group in itertools.groupby(tasks, key=lambda t: t[0].problem_id)]
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(options.workers, mp_context=context, initializer=init_worker, initargs=init_args) as pool:
-            pending: dict[Future[dict[str, Any]], Task] = {}
-            queue = iter(tasks)
-            window = 4 * options.workers  # bounded queue: an interrupt loses little, Ctrl-C is quick
+            pending: dict[Future[list[tuple[dict[str, Any] | None, str]]], list[Task]] = {}
+            queue = iter(batches)
+            window = 2 * options.workers  # bounded queue: an interrupt loses little, Ctrl-C is quick
             try:
-                for task in queue:
-                    pending[pool.submit(run_task, *task)] = task
+                for batch in queue:
+                    pending[pool.submit(run_batch, batch)] = batch
                     if len(pending) >= window:
                         break
                 while pending:
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)
                     for future in done:
-                        task = pending.pop(future)
+                        batch = pending.pop(future)
                         try:
-                            on_row(future.result())
-                        except Exception as err:
-                            failed(task, err)
-                        bar.update()
+                            outcomes = future.result()
+                        except Exception as err:  # the worker itself died
+                            outcomes = [(None, f"{type(err).__name__}: {err}")] * len(batch)
+                        for task, (row, error) in zip(batch, outcomes):
+                            if row is None:
+                                failed(task, error)
+                            else:
+                                try:
+                                    on_row(row)
+                                except Exception as err:
+                                    failed(task, f"{type(err).__name__}: {err}")
+                        bar.update(len(batch))
                         nxt = next(queue, None)
                         if nxt is not None:
-                            pending[pool.submit(run_task, *nxt)] = nxt
+                            pending[pool.submit(run_batch, nxt)] = nxt
             except BaseException:
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise

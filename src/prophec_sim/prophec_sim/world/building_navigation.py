@@ -34,6 +34,7 @@ from prophec_msgs_py.scene_graph import TRANSITION_RELATIONS, Point, Relation, e
 from prophec_sim.world.navigation import (
     SNAP_RADIUS_M,
     SQRT2,
+    PathMemo,
     PathResult,
     nearest_free_point,
     plan_path,
@@ -153,14 +154,15 @@ def _graph_route(house: House, from_node: str, to_node: str) -> Route:
     return Route(True, (Leg(None, path),), (), length_m, length_m)
 
 
-def plan_route(house: House, from_node: str, to_node: str) -> Route:
-    """The cheapest route between two nodes' stand points (floors from the scene graph)."""
+def plan_route(house: House, from_node: str, to_node: str, paths: PathMemo | None = None) -> Route:
+    """The cheapest route between two nodes' stand points (floors from the scene graph); ``paths``: a
+    memo of a one-floor house's grid (A* once per pair of points)."""
     graph = house.graph
     start, goal = graph.node(from_node).stand_point, graph.node(to_node).stand_point
     if house.grid is None:
         return _graph_route(house, from_node, to_node)
     if not house.is_multi_floor:
-        path = plan_path(house.grid, start, goal)
+        path = paths.plan_path(start, goal) if paths is not None else plan_path(house.grid, start, goal)
         if not path.ok:
             return Route(False, (Leg(None, path),), (), math.inf, math.inf, path.reason)
         return Route(True, (Leg(None, path),), (), path.length_m, path.length_m)
@@ -316,12 +318,16 @@ def reference_route_cost(house: House, from_node: str, to_node: str) -> float:
     return math.inf
 
 
-def route_costs_from(house: House, from_node: str, to_nodes: Sequence[str]) -> tuple[float, ...]:
-    """``plan_route(...).cost_m`` to each of ``to_nodes`` (inf where unreachable)."""
+def route_costs_from(
+    house: House, from_node: str, to_nodes: Sequence[str], paths: PathMemo | None = None
+) -> tuple[float, ...]:
+    """``plan_route(...).cost_m`` to each of ``to_nodes`` (inf where unreachable); ``paths`` as for
+    ``plan_route``."""
     if house.grid is None:
         return tuple(house.graph.distance(from_node, n) for n in to_nodes)
     if not house.is_multi_floor:
         start = house.graph.node(from_node).stand_point
         goals = [house.graph.node(n).stand_point for n in to_nodes]
-        return tuple(r.length_m for r in plan_paths_from(house.grid, start, goals))
+        results = paths.plan_paths_from(start, goals) if paths is not None else plan_paths_from(house.grid, start, goals)
+        return tuple(r.length_m for r in results)
     return tuple(plan_route(house, from_node, n).cost_m for n in to_nodes)
