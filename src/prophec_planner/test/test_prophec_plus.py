@@ -20,10 +20,10 @@ from prophec_planner.baselines import GreedyPlanner
 from prophec_planner.decision import SearchState
 from prophec_planner.factory import make_planner
 from prophec_planner.planner import CompletionBuilder, CompletionView
-from prophec_planner.priors import PriorKind, make_prior, prior_for_method
+from prophec_planner.methods import METHODS, PlannerFamily, prior_for_method
+from prophec_planner.priors import PriorKind, make_prior
 from prophec_planner.prophec_plus import (
     MAX_SEQUENCES,
-    PROPHEC_PLUS_METHODS,
     Aggregate,
     Metric,
     Objective,
@@ -159,7 +159,8 @@ def test_expected_travel_checks_the_near_leaf_first_where_greedy_goes_far() -> N
 
 
 def test_plus_methods_are_planners_everywhere() -> None:
-    assert {Method.PROPHEC_PLUS_SM, Method.PROPHEC_PLUS_DOMAIN} <= PROPHEC_PLUS_METHODS
+    plus = {m for m, spec in METHODS.items() if spec.planner is PlannerFamily.PROPHEC_PLUS}
+    assert plus == {Method.PROPHEC_PLUS_SM, Method.PROPHEC_PLUS_GLOVE, Method.PROPHEC_PLUS_MINILM, Method.PROPHEC_PLUS_DOMAIN}
     assert prior_for_method(Method.PROPHEC_PLUS_DOMAIN) is PriorKind.DOMAIN
     assert prior_for_method(Method.PROPHEC_PLUS_SM) is PriorKind.SPACY_SM
     house = generate_house(4)
