@@ -37,6 +37,9 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("src/prophec_planner/test/test_priors.py", "inline-code"): (
         "test only: runs test-authored code in a fresh interpreter (lazy model loading)"
     ),
+    ("src/prophec_sim/test/test_dsg_bridge.py", "inline-code"): (
+        "test only: runs test-authored code in a fresh interpreter (the Spark-DSG modules import no rclpy)"
+    ),
 }
 
 BANNED_MODULES = frozenset({"pickle", "cPickle", "_pickle", "cloudpickle", "dill", "marshal", "shelve", "jsonpickle"})

@@ -39,7 +39,8 @@ ROSDEP_KEYS: dict[str, str | None] = {
 }
 #: ROS packages imported as Python modules (declared under their own names).
 ROS_PACKAGES = {"rclpy", "std_msgs", "geometry_msgs", "nav_msgs", "visualization_msgs", "rcl_interfaces",
-                "lifecycle_msgs", "rosgraph_msgs", "builtin_interfaces", "ament_index_python"}
+                "lifecycle_msgs", "rosgraph_msgs", "builtin_interfaces", "ament_index_python", "launch",
+                "launch_ros"}
 #: Keys named like rosdep pip keys that rosdistro does define.
 KNOWN_PIP_KEYS = {"python3-rosbags-pip"}
 README_SECTION = "### Full ROS 2 install"

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from prophec_msgs_py.dataset import list_houses
+from prophec_msgs_py.dataset import Split, list_houses
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_planner.embeddings import ContextMode
@@ -44,8 +44,6 @@ LOG = logging.getLogger(__name__)
 
 #: The tuning split: data-set houses 0..499 (500..699 are the test split, never tuned on).
 TUNING_HOUSES = range(0, 500)
-#: Where the shared data set lives on the development machines.
-DEFAULT_DATASET_DIR = Path("/work/shared/data/houses")
 DEFAULT_PROBLEMS = 80
 DEFAULT_SEED = 12
 MODEL = "minilm"
@@ -57,6 +55,8 @@ BOOTSTRAP_SEED = 0
 @dataclass(frozen=True)
 class TuningHouses(HouseSource):
     """A data-set folder restricted to the tuning split's house numbers."""
+
+    split: Split = Split.TUNING
 
     def refs(self) -> tuple[str, ...]:
         if self.dataset_dir is None:
@@ -149,7 +149,7 @@ def report(episodes: Sequence[Episode]) -> tuple[str, ContextMode]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--dataset", type=Path, default=DEFAULT_DATASET_DIR, help="data-set folder (house_NNNN.json)")
+    parser.add_argument("--dataset", type=Path, required=True, help="data-set folder (house_NNNN.json)")
     parser.add_argument("--problems", type=int, default=DEFAULT_PROBLEMS, help="problems (each run in both scenarios)")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="master seed of the problems and planner seeds")
     parser.add_argument("--also", default="", help="comma-separated other language models to run for comparison")

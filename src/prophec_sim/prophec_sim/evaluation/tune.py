@@ -108,7 +108,7 @@ def _episode(spec: ProblemSpec, scenario: str, method: str, values: Values) -> t
     chosen = dict(values)
     config = replace(_WORKER["base"], seed=spec.seed, **{k: chosen[k] for k in PLANNER_KEYS})
     geometry = HallucinationGeometry(**{k: chosen[k] for k in HALLUCINATION_KEYS})
-    planner = make_planner(method, config, _WORKER["link_model"], geometry)
+    planner = make_planner(method, config, _WORKER["link_model"], geometry=geometry)
     result = run_episode(
         house, Problem(spec.start_room, spec.target, Scenario(scenario)), Method(method), config,
         planner=planner, paths=memo,
