@@ -95,17 +95,8 @@ from prophec_sim.evaluation.tasks import init_worker, run_batch, run_task
 LOG = logging.getLogger(__name__)
 
 
-#: The paper's methods, in table order.
-DEFAULT_METHODS: tuple[Method, ...] = (
-    Method.RANDOM,
-    Method.GREEDY_DOMAIN,
-    Method.GREEDY_LANG_SM,
-    Method.GREEDY_LANG_GLOVE,
-    Method.GREEDY_LANG_MINILM,
-    Method.PROPHEC_SM,
-    Method.PROPHEC_GLOVE,
-    Method.PROPHEC_MINILM,
-)
+#: Every method: the baselines, PROPHE-C and PROPHE-C+ on each prior (the method table's order).
+DEFAULT_METHODS: tuple[Method, ...] = tuple(Method)
 
 
 DEFAULT_SCENARIOS: tuple[Scenario, ...] = (Scenario.FULLY_KNOWN, Scenario.PARTIALLY_OBSERVED)
