@@ -1,4 +1,4 @@
-"""PROPHE-C+ ablation on the TUNING split only (data-set houses 0..499): which fix gives how much.
+"""PROPHE-C+ ablation on the tuning split (data-set houses 0..499): which fix gives how much.
 
 Each problem (house, start room, target not visible at the start, planner seed) is drawn from
 ``SeedSequence([seed, i])`` among houses 0..499; every variant and baseline runs on the same
@@ -12,7 +12,8 @@ chosen score and with the greedy continuation on the graph metric).
 
 Prints (and with ``--out`` writes) a Markdown table per prior and scenario: mean A* metres with 95%
 bootstrap intervals, the paired difference to the paper's PROPHE-C and to greedy, leaf steps, and
-median decision time. The test split (houses 500..699) is never read here.
+median decision time. The test split (houses 500..699) is read only with ``--split test``, which
+runs the baselines and the chosen rule and nothing else (the final report; nothing is selected there).
 
 Run: ``python -m prophec_sim.evaluation.plus_ablation --problems 150 [--priors domain,spacy_sm]``.
 """
@@ -58,8 +59,13 @@ LOG = logging.getLogger(__name__)
 
 EXPECTED = Objective.EXPECTED_TRAVEL
 
-#: The tuning split: data-set houses 0 .. TUNING_HOUSES - 1 (500..699 are the test split).
+#: The tuning split: data-set houses 0 .. TUNING_HOUSES - 1; the test split: TUNING_HOUSES .. TEST_END - 1.
 TUNING_HOUSES = 500
+TEST_END = 700
+#: Houses [first, end) of each split.
+SPLITS = {"tuning": (0, TUNING_HOUSES), "test": (TUNING_HOUSES, TEST_END)}
+#: What runs on the test split: the baselines and the chosen rule only (nothing is selected there).
+TEST_VARIANTS = ("greedy", "prophec (paper)", "+exact = PROPHE-C+")
 DEFAULT_DATASET_DIR = Path("/work/shared/data/houses")
 DEFAULT_PROBLEMS = 150
 DEFAULT_SEED = 14
@@ -93,21 +99,22 @@ PAPER, GREEDY = "prophec (paper)", "greedy"
 @dataclass(frozen=True)
 class TuningProblem:
     index: int
-    house: int  # data-set index, < TUNING_HOUSES
+    house: int  # data-set index, inside the split's range
     start_room: str
     target: str
     seed: int
 
 
-def tuning_problems(dataset_dir: Path, count: int, seed: int) -> list[TuningProblem]:
-    """Problem i from ``SeedSequence([seed, i])``, houses drawn among the tuning split only."""
+def tuning_problems(dataset_dir: Path, count: int, seed: int, split: str = "tuning") -> list[TuningProblem]:
+    """Problem i from ``SeedSequence([seed, i])``, houses drawn among the split's houses only."""
+    first_house, end_house = SPLITS[split]
     problems = []
     for index in range(count):
         draw_stream, seed_stream = np.random.SeedSequence([seed, index]).spawn(2)
         rng = np.random.default_rng(draw_stream)
         planner_seed = int(seed_stream.generate_state(1, np.uint64)[0] >> np.uint64(1))
         for _ in range(MAX_DRAWS):
-            number = int(rng.integers(TUNING_HOUSES))
+            number = first_house + int(rng.integers(end_house - first_house))
             house = load_dataset_house(dataset_dir, number)
             rooms = house.rooms()
             start = rooms[int(rng.integers(len(rooms)))]
@@ -146,16 +153,18 @@ def _init(dataset_dir: Path) -> None:
     logging.getLogger("prophec_planner").setLevel(logging.ERROR)
 
 
-def _run(task: tuple[str, str, TuningProblem]) -> tuple[str, str, int, dict[str, tuple[float, int, float, bool]]]:
-    """All variants on one (prior, scenario, problem): variant -> (A* m, leaf steps, median ms, found)."""
-    prior_name, scenario, problem = task
+def _run(
+    task: tuple[str, str, TuningProblem, tuple[str, ...]],
+) -> tuple[str, str, int, dict[str, tuple[float, int, float, bool]]]:
+    """The variants on one (prior, scenario, problem): variant -> (A* m, leaf steps, median ms, found)."""
+    prior_name, scenario, problem, variants = task
     house = _HOUSES.get(problem.house)
     if house is None:
         _HOUSES.clear()
         house = _HOUSES[problem.house] = load_dataset_house(_DATASET, problem.house)
     config = PlannerConfig(seed=problem.seed)
     out = {}
-    for variant in VARIANTS:
+    for variant in variants:
         planner = _planner(variant, prior_name, config)
         result = run_episode(house, Problem(problem.start_room, problem.target, Scenario(scenario)), planner.method,
                              config, planner=planner)
@@ -165,17 +174,18 @@ def _run(task: tuple[str, str, TuningProblem]) -> tuple[str, str, int, dict[str,
     return prior_name, scenario, problem.index, out
 
 
-def _table(prior_name: str, scenario: str, rows: dict[int, dict[str, tuple[float, int, float, bool]]]) -> str:
+def _table(prior_name: str, scenario: str, rows: dict[int, dict[str, tuple[float, int, float, bool]]],
+           variants: tuple[str, ...], split: str) -> str:
     rng = np.random.default_rng(BOOTSTRAP_SEED)
     indices = sorted(rows)
     lines = [
-        f"#### prior {prior_name}, {scenario} ({len(indices)} tuning problems)",
+        f"#### prior {prior_name}, {scenario} ({len(indices)} {split} problems)",
         "",
         "| variant | found % | A* m | vs paper PROPHE-C (paired) | vs greedy (paired) | leaf steps | decision ms median |",
         "|---|---|---|---|---|---|---|",
     ]
-    metres = {v: np.array([rows[i][v][0] for i in indices]) for v in VARIANTS}
-    for variant in VARIANTS:
+    metres = {v: np.array([rows[i][v][0] for i in indices]) for v in variants}
+    for variant in variants:
         found = np.array([rows[i][variant][3] for i in indices], dtype=float)
         steps = np.array([rows[i][variant][1] for i in indices], dtype=float)
         ms = np.array([rows[i][variant][2] for i in indices])
@@ -195,6 +205,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--priors", default="domain,spacy_sm", help=f"comma list of {sorted(PRIOR_METHODS)}")
     parser.add_argument("--scenarios", default=",".join(s.value for s in Scenario))
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--split", choices=sorted(SPLITS), default="tuning",
+                        help="tuning (every variant) or test (greedy, paper, PROPHE-C+ only: the final report)")
     parser.add_argument("--out", type=Path, default=None, help="write the Markdown tables here")
     args = parser.parse_args(argv)
     priors = [p.strip() for p in args.priors.split(",") if p.strip()]
@@ -203,16 +215,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"unknown priors {unknown}, or --problems / --workers below 1")
     scenarios = [Scenario(s.strip()).value for s in args.scenarios.split(",") if s.strip()]
     started = time.perf_counter()
-    problems = tuning_problems(args.dataset, args.problems, args.seed)
-    tasks = [(p, s, problem) for p in priors for s in scenarios for problem in problems]
+    problems = tuning_problems(args.dataset, args.problems, args.seed, args.split)
+    variants = tuple(VARIANTS) if args.split == "tuning" else TEST_VARIANTS
+    tasks = [(p, s, problem, variants) for p in priors for s in scenarios for problem in problems]
     results: dict[tuple[str, str], dict[int, dict[str, tuple[float, int, float, bool]]]] = {}
     with multiprocessing.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(args.dataset,)) as pool:
         for done, (prior_name, scenario, index, out) in enumerate(pool.imap_unordered(_run, tasks), start=1):
             results.setdefault((prior_name, scenario), {})[index] = out
             if done % 50 == 0:
                 print(f"{done}/{len(tasks)} problem runs, {time.perf_counter() - started:.0f} s", file=sys.stderr)
-    text = "".join(_table(p, s, results[(p, s)]) + "\n" for p in priors for s in scenarios)
-    text += f"({len(tasks)} problem runs x {len(VARIANTS)} variants in {time.perf_counter() - started:.0f} s, seed {args.seed})\n"
+    text = "".join(_table(p, s, results[(p, s)], variants, args.split) + "\n" for p in priors for s in scenarios)
+    text += f"({len(tasks)} problem runs x {len(variants)} variants in {time.perf_counter() - started:.0f} s, seed {args.seed})\n"
     print(text)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
