@@ -26,6 +26,8 @@ data-set directory; anything else raises ``DatasetPathError``. Every malformed i
 
 from __future__ import annotations
 
+import os
+
 import json
 import logging
 import math
@@ -93,6 +95,18 @@ def _inside(root: Path, candidate: Path, what: str) -> Path:
     if not resolved.is_relative_to(root):
         raise DatasetPathError(f"{what} {candidate} resolves to {resolved}, outside the data-set directory {root}")
     return resolved
+
+
+#: Environment variable naming the data-set directory where a command is given none.
+DATASET_ENV = "PROPHEC_DATASET"
+#: The data set's place relative to a checkout (the shared folder beside it, as CI lays it out).
+CHECKOUT_DATASET_DIR = Path("..") / "shared" / "data" / "houses"
+
+
+def default_dataset_dir() -> Path:
+    """Where commands look for the data set when not told: ``$PROPHEC_DATASET``, else
+    ``../shared/data/houses`` relative to the working directory (the checkout's root)."""
+    return Path(os.environ.get(DATASET_ENV, CHECKOUT_DATASET_DIR))
 
 
 def list_houses(dataset_dir: str | Path) -> list[Path]:

@@ -17,14 +17,13 @@ import sys
 from collections.abc import Sequence
 from typing import Any, Protocol, TextIO
 
+from prophec_msgs_py.dataset import DATASET_ENV
 from prophec_msgs_py.house import House
 from prophec_msgs_py.scene_graph import Node, NodeClass, Point, Relation, SceneGraph, summarize
 
 #: Exit code for bad input (argparse uses the same one for bad options).
 EXIT_BAD_INPUT = 2
 
-#: Environment variable naming the data-set directory when ``--dataset`` is not given.
-DATASET_ENV = "PROPHEC_DATASET"
 
 #: Decimal places of metre values in the text report (0.01 m = half a data-set pixel).
 METRE_DECIMALS = 2

@@ -33,6 +33,7 @@ from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_msgs_py.dataset import default_dataset_dir
 from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
 from prophec_planner.methods import PlannerFamily, methods_with_prior
 from prophec_planner.planner import ProphecPlanner
@@ -42,7 +43,7 @@ from prophec_planner.prophec_plus import ProphecPlusPlanner
 LOG = logging.getLogger(__name__)
 
 #: Where the shared data set lives on the development machines.
-DEFAULT_DATASET_DIR = Path("/work/shared/data/houses")
+DEFAULT_DATASET_DIR = default_dataset_dir()
 #: Distance between neighbouring room centres of a synthetic building (metres; data set: ~6.8 m).
 SYNTHETIC_ROOM_SPACING_M = 6.5
 #: Furniture of a synthetic room lies within this distance of the room centre (metres).

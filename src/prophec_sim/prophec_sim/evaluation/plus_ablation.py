@@ -35,6 +35,7 @@ from prophec_msgs_py.dataset import load_dataset_house
 from prophec_msgs_py.house import House
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_msgs_py.dataset import default_dataset_dir
 from prophec_planner.baselines import GreedyPlanner
 from prophec_planner.decision import SearchPlanner
 from prophec_planner.planner import ProphecPlanner
@@ -66,7 +67,7 @@ TEST_END = 700
 SPLITS = {"tuning": (0, TUNING_HOUSES), "test": (TUNING_HOUSES, TEST_END)}
 #: What runs on the test split: the baselines and the chosen rule only (nothing is selected there).
 TEST_VARIANTS = ("greedy", "prophec (paper)", "+exact = PROPHE-C+")
-DEFAULT_DATASET_DIR = Path("/work/shared/data/houses")
+DEFAULT_DATASET_DIR = default_dataset_dir()
 DEFAULT_PROBLEMS = 150
 DEFAULT_SEED = 14
 #: Draws per problem before giving up (a target unreachable from the start room is drawn again).

@@ -2,7 +2,7 @@
 
 Usage: ``python -m prophec_sim.world.navigation_benchmark [--dataset DIR] [--house N] [--pairs 50]``.
 
-The grid is a data-set floor plan (default ``/work/shared/data/houses`` or ``$PROPHEC_DATASET`` when
+The grid is a data-set floor plan (default ``$PROPHEC_DATASET``, else ``../shared/data/houses``, when
 present), else a synthetic rooms-and-doors grid built from a fixed seed. Start/goal pairs are drawn
 with a fixed seed from the largest 4-connected free region (so every pair is reachable), plus one
 "corner to corner" pair (the free cells nearest to the grid's two opposite corners). For each back end
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -23,10 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.dataset import default_dataset_dir
 from prophec_sim.world.navigation import BACKENDS, DEFAULT_BACKEND, plan_path, plan_paths_from, path_violations
 
-#: The shared data-set location used when neither --dataset nor $PROPHEC_DATASET is given.
-DEFAULT_DATASET_DIR = Path("/work/shared/data/houses")
+#: Where the data set is looked for when --dataset is not given ($PROPHEC_DATASET, else beside the checkout).
+DEFAULT_DATASET_DIR = default_dataset_dir()
 GRID_SIZE_CELLS = 800
 SYNTHETIC_RESOLUTION_M = 0.02
 SYNTHETIC_ROOM_CELLS = 100  # synthetic rooms are 100 x 100 cells (2 m at 0.02 m/cell)
@@ -166,7 +166,7 @@ def run(grid: OccupancyGrid, pairs: int, seed: int, backends: tuple[str, ...]) -
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--dataset", type=Path, default=Path(os.environ.get("PROPHEC_DATASET", DEFAULT_DATASET_DIR)),
+    parser.add_argument("--dataset", type=Path, default=DEFAULT_DATASET_DIR,
                         help="data-set folder (house_NNNN.json/png); a synthetic grid is used when absent")
     parser.add_argument("--house", type=int, default=0, help="data-set house number")
     parser.add_argument("--synthetic", action="store_true", help="use the synthetic grid even if the data set exists")
