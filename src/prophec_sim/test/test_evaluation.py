@@ -289,3 +289,42 @@ def test_via_ros_matches_the_pure_python_runner(tmp_path: Path) -> None:
     mismatches = via_ros.verify_via_ros(specs, opts, rows, tmp_path / "ros_logs")
     assert len(mismatches) == 1, mismatches
     assert "random" in mismatches[0] and "nowhere0" in mismatches[0]
+
+
+def test_ctrl_c_stops_a_pooled_run_and_the_rerun_resumes(tmp_path: Path) -> None:
+    # A real SIGINT to a two-worker run (the workers ignore it; the parent stops them): exit 130, then
+    # the rerun skips the rows already written. A worker interrupted mid-task used to hang the exit.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "eval"
+    args = [sys.executable, "-m", "prophec_sim.evaluation.cli", "--out", str(out), "--problems", "6",
+            "--floor-problems", "0", "--methods", "random,greedy_domain", "--house-pool", "40", "--workers", "2",
+            "--seed", "5", "--no-progress", "--bootstrap-resamples", "100"]
+    # its own process group, signalled as a whole: what Ctrl-C in a terminal does
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180.0  # a hang guard, not a speed target
+        while time.monotonic() < deadline and proc.poll() is None:
+            csv_path = out / results.EPISODES_CSV
+            if csv_path.exists() and len(csv_path.read_text(encoding="utf-8").splitlines()) >= 2:
+                break
+            time.sleep(0.2)
+        if proc.poll() is not None:
+            pytest.skip("the run finished before it could be interrupted")
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err.decode()
+    assert b"run again to resume" in err
+    written = len(read_csv(out / results.EPISODES_CSV))
+    assert 1 <= written < 6 * 2 * 2
+    resumed = harness.run_evaluation(options(out, problems=6, methods=(Method.RANDOM, Method.GREEDY_DOMAIN),
+                                             bootstrap_resamples=100, workers=2))
+    assert resumed.skipped == written and resumed.ran == 6 * 2 * 2 - written and not resumed.errors

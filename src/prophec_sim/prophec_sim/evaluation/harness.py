@@ -301,7 +301,11 @@ def _execute(
                         if nxt is not None:
                             pending[pool.submit(run_batch, nxt)] = nxt
             except BaseException:
+                # Interrupted (Ctrl-C): drop the queued batches and stop the running ones now; the
+                # rows written so far are complete and a rerun resumes after them.
                 pool.shutdown(wait=False, cancel_futures=True)
+                for worker in multiprocessing.active_children():
+                    worker.terminate()
                 raise
     finally:
         bar.close()

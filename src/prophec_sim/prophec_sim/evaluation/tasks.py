@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import math
 import multiprocessing
+import signal
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -128,6 +129,9 @@ def init_worker(
 
     if multiprocessing.parent_process() is not None:  # a pool worker: its logging is unconfigured
         logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
+        # Ctrl-C reaches the whole process group: the parent alone handles it (it stops the workers);
+        # a worker interrupted mid-task left the pool's exit hanging.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     link_model = source.link_model()
     priors: dict[str, Any] = {}
     for method in methods:
