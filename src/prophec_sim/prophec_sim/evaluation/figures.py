@@ -48,7 +48,7 @@ def plot_figures(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], out_
         written.append(path)
 
         fig, ax = plt.subplots(figsize=(6.4, 4.8))
-        colours = plt.get_cmap("tab10")
+        colours = plt.get_cmap("tab20")  # up to 20 distinct methods (tab10 repeats its last colour)
         for i, (method, subset) in enumerate(cell.items()):
             x = np.array([float(r["leaf_steps"]) for r in subset])
             y = np.array([float(r["astar_m"]) for r in subset])
