@@ -41,6 +41,7 @@ from prophec_msgs_py.scene_graph import Point, SceneGraph
 from prophec_msgs_py.topics import (
     CANCEL_REQUEST,
     EPISODE_HISTORY_DEPTH,
+    EPISODE_STATUS,
     MAP_FRAME_ID,
     SCENE_GRAPH,
     SNAPSHOT_REQUEST,
@@ -306,6 +307,27 @@ class CancelWatch:
         self._node.get_logger().info(f"episode {request.episode_id}: {request.summary()}")
         if self._on_cancel is not None:
             self._on_cancel(request)
+
+
+class EpisodeEnds:
+    """Subscribes to ``episode_status`` and remembers which episodes ended (bounded).
+
+    Why: the planner owns the episode state; the sim and executor need it only to tell a new request
+    that preempts a running episode (the robot starts where it is) from one after an ended episode.
+    """
+
+    def __init__(self, node: Node, reporter: ErrorReporter) -> None:
+        self._reporter = reporter
+        self._ids: deque[str] = deque(maxlen=MAX_CANCELLED_EPISODES)
+        make_subscription(node, EPISODE_STATUS, self._on_message)
+
+    def ended(self, episode_id: str) -> bool:
+        return episode_id in self._ids
+
+    def _on_message(self, msg: String) -> None:
+        status = self._reporter.decode(EPISODE_STATUS.name, msg.data, messages.EpisodeStatus)
+        if status is not None and status.state.terminal and status.episode_id not in self._ids:
+            self._ids.append(status.episode_id)
 
 
 # -- map, pose and path conversions ---------------------------------------------------------------------

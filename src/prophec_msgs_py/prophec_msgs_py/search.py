@@ -39,17 +39,21 @@ class Scenario(str, Enum):
 
 
 class EpisodeState(str, Enum):
-    """Episode status state machine: requested -> searching -> found | exhausted | failed."""
+    """Episode status state machine: requested -> searching -> found | exhausted | failed | preempted.
+
+    ``preempted``: a request with another id arrived while this episode ran; the reason names it.
+    """
 
     REQUESTED = "requested"
     SEARCHING = "searching"
     FOUND = "found"
     EXHAUSTED = "exhausted"
     FAILED = "failed"
+    PREEMPTED = "preempted"
 
     @property
     def terminal(self) -> bool:
-        return self in (EpisodeState.FOUND, EpisodeState.EXHAUSTED, EpisodeState.FAILED)
+        return self in (EpisodeState.FOUND, EpisodeState.EXHAUSTED, EpisodeState.FAILED, EpisodeState.PREEMPTED)
 
 
 #: Upper bounds of the planner parameters: a request is outside data, and planning cost grows

@@ -9,6 +9,10 @@ Per decision ``k`` (mirrors ``prophec_sim.episode.runner.run_episode``):
   start room at first); once the graph contains the update named by observation k-1's
   ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;
   publish ``LeafGoal`` + ``goal_pose`` + belief markers and status SEARCHING.
+Requests: an id runs once (``prophec_msgs_py.episode_ids``): a repeat of an earlier id is reported and
+ignored, the same id with other contents is rejected with the fields that differ. A new id while an
+episode runs preempts it: the old episode ends PREEMPTED, naming the new id.
+
 Terminal states: FOUND (an observation found the target), EXHAUSTED (``NoCandidateLeaves``; an
 unreachable goal is only marked tried, as in the runner), FAILED (a ``CancelRequest``; ``max_decisions`` reached; the
 scene-graph history changed under the episode, e.g. a sim restarted with other house parameters;
@@ -30,6 +34,7 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.ros_adapter import (
@@ -148,6 +153,7 @@ class PlannerNode(Node):
         make_subscription(self, topics.OBSERVATION, self._on_observation)
         self.cancels = CancelWatch(self, self.errors)
         self.request: messages.SearchRequest | None = None
+        self.ledger = RequestLedger()
         self.planner = None
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[tuple[messages.Observation, str]] = Backlog()
@@ -171,13 +177,24 @@ class PlannerNode(Node):
 
     def _on_request(self, msg: String) -> None:
         request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
-        if request is None or (self.request is not None and request.episode_id == self.request.episode_id):
+        if request is None:
+            return
+        verdict, why = self.ledger.classify(request)
+        if verdict is Verdict.CURRENT:
+            return  # the latched request again
+        if verdict is not Verdict.NEW:
+            self.get_logger().warning(why)
+            self.errors.report(topics.SEARCH_REQUEST.name, why, msg.data)
             return
         try:
             planner = make_planner(request.method, request.planner, self.link_model)
         except Exception as exc:  # noqa: BLE001 (a request the factory refuses must not stop the node)
             self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {_describe(exc)}", msg.data)
             return
+        if self.request is not None and self.final is None:
+            self.get_logger().warning(f"episode {self.request.episode_id} preempted by request {request.episode_id}")
+            self._status(EpisodeState.PREEMPTED, f"preempted by request {request.episode_id!r}")
+        self.ledger.accept(request)
         self.request, self.planner = request, planner
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final = {}, {}, None

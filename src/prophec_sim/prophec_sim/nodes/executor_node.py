@@ -12,7 +12,9 @@ update carrying the previous check). Goals that cannot be judged yet (request, m
 received) wait at most ``goal_wait_s``; inconsistent goals are reported on /prophec/errors.
 A restarted executor re-executes the latched goal when it has no observation yet (the sim answers a
 repeated arrival idempotently). A ``CancelRequest`` stops the drive where it is and drops the
-episode's goals.
+episode's goals. A request with a new id while an episode runs (it is preempted) drops the old
+episode's drive and goals; without a start room the new episode's first drive starts where the robot
+stopped. An id runs once (``prophec_msgs_py.episode_ids``).
 
 Lossy links and restarts: an arrival that no observation answers within ``arrival_resend_s`` is
 re-sent (the lost one may be the arrival or the observation; the sim answers a repeat with the
@@ -33,12 +35,14 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
     clock_s,
     Backlog,
     CancelWatch,
     DEFAULT_SNAPSHOT_WAIT_S,
+    EpisodeEnds,
     ErrorReporter,
     GraphTracker,
     declare_config,
@@ -131,6 +135,10 @@ class ExecutorNode(Node):
         make_subscription(self, topics.OBSERVATION, self._on_observation)
         make_subscription(self, topics.LEAF_GOAL, self._on_goal)
         self.cancels = CancelWatch(self, self.errors, self._on_cancel)
+        self.ends = EpisodeEnds(self, self.errors)
+        self.ledger = RequestLedger()
+        #: Where a preempting episode's first drive starts (None = its start room's stand point).
+        self.start_point: Point | None = None
         self.grid: OccupancyGrid | None = None
         self.request: messages.SearchRequest | None = None
         self.observations: dict[int, messages.Observation] = {}
@@ -163,16 +171,43 @@ class ExecutorNode(Node):
 
     def _on_request(self, msg: String) -> None:
         request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
-        if request is None or (self.request is not None and request.episode_id == self.request.episode_id):
+        if request is None:
             return
+        verdict, why = self.ledger.classify(request)
+        if verdict is not Verdict.NEW:
+            if why:  # the planner reports repeats and conflicts on /prophec/errors; the executor only logs them
+                self.get_logger().warning(why)
+            return
+        self.start_point = self._preempted_at(request)
+        self.ledger.accept(request)
         self.request = request
         self.tracker.reset(request.episode_id)
         self.observations = {}
         self.arrived = {}
         self.sent = {}
         self.drive = None
+        self.pending = [p for p in self.pending if p.goal.episode_id == request.episode_id]
         for observation in self.early_observations.take(lambda item: True):
             self._keep(observation)
+
+    def _preempted_at(self, request: messages.SearchRequest) -> Point | None:
+        """Where the robot is when ``request`` (without a start room) preempts a running episode: the
+        point a stopped drive reached, else the stand point of the last reached container; None when no
+        episode runs (the new episode starts at its start room, as the episode runner does)."""
+        old = self.request
+        if old is None or request.start_room or self.ends.ended(old.episode_id) or self.cancels.cancelled(
+                old.episode_id) is not None:
+            return None
+        if self.drive is not None:
+            here, _ = self._pose_on(self.drive)
+            self.get_logger().warning(f"episode {old.episode_id} preempted by {request.episode_id}: stopping at "
+                                      f"({here[0]:.2f}, {here[1]:.2f}) during decision {self.drive.goal.decision_index}")
+            return here
+        graph = self.tracker.graph
+        reached = [o.node_reached for _, o in sorted(self.observations.items()) if o.reached]
+        if graph is None or not reached or reached[-1] not in graph:
+            return None
+        return graph.node(reached[-1]).stand_point
 
     def _on_observation(self, msg: String) -> None:
         observation = self.errors.decode(topics.OBSERVATION.name, msg.data, messages.Observation)
@@ -305,6 +340,8 @@ class ExecutorNode(Node):
         try:
             robot_node = self._robot_node()
             start = graph.node(robot_node).stand_point
+            if goal.decision_index == 0 and self.start_point is not None:
+                start = self.start_point  # a preempting episode starts where the robot stopped
         except ValueError as exc:
             self._arrive(goal, reached=False, length_m=0.0, reason=f"robot position unknown: {exc}")
             return
@@ -337,12 +374,22 @@ class ExecutorNode(Node):
             self.drive = None
             self._arrive(drive.goal, reached=True, length_m=drive.length_m, reason="")
             return
-        i = int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1
+        here, yaw = self._pose_on(drive, travelled)
+        self.pose_pub.publish(pose_stamped(here, yaw, stamp))
+
+    def _pose_on(self, drive: _Drive, travelled: float | None = None) -> tuple[Point, float]:
+        """Position and heading ``travelled`` metres along the drive's path (default: now)."""
+        if travelled is None:
+            travelled = drive.cumulative_m[-1] if self.config.speed_mps == 0.0 else (
+                (clock_s(self) - drive.started_s) * self.config.speed_mps)
+        travelled = min(float(travelled), float(drive.cumulative_m[-1]))
+        if len(drive.points) < 2:
+            return drive.points[-1], 0.0
+        i = min(int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1, len(drive.points) - 2)
         a, b = drive.points[i], drive.points[i + 1]
         span = drive.cumulative_m[i + 1] - drive.cumulative_m[i]
         share = (travelled - drive.cumulative_m[i]) / span if span > 0 else 1.0
-        here = (a[0] + share * (b[0] - a[0]), a[1] + share * (b[1] - a[1]))
-        self.pose_pub.publish(pose_stamped(here, yaw_between(a, b), stamp))
+        return (a[0] + share * (b[0] - a[0]), a[1] + share * (b[1] - a[1])), yaw_between(a, b)
 
     def _arrive(self, goal: messages.LeafGoal, reached: bool, length_m: float, reason: str) -> None:
         arrival = messages.Arrival(

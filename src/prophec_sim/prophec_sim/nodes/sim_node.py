@@ -38,10 +38,12 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict
 from prophec_msgs_py.house import House
 from prophec_msgs_py.ros_adapter import (
     Backlog,
     CancelWatch,
+    EpisodeEnds,
     ErrorReporter,
     NodeConfigError,
     declare_config,
@@ -131,6 +133,8 @@ class SimNode(Node):
         make_subscription(self, topics.ARRIVAL, self._on_arrival)
         make_subscription(self, topics.SNAPSHOT_REQUEST, self._on_snapshot_request)
         self.cancels = CancelWatch(self, self.errors)
+        self.ends = EpisodeEnds(self, self.errors)
+        self.ledger = RequestLedger()
         self.episode: _Episode | None = None
         #: Arrivals received before their episode's request (a restarted sim's latched history).
         self.early_arrivals: Backlog[tuple[messages.Arrival, str]] = Backlog()
@@ -147,8 +151,11 @@ class SimNode(Node):
         request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
         if request is None:
             return
-        if self.episode is not None and request.episode_id == self.episode.request.episode_id:
-            return  # the latched request again (e.g. a re-publishing user): nothing new
+        verdict, why = self.ledger.classify(request)
+        if verdict is not Verdict.NEW:
+            if why:  # the planner reports repeats and conflicts on /prophec/errors; the sim only logs them
+                self.get_logger().warning(why)
+            return
         if self.config.scenario and request.scenario.value != self.config.scenario:
             self.errors.report(
                 topics.SEARCH_REQUEST.name,
@@ -157,7 +164,7 @@ class SimNode(Node):
                 msg.data,
             )
             return
-        start_room = request.start_room or self.config.start_room or self.house.rooms()[0]
+        start_room = request.start_room or self._robot_room() or self.config.start_room or self.house.rooms()[0]
         if start_room not in self.house.rooms():
             self.errors.report(
                 topics.SEARCH_REQUEST.name,
@@ -170,6 +177,7 @@ class SimNode(Node):
         except (WorldError, ValueError) as exc:
             self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {exc}", msg.data)
             return
+        self.ledger.accept(request)
         self.episode = _Episode(request, world, start_room, seq=0)
         self._publish_snapshot("episode start")
         self.get_logger().info(
@@ -188,6 +196,17 @@ class SimNode(Node):
             )
         for arrival, text in recorded:
             self._handle_arrival(arrival, text)
+
+    def _robot_room(self) -> str | None:
+        """When a request preempts a running episode: the room of the robot's last reached container (or
+        that episode's start room), so the new episode starts where the robot is. None otherwise."""
+        episode = self.episode
+        if episode is None or self.ends.ended(episode.request.episode_id) or any(
+                o.found for o in episode.observations.values()):
+            return None
+        reached = [o.node_reached for _, o in sorted(episode.observations.items()) if o.reached]
+        room = self.house.graph.room_of(reached[-1]) if reached else None
+        return room or episode.start_room
 
     def _publish_snapshot(self, why: str) -> None:
         """A snapshot of the current version (same seq as the update that made it: seq = graph version)."""

@@ -1,0 +1,139 @@
+"""Requests (issue 17): an id runs once, and a new id preempts the running episode.
+
+Before: a finished id published again ran its episode again from decision 0; the same id with another
+target was silently ignored; a preempted episode's last status stayed ``searching`` forever, a request
+sent just before the newest got no status, and the robot jumped back to a start room.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from ros_harness import Probe, ProcessGroup, configure_ros_environment
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.ros_adapter import make_publisher, string_msg
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+
+SIM = "prophec_sim.nodes.sim_node"
+EXECUTOR = "prophec_sim.nodes.executor_node"
+PLANNER = "prophec_planner.planner_node"
+HOUSE_SEED = 7
+TARGET = "book"
+#: Node start-up + discovery bound (s).
+STARTUP_TIMEOUT_S = 30.0
+#: Bound on one episode at speed 0 (s).
+EPISODE_TIMEOUT_S = 60.0
+#: How long a repeat is given to (wrongly) start something (s).
+REPEAT_WATCH_S = 4.0
+#: Driving speed of the mid-drive test (m/s), and how far the robot must be along its first path
+#: before the new request, so that "where the robot is" differs from the start room (m).
+DRIVE_SPEED_MPS = 1.0
+MIN_DRIVEN_M = 1.0
+#: How close the preempting episode's first path must start to the robot's last pose (m): the
+#: executor's A* snaps the start to its grid cell.
+START_TOLERANCE_M = 0.3
+
+
+@pytest.fixture
+def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
+    configure_ros_environment()
+    group = ProcessGroup(tmp_path / "logs")
+    probe = Probe("probe_requests")
+    try:
+        yield group, probe
+    finally:
+        probe.close()
+        group.close()
+
+
+def _start(group: ProcessGroup, probe: Probe, speed_mps: float = 0.0) -> None:
+    group.start(SIM, "sim", params={"house_seed": HOUSE_SEED})
+    group.start(EXECUTOR, "executor", params={"speed_mps": speed_mps})
+    group.start(PLANNER, "planner")
+    assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+
+
+def _request(episode_id: str, target: str = TARGET, start_room: str | None = "living_room0") -> messages.SearchRequest:
+    return messages.SearchRequest(episode_id=episode_id, target=target, method=Method.GREEDY_DOMAIN,
+                                  scenario=Scenario.PARTIALLY_OBSERVED, start_room=start_room,
+                                  planner=PlannerConfig(seed=3))
+
+
+def _errors(probe: Probe, *words: str) -> list[messages.ErrorReport]:
+    return [r for r in probe.of(topics.ERRORS, messages.ErrorReport) if all(w in r.reason for w in words)]
+
+
+@pytest.mark.ros
+def test_an_id_runs_once_and_a_conflicting_repeat_is_rejected(harness) -> None:
+    group, probe = harness
+    _start(group, probe)
+    for episode_id in ("ids-a", "ids-b"):
+        probe.publish(topics.SEARCH_REQUEST, _request(episode_id))
+        assert probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S) is not None, group.logs()
+    goals_before = len(probe.of(topics.LEAF_GOAL, messages.LeafGoal, "ids-a"))
+    statuses_before = len(probe.of(topics.EPISODE_STATUS, messages.EpisodeStatus, "ids-a"))
+    probe.publish(topics.SEARCH_REQUEST, _request("ids-a"))  # a finished id again
+    assert probe.spin_until(lambda: _errors(probe, "'ids-a'", "already ran"), REPEAT_WATCH_S), group.logs()
+    probe.spin_for(REPEAT_WATCH_S)
+    assert len(probe.of(topics.LEAF_GOAL, messages.LeafGoal, "ids-a")) == goals_before, "the repeat ran again"
+    assert len(probe.of(topics.EPISODE_STATUS, messages.EpisodeStatus, "ids-a")) == statuses_before
+    probe.publish(topics.SEARCH_REQUEST, _request("ids-b", target="laptop"))  # same id, other target
+    rejected = probe.spin_until(lambda: _errors(probe, "'ids-b'", "rejected", "target"), REPEAT_WATCH_S)
+    assert rejected, [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)]
+    assert probe.terminal_status("ids-b").state is not EpisodeState.PREEMPTED
+
+
+@pytest.mark.ros
+def test_back_to_back_requests_preempt_and_every_end_stays_latched(harness) -> None:
+    group, probe = harness
+    _start(group, probe)
+    # Two clients (one writer each, as two prophec_search processes): a writer latches its last request.
+    other_client = make_publisher(probe.node, topics.SEARCH_REQUEST)
+    assert probe.spin_until(lambda: other_client.get_subscription_count() >= 3, STARTUP_TIMEOUT_S)
+    probe.publish(topics.SEARCH_REQUEST, _request("b2b-a"))
+    other_client.publish(string_msg(_request("b2b-b")))
+    first = probe.wait_for_episode("b2b-a", EPISODE_TIMEOUT_S)
+    assert first is not None, group.logs()
+    assert first.state is EpisodeState.PREEMPTED and "b2b-b" in first.reason, first.summary()
+    second = probe.wait_for_episode("b2b-b", EPISODE_TIMEOUT_S)
+    assert second is not None and second.state is EpisodeState.FOUND, group.logs()
+    late = Probe("probe_requests_late")  # a client that starts waiting after both ended
+    try:
+        ended = late.spin_until(lambda: late.terminal_status("b2b-a"), STARTUP_TIMEOUT_S)
+        assert ended is not None and ended.state is EpisodeState.PREEMPTED
+    finally:
+        late.close()
+
+
+def _poses(probe: Probe) -> list[tuple[float, float]]:
+    return [(m.pose.position.x, m.pose.position.y) for m in probe.raw[topics.ROBOT_POSE.name]]
+
+
+@pytest.mark.ros
+def test_a_mid_drive_request_preempts_and_starts_where_the_robot_is(harness) -> None:
+    group, probe = harness
+    _start(group, probe, speed_mps=DRIVE_SPEED_MPS)
+    probe.publish(topics.SEARCH_REQUEST, _request("drive-a"))
+    assert probe.spin_until(lambda: probe.paths(), EPISODE_TIMEOUT_S), group.logs()
+    start = probe.paths()[0][0]
+
+    def driven() -> bool:
+        poses = _poses(probe)
+        return bool(poses) and math.dist(poses[-1], start) > MIN_DRIVEN_M
+
+    assert probe.spin_until(driven, EPISODE_TIMEOUT_S), "the robot did not drive far enough to test"
+    probe.publish(topics.SEARCH_REQUEST, _request("drive-b", start_room=None))
+    preempted = probe.wait_for_episode("drive-a", EPISODE_TIMEOUT_S)
+    assert preempted is not None and preempted.state is EpisodeState.PREEMPTED, group.logs()
+    assert "drive-b" in preempted.reason
+    assert probe.spin_until(lambda: len(probe.paths()) >= 2, EPISODE_TIMEOUT_S), group.logs()
+    new_start = probe.paths()[1][0]
+    assert any(math.dist(new_start, p) < START_TOLERANCE_M for p in _poses(probe)), new_start
+    assert math.dist(new_start, start) > MIN_DRIVEN_M - START_TOLERANCE_M, "jumped back to the start room"
+    probe.publish(topics.CANCEL_REQUEST, messages.CancelRequest(episode_id="drive-b", requester="test"))
+    assert probe.wait_for_episode("drive-b", EPISODE_TIMEOUT_S) is not None
