@@ -97,6 +97,14 @@ class QosSpec:
 LATCHED_HISTORY = QosSpec(EPISODE_HISTORY_DEPTH, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL)
 #: Latched current value.
 LATCHED_LAST = QosSpec(1, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL)
+#: Requests a node's reader queues: requests sent back to back are each seen (and the older one
+#: preempted with a status), not overwritten in a depth-1 queue before the node takes them.
+REQUEST_READER_DEPTH = 16
+#: Episode statuses kept by the planner's writer, so a client that starts waiting on any of the
+#: last episodes (a preempted one included) still learns how it ended.
+STATUS_HISTORY_DEPTH = 100
+#: Latched recent statuses.
+LATCHED_STATUSES = QosSpec(STATUS_HISTORY_DEPTH, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL)
 #: Latched short history of error reports.
 LATCHED_ERRORS = QosSpec(ERROR_HISTORY_DEPTH, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL)
 #: Streaming values (robot pose while driving).
@@ -180,8 +188,13 @@ SNAPSHOT_REQUEST = TopicSpec(
     "receiver with a gap (or waiting for a version) -> sim: answer with a snapshot at the current seq",
 )
 MAP = TopicSpec(_topic("map"), "nav_msgs/msg/OccupancyGrid", LATCHED_LAST, "", "sim -> executor: floor plan")
+MAP_INFO = TopicSpec(
+    _topic("map_info"), STRING, LATCHED_LAST, "MapInfo",
+    "sim -> executor: whose floor plan the map is (sim instance, house, grid digest)",
+)
 SEARCH_REQUEST = TopicSpec(
     _topic("search_request"), STRING, LATCHED_LAST, "SearchRequest", "user -> all: starts an episode",
+    REQUEST_READER_DEPTH,
 )
 LEAF_GOAL = TopicSpec(
     _topic("leaf_goal"), STRING, LATCHED_LAST, "LeafGoal", "planner -> executor: the next container to check",
@@ -202,7 +215,8 @@ CANCEL_REQUEST = TopicSpec(
     "user -> all: stop an episode (the planner ends it as failed, the executor stops, the sim ignores it)",
 )
 EPISODE_STATUS = TopicSpec(
-    _topic("episode_status"), STRING, LATCHED_LAST, "EpisodeStatus", "planner -> user: episode state",
+    _topic("episode_status"), STRING, LATCHED_STATUSES, "EpisodeStatus",
+    "planner -> user: episode state (the last STATUS_HISTORY_DEPTH statuses stay latched)",
 )
 PATH = TopicSpec(_topic("path"), "nav_msgs/msg/Path", LATCHED_LAST, "", "executor: the A* path being driven")
 ROBOT_POSE = TopicSpec(_topic("robot_pose"), "geometry_msgs/msg/PoseStamped", STREAM, "", "executor: robot pose")
@@ -215,7 +229,7 @@ MARKERS_BELIEF = TopicSpec(
 )
 
 ALL_TOPICS: tuple[TopicSpec, ...] = (
-    SCENE_GRAPH, SNAPSHOT_REQUEST, MAP, SEARCH_REQUEST, CANCEL_REQUEST, LEAF_GOAL, GOAL_POSE, ARRIVAL, OBSERVATION,
+    SCENE_GRAPH, SNAPSHOT_REQUEST, MAP, MAP_INFO, SEARCH_REQUEST, CANCEL_REQUEST, LEAF_GOAL, GOAL_POSE, ARRIVAL, OBSERVATION,
     EPISODE_STATUS, PATH, ROBOT_POSE, ERRORS, MARKERS_SCENE_GRAPH, MARKERS_BELIEF,
 )
 

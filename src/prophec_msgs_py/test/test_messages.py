@@ -28,6 +28,7 @@ from prophec_msgs_py.messages import (
     EpisodeStatus,
     ErrorReport,
     LeafGoal,
+    MapInfo,
     Message,
     MessageError,
     Observation,
@@ -96,7 +97,8 @@ def small_house_after_bedroom() -> SceneGraph:
 
 
 GOLDEN: dict[str, Message] = {
-    "scene_graph_update_snapshot": snapshot_of(small_house(), seq=4, house_id="house0007", episode_id="ep-0007-laptop"),
+    "scene_graph_update_snapshot": snapshot_of(small_house(), seq=4, house_id="house0007", episode_id="ep-0007-laptop",
+                                               sim_instance="house0007@4242-18a2b3c4d5e6f708"),
     "scene_graph_update_delta": delta_between(
         small_house(), small_house_after_bedroom(), seq=5, house_id="house0007", episode_id="ep-0007-laptop"
     ),
@@ -117,6 +119,12 @@ GOLDEN: dict[str, Message] = {
     "observation": Observation(
         episode_id="ep-0007-laptop", decision_index=1, node_reached="bedroom0", found=False,
         revealed_node_ids=("bedroom0", "bed0"), path_length_m=6.75, reached=True, reason="", graph_seq=5,
+        sim_instance="house0007@4242-18a2b3c4d5e6f708", house_id="house0007",
+    ),
+    "map_info": MapInfo(
+        sim_instance="house0007@4242-18a2b3c4d5e6f708", house_id="house0007",
+        digest="9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08", width=800, height=800,
+        resolution_m=0.02,
     ),
     "observation_unreached": Observation(
         episode_id="ep-0007-laptop", decision_index=2, node_reached="bed0", found=False, path_length_m=0.0,

@@ -54,6 +54,7 @@ from prophec_msgs_py.messages.types import DecisionLike as DecisionLike
 from prophec_msgs_py.messages.types import EpisodeStatus as EpisodeStatus
 from prophec_msgs_py.messages.types import ErrorReport as ErrorReport
 from prophec_msgs_py.messages.types import LeafGoal as LeafGoal
+from prophec_msgs_py.messages.types import MapInfo as MapInfo
 from prophec_msgs_py.messages.types import Observation as Observation
 from prophec_msgs_py.messages.types import SceneGraphUpdate as SceneGraphUpdate
 from prophec_msgs_py.messages.types import SearchRequest as SearchRequest

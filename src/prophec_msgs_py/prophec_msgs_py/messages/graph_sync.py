@@ -17,15 +17,17 @@ from prophec_msgs_py.scene_graph import (
 logger = logging.getLogger(__name__)
 
 
-def snapshot_of(graph: SceneGraph, seq: int, house_id: str, episode_id: str = "") -> SceneGraphUpdate:
+def snapshot_of(graph: SceneGraph, seq: int, house_id: str, episode_id: str = "",
+                sim_instance: str | None = None) -> SceneGraphUpdate:
     """A snapshot carrying every node and edge of ``graph``."""
     return SceneGraphUpdate(
         kind=UpdateKind.SNAPSHOT, seq=seq, house_id=house_id, episode_id=episode_id,
-        nodes=tuple(graph), edges=graph.edges,
+        nodes=tuple(graph), edges=graph.edges, sim_instance=sim_instance,
     )
 
 
-def delta_between(old: SceneGraph, new: SceneGraph, seq: int, house_id: str, episode_id: str = "") -> SceneGraphUpdate:
+def delta_between(old: SceneGraph, new: SceneGraph, seq: int, house_id: str, episode_id: str = "",
+                  sim_instance: str | None = None) -> SceneGraphUpdate:
     """The delta that turns ``old`` into ``new``: nodes added or changed, edges added.
 
     Deltas cannot remove; a removed node or edge raises ``MessageError`` (send a snapshot instead).
@@ -43,7 +45,8 @@ def delta_between(old: SceneGraph, new: SceneGraph, seq: int, house_id: str, epi
     nodes = tuple(node for node in new if old_nodes.get(node.id) != node)
     edges = tuple(edge for edge in new.edges if edge.key not in old_keys)
     return SceneGraphUpdate(
-        kind=UpdateKind.DELTA, seq=seq, house_id=house_id, episode_id=episode_id, nodes=nodes, edges=edges
+        kind=UpdateKind.DELTA, seq=seq, house_id=house_id, episode_id=episode_id, nodes=nodes, edges=edges,
+        sim_instance=sim_instance,
     )
 
 

@@ -56,6 +56,10 @@ from prophec_msgs_py.search import (
 )
 
 
+#: Characters of a SHA-256 digest in hex (``MapInfo.digest``).
+DIGEST_HEX_CHARS = 64
+
+
 class UpdateKind(str, Enum):
     """A snapshot replaces the receiver's graph; a delta adds/updates nodes and adds edges."""
 
@@ -78,6 +82,8 @@ class SceneGraphUpdate(Message):
     house_id: Id
     episode_id: MaybeId = ""
     frame_id: Id = MAP_FRAME
+    #: The publishing sim process (``prophec_msgs_py.sim_identity``); None = not said (older recordings).
+    sim_instance: Id | None = None
     nodes: Annotated[tuple[Node, ...], Length(0, MAX_NODES, "MAX_NODES")] = ()
     edges: Annotated[tuple[Edge, ...], Length(0, MAX_EDGES, "MAX_EDGES")] = ()
 
@@ -264,6 +270,9 @@ class Observation(Message):
     reached: bool = True
     reason: Text = ""
     graph_seq: Count = 0
+    #: The sim process and house that checked (``prophec_msgs_py.sim_identity``); None = not said.
+    sim_instance: Id | None = None
+    house_id: Id | None = None
 
     def _check(self) -> None:
         if not self.reached:
@@ -305,6 +314,33 @@ class EpisodeStatus(Message):
         where = f" at {self.found_at}" if self.found_at else ""
         why = f" ({self.reason})" if self.reason else ""
         return f"episode={self.episode_id} {self.state.value}{where} after {self.decisions} decisions{why}"
+
+
+@_register("map_info")
+@dataclass(frozen=True, kw_only=True)
+class MapInfo(Message):
+    """The identity of the floor plan a sim publishes on the map topic (latched beside it).
+
+    ``nav_msgs/OccupancyGrid`` carries only a frame id, so this companion names the sim instance,
+    its house and the grid's SHA-256 ``digest`` (``sim_identity.grid_digest``); an executor drives
+    only on a grid whose digest the episode's sim instance announced.
+    """
+
+    sim_instance: Id
+    house_id: Id
+    digest: Annotated[str, Length(DIGEST_HEX_CHARS, DIGEST_HEX_CHARS, "DIGEST_HEX_CHARS")]
+    width: Count
+    height: Count
+    resolution_m: Metres
+    frame_id: Id = MAP_FRAME
+
+    def _check(self) -> None:
+        if any(c not in "0123456789abcdef" for c in self.digest):
+            raise _Fault("must be a lower-case hex SHA-256 digest", ".digest")
+
+    def summary(self) -> str:
+        return (f"map of house {self.house_id} from sim instance {self.sim_instance}: {self.width} x {self.height} "
+                f"cells of {self.resolution_m:g} m, digest {self.digest[:12]}")
 
 
 @_register("error_report")

@@ -1,0 +1,109 @@
+"""Which household_sim instance and house a message comes from, and which floor plan is whose.
+
+Why: anyone can publish on the map and scene-graph topics, and a second sim on the domain answers
+the same requests. Every message a sim sends names its instance (``sim_instance``: a fresh id per
+process) and its house; the floor plan, a ``nav_msgs/OccupancyGrid`` that cannot carry them, gets a
+latched ``MapInfo`` companion naming instance, house and the SHA-256 digest of the grid. A receiver
+binds an episode to the instance of its first scene graph and uses only that instance's map; a
+grid no ``MapInfo`` names, or a map or graph of another house, is rejected and reported naming both.
+A sim restarted with the same house is a new instance of the same house: accepted (its republished
+history is then compared version by version). Pure Python, no rclpy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+
+#: Significant digits of the resolution hashed (what survives nav_msgs' float32, as in ``grid_from_msg``).
+DIGEST_RESOLUTION_DIGITS = 7
+#: Floor plans and map infos an executor keeps (sims seen on the domain; oldest forgotten first).
+MAX_KNOWN_MAPS = 8
+
+
+def new_instance_id(house_id: str) -> str:
+    """A process-unique sim instance id: house, pid and start time (ns), readable in a report."""
+    return f"{house_id}@{os.getpid()}-{time.time_ns():x}"
+
+
+def grid_digest(grid: OccupancyGrid) -> str:
+    """SHA-256 (hex) of a grid's size, resolution, origin and cells: equal exactly for the same map."""
+    digest = hashlib.sha256()
+    digest.update(f"{grid.width}x{grid.height}@{grid.resolution_m:.{DIGEST_RESOLUTION_DIGITS}g}"
+                  f"+{float(grid.origin[0])!r},{float(grid.origin[1])!r}".encode())
+    digest.update(np.packbits(np.ascontiguousarray(grid.occupied, dtype=bool)).tobytes())
+    return digest.hexdigest()
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where a message comes from: sim instance and house ('' = not said, e.g. an older recording)."""
+
+    instance: str
+    house_id: str
+
+    def describe(self) -> str:
+        return f"sim instance {self.instance or '?'} (house {self.house_id or '?'})"
+
+
+def foreign_reason(bound: Source | None, got: Source, what: str, second_sim: bool) -> str:
+    """Why ``got`` may not serve an episode bound to ``bound`` ('' = acceptable).
+
+    Acceptable: nothing bound yet, an unnamed source, the same instance, or a new instance of the same
+    house (a restarted sim). ``second_sim``: whether more than one sim is on the domain now, which
+    tells a second sim from a restart with other house parameters.
+    """
+    if bound is None or not got.instance or got.instance == bound.instance:
+        return ""
+    if not got.house_id or not bound.house_id or got.house_id == bound.house_id:
+        return ""
+    if second_sim:
+        return (f"{what} from a second household_sim on this domain rejected: {got.describe()}; the episode's is "
+                f"{bound.describe()}")
+    return f"{what} from {got.describe()} rejected: the episode's is {bound.describe()} (a sim restarted with another house?)"
+
+
+class MapBook:
+    """Floor plans received, matched to the ``MapInfo`` of the sim instance that published them."""
+
+    def __init__(self, max_maps: int = MAX_KNOWN_MAPS) -> None:
+        self._grids: OrderedDict[str, tuple[OccupancyGrid, float]] = OrderedDict()  # digest -> grid, received s
+        self._infos: OrderedDict[str, tuple[str, str]] = OrderedDict()  # instance -> (house id, digest)
+        self._max = max_maps
+
+    def add_grid(self, grid: OccupancyGrid, now_s: float) -> str:
+        digest = grid_digest(grid)
+        self._grids[digest] = (grid, now_s)
+        self._grids.move_to_end(digest)
+        while len(self._grids) > self._max:
+            self._grids.popitem(last=False)
+        return digest
+
+    def add_info(self, instance: str, house_id: str, digest: str) -> None:
+        self._infos[instance] = (house_id, digest)
+        self._infos.move_to_end(instance)
+        while len(self._infos) > self._max:
+            self._infos.popitem(last=False)
+
+    def grid_for(self, instance: str) -> OccupancyGrid | None:
+        """The floor plan ``instance`` announced, once both its MapInfo and its grid arrived."""
+        info = self._infos.get(instance)
+        entry = self._grids.get(info[1]) if info is not None else None
+        return entry[0] if entry is not None else None
+
+    def house_of(self, instance: str) -> str:
+        info = self._infos.get(instance)
+        return info[0] if info is not None else ""
+
+    def unclaimed(self, now_s: float, wait_s: float) -> list[tuple[str, OccupancyGrid]]:
+        """Grids no MapInfo named within ``wait_s`` of their arrival: removed and returned (to report)."""
+        named = {digest for _, digest in self._infos.values()}
+        stale = [d for d, (_, at) in self._grids.items() if d not in named and now_s - at > wait_s]
+        return [(d, self._grids.pop(d)[0]) for d in stale]

@@ -1,0 +1,106 @@
+"""A map belongs to a house and a sim instance (issue 17).
+
+Before: any nav_msgs/OccupancyGrid on the map topic replaced the executor's floor plan for every
+later episode, silently: a 300 x 300 grid with a wall turned "found at fridge0 after 3 decisions"
+into "exhausted (2 goals unreachable)"; a second household_sim on the domain did the same, and the
+scene-graph conflict it caused was reported as "sim restarted".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ros_harness import Probe, ProcessGroup, configure_ros_environment
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.ros_adapter import grid_to_msg
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+
+SIM = "prophec_sim.nodes.sim_node"
+EXECUTOR = "prophec_sim.nodes.executor_node"
+PLANNER = "prophec_planner.planner_node"
+HOUSE_SEED = 4
+TARGET = "milk"
+#: The honest outcome on generated house 4 (the episode runner agrees).
+FOUND_AT = "fridge0"
+FOUND_AFTER = 3
+#: The forged floor plan of the issue: 300 x 300 cells of 0.05 m, a wall at columns 148-151.
+FORGED_CELLS = 300
+FORGED_RESOLUTION_M = 0.05
+FORGED_WALL_COLUMNS = slice(148, 152)
+SECOND_HOUSE = Path(__file__).resolve().parents[2] / "shared/data/houses/house_0042.json"
+#: How long the second sim runs (s), as in the issue's recipe.
+SECOND_SIM_S = 8.0
+STARTUP_TIMEOUT_S = 30.0
+EPISODE_TIMEOUT_S = 90.0
+#: Bound on the executor's report of a grid that no MapInfo names (s).
+REPORT_TIMEOUT_S = 15.0
+
+
+@pytest.fixture
+def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
+    configure_ros_environment()
+    group = ProcessGroup(tmp_path / "logs")
+    probe = Probe("probe_map_identity")
+    try:
+        yield group, probe
+    finally:
+        probe.close()
+        group.close()
+
+
+def _start(group: ProcessGroup, probe: Probe) -> None:
+    group.start(SIM, "sim", params={"house_seed": HOUSE_SEED})
+    group.start(PLANNER, "planner")
+    group.start(EXECUTOR, "executor", params={"speed_mps": 0.0})
+    assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+
+
+def _search(probe: Probe, group: ProcessGroup, episode_id: str) -> messages.EpisodeStatus:
+    probe.publish(topics.SEARCH_REQUEST, messages.SearchRequest(
+        episode_id=episode_id, target=TARGET, method=Method.PROPHEC_DOMAIN,
+        scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig()))
+    status = probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S)
+    assert status is not None, group.logs()
+    return status
+
+
+def _assert_honest(status: messages.EpisodeStatus, group: ProcessGroup) -> None:
+    assert (status.state, status.found_at, status.decisions) == (EpisodeState.FOUND, FOUND_AT, FOUND_AFTER), (
+        status.summary(), group.logs())
+
+
+def _reports(probe: Probe, *words: str) -> list[str]:
+    return [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport) if all(w in r.reason for w in words)]
+
+
+@pytest.mark.ros
+def test_a_forged_map_is_rejected_and_reported(harness) -> None:
+    group, probe = harness
+    _start(group, probe)
+    occupied = np.zeros((FORGED_CELLS, FORGED_CELLS), dtype=bool)
+    occupied[:, FORGED_WALL_COLUMNS] = True
+    probe.publisher(topics.MAP).publish(grid_to_msg(OccupancyGrid(occupied, FORGED_RESOLUTION_M, (0.0, 0.0))))
+    assert probe.spin_until(lambda: _reports(probe, "map", "MapInfo"), REPORT_TIMEOUT_S), (
+        [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    _assert_honest(_search(probe, group, "forged-map-1"), group)
+
+
+@pytest.mark.ros
+def test_a_second_sim_is_rejected_named_and_leaves_no_map_behind(harness) -> None:
+    group, probe = harness
+    _start(group, probe)
+    _assert_honest(_search(probe, group, "second-sim-1"), group)
+    second = group.start(SIM, "sim_second", params={"dataset_file": str(SECOND_HOUSE)})
+    probe.spin_for(SECOND_SIM_S)
+    second.stop()
+    named = _reports(probe, "second household_sim")
+    assert named, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    assert all("house0042" in reason and "gen-4" in reason for reason in named), named
+    assert not _reports(probe, "restarted"), _reports(probe, "restarted")
+    _assert_honest(_search(probe, group, "second-sim-2"), group)
