@@ -26,9 +26,8 @@ EXECUTOR = "prophec_sim.nodes.executor_node"
 PLANNER = "prophec_planner.planner_node"
 HOUSE_SEED = 4
 TARGET = "milk"
-#: The honest outcome on generated house 4 (the episode runner agrees).
-FOUND_AT = "fridge0"
-FOUND_AFTER = 3
+#: The issue's request: seed 3 finds the milk at fridge0 after 3 decisions on the true floor plan.
+SEED = 3
 #: The forged floor plan of the issue: 300 x 300 cells of 0.05 m, a wall at columns 148-151.
 FORGED_CELLS = 300
 FORGED_RESOLUTION_M = 0.05
@@ -64,15 +63,28 @@ def _start(group: ProcessGroup, probe: Probe) -> None:
 def _search(probe: Probe, group: ProcessGroup, episode_id: str) -> messages.EpisodeStatus:
     probe.publish(topics.SEARCH_REQUEST, messages.SearchRequest(
         episode_id=episode_id, target=TARGET, method=Method.PROPHEC_DOMAIN,
-        scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig()))
+        scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig(seed=SEED)))
     status = probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S)
     assert status is not None, group.logs()
     return status
 
 
+def _honest_outcome() -> tuple[EpisodeState, str | None, int]:
+    """The episode runner's outcome for the request on the sim's house and its own floor plan."""
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.generator import generate_house
+
+    house = generate_house(HOUSE_SEED)
+    result = run_episode(house, Problem(house.rooms()[0], TARGET, Scenario.PARTIALLY_OBSERVED),
+                         Method.PROPHEC_DOMAIN, PlannerConfig(seed=SEED))
+    return result.outcome, result.steps[-1].leaf if result.found else None, len(result.steps)
+
+
 def _assert_honest(status: messages.EpisodeStatus, group: ProcessGroup) -> None:
-    assert (status.state, status.found_at, status.decisions) == (EpisodeState.FOUND, FOUND_AT, FOUND_AFTER), (
-        status.summary(), group.logs())
+    expected = _honest_outcome()
+    assert expected[0] is EpisodeState.FOUND  # the forged wall would make it unreachable: a test that can fail
+    assert (status.state, status.found_at, status.decisions) == expected, (status.summary(), group.logs())
 
 
 def _reports(probe: Probe, *words: str) -> list[str]:

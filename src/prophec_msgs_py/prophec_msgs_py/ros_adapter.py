@@ -31,13 +31,15 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from prophec_msgs_py import messages
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Point, SceneGraph
+from prophec_msgs_py.sim_identity import grid_digest
 from prophec_msgs_py.topics import (
     CANCEL_REQUEST,
     EPISODE_HISTORY_DEPTH,
@@ -89,7 +91,11 @@ class NodeConfigError(ValueError):
 
 
 def qos_profile(spec: QosSpec) -> QoSProfile:
+    liveliness = {} if not spec.liveliness_lease_s else {
+        "liveliness": LivelinessPolicy.AUTOMATIC,
+        "liveliness_lease_duration": Duration(nanoseconds=int(spec.liveliness_lease_s * NS_PER_S))}
     return QoSProfile(
+        **liveliness,
         history=HistoryPolicy.KEEP_LAST,
         depth=spec.depth,
         reliability=(
@@ -108,13 +114,14 @@ def make_publisher(node: Node, topic: TopicSpec):  # noqa: ANN201 (rclpy Publish
 
 
 def make_subscription(  # noqa: ANN201 (rclpy Subscription)
-    node: Node, topic: TopicSpec, callback: Callable[[Any], None], min_depth: int = 0
+    node: Node, topic: TopicSpec, callback: Callable[[Any], None], min_depth: int = 0, event_callbacks: Any = None
 ):
     """Subscribe with the topic's reader QoS (``TopicSpec.reader_qos``); ``min_depth`` deepens the
     reader's history (a monitor that must see every message of a topic, even when it spins late)."""
     qos = topic.reader_qos
     spec = qos if qos.depth >= min_depth else replace(qos, depth=min_depth)
-    return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(spec))
+    return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(spec),
+                                    event_callbacks=event_callbacks)
 
 
 #: Nanoseconds per second (rclpy times are integer nanoseconds).
@@ -366,6 +373,14 @@ def grid_from_msg(msg: GridMsg) -> OccupancyGrid:
     return OccupancyGrid(np.ascontiguousarray(occupied), resolution_m, origin)
 
 
+def map_info_of(msg: GridMsg, sim_instance: str, house_id: str) -> messages.MapInfo:
+    """The ``MapInfo`` announcing map message ``msg``: its digest is computed from the grid a receiver
+    reads back (``grid_from_msg``), so sender and receiver hash the same values."""
+    grid = grid_from_msg(msg)
+    return messages.MapInfo(sim_instance=sim_instance, house_id=house_id, digest=grid_digest(grid),
+                            width=grid.width, height=grid.height, resolution_m=grid.resolution_m)
+
+
 def yaw_between(a: Point, b: Point) -> float:
     return math.atan2(b[1] - a[1], b[0] - a[0])
 
@@ -468,163 +483,3 @@ class Backlog(typing.Generic[T]):
     @property
     def size_bytes(self) -> int:
         return self._bytes
-
-
-class GraphTracker:
-    """The observed graph of the current episode, rebuilt from /prophec/scene_graph updates.
-
-    Why the buffer: a (re)started node receives the latched topics in no particular order, so
-    scene-graph history may arrive before the search request that names the episode. Updates of
-    other episodes are kept (bounded) and replayed in arrival order when ``reset`` selects their
-    episode. A sequence gap or malformed update is reported (state unchanged) and a snapshot is
-    requested from the sim.
-
-    Why the versions: ``seq`` names a *version* of the episode's observed graph (0 = the initial
-    graph, + 1 per reached check; a snapshot carries the current version's seq), so the same seq
-    must always mean the same graph. A restarted sim has lost its latched history (TRANSIENT_LOCAL
-    samples live in their writer) and republishes it from a rebuilt world; every version this
-    tracker already holds is compared with the republished one. Equal: a duplicate, ignored (the
-    graph never steps back to an older version). Different (another house, another start room):
-    a ``conflict`` is reported and kept, the held graph stays, and the planner fails the episode
-    with that reason instead of planning on a world that changed under it.
-    """
-
-    def __init__(self, node: Node, reporter: ErrorReporter, snapshot_wait_s: float = DEFAULT_SNAPSHOT_WAIT_S) -> None:
-        self._node = node
-        self._reporter = reporter
-        self._snapshot_pub = make_publisher(node, SNAPSHOT_REQUEST)
-        self._snapshot_wait_s = snapshot_wait_s
-        self.episode_id: str | None = None
-        self._receiver = messages.SceneGraphReceiver()
-        self._early: Backlog[tuple[messages.SceneGraphUpdate, str]] = Backlog()
-        self._versions: dict[int, SceneGraph] = {}
-        self._house_id = ""
-        self._waiting_since: float | None = None
-        #: Why the episode's graph history is inconsistent ('' = consistent).
-        self.conflict = ""
-        #: Counters for logs and tests: gaps detected, snapshots requested, duplicate versions ignored.
-        self.gaps = 0
-        self.snapshot_requests = 0
-        self.duplicates = 0
-
-    def reset(self, episode_id: str) -> None:
-        """Track ``episode_id`` from now on, replaying its buffered updates."""
-        if episode_id == self.episode_id:
-            return
-        self.episode_id = episode_id
-        self._receiver = messages.SceneGraphReceiver()
-        self._versions, self._house_id, self.conflict, self._waiting_since = {}, "", "", None
-        for update, text in self._early.take(lambda item: item[0].episode_id == episode_id):
-            self._apply(update, text)
-
-    @property
-    def graph(self) -> SceneGraph | None:
-        return self._receiver.graph
-
-    @property
-    def snapshot_wait_s(self) -> float:
-        """Seconds a wait for a needed version lasts before a snapshot is requested (a node parameter)."""
-        return self._snapshot_wait_s
-
-    @snapshot_wait_s.setter
-    def snapshot_wait_s(self, value: float) -> None:
-        self._snapshot_wait_s = value
-
-    @property
-    def seq(self) -> int:
-        """Seq of the last applied update (-1 before the first snapshot)."""
-        seq = self._receiver.last_seq
-        return -1 if seq is None else seq
-
-    def on_message(self, msg: String) -> bool:
-        """Decode and apply (or buffer) one update; True when the graph changed."""
-        update = self._reporter.decode(SCENE_GRAPH.name, msg.data, messages.SceneGraphUpdate)
-        if update is None:
-            return False
-        if self.episode_id is None or update.episode_id != self.episode_id:
-            self._early.append((update, msg.data), len(msg.data))
-            return False
-        return self._apply(update, msg.data)
-
-    def _known_version(self, update: messages.SceneGraphUpdate) -> SceneGraph | None:
-        """The graph ``update`` describes, when it names a version this tracker already holds (else None)."""
-        held = self._versions.get(update.seq)
-        if held is None:
-            return None
-        if update.kind is messages.UpdateKind.SNAPSHOT:
-            return update.to_graph()
-        base = self._versions.get(update.seq - 1)
-        return held if base is None else messages.apply_update(base, update)
-
-    def _apply(self, update: messages.SceneGraphUpdate, text: str) -> bool:
-        if self._house_id and update.house_id != self._house_id:
-            self._set_conflict(
-                f"episode {update.episode_id!r}: scene graph seq {update.seq} is of house {update.house_id!r}, "
-                f"the episode's graph is of house {self._house_id!r} (sim restarted with other house parameters?)",
-                text,
-            )
-            return False
-        try:
-            again = self._known_version(update)
-        except messages.MessageError as exc:
-            self._reporter.report(SCENE_GRAPH.name, str(exc), text)
-            return False
-        if again is not None:
-            if again != self._versions[update.seq]:
-                self._set_conflict(
-                    f"episode {update.episode_id!r}: scene graph seq {update.seq} differs from the version received "
-                    f"before ({len(again)} vs {len(self._versions[update.seq])} nodes; sim restarted with other "
-                    "house or start-room parameters?)",
-                    text,
-                )
-            else:
-                self.duplicates += 1
-            return False
-        if update.kind is messages.UpdateKind.SNAPSHOT and update.seq < self.seq:
-            self.duplicates += 1  # an older version this tracker never held: stepping back would lose knowledge
-            return False
-        before = self._receiver.last_seq
-        try:
-            self._receiver.apply(update)
-        except messages.SequenceGapError as exc:
-            self.gaps += 1
-            self._reporter.report(SCENE_GRAPH.name, str(exc), text)
-            self.request_snapshot(str(exc))
-            return False
-        except messages.MessageError as exc:
-            self._reporter.report(SCENE_GRAPH.name, str(exc), text)
-            return False
-        changed = self._receiver.last_seq != before or update.kind is messages.UpdateKind.SNAPSHOT
-        if changed and self._receiver.graph is not None and self._receiver.last_seq is not None:
-            self._versions[self._receiver.last_seq] = self._receiver.graph
-            self._house_id = self._house_id or update.house_id
-            self._waiting_since = None
-        return changed
-
-    def _set_conflict(self, reason: str, text: str) -> None:
-        if not self.conflict:
-            self.conflict = reason
-        self._reporter.report(SCENE_GRAPH.name, reason, text)
-
-    def request_snapshot(self, reason: str) -> None:
-        self.snapshot_requests += 1
-        self._node.get_logger().warning(f"requesting a scene-graph snapshot: {reason}")
-        request = messages.SnapshotRequest(requester=self._node.get_name(), reason=reason[:200])
-        self._snapshot_pub.publish(string_msg(request))
-
-    def wait_for(self, seq: int, why: str) -> bool:
-        """True once version ``seq`` is applied; else ask for a snapshot every ``snapshot_wait_s``.
-
-        Why: a lost *last* delta shows no gap (no later delta arrives), only a receiver that knows
-        which version it needs (from an observation's ``graph_seq``) can notice and ask.
-        """
-        if self.seq >= seq and self.graph is not None:
-            self._waiting_since = None
-            return True
-        now = clock_s(self._node)
-        if self._waiting_since is None:
-            self._waiting_since = now
-        elif now - self._waiting_since > self._snapshot_wait_s:
-            self.request_snapshot(f"{why} needs graph seq {seq}, have {self.seq}")
-            self._waiting_since = now
-        return False

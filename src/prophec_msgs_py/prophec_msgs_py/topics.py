@@ -87,6 +87,9 @@ class QosSpec:
     depth: int
     reliability: Reliability = Reliability.RELIABLE
     durability: Durability = Durability.VOLATILE
+    #: Automatic liveliness lease of the writer (s): readers learn within it that a writer died
+    #: (also when it was killed); 0 = the DDS default (infinite).
+    liveliness_lease_s: float = 0.0
 
     @property
     def latched(self) -> bool:
@@ -188,8 +191,11 @@ SNAPSHOT_REQUEST = TopicSpec(
     "receiver with a gap (or waiting for a version) -> sim: answer with a snapshot at the current seq",
 )
 MAP = TopicSpec(_topic("map"), "nav_msgs/msg/OccupancyGrid", LATCHED_LAST, "", "sim -> executor: floor plan")
+#: Liveliness lease of a sim's MapInfo writer (s): how soon the others learn that a sim is gone, which
+#: tells a restarted sim (the old one is gone) from a second sim on the domain (both alive).
+SIM_LIVELINESS_LEASE_S = 1.0
 MAP_INFO = TopicSpec(
-    _topic("map_info"), STRING, LATCHED_LAST, "MapInfo",
+    _topic("map_info"), STRING, replace(LATCHED_LAST, liveliness_lease_s=SIM_LIVELINESS_LEASE_S), "MapInfo",
     "sim -> executor: whose floor plan the map is (sim instance, house, grid digest)",
 )
 SEARCH_REQUEST = TopicSpec(
@@ -201,6 +207,10 @@ LEAF_GOAL = TopicSpec(
 )
 GOAL_POSE = TopicSpec(
     _topic("goal_pose"), "geometry_msgs/msg/PoseStamped", LATCHED_LAST, "", "planner: the goal's stand point",
+)
+GOAL_ACK = TopicSpec(
+    _topic("goal_ack"), STRING, LATCHED_LAST, "GoalAck",
+    "executor -> planner: a goal is being driven (path length, expected drive time)",
 )
 ARRIVAL = TopicSpec(
     _topic("arrival"), STRING, LATCHED_HISTORY, "Arrival",
@@ -229,8 +239,8 @@ MARKERS_BELIEF = TopicSpec(
 )
 
 ALL_TOPICS: tuple[TopicSpec, ...] = (
-    SCENE_GRAPH, SNAPSHOT_REQUEST, MAP, MAP_INFO, SEARCH_REQUEST, CANCEL_REQUEST, LEAF_GOAL, GOAL_POSE, ARRIVAL, OBSERVATION,
-    EPISODE_STATUS, PATH, ROBOT_POSE, ERRORS, MARKERS_SCENE_GRAPH, MARKERS_BELIEF,
+    SCENE_GRAPH, SNAPSHOT_REQUEST, MAP, MAP_INFO, SEARCH_REQUEST, CANCEL_REQUEST, LEAF_GOAL, GOAL_POSE, GOAL_ACK,
+    ARRIVAL, OBSERVATION, EPISODE_STATUS, PATH, ROBOT_POSE, ERRORS, MARKERS_SCENE_GRAPH, MARKERS_BELIEF,
 )
 
 #: Topics the user (a search client) publishes; the nodes only subscribe to them.

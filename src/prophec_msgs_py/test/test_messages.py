@@ -27,6 +27,7 @@ from prophec_msgs_py.messages import (
     CancelRequest,
     EpisodeStatus,
     ErrorReport,
+    GoalAck,
     LeafGoal,
     MapInfo,
     Message,
@@ -120,6 +121,9 @@ GOLDEN: dict[str, Message] = {
         episode_id="ep-0007-laptop", decision_index=1, node_reached="bedroom0", found=False,
         revealed_node_ids=("bedroom0", "bed0"), path_length_m=6.75, reached=True, reason="", graph_seq=5,
         sim_instance="house0007@4242-18a2b3c4d5e6f708", house_id="house0007",
+    ),
+    "goal_ack": GoalAck(
+        episode_id="ep-0007-laptop", decision_index=1, node_id="bedroom0", path_length_m=6.75, expected_s=6.75,
     ),
     "map_info": MapInfo(
         sim_instance="house0007@4242-18a2b3c4d5e6f708", house_id="house0007",

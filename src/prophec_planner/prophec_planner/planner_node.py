@@ -22,8 +22,9 @@ Silence: a request is acknowledged at once (REQUESTED); after ``WAITING_REPORT_S
 scene graph, or with a goal no executor node subscribes to, a status says what the planner waits for;
 without a first graph for ``first_graph_timeout_s`` the episode is FAILED (is a sim running?).
 
-Lossy links: the current goal is re-sent every ``goal_resend_s`` while no observation answers it
-(the executor ignores a goal it already executed), and a missing graph version (named by the last
+Lossy links: the current goal is re-sent on evidence of loss: no executor acknowledgement within
+``goal_resend_s``, or no observation within the acknowledged drive time plus ``goal_resend_s`` (the
+executor ignores a goal it already executed), and a missing graph version (named by the last
 observation's ``graph_seq``) is asked for with a snapshot request every ``graph_wait_s``.
 """
 
@@ -35,6 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.graph_tracker import GraphTracker
+from prophec_msgs_py.sim_identity import Source
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.ros_adapter import (
@@ -42,7 +45,6 @@ from prophec_msgs_py.ros_adapter import (
     Backlog,
     CancelWatch,
     ErrorReporter,
-    GraphTracker,
     NodeConfigError,
     declare_config,
     main_for,
@@ -151,6 +153,8 @@ class PlannerNode(Node):
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.SCENE_GRAPH, self._on_graph)
         make_subscription(self, topics.OBSERVATION, self._on_observation)
+        make_subscription(self, topics.GOAL_ACK, self._on_ack)
+        self.acks: dict[int, tuple[messages.GoalAck, float]] = {}  # decision -> executor's ack, received (s)
         self.cancels = CancelWatch(self, self.errors)
         self.request: messages.SearchRequest | None = None
         self.ledger = RequestLedger()
@@ -197,7 +201,7 @@ class PlannerNode(Node):
         self.ledger.accept(request)
         self.request, self.planner = request, planner
         self.tracker.reset(request.episode_id)
-        self.observations, self.goals, self.final = {}, {}, None
+        self.observations, self.goals, self.final, self.acks = {}, {}, None, {}
         self.progress_s = self.requested_s = clock_s(self)
         self.waiting_said = set()
         for observation, text in self.early_observations.take(lambda item: True):
@@ -233,6 +237,10 @@ class PlannerNode(Node):
             )
             return
         index = observation.decision_index
+        source = Source(observation.sim_instance or "", observation.house_id or "")
+        if self.tracker.reject_foreign(topics.OBSERVATION.name, source, f"observation {index} of episode "
+                                       f"{observation.episode_id!r}", text):
+            return
         known = self.observations.get(index)
         if known is not None:
             if known != observation:
@@ -306,15 +314,32 @@ class PlannerNode(Node):
         return False
 
     def _resend_if_unanswered(self, k: int) -> None:
-        """Re-send goal ``k`` every ``goal_resend_s`` while no observation answers it: the goal or the
-        arrival/observation it caused may have been lost; a restarted executor resumes from it too."""
-        if clock_s(self) - self.goal_sent_s > self.config.goal_resend_s:
+        """Re-send goal ``k`` on evidence of loss: no executor acknowledgement (``GoalAck``) within
+        ``goal_resend_s`` of sending it, or no observation within the acknowledged drive time plus
+        ``goal_resend_s`` (the goal, the arrival or the observation may have been lost; a restarted
+        executor resumes from it too). A long drive that was acknowledged is not a loss."""
+        now = clock_s(self)
+        ack = self.acks.get(k)
+        if ack is None:
+            overdue, what = now - self.goal_sent_s > self.config.goal_resend_s, "acknowledgement"
+        else:
+            acked, acked_s = ack
+            overdue = now - max(acked_s, self.goal_sent_s) > acked.expected_s + self.config.goal_resend_s
+            what = f"observation ({acked.expected_s:.1f} s drive acknowledged)"
+        if overdue:
             self.resent += 1
             self.get_logger().warning(
-                f"no observation for decision {k} ({self.goals[k].node_id}) within {self.config.goal_resend_s} s: "
+                f"no {what} for decision {k} ({self.goals[k].node_id}) within {self.config.goal_resend_s} s: "
                 f"re-sending the goal (re-send {self.resent})"
             )
             self._publish_goal(self.goals[k])
+
+    def _on_ack(self, msg: String) -> None:
+        ack = self.errors.decode(topics.GOAL_ACK.name, msg.data, messages.GoalAck)
+        goal = self.goals.get(ack.decision_index) if ack is not None else None
+        if (ack is not None and goal is not None and self.request is not None
+                and ack.episode_id == self.request.episode_id and ack.node_id == goal.node_id):
+            self.acks[ack.decision_index] = (ack, clock_s(self))
 
     def _publish_goal(self, goal: messages.LeafGoal) -> None:
         self.goal_sent_s = clock_s(self)

@@ -53,6 +53,7 @@ from prophec_msgs_py.messages.types import CancelRequest as CancelRequest
 from prophec_msgs_py.messages.types import DecisionLike as DecisionLike
 from prophec_msgs_py.messages.types import EpisodeStatus as EpisodeStatus
 from prophec_msgs_py.messages.types import ErrorReport as ErrorReport
+from prophec_msgs_py.messages.types import GoalAck as GoalAck
 from prophec_msgs_py.messages.types import LeafGoal as LeafGoal
 from prophec_msgs_py.messages.types import MapInfo as MapInfo
 from prophec_msgs_py.messages.types import Observation as Observation

@@ -50,6 +50,7 @@ MAX_PAYLOAD_BYTES_BY_MESSAGE: dict[str, int] = {
     "snapshot_request": MAX_SMALL_MESSAGE_BYTES,
     "cancel_request": MAX_SMALL_MESSAGE_BYTES,
     "map_info": MAX_SMALL_MESSAGE_BYTES,
+    "goal_ack": MAX_SMALL_MESSAGE_BYTES,
 }
 
 #: Largest accepted payload of any type, in UTF-8 bytes (checked before the type is known).

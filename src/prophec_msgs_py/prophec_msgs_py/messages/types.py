@@ -224,6 +224,27 @@ class LeafGoal(Message):
         )
 
 
+@_register("goal_ack")
+@dataclass(frozen=True, kw_only=True)
+class GoalAck(Message):
+    """Executor -> planner: goal ``decision_index`` is being driven (``path_length_m`` metres, about
+    ``expected_s`` seconds at the current speed; 0 = arrives at once).
+
+    Why: the planner re-sends a goal only on evidence of loss, i.e. no acknowledgement, or no
+    observation long after the expected drive time, never just because a drive is long.
+    """
+
+    episode_id: Id
+    decision_index: Count
+    node_id: Id
+    path_length_m: Metres = 0.0
+    expected_s: Seconds = 0.0
+
+    def summary(self) -> str:
+        return (f"episode={self.episode_id} #{self.decision_index} {self.node_id}: driving {self.path_length_m:.2f} m, "
+                f"about {self.expected_s:.1f} s")
+
+
 @_register("arrival")
 @dataclass(frozen=True, kw_only=True)
 class Arrival(Message):

@@ -28,12 +28,14 @@ from prophec_msgs_py.ros_adapter import (
     NodeConfigError,
     declare_config,
     grid_to_msg,
+    map_info_of,
     main_for,
     make_publisher,
     make_subscription,
     string_msg,
 )
 from prophec_msgs_py.scene_graph import SceneGraph
+from prophec_msgs_py.sim_identity import new_instance_id
 from prophec_msgs_py.spark_dsg_convert import DsgConvertError, ImportRules, from_spark_dsg, imported_tag, load_dsg
 from prophec_sim.hydra.bridge import DEFAULT_SETTLE_S, BridgeEpisode, BridgeError
 
@@ -93,6 +95,9 @@ class DsgBridgeNode(Node):
         self.graph_pub = make_publisher(self, topics.SCENE_GRAPH)
         self.observation_pub = make_publisher(self, topics.OBSERVATION)
         self.map_pub = make_publisher(self, topics.MAP)
+        #: This bridge's identity on the map it announces (``prophec_msgs_py.sim_identity``).
+        self.instance = new_instance_id(topics.DSG_BRIDGE_NODE)
+        self.map_info_pub = make_publisher(self, topics.MAP_INFO)
         self.live: SceneGraph | None = None
         self.house_id = LIVE_HOUSE_ID
         self.map_extent: tuple[float, float, float, float] | None = None
@@ -136,7 +141,9 @@ class DsgBridgeNode(Node):
         if old is None or extent[0] < old[0] or extent[1] < old[1] or extent[0] + extent[2] > old[0] + old[2] \
                 or extent[1] + extent[3] > old[1] + old[3]:
             self.map_extent = extent
-            self.map_pub.publish(grid_to_msg(grid, self.get_clock().now().to_msg()))
+            grid_msg = grid_to_msg(grid, self.get_clock().now().to_msg())
+            self.map_info_pub.publish(string_msg(map_info_of(grid_msg, self.instance, self.house_id)))
+            self.map_pub.publish(grid_msg)
 
     def _tick(self) -> None:
         if self.receiver is not None:

@@ -36,6 +36,8 @@ from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.graph_tracker import GraphTracker
+from prophec_msgs_py.sim_identity import MapBook, Source
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
     clock_s,
@@ -44,7 +46,6 @@ from prophec_msgs_py.ros_adapter import (
     DEFAULT_SNAPSHOT_WAIT_S,
     EpisodeEnds,
     ErrorReporter,
-    GraphTracker,
     declare_config,
     grid_from_msg,
     main_for,
@@ -62,6 +63,8 @@ from prophec_sim.world.navigation import plan_path
 TICK_PERIOD_S = 0.05
 #: Default seconds an arrival may stay unanswered by an observation before it is re-sent.
 DEFAULT_ARRIVAL_RESEND_S = 2.0
+#: Seconds a received grid may wait for the MapInfo that announces it before it is rejected.
+MAP_CLAIM_WAIT_S = 2.0
 #: Highest driving speed accepted (m/s): well above any indoor robot, low enough to catch typos.
 MAX_SPEED_MPS = 10.0
 #: Longest wait or re-send period accepted (s): one day.
@@ -125,9 +128,11 @@ class ExecutorNode(Node):
         super().__init__(topics.EXECUTOR_NODE)
         self.config: ExecutorConfig = declare_config(self, ExecutorConfig, self._apply_config)
         self.errors = ErrorReporter(self, topics.ERRORS)
-        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
+        self.maps = MapBook()
+        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s, self._on_map_info)
         self.arrival_pub = make_publisher(self, topics.ARRIVAL)
         self.path_pub = make_publisher(self, topics.PATH)
+        self.ack_pub = make_publisher(self, topics.GOAL_ACK)
         self.pose_pub = make_publisher(self, topics.ROBOT_POSE)
         make_subscription(self, topics.MAP, self._on_map)
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
@@ -139,7 +144,6 @@ class ExecutorNode(Node):
         self.ledger = RequestLedger()
         #: Where a preempting episode's first drive starts (None = its start room's stand point).
         self.start_point: Point | None = None
-        self.grid: OccupancyGrid | None = None
         self.request: messages.SearchRequest | None = None
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[messages.Observation] = Backlog()
@@ -165,9 +169,33 @@ class ExecutorNode(Node):
 
     def _on_map(self, msg: object) -> None:
         try:
-            self.grid = grid_from_msg(msg)  # type: ignore[arg-type]
+            self.maps.add_grid(grid_from_msg(msg), clock_s(self))  # type: ignore[arg-type]
         except ValueError as exc:
             self.errors.report(topics.MAP.name, f"bad map: {exc}")
+
+    def _on_map_info(self, info: messages.MapInfo) -> None:
+        self.maps.add_info(info.sim_instance, info.house_id, info.digest)
+        self.tracker.reject_foreign(topics.MAP_INFO.name, Source(info.sim_instance, info.house_id),
+                                    "map", messages.encode(info))
+
+    def _report_unclaimed_maps(self) -> None:
+        """A grid no sim's MapInfo announced within ``MAP_CLAIM_WAIT_S``: not a sim's floor plan, dropped."""
+        for digest, grid in self.maps.unclaimed(clock_s(self), MAP_CLAIM_WAIT_S):
+            self.errors.report(
+                topics.MAP.name,
+                f"map rejected: a {grid.width} x {grid.height} grid of {grid.resolution_m:g} m (digest {digest[:12]}) "
+                f"that no household_sim's MapInfo on {topics.MAP_INFO.name} announces; the executor drives only on "
+                "the floor plan of the episode's sim instance")
+
+    @property
+    def grid(self) -> OccupancyGrid | None:
+        """The episode's floor plan: the one its scene graph's sim instance announced (graphs that name
+        no instance, older recordings: the newest announced map). None until it arrived."""
+        source = self.tracker.source
+        if source is not None:
+            return self.maps.grid_for(source.instance)
+        return next((g for i in reversed(self.tracker.presence.infos) if (g := self.maps.grid_for(i)) is not None),
+                    None)
 
     def _on_request(self, msg: String) -> None:
         request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
@@ -211,7 +239,9 @@ class ExecutorNode(Node):
 
     def _on_observation(self, msg: String) -> None:
         observation = self.errors.decode(topics.OBSERVATION.name, msg.data, messages.Observation)
-        if observation is not None:
+        if observation is not None and not self.tracker.reject_foreign(
+                topics.OBSERVATION.name, Source(observation.sim_instance or "", observation.house_id or ""),
+                f"observation {observation.decision_index} of episode {observation.episode_id!r}", msg.data):
             self._keep(observation, len(msg.data))
 
     def _keep(self, observation: messages.Observation, size_bytes: int = 0) -> None:
@@ -266,6 +296,7 @@ class ExecutorNode(Node):
                 self._publish_arrival(arrival)
 
     def _tick(self) -> None:
+        self._report_unclaimed_maps()
         self._resend_unanswered()
         if self.drive is not None:
             self._advance()
@@ -353,6 +384,10 @@ class ExecutorNode(Node):
             self._arrive(goal, reached=False, length_m=0.0, reason=f"unreachable: {result.reason}")
             return
         self.path_pub.publish(path_msg(result.points, stamp))
+        speed = self.config.speed_mps
+        self.ack_pub.publish(string_msg(messages.GoalAck(
+            episode_id=goal.episode_id, decision_index=goal.decision_index, node_id=goal.node_id,
+            path_length_m=float(result.length_m), expected_s=float(result.length_m) / speed if speed > 0 else 0.0)))
         points = result.points
         steps = np.hypot(*np.diff(np.asarray(points, dtype=float), axis=0).T) if len(points) > 1 else np.zeros(0)
         cumulative = np.concatenate([[0.0], np.cumsum(steps)])

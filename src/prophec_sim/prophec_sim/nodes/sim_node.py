@@ -39,6 +39,7 @@ from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.sim_identity import new_instance_id
 from prophec_msgs_py.house import House
 from prophec_msgs_py.ros_adapter import (
     Backlog,
@@ -49,6 +50,7 @@ from prophec_msgs_py.ros_adapter import (
     declare_config,
     grid_to_msg,
     main_for,
+    map_info_of,
     make_publisher,
     make_subscription,
     string_msg,
@@ -139,9 +141,14 @@ class SimNode(Node):
         #: Arrivals received before their episode's request (a restarted sim's latched history).
         self.early_arrivals: Backlog[tuple[messages.Arrival, str]] = Backlog()
         self._foreign_reported: set[str] = set()
-        self.map_pub.publish(grid_to_msg(self.house.grid, self.get_clock().now().to_msg()))
+        #: This process's identity in every message it sends (a second sim, a restart: another instance).
+        self.instance = new_instance_id(self.house.id)
+        self.map_info_pub = make_publisher(self, topics.MAP_INFO)
+        grid_msg = grid_to_msg(self.house.grid, self.get_clock().now().to_msg())
+        self.map_info_pub.publish(string_msg(map_info_of(grid_msg, self.instance, self.house.id)))
+        self.map_pub.publish(grid_msg)
         self.get_logger().info(
-            f"house {self.house.id} ({self.house.source}): {len(rooms)} rooms, "
+            f"house {self.house.id} ({self.house.source}), sim instance {self.instance}: {len(rooms)} rooms, "
             f"{len(self.house.graph)} nodes; waiting for a search request on {topics.SEARCH_REQUEST.name}"
         )
 
@@ -213,7 +220,8 @@ class SimNode(Node):
         episode = self.episode
         assert episode is not None
         update = messages.snapshot_of(
-            episode.world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id
+            episode.world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id,
+            sim_instance=self.instance,
         )
         self.graph_pub.publish(string_msg(update))
         self.get_logger().info(f"snapshot seq {episode.seq} ({why}): {len(episode.world.observed)} nodes")
@@ -293,7 +301,8 @@ class SimNode(Node):
             reveal = world.check(arrival.node_id)
             episode.seq += 1
             delta = messages.delta_between(
-                observed, world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id
+                observed, world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id,
+                sim_instance=self.instance,
             )
             self.graph_pub.publish(string_msg(delta))
             observation = messages.Observation(
@@ -306,6 +315,8 @@ class SimNode(Node):
                 reached=True,
                 reason="",
                 graph_seq=episode.seq,
+                sim_instance=self.instance,
+                house_id=self.house.id,
             )
         else:
             # Unreachable: no check, no delta; the planner marks the leaf tried (as the episode runner does).
@@ -319,6 +330,8 @@ class SimNode(Node):
                 reached=False,
                 reason=arrival.reason or "goal unreachable",
                 graph_seq=episode.seq,
+                sim_instance=self.instance,
+                house_id=self.house.id,
             )
         episode.observations[arrival.decision_index] = observation
         self.observation_pub.publish(string_msg(observation))
