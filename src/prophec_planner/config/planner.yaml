@@ -11,6 +11,8 @@
     # Seconds without a new observation or goal before the episode is FAILED (never a hang); must exceed
     # the longest drive at the executor's speed.
     decision_timeout_s: 300.0
+    # Seconds one decision may plan: PROPHE-C stops sampling completions when they are spent.
+    max_planning_s: 5.0
     # Seconds a request waits for its episode's first scene graph (is a household_sim running?) before the
     # episode is FAILED.
     first_graph_timeout_s: 30.0

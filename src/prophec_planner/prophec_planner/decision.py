@@ -8,7 +8,7 @@ imports the other.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -34,6 +34,19 @@ class SearchState:
     target: str
     tried: frozenset[str] = frozenset()
     decision_index: int = 0
+
+
+@dataclass(frozen=True)
+class PlanningBudget:
+    """Anytime limits of one decision (POUCT-style budgets in, statistics out): stop sampling
+    completions after ``max_s`` seconds of planning, or as soon as ``should_stop()`` says the decision
+    is no longer wanted (its episode was cancelled or preempted). At least one completion is used."""
+
+    max_s: float
+    should_stop: Callable[[], bool] | None = None
+
+    def spent(self, elapsed_s: float) -> bool:
+        return elapsed_s >= self.max_s or (self.should_stop is not None and self.should_stop())
 
 
 @dataclass(frozen=True)

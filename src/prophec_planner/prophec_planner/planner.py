@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from prophec_msgs_py.link_model import LinkModel
@@ -41,6 +41,7 @@ from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import (
     Decision,
+    PlanningBudget,
     SearchState,
     decision_seed_sequence,
     derived_seed,
@@ -50,7 +51,7 @@ from prophec_planner.hallucination import Completion, HallucinationTables
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
 from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
-from prophec_planner.sampling import draw_completions
+from prophec_planner.sampling import CompletionDraw, iter_completion_draws
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -101,6 +102,14 @@ class CompletionBuilder:
         self._softmax = softmax_belief
 
     def build(self, state: SearchState, config: PlannerConfig) -> DecisionInputs:
+        candidates, sequence, views = self.build_lazily(state, config)
+        return DecisionInputs(candidates, sequence, tuple(views))
+
+    def build_lazily(
+        self, state: SearchState, config: PlannerConfig
+    ) -> tuple[tuple[str, ...], np.random.SeedSequence, Iterator[CompletionView]]:
+        """Candidates, seed sequence and the completion views one at a time (an anytime planner stops
+        early: each view's draws and distance matrices are made only when it is taken)."""
         sequence = decision_seed_sequence(config, state)
         candidates = untried_candidates(state, config.leaf_rule)
         graph = state.graph
@@ -136,14 +145,20 @@ class CompletionBuilder:
         plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((frontier_idx.size + 1,) * 2))
         plain_belief = self._softmax(known_logits, config.temperature)
         plain_executable = np.arange(count)
-        draws = draw_completions(
+        draws = iter_completion_draws(
             self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence
         )
-        views = []
+        return candidates, sequence, self._views(draws, config, known, known_points, robot_points, metric, frontier_idx,
+                                                 known_logits, vocabulary, plain_points, plain_belief, plain_executable)
+
+    def _views(self, draws: Iterator[CompletionDraw], config: PlannerConfig, known: np.ndarray, known_points: Any,
+               robot_points: Any, metric: Any, frontier_idx: np.ndarray, known_logits: np.ndarray, vocabulary: Any,
+               plain_points: Any, plain_belief: np.ndarray, plain_executable: np.ndarray) -> Iterator[CompletionView]:
+        count = known.size
         for draw in draws:
             completion = draw.completion
             if completion.size == 0 or vocabulary is None:
-                views.append(CompletionView(plain_points, plain_belief, plain_executable, draw.noise, True))
+                yield CompletionView(plain_points, plain_belief, plain_executable, draw.noise, True)
                 continue
             hallucinated = (
                 metric.port[known[frontier_idx[completion.anchor]]],
@@ -159,8 +174,7 @@ class CompletionBuilder:
             if config.leaf_rule is LeafRule.PAPER:
                 belief = paper_leaf_belief(belief, count, frontier_idx, completion)
             executable = np.concatenate([plain_executable, frontier_idx[completion.anchor]])
-            views.append(CompletionView(points, belief, executable, draw.noise, False))
-        return DecisionInputs(candidates, sequence, tuple(views))
+            yield CompletionView(points, belief, executable, draw.noise, False)
 
 
 def mean_belief(inputs: DecisionInputs) -> dict[str, float]:
@@ -199,21 +213,32 @@ class ProphecPlanner:
     def scorer(self) -> ContextScorer:
         return self.completions.scorer
 
-    def decide(self, state: SearchState) -> Decision:
-        return self.plan(state).decision
+    def decide(self, state: SearchState, budget: PlanningBudget | None = None) -> Decision:
+        return self.plan(state, budget).decision
 
-    def plan(self, state: SearchState) -> DecisionTrace:
-        """The decision with what it was computed from, per completion (see ``CompletionTrace``)."""
+    def plan(self, state: SearchState, budget: PlanningBudget | None = None) -> DecisionTrace:
+        """The decision with what it was computed from, per completion (see ``CompletionTrace``).
+
+        ``budget`` (anytime): completions are processed one at a time and the loop stops once the
+        budget is spent (at least one is used); the decision then rests on the first k of g
+        completions, exactly what ``hallucinations = k`` would give. Without a budget, or when it is
+        not hit, the decision is the plain one. Used: ``len(decision.first_actions)``.
+        """
         started = time.perf_counter()
         config = self.config
-        inputs = self.completions.build(state, config)
-        candidates = inputs.candidates
+        candidates, sequence, views = self.completions.build_lazily(state, config)
+        used: list[CompletionView] = []
         traces: list[CompletionTrace] = []
-        for view in inputs.views:
+        for view in views:
             trajectories = top_k_trajectories(view.belief, view.noise, config.horizon)
             values = rollout_values(trajectories, view.belief, view.robot, view.points.pair_distance, config.eta_per_m)
             best = int(np.argmax(values))
             traces.append(CompletionTrace(view.belief, view.executable, trajectories, values, best))
+            used.append(view)
+            if budget is not None and budget.spent(time.perf_counter() - started):
+                LOG.info("planning budget spent after %d of %d completions", len(used), config.hallucinations)
+                break
+        inputs = DecisionInputs(candidates, sequence, tuple(used))
 
         first = [trace.first_action for trace in traces]
         best_values = [trace.best_value for trace in traces]

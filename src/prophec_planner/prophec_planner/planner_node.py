@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import traceback
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,11 +61,16 @@ from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_planner.decision import (
+    Decision,
     NoCandidateLeaves,
+    PlanningBudget,
+    SearchPlanner,
     SearchState,
     observed_target_container,
 )
 from prophec_planner.factory import make_planner
+from prophec_planner.methods import PlannerFamily, method_spec
+from prophec_planner.planner import ProphecPlanner
 from prophec_planner.markers import belief_markers, scene_graph_markers
 
 #: Period of the planner's decision loop (s).
@@ -77,6 +83,9 @@ DEFAULT_DECISION_TIMEOUT_S = 300.0
 MAX_WAIT_S = 86_400.0
 #: Default seconds a request waits for its episode's first scene graph before the episode fails.
 DEFAULT_FIRST_GRAPH_TIMEOUT_S = 30.0
+#: Default planning budget of one decision (s): default requests decide in milliseconds, a request
+#: at the parameter maxima is cut here (see ``prophec_msgs_py.search.PARAMETER_MAXIMA``).
+DEFAULT_MAX_PLANNING_S = 5.0
 #: Seconds of waiting after which the planner says what it waits for (once per wait, in a status).
 WAITING_REPORT_S = 2.0
 
@@ -109,6 +118,12 @@ class PlannerNodeConfig:
                   "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
 
+    max_planning_s: float = field(
+        default=DEFAULT_MAX_PLANNING_S,
+        metadata={"description": "seconds one decision may plan: PROPHE-C stops sampling completions when it is "
+                                 "spent (at least one is used; the decision record's first_actions say how many)",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
+    )
     first_graph_timeout_s: float = field(
         default=DEFAULT_FIRST_GRAPH_TIMEOUT_S,
         metadata={"description": "seconds a request waits for its episode's first scene graph (is a "
@@ -117,7 +132,7 @@ class PlannerNodeConfig:
     )
 
     def validate(self) -> PlannerNodeConfig:
-        for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s", "first_graph_timeout_s"):
+        for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s", "first_graph_timeout_s", "max_planning_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: {value} must be a finite number > 0")
@@ -169,6 +184,10 @@ class PlannerNode(Node):
         self.requested_s: float = clock_s(self)  # when the current request arrived (node clock s)
         self.waiting_said: set[str] = set()  # what this episode's statuses already said it waits for
         self._foreign_reported: set[str] = set()
+        #: One worker thread decides; the executor thread keeps serving requests, cancels and timers.
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="prophec_decide")
+        self._job: _Job | None = None
+        self._closing = False
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
 
@@ -345,6 +364,36 @@ class PlannerNode(Node):
         self.goal_sent_s = clock_s(self)
         self.goal_pub.publish(string_msg(goal))
 
+    def _decision(self, request: messages.SearchRequest, k: int, state: SearchState) -> Future[Decision] | None:
+        """Decide ``state`` in the worker thread (never on the executor: a decision may take up to
+        ``max_planning_s``); the finished future, or None while it runs. A job of an episode that was
+        cancelled or preempted stops after its current completion and is dropped."""
+        job = self._job
+        if job is not None:
+            if not job.future.done():
+                return None
+            self._job = None
+            if job.episode_id == request.episode_id and job.index == k:
+                return job.future
+        planner = self.planner
+        assert planner is not None
+
+        def unwanted() -> bool:
+            return self._closing or self.request is not request or self.final is not None
+
+        budget = PlanningBudget(self.config.max_planning_s, should_stop=unwanted)
+        self._job = _Job(request.episode_id, k, self._pool.submit(_decide, planner, state, budget))
+        return None
+
+    @staticmethod
+    def _hallucinates(request: messages.SearchRequest) -> bool:
+        return method_spec(request.method).planner is PlannerFamily.PROPHEC
+
+    def destroy_node(self) -> None:
+        self._closing = True
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        super().destroy_node()
+
     def goals_made(self) -> list[int]:
         return sorted(set(self.goals) | set(self.observations))
 
@@ -409,8 +458,11 @@ class PlannerNode(Node):
             self._status(EpisodeState.FAILED, str(exc))
             return
         state = SearchState(graph, robot_node, request.target, tried, k)
+        future = self._decision(request, k, state)
+        if future is None:
+            return  # deciding in the worker; requests, cancels and timeouts are handled meanwhile
         try:
-            decision = planner.decide(state)
+            decision = future.result()
             position = graph.node(decision.leaf).stand_point
             goal = messages.LeafGoal.from_decision(
                 decision, episode_id=request.episode_id, decision_index=k, position=position
@@ -427,6 +479,11 @@ class PlannerNode(Node):
             self.errors.report(topics.OBSERVATION.name, f"decision {k} impossible: {_describe(exc)}")
             self._status(EpisodeState.FAILED, f"decision {k}: {_describe(exc)}")
             return
+        used = len(decision.first_actions)
+        if self._hallucinates(request) and used < request.planner.hallucinations:
+            self.get_logger().warning(
+                f"decision {k}: planning budget of {self.config.max_planning_s:g} s (max_planning_s) spent after "
+                f"{used} of {request.planner.hallucinations} completions")
         self.goals[k] = goal
         self.progress_s = clock_s(self)
         stamp = self.get_clock().now().to_msg()
@@ -435,6 +492,22 @@ class PlannerNode(Node):
         self.belief_markers_pub.publish(belief_markers(graph, decision.belief, decision.leaf, stamp))
         self._status(EpisodeState.SEARCHING, f"decision {k}: {decision.leaf}")
         self.get_logger().info(messages.describe(goal))
+
+
+@dataclass(frozen=True)
+class _Job:
+    """A decision running in the worker thread."""
+
+    episode_id: str
+    index: int
+    future: Future[Decision]
+
+
+def _decide(planner: SearchPlanner, state: SearchState, budget: PlanningBudget) -> Decision:
+    """One decision; PROPHE-C samples anytime within ``budget`` (the baselines take milliseconds)."""
+    if isinstance(planner, ProphecPlanner):
+        return planner.decide(state, budget)
+    return planner.decide(state)
 
 
 #: Characters of an exception's message kept in a status reason (the contract's text limit, minus

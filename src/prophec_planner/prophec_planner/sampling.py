@@ -10,6 +10,7 @@ exactly the same samples, so their beliefs, trajectory values and decisions can 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,10 +37,23 @@ def draw_completions(
     sequence: np.random.SeedSequence,
 ) -> list[CompletionDraw]:
     """The g completion draws of one decision (see the module doc), in stream order."""
-    draws = []
+    return list(iter_completion_draws(tables, frontier_rows, frontier_positions, known_rooms, known_leaves, config,
+                                      sequence))
+
+
+def iter_completion_draws(
+    tables: HallucinationTables,
+    frontier_rows: np.ndarray,
+    frontier_positions: np.ndarray,
+    known_rooms: int,
+    known_leaves: int,
+    config: PlannerConfig,
+    sequence: np.random.SeedSequence,
+) -> Iterator[CompletionDraw]:
+    """The same draws one at a time: completion i depends only on stream i (``spawn`` keys do not
+    depend on g), so an anytime planner that stops after k draws used exactly the first k of g."""
     for child in sequence.spawn(config.hallucinations):
         rng = np.random.default_rng(child)
         completion = hallucinate(tables, frontier_rows, frontier_positions, known_rooms, config, rng)
         noise = rng.standard_exponential(size=(config.trajectories, known_leaves + completion.size))
-        draws.append(CompletionDraw(completion, noise))
-    return draws
+        yield CompletionDraw(completion, noise)

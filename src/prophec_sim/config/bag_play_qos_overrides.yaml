@@ -1,6 +1,6 @@
 # QoS overrides for `ros2 bag play --qos-profile-overrides-path <this file>`: rosbag2 replays with
 # history depth 10 unless told otherwise; these latched topics keep a whole episode (depth 1000;
-# errors 100), so a node started while (or after) a bag plays still receives every message.
+# statuses and errors 100), so a node started while (or after) a bag plays still receives every message.
 # Generated from prophec_msgs_py.topics (prophec_sim.bags.rosbag2_mcap.play_qos_overrides; a test compares).
 /prophec/scene_graph:
   history: keep_last
@@ -15,6 +15,11 @@
 /prophec/observation:
   history: keep_last
   depth: 1000
+  reliability: reliable
+  durability: transient_local
+/prophec/episode_status:
+  history: keep_last
+  depth: 100
   reliability: reliable
   durability: transient_local
 /prophec/errors:
