@@ -7,6 +7,13 @@ check. It is also the authority on observations: the executor only reports an ``
 the ``Observation`` (found, revealed ids, ``graph_seq`` of the delta that carries the reveal).
 Why here: only the sim knows the ground truth, so "found" is never computed from a partial copy.
 
+Identity: the sim names its process (``sim_instance``, fresh per start) and its house in every
+scene-graph update and observation, and announces its floor plan with a latched ``MapInfo`` (instance,
+house, grid digest; ``prophec_msgs_py.sim_identity``), so receivers reject maps and graphs that are not
+their episode's. Requests: an id runs once; a new id while an episode runs (not ended on the planner's
+status topic) preempts it, and without a start room the new episode starts in the room of the robot's
+last reached container.
+
 Repeated arrivals for an already checked decision (a restarted executor re-driving a latched goal,
 an executor re-sending an unanswered arrival over a lossy link) are idempotent: the stored
 observation is re-published and nothing is re-checked.
