@@ -304,11 +304,21 @@ def test_unreachable_goals_end_with_a_clear_status(suite: Suite) -> None:
 
     from prophec_msgs_py.topics import LATCHED_LAST, TopicSpec
 
+    from prophec_msgs_py.ros_adapter import map_info_of, string_msg
+
+    # The executor drives only on a floor plan the episode's sim instance announces (issue 17), so the
+    # blocked plan comes with a MapInfo naming the sim's instance, on remapped map and map-info topics.
     blocked_topic = TopicSpec("/test/blocked_map", "nav_msgs/msg/OccupancyGrid", LATCHED_LAST)
+    blocked_info_topic = TopicSpec("/test/blocked_map_info", "std_msgs/msg/String", LATCHED_LAST)
     blocked = OccupancyGrid(np.ones((50, 50), dtype=bool), 0.2)
-    suite.probe.publisher(blocked_topic).publish(grid_to_msg(blocked))
     suite.start_sim()
-    suite.start_executor(remaps={topics.MAP.name: blocked_topic.name})
+    sim_info = suite.probe.spin_until(lambda: suite.probe.of(topics.MAP_INFO, messages.MapInfo), STARTUP_TIMEOUT_S)
+    assert sim_info, suite.group.logs()
+    blocked_msg = grid_to_msg(blocked)
+    suite.probe.publisher(blocked_info_topic).publish(
+        string_msg(map_info_of(blocked_msg, sim_info[0].sim_instance, sim_info[0].house_id)))
+    suite.probe.publisher(blocked_topic).publish(blocked_msg)
+    suite.start_executor(remaps={topics.MAP.name: blocked_topic.name, topics.MAP_INFO.name: blocked_info_topic.name})
     suite.start_planner()
     suite.request("blocked-1", PRESENT_TARGET, Method.RANDOM)
     status = suite.wait_terminal("blocked-1")

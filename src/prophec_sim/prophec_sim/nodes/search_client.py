@@ -49,7 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="prophec_search",
         description="Send a search request to a running prophec suite and follow the episode "
-                    "(exit 0 found, 1 exhausted/failed/cancelled, 2 bad input).",
+                    "(exit 0 found, 1 exhausted/failed/cancelled/preempted, 2 bad input, e.g. a rejected or "
+                    "repeated id).",
     )
     parser.add_argument("--target", required=True, help="object type to find, e.g. milk")
     parser.add_argument("--method", default=DEFAULT_METHOD.value, choices=[m.value for m in Method])

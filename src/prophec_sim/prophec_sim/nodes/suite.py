@@ -194,7 +194,7 @@ class SuiteMonitor:
         self.raw: dict[str, list[Any]] = {}
         self._publishers: dict[str, Any] = {}
         watched = (topics.EPISODE_STATUS, topics.LEAF_GOAL, topics.OBSERVATION, topics.ERRORS,
-                   topics.ARRIVAL, topics.SCENE_GRAPH, topics.SNAPSHOT_REQUEST)
+                   topics.ARRIVAL, topics.SCENE_GRAPH, topics.SNAPSHOT_REQUEST, topics.MAP_INFO, topics.GOAL_ACK)
         for topic in watched:
             self.received[topic.name] = []
             make_subscription(self.node, topic, self._collector(topic.name), min_depth=topics.EPISODE_HISTORY_DEPTH)
