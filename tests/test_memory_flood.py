@@ -43,9 +43,7 @@ def _payload_type(topic: topics.TopicSpec) -> str:
 
 
 def test_every_message_type_has_its_own_limit_and_the_largest_is_the_global_one() -> None:
-    names = {cls.NAME for cls in (messages.SceneGraphUpdate, messages.SearchRequest, messages.LeafGoal,
-                                  messages.Arrival, messages.Observation, messages.EpisodeStatus,
-                                  messages.ErrorReport, messages.SnapshotRequest)}
+    names = {cls.NAME for cls in messages.MESSAGE_TYPES.values()}  # every registered message
     assert names == set(limits.MAX_PAYLOAD_BYTES_BY_MESSAGE)
     assert limits.MAX_PAYLOAD_BYTES == max(limits.MAX_PAYLOAD_BYTES_BY_MESSAGE.values())
     assert limits.max_payload_bytes("snapshot_request") < limits.max_payload_bytes("scene_graph_update")

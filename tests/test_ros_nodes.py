@@ -309,7 +309,7 @@ def test_unreachable_goals_end_with_a_clear_status(suite: Suite) -> None:
     # The executor drives only on a floor plan the episode's sim instance announces (issue 17), so the
     # blocked plan comes with a MapInfo naming the sim's instance, on remapped map and map-info topics.
     blocked_topic = TopicSpec("/test/blocked_map", "nav_msgs/msg/OccupancyGrid", LATCHED_LAST)
-    blocked_info_topic = TopicSpec("/test/blocked_map_info", "std_msgs/msg/String", LATCHED_LAST)
+    blocked_info_topic = TopicSpec("/test/blocked_map_info", "std_msgs/msg/String", topics.MAP_INFO.qos)
     blocked = OccupancyGrid(np.ones((50, 50), dtype=bool), 0.2)
     suite.start_sim()
     sim_info = suite.probe.spin_until(lambda: suite.probe.of(topics.MAP_INFO, messages.MapInfo), STARTUP_TIMEOUT_S)

@@ -118,7 +118,9 @@ def make_subscription(  # noqa: ANN201 (rclpy Subscription)
 ):
     """Subscribe with the topic's reader QoS (``TopicSpec.reader_qos``); ``min_depth`` deepens the
     reader's history (a monitor that must see every message of a topic, even when it spins late)."""
-    qos = replace(topic.reader_qos, liveliness_lease_s=0.0)  # a reader tolerates any lease (bag players too)
+    # A reader requests the writer's liveliness lease: with an infinite requested lease no liveliness
+    # events reached SimPresence here (a second sim went unnoticed), with the writer's lease they do.
+    qos = topic.reader_qos
     spec = qos if qos.depth >= min_depth else replace(qos, depth=min_depth)
     return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(spec),
                                     event_callbacks=event_callbacks)

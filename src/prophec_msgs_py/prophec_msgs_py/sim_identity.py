@@ -76,6 +76,7 @@ class MapBook:
     def __init__(self, max_maps: int = MAX_KNOWN_MAPS) -> None:
         self._grids: OrderedDict[str, tuple[OccupancyGrid, float]] = OrderedDict()  # digest -> grid, received s
         self._infos: OrderedDict[str, tuple[str, str]] = OrderedDict()  # instance -> (house id, digest)
+        self._reported: set[str] = set()  # digests already reported as unannounced
         self._max = max_maps
 
     def add_grid(self, grid: OccupancyGrid, now_s: float) -> str:
@@ -83,7 +84,7 @@ class MapBook:
         self._grids[digest] = (grid, now_s)
         self._grids.move_to_end(digest)
         while len(self._grids) > self._max:
-            self._grids.popitem(last=False)
+            self._reported.discard(self._grids.popitem(last=False)[0])
         return digest
 
     def add_info(self, instance: str, house_id: str, digest: str) -> None:
@@ -103,7 +104,10 @@ class MapBook:
         return info[0] if info is not None else ""
 
     def unclaimed(self, now_s: float, wait_s: float) -> list[tuple[str, OccupancyGrid]]:
-        """Grids no MapInfo named within ``wait_s`` of their arrival: removed and returned (to report)."""
+        """Grids no MapInfo named within ``wait_s`` of their arrival, each returned once (to report).
+        They stay in the bounded book: never used unless a MapInfo names them later."""
         named = {digest for _, digest in self._infos.values()}
-        stale = [d for d, (_, at) in self._grids.items() if d not in named and now_s - at > wait_s]
-        return [(d, self._grids.pop(d)[0]) for d in stale]
+        stale = [d for d, (_, at) in self._grids.items()
+                 if d not in named and d not in self._reported and now_s - at > wait_s]
+        self._reported.update(stale)
+        return [(d, self._grids[d][0]) for d in stale]

@@ -18,6 +18,10 @@ unreachable goal is only marked tried, as in the runner), FAILED (a ``CancelRequ
 scene-graph history changed under the episode, e.g. a sim restarted with other house parameters;
 or no new observation or goal for ``decision_timeout_s``, so an episode never hangs).
 
+Budget: decisions run in a worker thread within ``max_planning_s`` (PROPHE-C samples completions
+anytime, ``prophec_planner.decision.PlanningBudget``), so requests, cancels and timeouts are served
+while one runs; a decision of a cancelled or preempted episode stops after its current completion.
+
 Silence: a request is acknowledged at once (REQUESTED); after ``WAITING_REPORT_S`` without the first
 scene graph, or with a goal no executor node subscribes to, a status says what the planner waits for;
 without a first graph for ``first_graph_timeout_s`` the episode is FAILED (is a sim running?).

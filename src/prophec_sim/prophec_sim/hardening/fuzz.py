@@ -82,7 +82,7 @@ SERVICE_TIMEOUT_S = 30.0
 FUZZ_GOAL_WAIT_S = 2.0
 
 
-REJECTION_RE = re.compile(rb"rejected message on (/[^\s:]+):")
+REJECTION_RE = re.compile(rb"rejected message on (/?[^\s:]+):")  # relative names since namespaces
 
 
 CRASH_RE = re.compile(rb"Traceback \(most recent call last\)")

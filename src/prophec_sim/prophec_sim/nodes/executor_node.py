@@ -6,6 +6,12 @@ at first) to the goal's stand point, publishes the path, moves along it publishi
 at ``speed_mps`` (0 = arrive at once, for tests), then publishes an ``Arrival`` (reached or not,
 path length). The sim turns arrivals into observations (it alone knows the ground truth).
 
+Floor plans: a grid is used only when a ``MapInfo`` of the episode's sim instance (the instance of its
+first scene graph) announces its digest (``prophec_msgs_py.sim_identity``); a grid no MapInfo announces
+is rejected and reported, and maps, graphs and observations of another house are rejected naming both
+sims. Each goal it starts driving is acknowledged (``GoalAck``: length, expected time), so the planner
+re-sends only on evidence of loss.
+
 A goal is only executed when it is consistent with what the executor knows: same episode as the
 request, the next decision index, a known, unexplored container of the observed graph (after the
 update carrying the previous check). Goals that cannot be judged yet (request, map or graph not
@@ -63,8 +69,9 @@ from prophec_sim.world.navigation import plan_path
 TICK_PERIOD_S = 0.05
 #: Default seconds an arrival may stay unanswered by an observation before it is re-sent.
 DEFAULT_ARRIVAL_RESEND_S = 2.0
-#: Seconds a received grid may wait for the MapInfo that announces it before it is rejected.
-MAP_CLAIM_WAIT_S = 2.0
+#: Seconds a received grid may wait for the MapInfo that announces it before it is reported (a sim
+#: publishes its MapInfo first; a grid is never used unless announced).
+MAP_CLAIM_WAIT_S = 1.0
 #: Highest driving speed accepted (m/s): well above any indoor robot, low enough to catch typos.
 MAX_SPEED_MPS = 10.0
 #: Longest wait or re-send period accepted (s): one day.
@@ -179,13 +186,13 @@ class ExecutorNode(Node):
                                     "map", messages.encode(info))
 
     def _report_unclaimed_maps(self) -> None:
-        """A grid no sim's MapInfo announced within ``MAP_CLAIM_WAIT_S``: not a sim's floor plan, dropped."""
+        """A grid no sim's MapInfo announced within ``MAP_CLAIM_WAIT_S``: not a sim's floor plan (reported once)."""
         for digest, grid in self.maps.unclaimed(clock_s(self), MAP_CLAIM_WAIT_S):
             self.errors.report(
                 topics.MAP.name,
                 f"map rejected: a {grid.width} x {grid.height} grid of {grid.resolution_m:g} m (digest {digest[:12]}) "
                 f"that no household_sim's MapInfo on {topics.MAP_INFO.name} announces; the executor drives only on "
-                "the floor plan of the episode's sim instance")
+                "the floor plan its episode's sim instance announces")
 
     @property
     def grid(self) -> OccupancyGrid | None:
