@@ -42,10 +42,14 @@ class SimPresence:
         self._on_info = on_info
         self.infos: OrderedDict[str, messages.MapInfo] = OrderedDict()
         self.alive = 0
+        #: How many times a sim went away (a restart shows as a loss before its successor speaks).
+        self.losses = 0
         make_subscription(node, MAP_INFO, self._on_message,
                           event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness))
 
     def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
+        if info.alive_count_change < 0 or info.not_alive_count_change > 0:
+            self.losses += 1  # a sim went away (shut down, or killed: its lease expired)
         self.alive = int(info.alive_count)
 
     def _on_message(self, msg: String) -> None:
@@ -59,10 +63,11 @@ class SimPresence:
         if self._on_info is not None:
             self._on_info(info)
 
-    @property
-    def second_sim(self) -> bool:
-        """Whether more than one sim is alive on the domain now."""
-        return self.alive > 1
+    def second_sim(self, losses_before: int) -> bool:
+        """Whether another sim's message means a second sim: no sim went away since ``losses_before``
+        (a restart loses the old sim first: its lease of ``SIM_LIVELINESS_LEASE_S`` is shorter than a
+        sim's start-up), or more than one is alive now."""
+        return self.losses == losses_before or self.alive > 1
 
 
 class GraphTracker:
@@ -90,6 +95,7 @@ class GraphTracker:
         self.presence = SimPresence(node, reporter, on_map_info)
         #: The sim instance and house the episode's graph comes from (None before its first update).
         self.source: Source | None = None
+        self._losses_at_bind = 0  # SimPresence.losses when the episode bound its sim instance
         self._foreign_reported: set[str] = set()
         self._reporter = reporter
         self._snapshot_pub = make_publisher(node, SNAPSHOT_REQUEST)
@@ -160,7 +166,7 @@ class GraphTracker:
     def reject_foreign(self, topic: str, source: Source, what: str, text: str) -> bool:
         """True when a message from ``source`` may not serve this episode (``sim_identity.foreign_reason``):
         reported once per instance, naming both sims; a second live sim is named as such."""
-        reason = foreign_reason(self.source, source, what, self.presence.second_sim)
+        reason = foreign_reason(self.source, source, what, self.presence.second_sim(self._losses_at_bind))
         if reason and source.instance not in self._foreign_reported:
             self._foreign_reported.add(source.instance)
             self._reporter.report(topic, reason, text)
@@ -170,7 +176,7 @@ class GraphTracker:
         source = Source(update.sim_instance or "", update.house_id)
         what = f"scene graph seq {update.seq} of episode {update.episode_id!r}"
         if self.reject_foreign(SCENE_GRAPH.name, source, what, text):
-            if not self.presence.second_sim and not self.conflict:
+            if not self.presence.second_sim(self._losses_at_bind) and not self.conflict:
                 # The episode's sim was replaced by one of another house: the episode cannot go on.
                 self.conflict = foreign_reason(self.source, source, what, second_sim=False)
             return False  # a second sim's graph: rejected, the episode goes on with its own sim
@@ -216,6 +222,8 @@ class GraphTracker:
             self._versions[self._receiver.last_seq] = self._receiver.graph
             self._house_id = self._house_id or update.house_id
             if source.instance and (self.source is None or source.house_id == self.source.house_id):
+                if source != self.source:
+                    self._losses_at_bind = self.presence.losses
                 self.source = source  # the first, or a restarted sim of the same house
             self._waiting_since = None
         return changed

@@ -104,10 +104,12 @@ class MapBook:
         return info[0] if info is not None else ""
 
     def unclaimed(self, now_s: float, wait_s: float) -> list[tuple[str, OccupancyGrid]]:
-        """Grids no MapInfo named within ``wait_s`` of their arrival, each returned once (to report).
-        They stay in the bounded book: never used unless a MapInfo names them later."""
+        """The newest grid when no MapInfo named it within ``wait_s`` of its arrival, returned once (to
+        report). Older grids are superseded (a sim that re-publishes a grown map may have its older
+        MapInfo overwritten in a depth-1 reader). All stay in the bounded book, never used unless named."""
         named = {digest for _, digest in self._infos.values()}
-        stale = [d for d, (_, at) in self._grids.items()
-                 if d not in named and d not in self._reported and now_s - at > wait_s]
+        newest = next(reversed(self._grids), None)
+        stale = [d for d in ([newest] if newest is not None else [])
+                 if d not in named and d not in self._reported and now_s - self._grids[d][1] > wait_s]
         self._reported.update(stale)
         return [(d, self._grids[d][0]) for d in stale]
