@@ -9,17 +9,26 @@ Per decision ``k`` (mirrors ``prophec_sim.episode.runner.run_episode``):
   start room at first); once the graph contains the update named by observation k-1's
   ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;
   publish ``LeafGoal`` + ``goal_pose`` + belief markers and status SEARCHING.
+Requests: an id runs once (``prophec_msgs_py.episode_ids``): a repeat of an earlier id is reported and
+ignored, the same id with other contents is rejected with the fields that differ. A new id while an
+episode runs preempts it: the old episode ends PREEMPTED, naming the new id.
+
 Terminal states: FOUND (an observation found the target), EXHAUSTED (``NoCandidateLeaves``; an
 unreachable goal is only marked tried, as in the runner), FAILED (a ``CancelRequest``; ``max_decisions`` reached; the
 scene-graph history changed under the episode, e.g. a sim restarted with other house parameters;
 or no new observation or goal for ``decision_timeout_s``, so an episode never hangs).
 
+Budget: decisions run in a worker thread within ``max_planning_s`` (PROPHE-C samples completions
+anytime, ``prophec_planner.decision.PlanningBudget``), so requests, cancels and timeouts are served
+while one runs; a decision of a cancelled or preempted episode stops after its current completion.
+
 Silence: a request is acknowledged at once (REQUESTED); after ``WAITING_REPORT_S`` without the first
 scene graph, or with a goal no executor node subscribes to, a status says what the planner waits for;
 without a first graph for ``first_graph_timeout_s`` the episode is FAILED (is a sim running?).
 
-Lossy links: the current goal is re-sent every ``goal_resend_s`` while no observation answers it
-(the executor ignores a goal it already executed), and a missing graph version (named by the last
+Lossy links: the current goal is re-sent on evidence of loss: no executor acknowledgement within
+``goal_resend_s``, or no observation within the acknowledged drive time plus ``goal_resend_s`` (the
+executor ignores a goal it already executed), and a missing graph version (named by the last
 observation's ``graph_seq``) is asked for with a snapshot request every ``graph_wait_s``.
 """
 
@@ -27,9 +36,13 @@ from __future__ import annotations
 
 import math
 import traceback
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.graph_tracker import GraphTracker
+from prophec_msgs_py.sim_identity import Source
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.managed_node import ManagedNode
@@ -37,7 +50,6 @@ from prophec_msgs_py.ros_adapter import (
     Backlog,
     CancelWatch,
     ErrorReporter,
-    GraphTracker,
     NodeConfigError,
     clock_s,
     declare_config,
@@ -53,11 +65,16 @@ from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_planner.decision import (
+    Decision,
     NoCandidateLeaves,
+    PlanningBudget,
+    SearchPlanner,
     SearchState,
     observed_target_container,
 )
 from prophec_planner.factory import make_planner
+from prophec_planner.methods import PlannerFamily, method_spec
+from prophec_planner.planner import ProphecPlanner
 from prophec_planner.markers import belief_markers, scene_graph_markers
 
 #: Period of the planner's decision loop (s).
@@ -70,6 +87,9 @@ DEFAULT_DECISION_TIMEOUT_S = 300.0
 MAX_WAIT_S = 86_400.0
 #: Default seconds a request waits for its episode's first scene graph before the episode fails.
 DEFAULT_FIRST_GRAPH_TIMEOUT_S = 30.0
+#: Default planning budget of one decision (s): default requests decide in milliseconds, a request
+#: at the parameter maxima is cut here (see ``prophec_msgs_py.search.PARAMETER_MAXIMA``).
+DEFAULT_MAX_PLANNING_S = 5.0
 #: Seconds of waiting after which the planner says what it waits for (once per wait, in a status).
 WAITING_REPORT_S = 2.0
 
@@ -102,6 +122,12 @@ class PlannerNodeConfig:
                   "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
 
+    max_planning_s: float = field(
+        default=DEFAULT_MAX_PLANNING_S,
+        metadata={"description": "seconds one decision may plan: PROPHE-C stops sampling completions when it is "
+                                 "spent (at least one is used; the decision record's first_actions say how many)",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
+    )
     first_graph_timeout_s: float = field(
         default=DEFAULT_FIRST_GRAPH_TIMEOUT_S,
         metadata={"description": "seconds a request waits for its episode's first scene graph (is a "
@@ -110,7 +136,7 @@ class PlannerNodeConfig:
     )
 
     def validate(self) -> PlannerNodeConfig:
-        for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s", "first_graph_timeout_s"):
+        for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s", "first_graph_timeout_s", "max_planning_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: {value} must be a finite number > 0")
@@ -149,8 +175,11 @@ class PlannerNode(ManagedNode):
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.SCENE_GRAPH, self._on_graph)
         make_subscription(self, topics.OBSERVATION, self._on_observation)
+        make_subscription(self, topics.GOAL_ACK, self._on_ack)
+        self.acks: dict[int, tuple[messages.GoalAck, float]] = {}  # decision -> executor's ack, received (s)
         self.cancels = CancelWatch(self, self.errors)
         self.request: messages.SearchRequest | None = None
+        self.ledger = RequestLedger()
         self.planner = None
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[tuple[messages.Observation, str]] = Backlog()
@@ -162,6 +191,10 @@ class PlannerNode(ManagedNode):
         self.requested_s: float = clock_s(self)  # when the current request arrived (node clock s)
         self.waiting_said: set[str] = set()  # what this episode's statuses already said it waits for
         self._foreign_reported: set[str] = set()
+        #: One worker thread decides; the executor thread keeps serving requests, cancels and timers.
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="prophec_decide")
+        self._job: _Job | None = None
+        self._closing = False
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
 
@@ -174,16 +207,27 @@ class PlannerNode(ManagedNode):
 
     def _on_request(self, msg: String) -> None:
         request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
-        if request is None or (self.request is not None and request.episode_id == self.request.episode_id):
+        if request is None:
+            return
+        verdict, why = self.ledger.classify(request)
+        if verdict is Verdict.CURRENT:
+            return  # the latched request again
+        if verdict is not Verdict.NEW:
+            self.get_logger().warning(why)
+            self.errors.report(topics.SEARCH_REQUEST.name, why, msg.data)
             return
         try:
             planner = make_planner(request.method, request.planner, self.link_model)
         except Exception as exc:  # noqa: BLE001 (a request the factory refuses must not stop the node)
             self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {_describe(exc)}", msg.data)
             return
+        if self.request is not None and self.final is None:
+            self.get_logger().warning(f"episode {self.request.episode_id} preempted by request {request.episode_id}")
+            self._status(EpisodeState.PREEMPTED, f"preempted by request {request.episode_id!r}")
+        self.ledger.accept(request)
         self.request, self.planner = request, planner
         self.tracker.reset(request.episode_id)
-        self.observations, self.goals, self.final = {}, {}, None
+        self.observations, self.goals, self.final, self.acks = {}, {}, None, {}
         self.progress_s = self.requested_s = clock_s(self)
         self.waiting_said = set()
         for observation, text in self.early_observations.take(lambda item: True):
@@ -219,6 +263,10 @@ class PlannerNode(ManagedNode):
             )
             return
         index = observation.decision_index
+        source = Source(observation.sim_instance or "", observation.house_id or "")
+        if self.tracker.reject_foreign(topics.OBSERVATION.name, source, f"observation {index} of episode "
+                                       f"{observation.episode_id!r}", text):
+            return
         known = self.observations.get(index)
         if known is not None:
             if known != observation:
@@ -292,19 +340,66 @@ class PlannerNode(ManagedNode):
         return False
 
     def _resend_if_unanswered(self, k: int) -> None:
-        """Re-send goal ``k`` every ``goal_resend_s`` while no observation answers it: the goal or the
-        arrival/observation it caused may have been lost; a restarted executor resumes from it too."""
-        if clock_s(self) - self.goal_sent_s > self.config.goal_resend_s:
+        """Re-send goal ``k`` on evidence of loss: no executor acknowledgement (``GoalAck``) within
+        ``goal_resend_s`` of sending it, or no observation within the acknowledged drive time plus
+        ``goal_resend_s`` (the goal, the arrival or the observation may have been lost; a restarted
+        executor resumes from it too). A long drive that was acknowledged is not a loss."""
+        now = clock_s(self)
+        ack = self.acks.get(k)
+        if ack is None:
+            overdue, what = now - self.goal_sent_s > self.config.goal_resend_s, "acknowledgement"
+        else:
+            acked, acked_s = ack
+            overdue = now - max(acked_s, self.goal_sent_s) > acked.expected_s + self.config.goal_resend_s
+            what = f"observation ({acked.expected_s:.1f} s drive acknowledged)"
+        if overdue:
             self.resent += 1
             self.get_logger().warning(
-                f"no observation for decision {k} ({self.goals[k].node_id}) within {self.config.goal_resend_s} s: "
+                f"no {what} for decision {k} ({self.goals[k].node_id}) within {self.config.goal_resend_s} s: "
                 f"re-sending the goal (re-send {self.resent})"
             )
             self._publish_goal(self.goals[k])
 
+    def _on_ack(self, msg: String) -> None:
+        ack = self.errors.decode(topics.GOAL_ACK.name, msg.data, messages.GoalAck)
+        goal = self.goals.get(ack.decision_index) if ack is not None else None
+        if (ack is not None and goal is not None and self.request is not None
+                and ack.episode_id == self.request.episode_id and ack.node_id == goal.node_id):
+            self.acks[ack.decision_index] = (ack, clock_s(self))
+
     def _publish_goal(self, goal: messages.LeafGoal) -> None:
         self.goal_sent_s = clock_s(self)
         self.goal_pub.publish(string_msg(goal))
+
+    def _decision(self, request: messages.SearchRequest, k: int, state: SearchState) -> Future[Decision] | None:
+        """Decide ``state`` in the worker thread (never on the executor: a decision may take up to
+        ``max_planning_s``); the finished future, or None while it runs. A job of an episode that was
+        cancelled or preempted stops after its current completion and is dropped."""
+        job = self._job
+        if job is not None:
+            if not job.future.done():
+                return None
+            self._job = None
+            if job.episode_id == request.episode_id and job.index == k:
+                return job.future
+        planner = self.planner
+        assert planner is not None
+
+        def unwanted() -> bool:
+            return self._closing or self.request is not request or self.final is not None
+
+        budget = PlanningBudget(self.config.max_planning_s, should_stop=unwanted)
+        self._job = _Job(request.episode_id, k, self._pool.submit(_decide, planner, state, budget))
+        return None
+
+    @staticmethod
+    def _hallucinates(request: messages.SearchRequest) -> bool:
+        return method_spec(request.method).planner is PlannerFamily.PROPHEC
+
+    def destroy_node(self) -> None:
+        self._closing = True
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        super().destroy_node()
 
     def goals_made(self) -> list[int]:
         return sorted(set(self.goals) | set(self.observations))
@@ -370,8 +465,11 @@ class PlannerNode(ManagedNode):
             self._status(EpisodeState.FAILED, str(exc))
             return
         state = SearchState(graph, robot_node, request.target, tried, k)
+        future = self._decision(request, k, state)
+        if future is None:
+            return  # deciding in the worker; requests, cancels and timeouts are handled meanwhile
         try:
-            decision = planner.decide(state)
+            decision = future.result()
             position = graph.node(decision.leaf).stand_point
             goal = messages.LeafGoal.from_decision(
                 decision, episode_id=request.episode_id, decision_index=k, position=position
@@ -388,6 +486,11 @@ class PlannerNode(ManagedNode):
             self.errors.report(topics.OBSERVATION.name, f"decision {k} impossible: {_describe(exc)}")
             self._status(EpisodeState.FAILED, f"decision {k}: {_describe(exc)}")
             return
+        used = len(decision.first_actions)
+        if self._hallucinates(request) and used < request.planner.hallucinations:
+            self.get_logger().warning(
+                f"decision {k}: planning budget of {self.config.max_planning_s:g} s (max_planning_s) spent after "
+                f"{used} of {request.planner.hallucinations} completions")
         self.goals[k] = goal
         self.progress_s = clock_s(self)
         stamp = self.get_clock().now().to_msg()
@@ -396,6 +499,22 @@ class PlannerNode(ManagedNode):
         self.belief_markers_pub.publish(belief_markers(graph, decision.belief, decision.leaf, stamp))
         self._status(EpisodeState.SEARCHING, f"decision {k}: {decision.leaf}")
         self.get_logger().info(messages.describe(goal))
+
+
+@dataclass(frozen=True)
+class _Job:
+    """A decision running in the worker thread."""
+
+    episode_id: str
+    index: int
+    future: Future[Decision]
+
+
+def _decide(planner: SearchPlanner, state: SearchState, budget: PlanningBudget) -> Decision:
+    """One decision; PROPHE-C samples anytime within ``budget`` (the baselines take milliseconds)."""
+    if isinstance(planner, ProphecPlanner):
+        return planner.decide(state, budget)
+    return planner.decide(state)
 
 
 #: Characters of an exception's message kept in a status reason (the contract's text limit, minus

@@ -6,13 +6,21 @@ at first) to the goal's stand point, publishes the path, moves along it publishi
 at ``speed_mps`` (0 = arrive at once, for tests), then publishes an ``Arrival`` (reached or not,
 path length). The sim turns arrivals into observations (it alone knows the ground truth).
 
+Floor plans: a grid is used only when a ``MapInfo`` of the episode's sim instance (the instance of its
+first scene graph) announces its digest (``prophec_msgs_py.sim_identity``); a grid no MapInfo announces
+is rejected and reported, and maps, graphs and observations of another house are rejected naming both
+sims. Each goal it starts driving is acknowledged (``GoalAck``: length, expected time), so the planner
+re-sends only on evidence of loss.
+
 A goal is only executed when it is consistent with what the executor knows: same episode as the
 request, the next decision index, a known, unexplored container of the observed graph (after the
 update carrying the previous check). Goals that cannot be judged yet (request, map or graph not
 received) wait at most ``goal_wait_s``; inconsistent goals are reported on /prophec/errors.
 A restarted executor re-executes the latched goal when it has no observation yet (the sim answers a
 repeated arrival idempotently). A ``CancelRequest`` stops the drive where it is and drops the
-episode's goals.
+episode's goals. A request with a new id while an episode runs (it is preempted) drops the old
+episode's drive and goals; without a start room the new episode's first drive starts where the robot
+stopped. An id runs once (``prophec_msgs_py.episode_ids``).
 
 Lossy links and restarts: an arrival that no observation answers within ``arrival_resend_s`` is
 re-sent (the lost one may be the arrival or the observation; the sim answers a repeat with the
@@ -32,14 +40,17 @@ import numpy as np
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.graph_tracker import GraphTracker
 from prophec_msgs_py.managed_node import ManagedNode
+from prophec_msgs_py.sim_identity import MapBook, Source
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
     Backlog,
     CancelWatch,
     DEFAULT_SNAPSHOT_WAIT_S,
+    EpisodeEnds,
     ErrorReporter,
-    GraphTracker,
     clock_s,
     declare_config,
     grid_from_msg,
@@ -58,6 +69,9 @@ from prophec_sim.world.navigation import plan_path
 TICK_PERIOD_S = 0.05
 #: Default seconds an arrival may stay unanswered by an observation before it is re-sent.
 DEFAULT_ARRIVAL_RESEND_S = 2.0
+#: Seconds a received grid may wait for the MapInfo that announces it before it is reported (a sim
+#: publishes its MapInfo first; a grid is never used unless announced).
+MAP_CLAIM_WAIT_S = 1.0
 #: Highest driving speed accepted (m/s): well above any indoor robot, low enough to catch typos.
 MAX_SPEED_MPS = 10.0
 #: Longest wait or re-send period accepted (s): one day.
@@ -124,9 +138,11 @@ class ExecutorNode(ManagedNode):
         """Parameters, resources, publishers, subscriptions and timers (lifecycle ``configure``)."""
         self.config: ExecutorConfig = declare_config(self, ExecutorConfig, self._apply_config)
         self.errors = ErrorReporter(self, topics.ERRORS)
-        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
+        self.maps = MapBook()
+        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s, self._on_map_info)
         self.arrival_pub = make_publisher(self, topics.ARRIVAL)
         self.path_pub = make_publisher(self, topics.PATH)
+        self.ack_pub = make_publisher(self, topics.GOAL_ACK)
         self.pose_pub = make_publisher(self, topics.ROBOT_POSE)
         make_subscription(self, topics.MAP, self._on_map)
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
@@ -134,7 +150,10 @@ class ExecutorNode(ManagedNode):
         make_subscription(self, topics.OBSERVATION, self._on_observation)
         make_subscription(self, topics.LEAF_GOAL, self._on_goal)
         self.cancels = CancelWatch(self, self.errors, self._on_cancel)
-        self.grid: OccupancyGrid | None = None
+        self.ends = EpisodeEnds(self, self.errors)
+        self.ledger = RequestLedger()
+        #: Where a preempting episode's first drive starts (None = its start room's stand point).
+        self.start_point: Point | None = None
         self.request: messages.SearchRequest | None = None
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[messages.Observation] = Backlog()
@@ -160,26 +179,79 @@ class ExecutorNode(ManagedNode):
 
     def _on_map(self, msg: object) -> None:
         try:
-            self.grid = grid_from_msg(msg)  # type: ignore[arg-type]
+            self.maps.add_grid(grid_from_msg(msg), clock_s(self))  # type: ignore[arg-type]
         except ValueError as exc:
             self.errors.report(topics.MAP.name, f"bad map: {exc}")
 
+    def _on_map_info(self, info: messages.MapInfo) -> None:
+        self.maps.add_info(info.sim_instance, info.house_id, info.digest)
+        self.tracker.reject_foreign(topics.MAP_INFO.name, Source(info.sim_instance, info.house_id),
+                                    "map", messages.encode(info))
+
+    def _report_unclaimed_maps(self) -> None:
+        """A grid no sim's MapInfo announced within ``MAP_CLAIM_WAIT_S``: not a sim's floor plan (reported once)."""
+        for digest, grid in self.maps.unclaimed(clock_s(self), MAP_CLAIM_WAIT_S):
+            self.errors.report(
+                topics.MAP.name,
+                f"map rejected: a {grid.width} x {grid.height} grid of {grid.resolution_m:g} m (digest {digest[:12]}) "
+                f"that no household_sim's MapInfo on {topics.MAP_INFO.name} announces; the executor drives only on "
+                "the floor plan its episode's sim instance announces")
+
+    @property
+    def grid(self) -> OccupancyGrid | None:
+        """The episode's floor plan: the one its scene graph's sim instance announced (graphs that name
+        no instance, older recordings: the newest announced map). None until it arrived."""
+        source = self.tracker.source
+        if source is not None:
+            return self.maps.grid_for(source.instance)
+        return next((g for i in reversed(self.tracker.presence.infos) if (g := self.maps.grid_for(i)) is not None),
+                    None)
+
     def _on_request(self, msg: String) -> None:
         request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
-        if request is None or (self.request is not None and request.episode_id == self.request.episode_id):
+        if request is None:
             return
+        verdict, why = self.ledger.classify(request)
+        if verdict is not Verdict.NEW:
+            if why:  # the planner reports repeats and conflicts on /prophec/errors; the executor only logs them
+                self.get_logger().warning(why)
+            return
+        self.start_point = self._preempted_at(request)
+        self.ledger.accept(request)
         self.request = request
         self.tracker.reset(request.episode_id)
         self.observations = {}
         self.arrived = {}
         self.sent = {}
         self.drive = None
+        self.pending = [p for p in self.pending if p.goal.episode_id == request.episode_id]
         for observation in self.early_observations.take(lambda item: True):
             self._keep(observation)
 
+    def _preempted_at(self, request: messages.SearchRequest) -> Point | None:
+        """Where the robot is when ``request`` (without a start room) preempts a running episode: the
+        point a stopped drive reached, else the stand point of the last reached container; None when no
+        episode runs (the new episode starts at its start room, as the episode runner does)."""
+        old = self.request
+        if old is None or request.start_room or self.ends.ended(old.episode_id) or self.cancels.cancelled(
+                old.episode_id) is not None:
+            return None
+        if self.drive is not None:
+            here, _ = self._pose_on(self.drive)
+            self.get_logger().warning(f"episode {old.episode_id} preempted by {request.episode_id}: stopping at "
+                                      f"({here[0]:.2f}, {here[1]:.2f}) during decision {self.drive.goal.decision_index}")
+            return here
+        graph = self.tracker.graph
+        reached = [o.node_reached for _, o in sorted(self.observations.items()) if o.reached]
+        if graph is None or not reached or reached[-1] not in graph:
+            return None
+        return graph.node(reached[-1]).stand_point
+
     def _on_observation(self, msg: String) -> None:
         observation = self.errors.decode(topics.OBSERVATION.name, msg.data, messages.Observation)
-        if observation is not None:
+        if observation is not None and not self.tracker.reject_foreign(
+                topics.OBSERVATION.name, Source(observation.sim_instance or "", observation.house_id or ""),
+                f"observation {observation.decision_index} of episode {observation.episode_id!r}", msg.data):
             self._keep(observation, len(msg.data))
 
     def _keep(self, observation: messages.Observation, size_bytes: int = 0) -> None:
@@ -234,6 +306,7 @@ class ExecutorNode(ManagedNode):
                 self._publish_arrival(arrival)
 
     def _tick(self) -> None:
+        self._report_unclaimed_maps()
         self._resend_unanswered()
         if self.drive is not None:
             self._advance()
@@ -308,6 +381,8 @@ class ExecutorNode(ManagedNode):
         try:
             robot_node = self._robot_node()
             start = graph.node(robot_node).stand_point
+            if goal.decision_index == 0 and self.start_point is not None:
+                start = self.start_point  # a preempting episode starts where the robot stopped
         except ValueError as exc:
             self._arrive(goal, reached=False, length_m=0.0, reason=f"robot position unknown: {exc}")
             return
@@ -319,6 +394,10 @@ class ExecutorNode(ManagedNode):
             self._arrive(goal, reached=False, length_m=0.0, reason=f"unreachable: {result.reason}")
             return
         self.path_pub.publish(path_msg(result.points, stamp))
+        speed = self.config.speed_mps
+        self.ack_pub.publish(string_msg(messages.GoalAck(
+            episode_id=goal.episode_id, decision_index=goal.decision_index, node_id=goal.node_id,
+            path_length_m=float(result.length_m), expected_s=float(result.length_m) / speed if speed > 0 else 0.0)))
         points = result.points
         steps = np.hypot(*np.diff(np.asarray(points, dtype=float), axis=0).T) if len(points) > 1 else np.zeros(0)
         cumulative = np.concatenate([[0.0], np.cumsum(steps)])
@@ -340,12 +419,22 @@ class ExecutorNode(ManagedNode):
             self.drive = None
             self._arrive(drive.goal, reached=True, length_m=drive.length_m, reason="")
             return
-        i = int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1
+        here, yaw = self._pose_on(drive, travelled)
+        self.pose_pub.publish(pose_stamped(here, yaw, stamp))
+
+    def _pose_on(self, drive: _Drive, travelled: float | None = None) -> tuple[Point, float]:
+        """Position and heading ``travelled`` metres along the drive's path (default: now)."""
+        if travelled is None:
+            travelled = drive.cumulative_m[-1] if self.config.speed_mps == 0.0 else (
+                (clock_s(self) - drive.started_s) * self.config.speed_mps)
+        travelled = min(float(travelled), float(drive.cumulative_m[-1]))
+        if len(drive.points) < 2:
+            return drive.points[-1], 0.0
+        i = min(int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1, len(drive.points) - 2)
         a, b = drive.points[i], drive.points[i + 1]
         span = drive.cumulative_m[i + 1] - drive.cumulative_m[i]
         share = (travelled - drive.cumulative_m[i]) / span if span > 0 else 1.0
-        here = (a[0] + share * (b[0] - a[0]), a[1] + share * (b[1] - a[1]))
-        self.pose_pub.publish(pose_stamped(here, yaw_between(a, b), stamp))
+        return (a[0] + share * (b[0] - a[0]), a[1] + share * (b[1] - a[1])), yaw_between(a, b)
 
     def _arrive(self, goal: messages.LeafGoal, reached: bool, length_m: float, reason: str) -> None:
         arrival = messages.Arrival(

@@ -7,6 +7,13 @@ check. It is also the authority on observations: the executor only reports an ``
 the ``Observation`` (found, revealed ids, ``graph_seq`` of the delta that carries the reveal).
 Why here: only the sim knows the ground truth, so "found" is never computed from a partial copy.
 
+Identity: the sim names its process (``sim_instance``, fresh per start) and its house in every
+scene-graph update and observation, and announces its floor plan with a latched ``MapInfo`` (instance,
+house, grid digest; ``prophec_msgs_py.sim_identity``), so receivers reject maps and graphs that are not
+their episode's. Requests: an id runs once; a new id while an episode runs (not ended on the planner's
+status topic) preempts it, and without a start room the new episode starts in the room of the robot's
+last reached container.
+
 Repeated arrivals for an already checked decision (a restarted executor re-driving a latched goal,
 an executor re-sending an unanswered arrival over a lossy link) are idempotent: the stored
 observation is re-published and nothing is re-checked.
@@ -37,16 +44,20 @@ from pathlib import Path
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.sim_identity import new_instance_id
 from prophec_msgs_py.house import House
 from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.ros_adapter import (
     Backlog,
     CancelWatch,
+    EpisodeEnds,
     ErrorReporter,
     NodeConfigError,
     declare_config,
     grid_to_msg,
     main_for,
+    map_info_of,
     make_publisher,
     make_subscription,
     string_msg,
@@ -134,18 +145,26 @@ class SimNode(ManagedNode):
         make_subscription(self, topics.ARRIVAL, self._on_arrival)
         make_subscription(self, topics.SNAPSHOT_REQUEST, self._on_snapshot_request)
         self.cancels = CancelWatch(self, self.errors)
+        self.ends = EpisodeEnds(self, self.errors)
+        self.ledger = RequestLedger()
         self.episode: _Episode | None = None
         #: Arrivals received before their episode's request (a restarted sim's latched history).
         self.early_arrivals: Backlog[tuple[messages.Arrival, str]] = Backlog()
         self._foreign_reported: set[str] = set()
+        #: This process's identity in every message it sends (a second sim, a restart: another instance).
+        self.instance = new_instance_id(self.house.id)
+        self.map_info_pub = make_publisher(self, topics.MAP_INFO)
         self.get_logger().info(
-            f"house {self.house.id} ({self.house.source}): {len(rooms)} rooms, "
+            f"house {self.house.id} ({self.house.source}), sim instance {self.instance}: {len(rooms)} rooms, "
             f"{len(self.house.graph)} nodes; waiting for a search request on {topics.SEARCH_REQUEST.name}"
         )
 
     def on_activated(self) -> None:
-        """The floor plan goes out once the node is active (latched: late subscribers get it)."""
-        self.map_pub.publish(grid_to_msg(self.house.grid, self.get_clock().now().to_msg()))
+        """The floor plan goes out once the node is active (latched: late subscribers get it),
+        announced first by its MapInfo (this instance, the house, the grid's digest)."""
+        grid_msg = grid_to_msg(self.house.grid, self.get_clock().now().to_msg())
+        self.map_info_pub.publish(string_msg(map_info_of(grid_msg, self.instance, self.house.id)))
+        self.map_pub.publish(grid_msg)
 
     # -- episode start ----------------------------------------------------------------------------
 
@@ -153,8 +172,11 @@ class SimNode(ManagedNode):
         request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
         if request is None:
             return
-        if self.episode is not None and request.episode_id == self.episode.request.episode_id:
-            return  # the latched request again (e.g. a re-publishing user): nothing new
+        verdict, why = self.ledger.classify(request)
+        if verdict is not Verdict.NEW:
+            if why:  # the planner reports repeats and conflicts on /prophec/errors; the sim only logs them
+                self.get_logger().warning(why)
+            return
         if self.config.scenario and request.scenario.value != self.config.scenario:
             self.errors.report(
                 topics.SEARCH_REQUEST.name,
@@ -163,7 +185,7 @@ class SimNode(ManagedNode):
                 msg.data,
             )
             return
-        start_room = request.start_room or self.config.start_room or self.house.rooms()[0]
+        start_room = request.start_room or self._robot_room() or self.config.start_room or self.house.rooms()[0]
         if start_room not in self.house.rooms():
             self.errors.report(
                 topics.SEARCH_REQUEST.name,
@@ -176,6 +198,7 @@ class SimNode(ManagedNode):
         except (WorldError, ValueError) as exc:
             self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {exc}", msg.data)
             return
+        self.ledger.accept(request)
         self.episode = _Episode(request, world, start_room, seq=0)
         self._publish_snapshot("episode start")
         self.get_logger().info(
@@ -195,12 +218,24 @@ class SimNode(ManagedNode):
         for arrival, text in recorded:
             self._handle_arrival(arrival, text)
 
+    def _robot_room(self) -> str | None:
+        """When a request preempts a running episode: the room of the robot's last reached container (or
+        that episode's start room), so the new episode starts where the robot is. None otherwise."""
+        episode = self.episode
+        if episode is None or self.ends.ended(episode.request.episode_id) or any(
+                o.found for o in episode.observations.values()):
+            return None
+        reached = [o.node_reached for _, o in sorted(episode.observations.items()) if o.reached]
+        room = self.house.graph.room_of(reached[-1]) if reached else None
+        return room or episode.start_room
+
     def _publish_snapshot(self, why: str) -> None:
         """A snapshot of the current version (same seq as the update that made it: seq = graph version)."""
         episode = self.episode
         assert episode is not None
         update = messages.snapshot_of(
-            episode.world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id
+            episode.world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id,
+            sim_instance=self.instance,
         )
         self.graph_pub.publish(string_msg(update))
         self.get_logger().info(f"snapshot seq {episode.seq} ({why}): {len(episode.world.observed)} nodes")
@@ -280,7 +315,8 @@ class SimNode(ManagedNode):
             reveal = world.check(arrival.node_id)
             episode.seq += 1
             delta = messages.delta_between(
-                observed, world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id
+                observed, world.observed, episode.seq, self.house.id, episode_id=episode.request.episode_id,
+                sim_instance=self.instance,
             )
             self.graph_pub.publish(string_msg(delta))
             observation = messages.Observation(
@@ -293,6 +329,8 @@ class SimNode(ManagedNode):
                 reached=True,
                 reason="",
                 graph_seq=episode.seq,
+                sim_instance=self.instance,
+                house_id=self.house.id,
             )
         else:
             # Unreachable: no check, no delta; the planner marks the leaf tried (as the episode runner does).
@@ -306,6 +344,8 @@ class SimNode(ManagedNode):
                 reached=False,
                 reason=arrival.reason or "goal unreachable",
                 graph_seq=episode.seq,
+                sim_instance=self.instance,
+                house_id=self.house.id,
             )
         episode.observations[arrival.decision_index] = observation
         self.observation_pub.publish(string_msg(observation))
