@@ -24,6 +24,8 @@ from prophec_msgs_py.occupancy_grid import OccupancyGrid
 
 #: Significant digits of the resolution hashed (what survives nav_msgs' float32, as in ``grid_from_msg``).
 DIGEST_RESOLUTION_DIGITS = 7
+#: Digests of announced floor plans an executor remembers.
+MAX_ANNOUNCED_DIGESTS = 64
 #: Floor plans and map infos an executor keeps (sims seen on the domain; oldest forgotten first).
 MAX_KNOWN_MAPS = 8
 
@@ -77,6 +79,8 @@ class MapBook:
         self._grids: OrderedDict[str, tuple[OccupancyGrid, float]] = OrderedDict()  # digest -> grid, received s
         self._infos: OrderedDict[str, tuple[str, str]] = OrderedDict()  # instance -> (house id, digest)
         self._reported: set[str] = set()  # digests already reported as unannounced
+        #: Every digest a MapInfo named (a sim whose map grew announced several; oldest forgotten first).
+        self._announced: OrderedDict[str, None] = OrderedDict()
         self._max = max_maps
 
     def add_grid(self, grid: OccupancyGrid, now_s: float) -> str:
@@ -88,6 +92,9 @@ class MapBook:
         return digest
 
     def add_info(self, instance: str, house_id: str, digest: str) -> None:
+        self._announced[digest] = None
+        while len(self._announced) > MAX_ANNOUNCED_DIGESTS:
+            self._announced.popitem(last=False)
         self._infos[instance] = (house_id, digest)
         self._infos.move_to_end(instance)
         while len(self._infos) > self._max:
@@ -104,12 +111,9 @@ class MapBook:
         return info[0] if info is not None else ""
 
     def unclaimed(self, now_s: float, wait_s: float) -> list[tuple[str, OccupancyGrid]]:
-        """The newest grid when no MapInfo named it within ``wait_s`` of its arrival, returned once (to
-        report). Older grids are superseded (a sim that re-publishes a grown map may have its older
-        MapInfo overwritten in a depth-1 reader). All stay in the bounded book, never used unless named."""
-        named = {digest for _, digest in self._infos.values()}
-        newest = next(reversed(self._grids), None)
-        stale = [d for d in ([newest] if newest is not None else [])
-                 if d not in named and d not in self._reported and now_s - self._grids[d][1] > wait_s]
+        """Grids no MapInfo ever named within ``wait_s`` of their arrival, each returned once (to
+        report). They stay in the bounded book, never used unless a MapInfo names them later."""
+        stale = [d for d, (_, at) in self._grids.items()
+                 if d not in self._announced and d not in self._reported and now_s - at > wait_s]
         self._reported.update(stale)
         return [(d, self._grids[d][0]) for d in stale]

@@ -194,8 +194,12 @@ MAP = TopicSpec(_topic("map"), "nav_msgs/msg/OccupancyGrid", LATCHED_LAST, "", "
 #: Liveliness lease of a sim's MapInfo writer (s): how soon the others learn that a sim is gone, which
 #: tells a restarted sim (the old one is gone) from a second sim on the domain (both alive).
 SIM_LIVELINESS_LEASE_S = 1.0
+#: MapInfos a writer keeps: a bridge whose map grows announces several in a row, and an announcement
+#: overwritten in a depth-1 queue would leave its grid unannounced.
+MAP_INFO_DEPTH = 8
 MAP_INFO = TopicSpec(
-    _topic("map_info"), STRING, replace(LATCHED_LAST, liveliness_lease_s=SIM_LIVELINESS_LEASE_S), "MapInfo",
+    _topic("map_info"), STRING, QosSpec(MAP_INFO_DEPTH, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL,
+                                        SIM_LIVELINESS_LEASE_S), "MapInfo",
     "sim -> executor: whose floor plan the map is (sim instance, house, grid digest)",
 )
 SEARCH_REQUEST = TopicSpec(
