@@ -14,6 +14,11 @@ The rule of the ``prophec_plus_*`` methods (``PROPHEC_PLUS_RULE``, chosen on the
 - *Metric* ``STRAIGHT``: straight lines between stand points (inf where the scene graph has no
   path). Scene-graph paths run through room centres, which makes checking the room on the way to a
   piece of furniture look free; the robot drives A* paths that do not pass room centres.
+- ``Metric.GRID`` (measured, see the ablation): the metres of the house's occupancy grid
+  (``grid_distances``, A* geodesics computed once per map and cached) between the stand points of
+  the known leaves and the robot; a hallucinated node is reached through its anchor (straight line
+  to it); two points with the same anchor, or without a finite grid length, use the straight line.
+  Needs the map (``ProphecPlusPlanner(grid=...)``); without one it falls back to ``STRAIGHT``.
 - *Search* ``EXACT``: instead of m sampled trajectories, every first point (known or hallucinated,
   a hallucinated one executed through its anchor) followed by every ordered choice of n - 1 leaves
   among the ``shortlist`` most likely ones, vectorised; where that exceeds ``MAX_SEQUENCES`` the
@@ -33,6 +38,7 @@ draws). Priors plug in through the method table (``methods.METHODS``) like every
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -42,15 +48,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import Decision, SearchState, derived_seed
+from prophec_planner.grid_distances import GridGeodesics, geodesics_for
 from prophec_planner.hallucination import HallucinationGeometry
 from prophec_planner.planner import CompletionBuilder, CompletionView, mean_belief, mode_of_first_actions
 from prophec_planner.rollout import DistanceFn, rollout_values, step_distances, top_k_trajectories
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
+
+LOG = logging.getLogger(__name__)
 
 #: Leaves a sequence's later steps are chosen from (the most likely ones of the completion).
 SHORTLIST = 8
@@ -75,9 +86,16 @@ class Search(str, Enum):
 class Metric(str, Enum):
     GRAPH = "graph"  # scene-graph shortest paths (PROPHE-C's): through room centroids
     STRAIGHT = "straight"  # straight lines between stand points (inf where the graph has no path)
+    GRID = "grid"  # octile metres on the occupancy grid (``grid_metric``); straight lines without a grid
 
 
-def _metric(view: CompletionView, metric: Metric | None) -> DistanceFn:
+#: A metric by name, or a distance function already bound to one completion (``grid_metric``).
+MetricChoice = Metric | DistanceFn | None
+
+
+def _metric(view: CompletionView, metric: MetricChoice) -> DistanceFn:
+    if callable(metric):
+        return metric
     graph = view.points.pair_distance
     if metric is None or metric is Metric.GRAPH:
         return graph
@@ -88,6 +106,39 @@ def _metric(view: CompletionView, metric: Metric | None) -> DistanceFn:
         return np.where(np.isinf(graph(u, v)), math.inf, np.hypot(delta[:, 0], delta[:, 1]))
 
     return straight
+
+
+def anchor_geodesics(
+    geodesics: GridGeodesics, graph: SceneGraph, candidates: tuple[str, ...], robot_node: str
+) -> np.ndarray:
+    """(C + 1, C + 1) grid metres between the stand points of the candidates and the robot's node
+    (last); nan where a stand point has no free cell, inf where no path joins two."""
+    nodes = graph.nodes
+    return geodesics.matrix([nodes[c].stand_point for c in candidates] + [nodes[robot_node].stand_point])
+
+
+def grid_metric(view: CompletionView, anchors: np.ndarray) -> DistanceFn:
+    """``Metric.GRID`` on one completion: each point is reached through its anchor (a known leaf is
+    its own, a hallucinated node its frontier room's, the robot its node, row C of ``anchors``).
+    Two points with the same anchor: straight line. Otherwise straight line from a hallucinated
+    point to its anchor, the grid metres between the anchors' stand points (``anchor_geodesics``),
+    straight line to the other point. Where the grid gives no finite length (no free cell, no
+    path): the straight line; inf where the scene graph has no path (as ``Metric.STRAIGHT``)."""
+    positions = view.points.positions
+    count = anchors.shape[0] - 1
+    anchor = np.concatenate([view.executable, [count]])  # (L + 1,) rows of ``anchors``
+    # known leaves are points 0..C-1 in candidate order, the robot is point L
+    anchor_point = np.concatenate([view.executable, [view.robot]])
+    offset = np.hypot(*(positions - positions[anchor_point]).T)  # 0 for known leaves and the robot
+    straight = _metric(view, Metric.STRAIGHT)
+
+    def geodesic(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        line = straight(u, v)
+        grid = offset[u] + anchors[anchor[u], anchor[v]] + offset[v]
+        usable = np.isfinite(grid) & np.isfinite(line) & (anchor[u] != anchor[v])
+        return np.where(usable, grid, line)
+
+    return geodesic
 
 
 class Tail(str, Enum):
@@ -191,7 +242,7 @@ def _continue_greedily(
     return cost
 
 
-def _distances_to_terminal(view: CompletionView, terminal: np.ndarray, metric: Metric | None) -> np.ndarray:
+def _distances_to_terminal(view: CompletionView, terminal: np.ndarray, metric: MetricChoice) -> np.ndarray:
     """(L + 1, |T|) distances from every point (the robot last) to the terminal leaves."""
     points = view.robot + 1
     distance = _metric(view, metric)
@@ -199,7 +250,7 @@ def _distances_to_terminal(view: CompletionView, terminal: np.ndarray, metric: M
 
 
 def exact_costs(
-    view: CompletionView, horizon: int, shortlist: int, metric: Metric | None = None, tail: Tail = Tail.GREEDY,
+    view: CompletionView, horizon: int, shortlist: int, metric: MetricChoice = None, tail: Tail = Tail.GREEDY,
     first_points: int | None = None,
 ) -> np.ndarray:
     """Best expected-travel cost (metres) of a sequence starting at each leaf point of ``view``.
@@ -251,7 +302,7 @@ def exact_costs(
 
 
 def sequence_cost(
-    view: CompletionView, sequence: list[int], terminal: np.ndarray, metric: Metric | None = None,
+    view: CompletionView, sequence: list[int], terminal: np.ndarray, metric: MetricChoice = None,
     tail: Tail = Tail.GREEDY,
 ) -> float:
     """The expected-travel cost of one sequence of leaf points followed by the unvisited terminal
@@ -275,7 +326,7 @@ def sequence_cost(
 
 
 def sampled_costs(
-    view: CompletionView, horizon: int, metric: Metric | None = None, tail: Tail = Tail.GREEDY
+    view: CompletionView, horizon: int, metric: MetricChoice = None, tail: Tail = Tail.GREEDY
 ) -> tuple[np.ndarray, np.ndarray]:
     """PROPHE-C's sampled trajectories of ``view`` and their expected-travel costs (``sequence_cost``
     vectorised, terminal set of the default shortlist)."""
@@ -313,28 +364,39 @@ class ProphecPlusPlanner:
         link_model: LinkModel,
         rule: PlusRule = PROPHEC_PLUS_RULE,
         geometry: HallucinationGeometry | None = None,
+        grid: OccupancyGrid | None = None,
     ) -> None:
+        """``grid``: the map ``Metric.GRID`` measures on (one floor; without it, straight lines)."""
         self.method = Method(method)
         self.config = config
         self.prior = prior
         self.rule = rule
         self.completions = CompletionBuilder(prior, link_model, geometry)
+        self.geodesics: GridGeodesics | None = None
+        if rule.metric is Metric.GRID:
+            if grid is None:
+                LOG.info("%s: metric 'grid' without an occupancy grid: straight lines instead", self.method.value)
+            else:
+                self.geodesics = geodesics_for(grid)
 
-    def _costs(self, view: CompletionView, count: int) -> CompletionCosts:
+    def _costs(self, view: CompletionView, count: int, anchors: np.ndarray | None) -> CompletionCosts:
         config, rule = self.config, self.rule
+        metric: MetricChoice = rule.metric
+        if metric is Metric.GRID:
+            metric = Metric.STRAIGHT if anchors is None else grid_metric(view, anchors)
         per_candidate = np.full(count, math.inf)
         if rule.search is Search.EXACT:
             firsts = None if rule.hallucinated_first else count
-            per_point = exact_costs(view, config.horizon, rule.shortlist, rule.metric, rule.tail, firsts)
+            per_point = exact_costs(view, config.horizon, rule.shortlist, metric, rule.tail, firsts)
             np.minimum.at(per_candidate, view.executable[: per_point.size], per_point)
             best_point = int(np.argmin(per_point))
             return CompletionCosts(per_candidate, int(view.executable[best_point]), float(per_point[best_point]))
         if rule.objective is Objective.PAPER:
             trajectories = top_k_trajectories(view.belief, view.noise, config.horizon)
-            values = rollout_values(trajectories, view.belief, view.robot, _metric(view, rule.metric), config.eta_per_m)
+            values = rollout_values(trajectories, view.belief, view.robot, _metric(view, metric), config.eta_per_m)
             costs = -values
         else:
-            trajectories, costs = sampled_costs(view, config.horizon, rule.metric, rule.tail)
+            trajectories, costs = sampled_costs(view, config.horizon, metric, rule.tail)
         best = int(np.argmin(costs))  # the first among equal costs
         first = int(view.executable[trajectories[best, 0]])
         per_candidate[first] = costs[best]
@@ -345,13 +407,16 @@ class ProphecPlusPlanner:
         inputs = self.completions.build(state, self.config)
         candidates = inputs.candidates
         count = len(candidates)
+        anchors = None
+        if self.geodesics is not None:
+            anchors = anchor_geodesics(self.geodesics, state.graph, candidates, state.robot_node)
         results: list[CompletionCosts] = []
         plain: CompletionCosts | None = None
         for view in inputs.views:
             if view.plain and plain is not None and self.rule.search is Search.EXACT:
                 results.append(plain)  # same points, same belief: the exact search gives the same
                 continue
-            result = self._costs(view, count)
+            result = self._costs(view, count, anchors)
             if view.plain:
                 plain = result
             results.append(result)
