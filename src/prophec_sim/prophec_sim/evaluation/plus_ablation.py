@@ -8,14 +8,16 @@ expected-travel objective with a greedy continuation, sampled trajectories; ``+r
 expected metres per unit of belief covered instead of the continuation; ``+straight``: straight-line
 metres instead of scene-graph paths through room centres; ``+exact``: exact shortlist search instead
 of sampling = ``prophec_plus_*``); then the rejected candidates (completions as particles, with the
-chosen score and with the greedy continuation on the graph metric).
+chosen score and with the greedy continuation on the graph metric) and ``+ grid metres`` (PROPHE-C+
+with ``Metric.GRID``: geodesic metres on the house's occupancy grid, the map handed to the planner).
 
 Prints (and with ``--out`` writes) a Markdown table per prior and scenario: mean A* metres with 95%
 bootstrap intervals, the paired difference to the paper's PROPHE-C and to greedy, leaf steps, and
 median decision time. The test split (houses 500..699) is read only with ``--split test``, which
 runs the baselines and the chosen rule and nothing else (the final report; nothing is selected there).
 
-Run: ``python -m prophec_sim.evaluation.plus_ablation --problems 150 [--priors domain,spacy_sm]``.
+Run: ``python -m prophec_sim.evaluation.plus_ablation --problems 150 [--priors domain,spacy_sm]``
+(``--only "+exact = PROPHE-C+" "+ grid metres"``: those variants beside the two baselines).
 """
 
 from __future__ import annotations
@@ -80,6 +82,8 @@ PRIOR_METHODS: dict[str, tuple[Method, Method, Method]] = {
     PriorKind.SPACY_SM.value: (Method.GREEDY_LANG_SM, Method.PROPHEC_SM, Method.PROPHEC_PLUS_SM),
 }
 
+GRID_VARIANT = "+ grid metres"
+
 #: Variant name -> PROPHE-C+ rule (None: the baseline planners).
 VARIANTS: dict[str, PlusRule | None] = {
     "greedy": None,
@@ -93,6 +97,8 @@ VARIANTS: dict[str, PlusRule | None] = {
     "+particles": PlusRule(EXPECTED, Search.EXACT, Aggregate.MEAN, metric=Metric.STRAIGHT, tail=Tail.RATIO),
     "exact + particles (greedy tail, graph)": PlusRule(EXPECTED, Search.EXACT, Aggregate.MEAN, metric=Metric.GRAPH,
                                                        tail=Tail.GREEDY),
+    # PROPHE-C+ with grid metres (A* geodesics between stand points) instead of straight lines
+    GRID_VARIANT: PlusRule(metric=Metric.GRID),
 }
 PAPER, GREEDY = "prophec (paper)", "greedy"
 
@@ -131,7 +137,8 @@ def tuning_problems(dataset_dir: Path, count: int, seed: int, split: str = "tuni
     return problems
 
 
-def _planner(variant: str, prior_name: str, config: PlannerConfig) -> SearchPlanner:
+def _planner(variant: str, prior_name: str, config: PlannerConfig, house: House) -> SearchPlanner:
+    """The variant's planner; a ``Metric.GRID`` rule gets the house's map (data-set houses have one floor)."""
     link_model = default_link_model()
     prior = make_prior(prior_name, link_model, config.similarity_scale)
     greedy, paper, plus = PRIOR_METHODS[prior_name]
@@ -141,7 +148,8 @@ def _planner(variant: str, prior_name: str, config: PlannerConfig) -> SearchPlan
         return ProphecPlanner(paper, config, prior, link_model)
     rule = VARIANTS[variant]
     assert rule is not None
-    return ProphecPlusPlanner(plus, config, prior, link_model, rule)
+    grid = house.grid if rule.metric is Metric.GRID and not house.is_multi_floor else None
+    return ProphecPlusPlanner(plus, config, prior, link_model, rule, grid=grid)
 
 
 _DATASET: Path = DEFAULT_DATASET_DIR
@@ -166,7 +174,7 @@ def _run(
     config = PlannerConfig(seed=problem.seed)
     out = {}
     for variant in variants:
-        planner = _planner(variant, prior_name, config)
+        planner = _planner(variant, prior_name, config, house)
         result = run_episode(house, Problem(problem.start_room, problem.target, Scenario(scenario)), planner.method,
                              config, planner=planner)
         times = [s.planning_time_s for s in result.steps]
@@ -208,6 +216,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--split", choices=sorted(SPLITS), default="tuning",
                         help="tuning (every variant) or test (greedy, paper, PROPHE-C+ only: the final report)")
+    parser.add_argument("--only", nargs="+", choices=[v for v in VARIANTS if v not in (GREEDY, PAPER)], default=None,
+                        help="tuning split: run these variants besides greedy and the paper's rule (default: all)")
     parser.add_argument("--out", type=Path, default=None, help="write the Markdown tables here")
     args = parser.parse_args(argv)
     priors = [p.strip() for p in args.priors.split(",") if p.strip()]
@@ -218,6 +228,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     started = time.perf_counter()
     problems = tuning_problems(args.dataset, args.problems, args.seed, args.split)
     variants = tuple(VARIANTS) if args.split == "tuning" else TEST_VARIANTS
+    if args.only and args.split == "tuning":
+        variants = (GREEDY, PAPER, *[v for v in VARIANTS if v in args.only])
     tasks = [(p, s, problem, variants) for p in priors for s in scenarios for problem in problems]
     results: dict[tuple[str, str], dict[int, dict[str, tuple[float, int, float, bool]]]] = {}
     with multiprocessing.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(args.dataset,)) as pool:
