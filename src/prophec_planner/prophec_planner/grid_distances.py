@@ -80,6 +80,7 @@ class GridGeodesics:
         size = free.size
         self._adjacency = coo_matrix((costs * self.resolution_m, (rows, cols)), shape=(size, size)).tocsr()
         self._pairs: dict[tuple[int, int], float] = {}
+        self._cells: dict[Point, Cell | None] = {}  # snapping scans every free cell: once per point
         self._free_rows, self._free_cols = np.nonzero(free)
 
     def cell(self, point: Point) -> Cell | None:
@@ -123,7 +124,11 @@ class GridGeodesics:
         """(n, n) geodesic metres between ``points``; nan where a point has no cell, inf where no
         path joins two cells."""
         width = self._free.shape[1]
-        flat = [None if c is None else c[0] * width + c[1] for c in map(self.cell, points)]
+        cells = self._cells
+        for point in points:
+            if point not in cells:
+                cells[point] = self.cell(point)
+        flat = [None if c is None else c[0] * width + c[1] for c in (cells[p] for p in points)]
         placed = sorted({f for f in flat if f is not None})
         self._ensure(placed)
         out = np.full((len(points), len(points)), math.nan)

@@ -100,7 +100,7 @@ VARIANTS: dict[str, PlusRule | None] = {
     # PROPHE-C+ with grid metres (A* geodesics between stand points) instead of straight lines
     GRID_VARIANT: PlusRule(metric=Metric.GRID),
 }
-PAPER, GREEDY = "prophec (paper)", "greedy"
+PAPER, GREEDY, CHOSEN = "prophec (paper)", "greedy", "+exact = PROPHE-C+"
 
 
 @dataclass(frozen=True)
@@ -206,6 +206,18 @@ def _table(prior_name: str, scenario: str, rows: dict[int, dict[str, tuple[float
     return "\n".join(lines) + "\n"
 
 
+def _grid_against_straight(results: dict[tuple[str, str], dict[int, dict[str, tuple[float, int, float, bool]]]],
+                           cells: list[tuple[str, str]]) -> str:
+    """Paired A* metres of ``+ grid metres`` minus PROPHE-C+ on straight lines, per (prior, scenario)."""
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    lines = [f"{GRID_VARIANT} minus {CHOSEN} (straight lines), paired A* m [95% bootstrap interval]:", ""]
+    for prior_name, scenario in cells:
+        rows = results[(prior_name, scenario)]
+        delta = np.array([rows[i][GRID_VARIANT][0] - rows[i][CHOSEN][0] for i in sorted(rows)])
+        lines.append(f"- {prior_name}, {scenario}: {bootstrap_mean(delta, rng).text()}")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--dataset", type=Path, default=DEFAULT_DATASET_DIR)
@@ -238,6 +250,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             if done % 50 == 0:
                 print(f"{done}/{len(tasks)} problem runs, {time.perf_counter() - started:.0f} s", file=sys.stderr)
     text = "".join(_table(p, s, results[(p, s)], variants, args.split) + "\n" for p in priors for s in scenarios)
+    if GRID_VARIANT in variants and CHOSEN in variants:
+        text += _grid_against_straight(results, [(p, s) for p in priors for s in scenarios]) + "\n"
     text += f"({len(tasks)} problem runs x {len(variants)} variants in {time.perf_counter() - started:.0f} s, seed {args.seed})\n"
     print(text)
     if args.out is not None:
