@@ -29,8 +29,9 @@ Measured and not chosen (see the ablation): ``Aggregate.MEAN`` (completions as p
 candidate's best cost averaged over the g completions, the cheapest executed; it over-explores
 frontier rooms under partial observation), ``Tail.GREEDY`` (continue after a_n with the unvisited
 terminal leaves in decreasing belief, a rollout over greedy), ``hallucinated_first=False`` (first
-steps at known candidates only), ``Search.SAMPLED`` with the new score. ``Metric.GRAPH`` is
-PROPHE-C's metric.
+steps at known candidates only), ``Search.SAMPLED`` with the new score, ``Metric.GRID`` (better in three of
+the four tuning cells, worse for the domain prior under partial observation, and its per-map
+geodesics break the decision-time budget). ``Metric.GRAPH`` is PROPHE-C's metric.
 
 The completions, beliefs and point sets are PROPHE-C's own (``planner.CompletionBuilder``, same
 draws). Priors plug in through the method table (``methods.METHODS``) like every other method.
