@@ -28,6 +28,8 @@ LOG = logging.getLogger(__name__)
 SNAP_RADIUS_M = 0.5
 #: Smallest cell the geodesics are computed on (metres): finer grids are merged (``coarsen``).
 MIN_CELL_M = 0.04
+#: Slack on the cell-size ratio so that 0.04 / 0.02 merges 2 cells, not 3 (rounding).
+_RATIO_TOLERANCE = 1e-9
 _SQRT2 = math.sqrt(2.0)
 _CARDINAL = ((0, 1), (1, 0))  # each undirected edge once: right, up
 _DIAGONAL = ((1, 1), (1, -1))  # up-right, up-left
@@ -71,7 +73,7 @@ class GridGeodesics:
         from scipy.sparse import coo_matrix
 
         self.grid = grid
-        factor = max(1, math.ceil(MIN_CELL_M / grid.resolution_m - 1e-9))
+        factor = max(1, math.ceil(MIN_CELL_M / grid.resolution_m - _RATIO_TOLERANCE))
         self.factor = factor
         self.resolution_m = grid.resolution_m * factor
         free = ~coarsen(grid.occupied, factor)
