@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from ros_harness import ProcessGroup, configure_ros_environment
@@ -25,3 +26,18 @@ def group(tmp_path: Path, ros_environment: None) -> Iterator[ProcessGroup]:
         yield processes
     finally:
         processes.close()
+
+
+@pytest.fixture
+def session(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Any]:
+    """The three nodes started as one ``hardening.long_run.SuiteSession`` and ready; its monitor is
+    named by the test module's ``SESSION_MONITOR``."""
+    from prophec_sim.hardening.long_run import SuiteSession
+
+    s = SuiteSession(tmp_path / "logs", monitor_name=request.module.SESSION_MONITOR)
+    try:
+        s.start()
+        assert s.wait_ready(), s.logs()
+        yield s
+    finally:
+        s.close()

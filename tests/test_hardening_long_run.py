@@ -8,8 +8,6 @@ DDS pool behaviour, so a bound would flake).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
@@ -24,20 +22,8 @@ THREAD_SLACK = 1
 PROBLEM_SEED = 77
 
 
-@pytest.fixture
-def session(tmp_path: Path) -> Iterator[object]:
-    from ros_harness import configure_ros_environment
-
-    from prophec_sim.hardening.long_run import SuiteSession
-
-    configure_ros_environment()
-    s = SuiteSession(tmp_path / "logs", monitor_name="prophec_long_run_test")
-    try:
-        s.start()
-        assert s.wait_ready(), s.logs()
-        yield s
-    finally:
-        s.close()
+#: Monitor node name of this module's ``session`` (tests/conftest.py).
+SESSION_MONITOR = "prophec_long_run_test"
 
 
 @pytest.mark.ros

@@ -7,8 +7,6 @@ executor from 82 to 491 MiB for good, and the next episode took 31 s instead of 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
@@ -108,20 +106,8 @@ def test_what_a_nodes_readers_can_pin_is_bounded(node: str) -> None:
     assert pinned <= READER_SHARE * RSS_LIMIT_MIB * 2**20
 
 
-@pytest.fixture
-def session(tmp_path: Path) -> Iterator[object]:
-    from ros_harness import configure_ros_environment
-
-    from prophec_sim.hardening.long_run import SuiteSession
-
-    configure_ros_environment()
-    s = SuiteSession(tmp_path / "logs", monitor_name="prophec_flood_test")
-    try:
-        s.start()
-        assert s.wait_ready(), s.logs()
-        yield s
-    finally:
-        s.close()
+#: Monitor node name of this module's ``session`` (tests/conftest.py).
+SESSION_MONITOR = "prophec_flood_test"
 
 
 @pytest.mark.ros

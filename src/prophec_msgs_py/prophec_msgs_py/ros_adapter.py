@@ -38,6 +38,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from prophec_msgs_py import messages
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.sim_identity import grid_digest
@@ -46,6 +47,7 @@ from prophec_msgs_py.topics import (
     EPISODE_HISTORY_DEPTH,
     EPISODE_STATUS,
     MAP_FRAME_ID,
+    SEARCH_REQUEST,
     Durability,
     QosSpec,
     Reliability,
@@ -348,6 +350,21 @@ class EpisodeEnds:
 
 
 # -- map, pose and path conversions ---------------------------------------------------------------------
+
+
+def new_request(node: Node, errors: ErrorReporter, ledger: RequestLedger, text: str) -> messages.SearchRequest | None:
+    """The search request in ``text`` when it starts a new episode on this node, else None. A malformed
+    request is reported; a repeat or a conflicting repeat is only logged here (the planner reports
+    those on the errors topic, once for the suite)."""
+    request = errors.decode(SEARCH_REQUEST.name, text, messages.SearchRequest)
+    if request is None:
+        return None
+    verdict, why = ledger.classify(request)
+    if verdict is not Verdict.NEW:
+        if why:
+            node.get_logger().warning(why)
+        return None
+    return request
 
 
 def grid_to_msg(grid: OccupancyGrid, stamp: Any = None) -> GridMsg:

@@ -40,7 +40,7 @@ import numpy as np
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.episode_ids import RequestLedger
 from prophec_msgs_py.graph_tracker import GraphTracker
 from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.sim_identity import MapBook, Source
@@ -57,6 +57,7 @@ from prophec_msgs_py.ros_adapter import (
     main_for,
     make_publisher,
     make_subscription,
+    new_request,
     path_msg,
     pose_stamped,
     string_msg,
@@ -208,13 +209,8 @@ class ExecutorNode(ManagedNode):
                     None)
 
     def _on_request(self, msg: String) -> None:
-        request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
+        request = new_request(self, self.errors, self.ledger, msg.data)
         if request is None:
-            return
-        verdict, why = self.ledger.classify(request)
-        if verdict is not Verdict.NEW:
-            if why:  # the planner reports repeats and conflicts on /prophec/errors; the executor only logs them
-                self.get_logger().warning(why)
             return
         self.start_point = self._preempted_at(request)
         self.ledger.accept(request)

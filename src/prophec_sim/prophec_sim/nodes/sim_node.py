@@ -44,7 +44,7 @@ from pathlib import Path
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.episode_ids import RequestLedger
 from prophec_msgs_py.sim_identity import new_instance_id
 from prophec_msgs_py.house import House
 from prophec_msgs_py.managed_node import ManagedNode
@@ -60,6 +60,7 @@ from prophec_msgs_py.ros_adapter import (
     map_info_of,
     make_publisher,
     make_subscription,
+    new_request,
     string_msg,
 )
 from prophec_msgs_py.search import Scenario
@@ -169,13 +170,8 @@ class SimNode(ManagedNode):
     # -- episode start ----------------------------------------------------------------------------
 
     def _on_request(self, msg: String) -> None:
-        request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
+        request = new_request(self, self.errors, self.ledger, msg.data)
         if request is None:
-            return
-        verdict, why = self.ledger.classify(request)
-        if verdict is not Verdict.NEW:
-            if why:  # the planner reports repeats and conflicts on /prophec/errors; the sim only logs them
-                self.get_logger().warning(why)
             return
         if self.config.scenario and request.scenario.value != self.config.scenario:
             self.errors.report(
