@@ -8,7 +8,7 @@ imports the other.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -62,16 +62,9 @@ class Decision:
     seed: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON types; non-finite values (an unreachable best trajectory: -inf) become None."""
-        return {
-            "leaf": self.leaf,
-            "method": self.method.value,
-            "belief": {k: float(v) for k, v in self.belief.items()},
-            "first_actions": list(self.first_actions),
-            "best_values": [float(v) if math.isfinite(v) else None for v in self.best_values],
-            "planning_time_s": float(self.planning_time_s),
-            "seed": int(self.seed),
-        }
+        """Plain JSON types (``decision_record``)."""
+        return decision_record(self.leaf, self.method, self.belief, self.first_actions, self.best_values,
+                               self.planning_time_s, self.seed)
 
     def same_choice(self, other: Decision) -> bool:
         """Equal in everything but the planning time (determinism checks, replay verification)."""
@@ -79,6 +72,23 @@ class Decision:
         mine.pop("planning_time_s")
         theirs.pop("planning_time_s")
         return mine == theirs
+
+
+def decision_record(
+    leaf: str, method: Method, belief: Mapping[str, float], first_actions: Sequence[str],
+    best_values: Sequence[float], planning_time_s: float, seed: int,
+) -> dict[str, Any]:
+    """A decision as plain JSON types (episode records, the demo's rebuilt records); non-finite values
+    (an unreachable best trajectory: -inf) become None."""
+    return {
+        "leaf": leaf,
+        "method": method.value,
+        "belief": {k: float(v) for k, v in belief.items()},
+        "first_actions": list(first_actions),
+        "best_values": [float(v) if math.isfinite(v) else None for v in best_values],
+        "planning_time_s": float(planning_time_s),
+        "seed": int(seed),
+    }
 
 
 class SearchPlanner(Protocol):

@@ -26,6 +26,7 @@ from prophec_msgs_py import messages, topics
 from prophec_msgs_py.house import House
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 from prophec_msgs_py.statistics import dataset_link_model_path
+from prophec_planner.decision import decision_record
 from prophec_sim.episode.cli import (
     absent_target_warning,
     add_problem_arguments,
@@ -61,15 +62,8 @@ RECORDER_WAIT_TOPICS = tuple(t.resolved() for t in topics.ALL_TOPICS if t not in
 
 def decision_of_goal(goal: messages.LeafGoal) -> dict[str, Any]:
     """The decision entry of a step, as the runner writes it (``Decision.to_dict``), from the goal."""
-    return {
-        "leaf": goal.node_id,
-        "method": goal.method.value,
-        "belief": {k: float(v) for k, v in goal.belief.items()},
-        "first_actions": list(goal.first_actions),
-        "best_values": [float(v) if math.isfinite(v) else None for v in goal.best_values],
-        "planning_time_s": float(goal.planning_time_s),
-        "seed": int(goal.seed),
-    }
+    return decision_record(goal.node_id, goal.method, goal.belief, goal.first_actions, goal.best_values,
+                           goal.planning_time_s, goal.seed)
 
 
 def _steps_from_messages(goals: dict[int, messages.LeafGoal], observations: dict[int, messages.Observation],

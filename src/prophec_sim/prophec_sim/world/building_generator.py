@@ -57,6 +57,7 @@ from prophec_sim.world.generator import (
     _connected,
     _floor,
     _furnish_room,
+    _room_nodes,
     _IdMaker,
     _neighbours,
     _Neighbours,
@@ -325,17 +326,8 @@ def _floor_attempt(
     occupied, door_points = _carve_plan(rng, floors, doors, cells, res)
 
     room_ids = [new_id(label) for label in labels]
-    rooms: list[Node] = []
-    edges: list[Edge] = [Edge(floor_id, rid, Relation.CONTAINS) for rid in room_ids]
-    for i, (rid, label, f) in enumerate(zip(room_ids, labels, floors)):
-        x0, x1, y0, y1 = _box_m(f, cells, res, 0.0)
-        centre = _point((x0 + x1) / 2, (y0 + y1) / 2)
-        contour = (_point(x0, y0), _point(x1, y0), _point(x1, y1), _point(x0, y1))
-        doorways = tuple(pt for d, pt in zip(doors, door_points) if i in (d.a, d.b))
-        rooms.append(Node(rid, NodeClass.ROOM, label, centre, centre, contour=contour, doorways=doorways))
-    for d in doors:
-        a, b = sorted((d.a, d.b))
-        edges.append(Edge(room_ids[a], room_ids[b], Relation.ADJACENT))
+    rooms, adjacent = _room_nodes(room_ids, labels, floors, doors, door_points, cells, res)
+    edges: list[Edge] = [Edge(floor_id, rid, Relation.CONTAINS) for rid in room_ids] + adjacent
 
     furniture: list[Node] = []
     objects: list[Node] = []

@@ -381,6 +381,26 @@ def _point(x: float, y: float) -> Point:
 # -- the house -----------------------------------------------------------------------------------
 
 
+def _room_nodes(
+    room_ids: Sequence[str], labels: Sequence[str], floors: Sequence[Any], doors: Sequence[Any],
+    door_points: Sequence[Point], cells: Any, res: float,
+) -> tuple[list[Node], list[Edge]]:
+    """Room nodes (box centre as position and stand point, box contour, own doorway points) and one
+    ``adjacent`` edge per doorway, in room and door order (houses and buildings alike)."""
+    rooms: list[Node] = []
+    for i, (rid, label, f) in enumerate(zip(room_ids, labels, floors)):
+        x0, x1, y0, y1 = _box_m(f, cells, res, 0.0)
+        centre = _point((x0 + x1) / 2, (y0 + y1) / 2)
+        contour = (_point(x0, y0), _point(x1, y0), _point(x1, y1), _point(x0, y1))
+        doorways = tuple(pt for d, pt in zip(doors, door_points) if i in (d.a, d.b))
+        rooms.append(Node(rid, NodeClass.ROOM, label, centre, centre, contour=contour, doorways=doorways))
+    edges = []
+    for d in doors:
+        a, b = sorted((d.a, d.b))
+        edges.append(Edge(room_ids[a], room_ids[b], Relation.ADJACENT))
+    return rooms, edges
+
+
 def _attempt(
     rng: np.random.Generator, config: GeneratorConfig, tables: HouseholdTables, cells: _Cells
 ) -> tuple[SceneGraph, OccupancyGrid, dict[str, Any]]:
@@ -414,15 +434,9 @@ def _attempt(
     building_centre = _point(m * res + width_m / 2, m * res + height_m / 2)
     nodes: list[Node] = [Node(BUILDING_ID, NodeClass.BUILDING, BUILDING_LABEL, building_centre)]
     edges: list[Edge] = [Edge(BUILDING_ID, rid, Relation.CONTAINS) for rid in room_ids]
-    for i, (rid, label, f) in enumerate(zip(room_ids, types, floors)):
-        x0, x1, y0, y1 = _box_m(f, cells, res, 0.0)
-        centre = _point((x0 + x1) / 2, (y0 + y1) / 2)
-        contour = (_point(x0, y0), _point(x1, y0), _point(x1, y1), _point(x0, y1))
-        doorways = tuple(pt for d, pt in zip(doors, door_points) if i in (d.a, d.b))
-        nodes.append(Node(rid, NodeClass.ROOM, label, centre, centre, contour=contour, doorways=doorways))
-    for d in doors:
-        a, b = sorted((d.a, d.b))
-        edges.append(Edge(room_ids[a], room_ids[b], Relation.ADJACENT))
+    rooms, adjacent = _room_nodes(room_ids, types, floors, doors, door_points, cells, res)
+    nodes += rooms
+    edges += adjacent
 
     furniture_nodes: list[Node] = []
     object_nodes: list[Node] = []
