@@ -32,7 +32,8 @@ SEED = 3
 FORGED_CELLS = 300
 FORGED_RESOLUTION_M = 0.05
 FORGED_WALL_COLUMNS = slice(148, 152)
-SECOND_HOUSE = Path(__file__).resolve().parents[2] / "shared/data/houses/house_0042.json"
+#: The second sim's house, as in the issue's recipe (a data-set file).
+SECOND_HOUSE = "house_0042.json"
 #: How long the second sim runs (s), as in the issue's recipe.
 SECOND_SIM_S = 8.0
 STARTUP_TIMEOUT_S = 30.0
@@ -104,11 +105,12 @@ def test_a_forged_map_is_rejected_and_reported(harness) -> None:
 
 
 @pytest.mark.ros
-def test_a_second_sim_is_rejected_named_and_leaves_no_map_behind(harness) -> None:
+@pytest.mark.dataset
+def test_a_second_sim_is_rejected_named_and_leaves_no_map_behind(harness, dataset_dir: Path) -> None:
     group, probe = harness
     _start(group, probe)
     _assert_honest(_search(probe, group, "second-sim-1"), group)
-    second = group.start(SIM, "sim_second", params={"dataset_file": str(SECOND_HOUSE)})
+    second = group.start(SIM, "sim_second", params={"dataset_file": str(dataset_dir / SECOND_HOUSE)})
     probe.spin_for(SECOND_SIM_S)
     second.stop()
     named = _reports(probe, "second household_sim")
