@@ -105,6 +105,10 @@ TRANSITION_COST_M: Mapping[Relation, float] = MappingProxyType(
     {Relation.STAIRS: STAIRS_COST_M, Relation.LIFT: LIFT_COST_M}
 )
 
+#: Floor labels from the ground up (one word each for the language priors): the generator's floors and
+#: the floors the Spark-DSG import derives from room heights.
+FLOOR_LABELS = ("ground_floor", "first_floor", "second_floor", "third_floor", "fourth_floor")
+
 #: Layers that are no place to stand: their ``contains`` edges are not traversable.
 ABSTRACT_CLASSES = frozenset({NodeClass.BUILDING, NodeClass.FLOOR})
 

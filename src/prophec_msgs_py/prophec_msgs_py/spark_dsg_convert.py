@@ -36,6 +36,11 @@ read back exactly from the metadata. Any other graph (Hydra's) goes through ``Im
    ``explored``; nodes marked ``is_predicted`` are dropped with a warning (a hallucination is no
    observation).
 
+Floors (``spark_dsg_floors``): Spark-DSG has no floor layer, so an export lists its floors in the
+building's metadata, tags each room with its floor and lifts every node by its floor's elevation; a
+foreign graph's floors come from rooms' ``metadata["floor"]``, else from room heights (one storey:
+floor-less, as before).
+
 What the rules lose: places, meshes, agents, bounding boxes and z; object-object relations other than
 containment; a small object stacked on another small object (it goes to the furniture or floor);
 room contours and doorways (so the partially observed reveal rules see no doorway points).
@@ -59,6 +64,19 @@ from typing import TYPE_CHECKING, Any
 
 from prophec_msgs_py.house import House
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Point, Relation, SceneGraph, SceneGraphError
+from prophec_msgs_py.spark_dsg_floors import (
+    EDGE_FLOOR_KEY,
+    FLOOR_KEY,
+    FLOORS_KEY,
+    FloorRecord,
+    FloorRuleError,
+    check_room_floor,
+    elevation_of,
+    export_floors,
+    floors_from_export,
+    plan_floors,
+    room_edge_relation,
+)
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import spark_dsg
@@ -238,10 +256,10 @@ def imported_tag(dsg: spark_dsg.DynamicSceneGraph) -> Mapping[str, Any]:
 # -- export ------------------------------------------------------------------------------------------
 
 
-def _xyz(point: Point, node_class: NodeClass) -> Any:
+def _xyz(point: Point, node_class: NodeClass, elevation_m: float = 0.0) -> Any:
     import numpy as np
 
-    return np.array([point[0], point[1], NOMINAL_Z_M[node_class]], dtype=float)
+    return np.array([point[0], point[1], NOMINAL_Z_M[node_class] + elevation_m], dtype=float)
 
 
 def _points(points: Iterable[Point]) -> list[list[float]]:
@@ -252,9 +270,14 @@ def to_spark_dsg(
     graph: SceneGraph, house_id: str | None = None, predicted: Collection[str] = ()
 ) -> spark_dsg.DynamicSceneGraph:
     """Export ``graph`` as a Spark-DSG graph (see the module docstring); ``predicted`` ids are marked
-    ``is_predicted`` (hallucinated nodes)."""
+    ``is_predicted`` (hallucinated nodes). Floors travel as metadata (``spark_dsg_floors``)."""
     import numpy as np
     import spark_dsg
+
+    try:
+        floors = export_floors(graph)
+    except FloorRuleError as err:
+        raise DsgConvertError(str(err)) from None
 
     dsg = spark_dsg.DynamicSceneGraph()
     labels = household_labelspace(n.label for n in graph)
@@ -267,29 +290,50 @@ def to_spark_dsg(
         NodeClass.FURNITURE: (OBJECTS_LAYER, OBJECT_SYMBOL, spark_dsg.ObjectNodeAttributes),
         NodeClass.OBJECT: (OBJECTS_LAYER, OBJECT_SYMBOL, spark_dsg.ObjectNodeAttributes),
     }
+    building_symbol = None
     for order, node in enumerate(graph):
+        if node.node_class is NodeClass.FLOOR:
+            continue  # no floor layer in Spark-DSG: the building's metadata lists the floors
         layer, category, attributes_type = layer_of[node.node_class]
+        elevation = elevation_of(graph, node.id, floors)
         symbol = spark_dsg.NodeSymbol(category, counters[category])
         counters[category] += 1
         attrs = attributes_type()
         attrs.name = node.id
         attrs.semantic_label = label_id[node.label]
-        attrs.position = _xyz(node.position, node.node_class)
+        attrs.position = _xyz(node.position, node.node_class, elevation)
         attrs.is_predicted = node.id in predicted
         if node.contour:
             xs, ys = [p[0] for p in node.contour], [p[1] for p in node.contour]
             dims = np.array([max(xs) - min(xs), max(ys) - min(ys), ROOM_HEIGHT_M], dtype=np.float32)
-            centre = np.array([(max(xs) + min(xs)) / 2, (max(ys) + min(ys)) / 2, ROOM_HEIGHT_M / 2], dtype=np.float32)
+            centre = np.array([(max(xs) + min(xs)) / 2, (max(ys) + min(ys)) / 2, elevation + ROOM_HEIGHT_M / 2],
+                              dtype=np.float32)
             attrs.bounding_box = spark_dsg.BoundingBox(dims, centre)
-        attrs.metadata.set({"prophec": {
+        meta: dict[str, Any] = {
             "id": node.id, "class": node.node_class.value, "label": node.label, "order": order,
             "parent": graph.parent(node.id), "explored": node.explored, "furnished": node.furnished,
             "approach": None if node.approach is None else _points([node.approach])[0],
             "contour": _points(node.contour), "doorways": _points(node.doorways),
-        }})
+        }
+        if node.node_class is NodeClass.BUILDING and floors:
+            meta[FLOORS_KEY] = [f.to_metadata() for f in floors.values()]
+        parent = graph.parent(node.id)
+        if node.node_class is NodeClass.ROOM and parent in floors:
+            meta[FLOOR_KEY] = floors[parent].room_tag()
+        attrs.metadata.set({"prophec": meta})
         dsg.add_node(layer, symbol, attrs)
         symbols[node.id] = symbol
+        if node.node_class is NodeClass.BUILDING:
+            building_symbol = symbol
     for order, edge in enumerate(graph.edges):
+        if edge.target in floors:
+            continue  # building -> floor: kept as the floor record's edge_order
+        if edge.source in floors:  # floor -> room: the room hangs off the building, the edge names the floor
+            if building_symbol is None:
+                raise DsgConvertError(f"floor {edge.source!r} has rooms but the graph has no building")
+            _insert(dsg, building_symbol, symbols[edge.target], edge.relation.value, order,
+                    {EDGE_FLOOR_KEY: edge.source})
+            continue
         _insert(dsg, symbols[edge.source], symbols[edge.target], edge.relation.value, order)
     next_order = len(graph.edges)
     for node in graph.of_class(NodeClass.OBJECT):
@@ -303,11 +347,12 @@ def to_spark_dsg(
     return dsg
 
 
-def _insert(dsg: Any, source: Any, target: Any, relation: str, order: int) -> None:
+def _insert(dsg: Any, source: Any, target: Any, relation: str, order: int,
+            extra: Mapping[str, Any] | None = None) -> None:
     import spark_dsg
 
     info = spark_dsg.EdgeAttributes()
-    info.metadata.set({"relation": relation, "order": order})
+    info.metadata.set({"relation": relation, "order": order, **(extra or {})})
     if not dsg.insert_edge(source, target, info):
         raise DsgConvertError(f"edge {source.str()} -{relation}-> {target.str()}: Spark-DSG refused it")
 
@@ -359,10 +404,19 @@ def from_spark_dsg(dsg: spark_dsg.DynamicSceneGraph, rules: ImportRules | None =
 
 
 def _import_exact(dsg: Any) -> SceneGraph:
-    """Read an export back from its metadata."""
+    """Read an export back from its metadata (floors from the building's floor list)."""
+    try:
+        return _import_exact_checked(dsg)
+    except FloorRuleError as err:
+        raise DsgConvertError(f"inconsistent floor metadata: {err}") from None
+
+
+def _import_exact_checked(dsg: Any) -> SceneGraph:
     entries: list[tuple[int, Node]] = []
     parents: dict[str, str | None] = {}
     by_symbol: dict[int, str] = {}
+    floors: dict[str, FloorRecord] = {}
+    edges: list[tuple[int, Edge]] = []
     for layer in (BUILDINGS_LAYER, ROOMS_LAYER, OBJECTS_LAYER):
         for raw in _layer_nodes(dsg, layer):
             meta = _prophec_meta(raw)
@@ -384,10 +438,20 @@ def _import_exact(dsg: Any) -> SceneGraph:
                 raise DsgConvertError(f"{where}: prophec metadata is incomplete or wrong ({err!r})") from None
             if raw.attributes.is_predicted:
                 LOG.warning("%s is marked is_predicted; imported as an ordinary node from its metadata", where)
+            if node.node_class is NodeClass.BUILDING:
+                for record in floors_from_export(meta, where).values():
+                    if record.id in floors:
+                        raise FloorRuleError(f"floor {record.id!r} is listed by two buildings")
+                    floors[record.id] = record
+                    entries.append((record.order, Node(record.id, NodeClass.FLOOR, record.label, record.position,
+                                                       explored=record.explored)))
+                    parents[record.id] = node.id
+                    edges.append((record.edge_order, Edge(node.id, record.id, Relation.CONTAINS)))
+            elif node.node_class is NodeClass.ROOM:
+                check_room_floor(meta, floors, where)
             entries.append((order, node))
             parents[node.id] = meta.get("parent")
             by_symbol[int(raw.id.value)] = node.id
-    edges: list[tuple[int, Edge]] = []
     for raw_edge in dsg.edges:
         meta = raw_edge.info.metadata.get()
         relation = meta.get("relation") if isinstance(meta, Mapping) else None
@@ -396,6 +460,13 @@ def _import_exact(dsg: Any) -> SceneGraph:
         source, target = by_symbol.get(int(raw_edge.source)), by_symbol.get(int(raw_edge.target))
         if source is None or target is None:
             continue  # an edge to a places/agents node: not part of an export
+        floor = meta.get(EDGE_FLOOR_KEY) if isinstance(meta, Mapping) else None
+        if floor is not None:  # building -> room standing for floor -> room
+            room = target if parents.get(target) == floor else source
+            if floor not in floors or parents.get(room) != floor:
+                raise FloorRuleError(f"edge {source}-{target} names floor {floor!r}, but {room!r} is not on it "
+                                     f"(floors: {', '.join(floors) or 'none'})")
+            source, target = floor, room
         try:
             edge_relation = Relation(relation)
         except ValueError:
@@ -448,6 +519,19 @@ def _room_by_geometry(
 
 
 def _import_by_rules(dsg: Any, rules: ImportRules) -> DsgImport:
+    try:
+        return _import_by_rules_checked(dsg, rules)
+    except FloorRuleError as err:
+        raise DsgConvertError(f"inconsistent floor metadata: {err}") from None
+
+
+def _z(raw: Any) -> float:
+    """A node's height (m); 0 for a 2-D position (``_xy`` has checked it is finite)."""
+    values = [float(v) for v in raw.attributes.position]
+    return values[2] if len(values) > 2 else 0.0
+
+
+def _import_by_rules_checked(dsg: Any, rules: ImportRules) -> DsgImport:
     warnings: list[str] = []
     for layer, name in ((ROOMS_LAYER, "ROOMS"), (OBJECTS_LAYER, "OBJECTS")):
         if not dsg.has_layer(layer):
@@ -461,6 +545,7 @@ def _import_by_rules(dsg: Any, rules: ImportRules) -> DsgImport:
     rooms: dict[str, Node] = {}
     boxes: dict[str, Any] = {}
     room_of_symbol: dict[int, str] = {}
+    heights: list[tuple[str, Any, float]] = []
     for raw in raw_rooms:
         explored = _explored(raw)
         node = Node(_symbol(raw), NodeClass.ROOM, _label(raw, room_labels, warnings), _xy(raw),
@@ -469,6 +554,10 @@ def _import_by_rules(dsg: Any, rules: ImportRules) -> DsgImport:
         room_of_symbol[int(raw.id.value)] = node.id
         if raw.attributes.bounding_box.is_valid():
             boxes[node.id] = raw.attributes.bounding_box
+        meta = raw.attributes.metadata.get()
+        heights.append((node.id, meta.get(FLOOR_KEY) if isinstance(meta, Mapping) else None, _z(raw)))
+    plan = plan_floors(heights)
+    floor_of_room = plan.floor_of_room or {}
 
     buildings = [b for b in _layer_nodes(dsg, BUILDINGS_LAYER) if not _dropped_predicted(b, warnings)]
     if len(buildings) > 1:
@@ -498,7 +587,9 @@ def _import_by_rules(dsg: Any, rules: ImportRules) -> DsgImport:
             continue
         position = _xy(raw)
         label = _label(raw, object_labels, warnings)
-        room_id = room_parent(raw) or _room_by_geometry(raw, position, rooms, boxes, rules)
+        floor = plan.floor_at(_z(raw))
+        here = {rid: r for rid, r in rooms.items() if floor is None or floor_of_room[rid] == floor}
+        room_id = room_parent(raw) or _room_by_geometry(raw, position, here, boxes, rules)
         where = f"node {_symbol(raw)} ({raw.attributes.name!r}, {label})"
         if room_id is None:
             warnings.append(f"{where} at {position} lies in no room (no place or room parent, no room within "
@@ -509,12 +600,16 @@ def _import_by_rules(dsg: Any, rules: ImportRules) -> DsgImport:
         else:
             small.append((Node(_symbol(raw), NodeClass.OBJECT, label, position), room_id))
 
-    nodes: list[Node] = [building, *rooms.values()]
-    edges: list[Edge] = [Edge(building.id, rid, Relation.CONTAINS) for rid in rooms]
+    floor_nodes = plan.floor_nodes(rooms)
+    nodes: list[Node] = [building, *floor_nodes, *rooms.values()]
+    edges: list[Edge] = [Edge(building.id, f.id, Relation.CONTAINS) for f in floor_nodes]
+    edges += [Edge(floor_of_room.get(rid, building.id), rid, Relation.CONTAINS) for rid in rooms]
     for raw_edge in dsg.get_layer(ROOMS_LAYER).edges:
         a, b = room_of_symbol.get(int(raw_edge.source)), room_of_symbol.get(int(raw_edge.target))
         if a is not None and b is not None and a != b:
-            edges.append(Edge(a, b, Relation.ADJACENT))
+            relation = room_edge_relation(raw_edge.info.metadata.get(), floor_of_room.get(a), floor_of_room.get(b),
+                                          f"edge {a}-{b}")
+            edges.append(Edge(a, b, relation))
     for room_id, pieces in furniture.items():
         nodes.extend(pieces)
         edges.extend(Edge(room_id, f.id, Relation.CONTAINS) for f in pieces)

@@ -42,7 +42,7 @@ from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.household_tables import HouseholdTables, load_household_tables
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
-from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
+from prophec_msgs_py.scene_graph import FLOOR_LABELS, Edge, Node, NodeClass, Relation, SceneGraph
 
 from prophec_sim.world.generator import (
     room_statistics,
@@ -77,8 +77,6 @@ LIFT_LOBBY = "lift_lobby"
 #: Band rooms a wing room may open onto.
 PASSAGE_LABELS = frozenset({CORRIDOR, HALLWAY})
 
-#: Floor labels from the ground up (one word each for the language priors).
-FLOOR_LABELS = ("ground_floor", "first_floor", "second_floor", "third_floor", "fourth_floor")
 MAX_FLOORS = len(FLOOR_LABELS)
 
 #: Core band rooms per office floor (three corridor segments, the stair hall, the lift lobby).
