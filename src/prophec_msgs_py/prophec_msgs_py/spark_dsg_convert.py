@@ -416,6 +416,7 @@ def _import_exact_checked(dsg: Any) -> SceneGraph:
     parents: dict[str, str | None] = {}
     by_symbol: dict[int, str] = {}
     floors: dict[str, FloorRecord] = {}
+    buildings: set[str] = set()
     edges: list[tuple[int, Edge]] = []
     for layer in (BUILDINGS_LAYER, ROOMS_LAYER, OBJECTS_LAYER):
         for raw in _layer_nodes(dsg, layer):
@@ -439,6 +440,7 @@ def _import_exact_checked(dsg: Any) -> SceneGraph:
             if raw.attributes.is_predicted:
                 LOG.warning("%s is marked is_predicted; imported as an ordinary node from its metadata", where)
             if node.node_class is NodeClass.BUILDING:
+                buildings.add(node.id)
                 for record in floors_from_export(meta, where).values():
                     if record.id in floors:
                         raise FloorRuleError(f"floor {record.id!r} is listed by two buildings")
@@ -462,7 +464,7 @@ def _import_exact_checked(dsg: Any) -> SceneGraph:
             continue  # an edge to a places/agents node: not part of an export
         floor = meta.get(EDGE_FLOOR_KEY) if isinstance(meta, Mapping) else None
         if floor is not None:  # building -> room standing for floor -> room
-            room = target if parents.get(target) == floor else source
+            room = target if source in buildings else source
             if floor not in floors or parents.get(room) != floor:
                 raise FloorRuleError(f"edge {source}-{target} names floor {floor!r}, but {room!r} is not on it "
                                      f"(floors: {', '.join(floors) or 'none'})")

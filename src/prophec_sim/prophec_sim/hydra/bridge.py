@@ -33,13 +33,34 @@ import logging
 import math
 from dataclasses import dataclass, field, replace
 
+from typing import Any
+
 from prophec_msgs_py import messages
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
+from prophec_msgs_py.spark_dsg_convert import DsgImport, ImportRules, from_spark_dsg, imported_tag
 
 LOG = logging.getLogger(__name__)
 
 #: Default seconds of an unchanged live graph after an arrival that complete a check.
 DEFAULT_SETTLE_S = 1.0
+#: House id of a live graph that names none (a plain Hydra graph).
+LIVE_HOUSE_ID = "hydra"
+
+
+@dataclass(frozen=True)
+class LiveGraph:
+    """A received Spark-DSG graph as the bridge serves it: the converted graph (floors included, by the
+    converter's floor rule), the house id it names, the import's warnings."""
+
+    graph: SceneGraph
+    house_id: str
+    imported: DsgImport
+
+
+def live_graph(dsg: Any, rules: ImportRules | None = None) -> LiveGraph:
+    """Convert a graph from Hydra (ZMQ) or a file for the bridge (raises ``DsgConvertError``)."""
+    imported = from_spark_dsg(dsg, rules)
+    return LiveGraph(imported.graph, str(imported_tag(dsg).get("house_id") or LIVE_HOUSE_ID), imported)
 
 
 class BridgeError(ValueError):

@@ -36,13 +36,11 @@ from prophec_msgs_py.ros_adapter import (
 )
 from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.sim_identity import new_instance_id
-from prophec_msgs_py.spark_dsg_convert import DsgConvertError, ImportRules, from_spark_dsg, imported_tag, load_dsg
-from prophec_sim.hydra.bridge import DEFAULT_SETTLE_S, BridgeEpisode, BridgeError
+from prophec_msgs_py.spark_dsg_convert import DsgConvertError, ImportRules, load_dsg
+from prophec_sim.hydra.bridge import DEFAULT_SETTLE_S, LIVE_HOUSE_ID, BridgeEpisode, BridgeError, live_graph
 
 #: The node's name (its parameters live under ``/dsg_bridge``).
 NODE_NAME = topics.DSG_BRIDGE_NODE
-#: House id published for a live graph without a prophec tag.
-LIVE_HOUSE_ID = "hydra"
 #: The ZMQ topic pseudo-name used in error reports about received graphs.
 ZMQ_SOURCE = "zmq"
 #: ZMQ poll timeout per timer tick (ms): 0 = never block inside the callback.
@@ -125,14 +123,14 @@ class DsgBridgeNode(Node):
 
     def _set_live(self, dsg: object) -> None:
         """Convert a received graph (raises ``DsgConvertError``) and make it the live graph."""
-        imported = from_spark_dsg(dsg, self.rules)  # type: ignore[arg-type]
-        for warning in imported.warnings:
+        live = live_graph(dsg, self.rules)
+        for warning in live.imported.warnings:
             self.get_logger().warning(f"Spark-DSG import: {warning}")
-        self.house_id = str(imported_tag(dsg).get("house_id") or LIVE_HOUSE_ID)  # type: ignore[arg-type]
-        self.live = imported.graph
-        self._publish_map_if_grown(imported.graph)
+        self.house_id = live.house_id
+        self.live = live.graph
+        self._publish_map_if_grown(live.graph)
         if self.episode is not None:
-            self.episode.on_live_graph(imported.graph, time.monotonic())
+            self.episode.on_live_graph(live.graph, time.monotonic())
 
     def _publish_map_if_grown(self, graph: SceneGraph) -> None:
         grid = free_map(graph, self.config.map_resolution_m, self.config.map_margin_m)
