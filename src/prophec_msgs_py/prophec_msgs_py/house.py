@@ -43,11 +43,12 @@ class House:
 
     def __post_init__(self) -> None:
         floors = tuple(n.id for n in self.graph.of_class(NodeClass.FLOOR))
-        if set(floors) != set(self.floor_grids):
+        grid_less = self.grid is None and not self.floor_grids  # e.g. from Spark-DSG: travel on the graph
+        if not grid_less and set(floors) != set(self.floor_grids):
             raise HouseError(
                 f"house {self.id!r}: floor nodes {sorted(floors)} but plans for {sorted(self.floor_grids)}"
             )
-        if floors and self.grid is not self.floor_grids[floors[0]]:
+        if floors and not grid_less and self.grid is not self.floor_grids[floors[0]]:
             raise HouseError(f"house {self.id!r}: grid must be the plan of the first floor {floors[0]!r}")
         object.__setattr__(self, "floor_grids", MappingProxyType(dict(self.floor_grids)))
 

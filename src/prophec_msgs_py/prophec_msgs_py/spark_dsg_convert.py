@@ -36,10 +36,7 @@ read back exactly from the metadata. Any other graph (Hydra's) goes through ``Im
    ``explored``; nodes marked ``is_predicted`` are dropped with a warning (a hallucination is no
    observation).
 
-Floors (``spark_dsg_floors``): Spark-DSG has no floor layer, so an export lists its floors in the
-building's metadata, tags each room with its floor and lifts every node by its floor's elevation; a
-foreign graph's floors come from rooms' ``metadata["floor"]``, else from room heights (one storey:
-floor-less, as before).
+Floors travel as metadata (Spark-DSG has no floor layer): the rule is in ``spark_dsg_floors``.
 
 What the rules lose: places, meshes, agents, bounding boxes and z; object-object relations other than
 containment; a small object stacked on another small object (it goes to the furniture or floor);
@@ -242,7 +239,8 @@ def house_from_dsg_file(path: str | Path, rules: ImportRules | None = None) -> H
     graph = SceneGraph(truth, imported.graph.edges)
     house_id = str(tag.get("house_id") or Path(path).stem)
     meta = MappingProxyType({"format": DSG_FORMAT if imported.exact else "spark-dsg", "file": str(path),
-                             "dsg_exact": imported.exact, "dsg_warnings": imported.warnings})
+                             "dsg_exact": imported.exact, "dsg_warnings": imported.warnings,
+                             **({"kind": str(tag["kind"])} if tag.get("kind") else {})})
     return House(id=house_id, graph=graph, grid=None, source=str(path), meta=meta)
 
 
@@ -267,10 +265,11 @@ def _points(points: Iterable[Point]) -> list[list[float]]:
 
 
 def to_spark_dsg(
-    graph: SceneGraph, house_id: str | None = None, predicted: Collection[str] = ()
+    graph: SceneGraph, house_id: str | None = None, predicted: Collection[str] = (), kind: str | None = None
 ) -> spark_dsg.DynamicSceneGraph:
     """Export ``graph`` as a Spark-DSG graph (see the module docstring); ``predicted`` ids are marked
-    ``is_predicted`` (hallucinated nodes). Floors travel as metadata (``spark_dsg_floors``)."""
+    ``is_predicted`` (hallucinated nodes); ``kind`` (a generated building's ``meta["kind"]``, which picks
+    its link model) goes into the graph's tag. Floors travel as metadata (``spark_dsg_floors``)."""
     import numpy as np
     import spark_dsg
 
@@ -343,7 +342,10 @@ def to_spark_dsg(
             next_order += 1
     for layer in (OBJECTS_LAYER, ROOMS_LAYER, BUILDINGS_LAYER):
         dsg.set_labelspace(spark_dsg.Labelspace(labels), layer)
-    dsg.metadata.add({"prophec": {"format": DSG_FORMAT, "house_id": house_id}})
+    tag: dict[str, Any] = {"format": DSG_FORMAT, "house_id": house_id}
+    if kind is not None:
+        tag["kind"] = kind
+    dsg.metadata.add({"prophec": tag})
     return dsg
 
 

@@ -96,3 +96,31 @@ def test_commands_on_a_graph_that_did_not_come_from_the_export(
                          "--out-json", str(tmp_path / "r.json")]) == 0
     assert json.loads((tmp_path / "r.json").read_text())["outcome"] == "found"
 
+
+
+def test_a_building_exports_and_searches_on_its_spark_dsg_file(tmp_path: Path) -> None:
+    """``export --building``: the file imports to the building (floors, kind), and an episode on it
+    decides as on the generated building (travel on the graph, stairs and lifts costed)."""
+    from prophec_sim.world.building_generator import generate_preset
+
+    graph = tmp_path / "office36.json"
+    assert dsg_main(["export", "--building", "office36", str(graph)]) == 0
+    building = generate_preset("office36", 0)
+    house = house_from_dsg_file(graph)
+    assert house.graph == building.graph and house.grid is None and not house.is_multi_floor
+    assert house.meta["kind"] == building.meta["kind"] == "office"  # picks the office link model
+    common = ["--method", "prophec_domain", "--target", "laptop", "--scenario", "partially_observed"]
+    assert episode_main([*common, "--building", "office36", "--out-json", str(tmp_path / "a.json")]) == 0
+    assert episode_main([*common, "--dsg-file", str(graph), "--out-json", str(tmp_path / "b.json")]) == 0
+    on_grid = json.loads((tmp_path / "a.json").read_text())
+    on_graph = json.loads((tmp_path / "b.json").read_text())
+    assert [s["leaf"] for s in on_graph["steps"]] == [s["leaf"] for s in on_grid["steps"]]
+    assert on_graph["outcome"] == "found"
+    start, first = on_graph["start_room"], on_graph["steps"][0]
+    assert math.isclose(first["astar_m"], building.graph.distance(start, first["leaf"]))
+
+
+def test_export_of_a_building_and_a_dataset_file_at_once_is_refused(tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    assert dsg_main(["export", "--building", "home", "--dataset-file", "x.json", str(tmp_path / "o.json")]) == 2
+    assert "--building and --dataset-file" in capsys.readouterr().err

@@ -1,6 +1,7 @@
 """``prophec_dsg``: prophec houses to Spark-DSG graphs and back, and what a graph holds.
 
     prophec_dsg export (--dataset-file house_0007.json | --house-seed N) OUT.json   # or OUT.bin
+    prophec_dsg export --building office36 [--house-seed N] OUT.json               # a multi-floor building
     prophec_dsg import GRAPH.json --out house.json [--container-list containers.yaml]
     prophec_dsg info GRAPH.json [--container-list containers.yaml] [--json]
 
@@ -24,6 +25,7 @@ from prophec_msgs_py.scene_graph import summarize
 from prophec_msgs_py.spark_dsg_convert import ImportRules, house_from_dsg_file, save_dsg, to_spark_dsg
 
 from prophec_sim.episode.cli import load_house_from_args
+from prophec_sim.world.building_generator import PRESETS
 
 log = logging.getLogger(__name__)
 
@@ -36,8 +38,11 @@ def _rules(path: str | None) -> ImportRules | None:
 
 
 def _export(args: argparse.Namespace) -> int:
-    house = load_house_from_args(args.house_seed, args.dataset_file)
-    save_dsg(to_spark_dsg(house.graph, house.id), Path(args.out))
+    if args.building and args.dataset_file:
+        raise ValueError("--building and --dataset-file name two houses: give one")
+    house = load_house_from_args(args.house_seed, args.dataset_file, building=args.building)
+    kind = house.meta.get("kind")
+    save_dsg(to_spark_dsg(house.graph, house.id, kind=str(kind) if kind else None), Path(args.out))
     counts = summarize(house.graph).nodes_by_class
     print(f"{args.out}: house {house.id}, " + ", ".join(f"{v} {k}" for k, v in counts.items()))
     return 0
@@ -75,7 +80,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     export = sub.add_parser("export", help="write a house as a Spark-DSG graph (.json, else binary)")
     source = export.add_mutually_exclusive_group()
     source.add_argument("--dataset-file", default=None, help="a data-set house_NNNN.json")
-    source.add_argument("--house-seed", type=int, default=None, help="a generated house (default: the demo's)")
+    source.add_argument("--house-seed", type=int, default=None,
+                        help="a generated house (default: the demo's), or the seed of --building (default 0)")
+    export.add_argument("--building", default=None, choices=sorted(PRESETS),
+                        help="a generated multi-floor building (floors travel as metadata: README, Spark-DSG)")
     export.add_argument("out", help="output graph file (.json = Spark-DSG JSON, anything else = binary)")
     for name, helptext in (("import", "convert a Spark-DSG graph to a prophec house file (no grid)"),
                            ("info", "describe a Spark-DSG graph as prophec reads it")):
