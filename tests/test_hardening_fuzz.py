@@ -98,7 +98,8 @@ def test_strings_with_lone_surrogates_only_raise_message_error(text: str, schema
 
 @PROPS
 @given(st.sampled_from([topics.SEARCH_REQUEST.name, topics.ARRIVAL.name, topics.SNAPSHOT_REQUEST.name,
-                        topics.SCENE_GRAPH.name, topics.OBSERVATION.name, topics.LEAF_GOAL.name]),
+                        topics.SCENE_GRAPH.name, topics.OBSERVATION.name, topics.LEAF_GOAL.name,
+                        topics.MAP_INFO.name, topics.GOAL_ACK.name]),
        st.integers(0, 2**31))
 def test_every_generated_fuzz_payload_only_raises_message_error(topic: str, seed: int) -> None:
     from prophec_sim.hardening.fuzz_inputs import FuzzContext, generate
@@ -126,6 +127,48 @@ def test_fuzz_generation_is_seeded_and_covers_every_kind() -> None:
     assert {i.kind for i in first} == set(PAYLOAD_KIND_WEIGHTS)
     maps = generate(topics.MAP.name, 500, 5, context)
     assert {i.kind for i in maps} == set(MAP_KIND_WEIGHTS)
+
+
+@pytest.mark.parametrize(("topic", "expected"), [(topics.MAP_INFO.name, "MapInfo"), (topics.GOAL_ACK.name, "GoalAck")])
+def test_unknown_ids_on_the_newest_subscriptions_are_valid_but_foreign(topic: str, expected: str) -> None:
+    """map_info: valid announcements of instances that are not the suite's sim (some claim its map's
+    digest); goal_ack: valid acknowledgements naming unknown nodes."""
+    from prophec_sim.hardening.fuzz_inputs import FuzzContext, generate
+
+    context = FuzzContext("gen-7", "episode-1", ("living_room0",), map_digest="ab" * 32)
+    items = generate(topic, 1500, 3, context)
+    foreign = [decode(i.text) for i in items if i.kind == "unknown_ids"]
+    assert foreign and all(type(m).__name__ == expected for m in foreign)
+    if topic == topics.MAP_INFO.name:
+        assert all(m.sim_instance.startswith("fuzz-") for m in foreign)
+        assert {m.digest == context.map_digest for m in foreign} == {True, False}
+    else:
+        assert all(m.node_id.startswith("fuzz-") for m in foreign)
+
+
+def test_the_map_book_keeps_its_sims_map_through_foreign_announcements() -> None:
+    """Regression (the map_info fuzz): MAX_KNOWN_MAPS + 1 valid MapInfos of foreign instances pushed the
+    episode's sim out of the executor's map book, and its next episode never drove. Announcements
+    whose grid never arrived now go first, and claims of a kept grid stay (bounded by MAX_MAP_CLAIMS)."""
+    from prophec_msgs_py.occupancy_grid import OccupancyGrid
+    from prophec_msgs_py.sim_identity import MAX_KNOWN_MAPS, MAX_MAP_CLAIMS, MapBook
+
+    book = MapBook()
+    grid = OccupancyGrid(np.zeros((4, 4), dtype=bool), 0.1)
+    digest = book.add_grid(grid, 0.0)
+    book.add_info("sim", "gen-7", digest)
+    for i in range(3 * MAX_KNOWN_MAPS):
+        book.add_info(f"unbacked-{i}", "other", f"{i + 1:064x}")
+        book.add_info(f"claim-{i}", "gen-7", digest)
+    assert book.grid_for("sim") is grid
+    assert book.grid_for(f"claim-{3 * MAX_KNOWN_MAPS - 1}") is grid
+    assert book.grid_for(f"unbacked-{3 * MAX_KNOWN_MAPS - 1}") is None
+    assert book.house_of("unbacked-0") == ""  # forgotten first
+    assert book.unclaimed(10.0, 1.0) == []  # the sim's grid stays claimed
+    for i in range(MAX_MAP_CLAIMS):
+        book.add_info(f"flood-{i}", "gen-7", digest)
+    assert len(book._infos) == MAX_MAP_CLAIMS  # bounded: the oldest claims go
+    assert book.grid_for("sim") is None and book.grid_for(f"flood-{MAX_MAP_CLAIMS - 1}") is grid
 
 
 def test_every_fuzzed_map_is_rejected_by_the_map_reader() -> None:
@@ -178,7 +221,7 @@ def fuzz_session(tmp_path: Path) -> Iterator[object]:
 
 @pytest.mark.ros
 def test_nodes_survive_fuzzed_input_on_every_topic_and_the_next_episode_is_unchanged(fuzz_session) -> None:
-    from prophec_sim.hardening.fuzz import SUBSCRIBERS, run_fuzz
+    from prophec_sim.hardening.fuzz import FOREIGN_ANNOUNCEMENTS, SUBSCRIBERS, run_fuzz
     from prophec_sim.hardening.fuzz_inputs import FUZZED_TOPICS
 
     session = fuzz_session
@@ -198,6 +241,10 @@ def test_nodes_survive_fuzzed_input_on_every_topic_and_the_next_episode_is_uncha
             assert figures.latency_idle_s[node] is not None, f"{node} stopped answering its parameter service"
         for node in set(report.running) - set(SUBSCRIBERS[figures.topic]):
             assert figures.logged.get(node, 0) == 0, figures.line()  # nobody else saw this topic
+        if figures.topic == topics.MAP_INFO.name:
+            # every paced announcement was sent; those naming another house were each reported once
+            assert figures.foreign_announcements == FOREIGN_ANNOUNCEMENTS, figures.line()
+            assert figures.logged[topics.EXECUTOR_NODE] >= FOREIGN_ANNOUNCEMENTS // 3, figures.line()
     assert report.undecodable_reports == 0
     assert report.before.correct, report.before.mismatches
     assert report.after.correct, (report.after.mismatches, logs)

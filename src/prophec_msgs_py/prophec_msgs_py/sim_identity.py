@@ -28,6 +28,11 @@ DIGEST_RESOLUTION_DIGITS = 7
 MAX_ANNOUNCED_DIGESTS = 64
 #: Floor plans and map infos an executor keeps (sims seen on the domain; oldest forgotten first).
 MAX_KNOWN_MAPS = 8
+#: MapInfos naming a kept floor plan an executor keeps beyond ``MAX_KNOWN_MAPS`` (instance, house,
+#: digest: a few hundred bytes each). Why: announcements whose grid never arrived are forgotten first,
+#: but valid foreign claims of the real map's digest (a fuzz sent them) must not push the episode's
+#: sim out of the book either, and its latched MapInfo never comes again.
+MAX_MAP_CLAIMS = 4096
 
 
 def new_instance_id(house_id: str) -> str:
@@ -98,7 +103,10 @@ class MapBook:
         self._infos[instance] = (house_id, digest)
         self._infos.move_to_end(instance)
         while len(self._infos) > self._max:
-            self._infos.popitem(last=False)
+            unbacked = next((i for i, (_, d) in self._infos.items() if d not in self._grids), None)
+            if unbacked is None and len(self._infos) <= MAX_MAP_CLAIMS:
+                break
+            self._infos.pop(unbacked if unbacked is not None else next(iter(self._infos)))
 
     def grid_for(self, instance: str) -> OccupancyGrid | None:
         """The floor plan ``instance`` announced, once both its MapInfo and its grid arrived."""
@@ -113,7 +121,8 @@ class MapBook:
     def unclaimed(self, now_s: float, wait_s: float) -> list[tuple[str, OccupancyGrid]]:
         """Grids no MapInfo ever named within ``wait_s`` of their arrival, each returned once (to
         report). They stay in the bounded book, never used unless a MapInfo names them later."""
+        claimed = {d for _, d in self._infos.values()}
         stale = [d for d, (_, at) in self._grids.items()
-                 if d not in self._announced and d not in self._reported and now_s - at > wait_s]
+                 if d not in self._announced and d not in claimed and d not in self._reported and now_s - at > wait_s]
         self._reported.update(stale)
         return [(d, self._grids[d][0]) for d in stale]

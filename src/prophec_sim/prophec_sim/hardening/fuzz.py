@@ -7,7 +7,11 @@ messages as fast as the publisher goes: random bytes as strings, truncated and m
 valid JSON with wrong types, out-of-range numbers, unknown ids, unknown fields and schemas, huge
 arrays, deep nesting, oversized payloads, raw CDR that is malformed or carries invalid UTF-8; and
 for the nav_msgs/OccupancyGrid map topic malformed grids (wrong data length, zero/huge dims,
-zero/negative/non-finite resolution, non-finite origin, malformed CDR).
+zero/negative/non-finite resolution, non-finite origin, malformed CDR). On ``map_info`` (executor
+and planner) and ``goal_ack`` (planner) the unknown ids are valid messages of foreign sim instances
+and unknown episodes; after the map_info burst ``FOREIGN_ANNOUNCEMENTS`` valid foreign MapInfos go
+out one by one (none dropped), more than the executor's map book holds, and the next episode shows
+the real sim's map survived them.
 
 Rejections are counted twice: from each node's log ("rejected message on <topic>") and from a live
 subscription to /prophec/errors in a separate thread (the topic is latched with depth 100 only, so a
@@ -15,7 +19,7 @@ late reader would miss most). Each node's parameter service is probed right afte
 drains its queue) and after it. A normal episode runs before the fuzzing (clean start) and after it;
 both must equal the episode runner's.
 
-Run: ``python -m prophec_sim.hardening.fuzz --per-topic 10000`` (prints the figures).
+Run: ``python -m prophec_sim.hardening.fuzz --per-topic 10000 [--topics map_info goal_ack]`` (prints the figures).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_msgs_py.sim_identity import MAX_KNOWN_MAPS, grid_digest
 from prophec_msgs_py.topics import TopicSpec
 
 from prophec_msgs_py import messages, topics
@@ -56,6 +61,8 @@ SUBSCRIBERS: Mapping[str, tuple[str, ...]] = {
     topics.ARRIVAL.name: (topics.SIM_NODE,),
     topics.SNAPSHOT_REQUEST.name: (topics.SIM_NODE,),
     topics.MAP.name: (topics.EXECUTOR_NODE,),
+    topics.MAP_INFO.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),  # both through GraphTracker's SimPresence
+    topics.GOAL_ACK.name: (topics.PLANNER_NODE,),
     topics.SCENE_GRAPH.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),
     topics.OBSERVATION.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),
     topics.LEAF_GOAL.name: (topics.EXECUTOR_NODE,),
@@ -198,6 +205,7 @@ class TopicFigures:
     logged: dict[str, int] = field(default_factory=dict)  # node -> rejections on this topic (log)
     live: dict[str, int] = field(default_factory=dict)  # node -> ErrorReports on this topic (live subscription)
     other_reports: dict[str, int] = field(default_factory=dict)  # "node@topic" -> reports on other topics
+    foreign_announcements: int = 0  # valid MapInfos of foreign instances sent one by one (map_info only)
     latency_busy_s: dict[str, float | None] = field(default_factory=dict)
     latency_idle_s: dict[str, float | None] = field(default_factory=dict)
     running: dict[str, bool] = field(default_factory=dict)
@@ -213,6 +221,8 @@ class TopicFigures:
             for n in SUBSCRIBERS[self.topic]
         )
         extra = f"; reports on other topics {self.other_reports}" if self.other_reports else ""
+        if self.foreign_announcements:
+            extra += f"; then {self.foreign_announcements} valid MapInfos of foreign sim instances, one by one"
         return (f"{self.topic}: sent {self.sent} ({self.dropped_by_rmw} malformed CDR), "
                 f"{self.bytes_sent / 1e6:.1f} MB in {self.publish_s + self.generate_s:.2f} s = {self.rate_per_s:,.0f} msg/s "
                 f"(publish calls {self.publish_s:.2f} s); "
@@ -314,6 +324,10 @@ def fuzz_topic(session: Any, counter: ErrorCounter, tails: Mapping[str, LogTail]
         figures.publish_s += time.monotonic() - sent_at
         figures.sent += 1
     figures.generate_s = time.monotonic() - started - figures.publish_s
+    if topic.name == topics.MAP_INFO.name:
+        monitor.spin_for(QUIET_S)  # the burst's survivors first: the paced announcements must not be dropped
+        figures.foreign_announcements = announce_foreign_maps(monitor, publisher, FOREIGN_ANNOUNCEMENTS, context,
+                                                              session.house.grid)
     for name in SUBSCRIBERS[topic.name]:
         figures.latency_busy_s[name] = parameter_latency_s(monitor, name)
     # Drain: until no node logs a new rejection for QUIET_S (goals that wait are dropped after goal_wait_s).
@@ -343,6 +357,31 @@ def fuzz_topic(session: Any, counter: ErrorCounter, tails: Mapping[str, LogTail]
     return figures
 
 
+#: Valid MapInfos of foreign sim instances announced one by one (each delivered: the flood's depth-8
+#: reader drops most of a burst) after the map_info flood: more than every bounded map book holds
+#: (``sim_identity.MAX_KNOWN_MAPS``), so the next episode shows whether the real sim's map survives.
+FOREIGN_ANNOUNCEMENTS = 3 * MAX_KNOWN_MAPS
+#: Pause after each paced announcement (s): long enough for the readers to take it.
+ANNOUNCE_PAUSE_S = 0.05
+
+
+def announce_foreign_maps(monitor: Any, publisher: Any, count: int, context: FuzzContext, grid: Any) -> int:
+    """Publish ``count`` valid MapInfos of distinct foreign sim instances (half claim the real map's
+    digest, half name maps of ``grid``'s size that never arrive), paced so that none is dropped;
+    returns how many were sent."""
+    from prophec_msgs_py.ros_adapter import string_msg
+
+    for i in range(count):
+        digest = context.map_digest if context.map_digest and i % 2 else f"{i + 1:064x}"
+        info = messages.MapInfo(sim_instance=f"fuzz-foreign-{i}", house_id=context.house_id if i % 3 else "fuzz-other",
+                                digest=digest, width=grid.width if grid is not None else 1,
+                                height=grid.height if grid is not None else 1,
+                                resolution_m=grid.resolution_m if grid is not None else 1.0)
+        publisher.publish(string_msg(info))
+        monitor.spin_for(ANNOUNCE_PAUSE_S)
+    return count
+
+
 def normal_request(episode_id: str) -> messages.SearchRequest:
     return messages.SearchRequest(episode_id=episode_id, target="book", method=Method.PROPHEC_DOMAIN,
                                   scenario=Scenario.PARTIALLY_OBSERVED, start_room="living_room0",
@@ -364,7 +403,8 @@ def run_fuzz(session: Any, per_topic: int, seed: int,
         session.forget()
         rss_before = {name: sample.rss_bytes for name, sample in session.samples().items()}
         tails = {name: LogTail(proc.log_path) for name, proc in session.processes.items()}
-        context = FuzzContext(session.house.id, "fuzz-before", tuple(session.house.graph.nodes))
+        context = FuzzContext(session.house.id, "fuzz-before", tuple(session.house.graph.nodes),
+                              grid_digest(session.house.grid) if session.house.grid is not None else "")
         per: list[TopicFigures] = []
         for topic in fuzzed:
             figures = fuzz_topic(session, counter, tails, topic, per_topic, seed, context)
@@ -395,6 +435,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-topic", type=int, default=10_000, help="messages per fuzzed topic")
     parser.add_argument("--seed", type=int, default=11)
+    parser.add_argument("--topics", nargs="+", default=None, choices=[t.name.rsplit("/", 1)[-1] for t in FUZZED_TOPICS],
+                        metavar="NAME", help="fuzz only these topics (last name part, e.g. map_info goal_ack)")
     parser.add_argument("--out", type=Path, default=None, help="folder for node logs (default: a temp folder)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -415,7 +457,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"fuzzing on domain {domain}: {args.per_topic} messages per topic, seed {args.seed}, logs in {out}",
               flush=True)
         started = time.monotonic()
-        report = run_fuzz(session, args.per_topic, args.seed,
+        fuzzed = [t for t in FUZZED_TOPICS if args.topics is None or t.name.rsplit("/", 1)[-1] in args.topics]
+        report = run_fuzz(session, args.per_topic, args.seed, fuzzed,
                           on_topic=lambda f: print(f.line() + f"\n    kinds: {dict(f.kinds)}", flush=True))
         print(f"\nfuzz run: {time.monotonic() - started:.1f} s wall")
         for line in report.lines():

@@ -1,7 +1,10 @@
 """The fuzzed inputs, as data: per subscribed topic, seeded generators of malformed and hostile
 messages (random bytes, truncated and mutated JSON, wrong types, out-of-range numbers, unknown ids,
 fields and schemas, huge arrays, deep nesting, oversized payloads, malformed CDR; malformed
-occupancy grids for the map topic). No ROS here: ``prophec_sim.hardening.fuzz`` publishes them.
+occupancy grids for the map topic). On ``map_info`` the unknown ids are valid announcements by
+foreign sim instances (random digests, or the real map's digest claimed by another instance); on
+``goal_ack`` valid acknowledgements of unknown episodes, decisions and nodes. No ROS here:
+``prophec_sim.hardening.fuzz`` publishes them.
 """
 
 from __future__ import annotations
@@ -15,14 +18,15 @@ from typing import Any
 
 import numpy as np
 from prophec_msgs_py.messages import MAX_DEPTH, MAX_ITEMS, MAX_NODES, MAX_PAYLOAD_BYTES
+from prophec_msgs_py.messages.types import DIGEST_HEX_CHARS
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_msgs_py.topics import TopicSpec
 
 from prophec_msgs_py import messages, topics
 
 FUZZED_TOPICS: tuple[TopicSpec, ...] = (
-    topics.MAP, topics.ARRIVAL, topics.SNAPSHOT_REQUEST, topics.SCENE_GRAPH, topics.OBSERVATION,
-    topics.LEAF_GOAL, topics.SEARCH_REQUEST,
+    topics.MAP, topics.MAP_INFO, topics.ARRIVAL, topics.SNAPSHOT_REQUEST, topics.SCENE_GRAPH, topics.OBSERVATION,
+    topics.LEAF_GOAL, topics.GOAL_ACK, topics.SEARCH_REQUEST,
 )
 
 
@@ -81,6 +85,9 @@ class FuzzContext:
     house_id: str
     current_episode: str
     node_ids: tuple[str, ...]
+    #: Digest of the real sim's map (``sim_identity.grid_digest``; '' = unknown): a foreign instance
+    #: claiming it is the most plausible forged announcement.
+    map_digest: str = ""
 
 
 def _cdr_string(payload: bytes) -> bytes:
@@ -171,6 +178,12 @@ class PayloadFuzzer:
             return messages.Observation(episode_id="fuzz-observation", decision_index=0, node_reached="fuzz-node",
                                         found=False, revealed_node_ids=("fuzz-a", "fuzz-b"), path_length_m=2.0,
                                         graph_seq=1)
+        if name == topics.MAP_INFO.name:
+            return messages.MapInfo(sim_instance="fuzz-sim", house_id="fuzz-house", digest="0" * DIGEST_HEX_CHARS,
+                                    width=10, height=10, resolution_m=0.05)
+        if name == topics.GOAL_ACK.name:
+            return messages.GoalAck(episode_id="fuzz-ack", decision_index=0, node_id="fuzz-node", path_length_m=1.5,
+                                    expected_s=1.5)
         if name == topics.LEAF_GOAL.name:
             return messages.LeafGoal(episode_id="fuzz-goal", decision_index=0, node_id="fuzz-node", position=(1.0, 1.0),
                                      method=Method.RANDOM, belief={"fuzz-node": 0.5, "fuzz-other": 0.5},
@@ -284,6 +297,13 @@ class PayloadFuzzer:
                               edges=(Edge(self._unknown_id(), self._unknown_id(), Relation.NEAR),))
         elif isinstance(base, messages.Observation):
             msg = replace(base, episode_id=episode, decision_index=self._int(0, 10**6), node_reached=self._unknown_id())
+        elif isinstance(base, messages.MapInfo):  # a valid announcement by a foreign sim instance
+            digest = (ctx.map_digest if ctx.map_digest and self._int(0, 2)
+                      else self.rng.bytes(DIGEST_HEX_CHARS // 2).hex())
+            msg = replace(base, sim_instance=self._unknown_id(), house_id=ctx.house_id if self._int(0, 2)
+                          else self._unknown_id(), digest=digest)
+        elif isinstance(base, messages.GoalAck):
+            msg = replace(base, episode_id=episode, decision_index=self._int(0, 10**6), node_id=self._unknown_id())
         elif isinstance(base, messages.LeafGoal):
             node = self._unknown_id()
             msg = replace(base, episode_id=episode, decision_index=self._int(0, 10**6), node_id=node,
