@@ -41,10 +41,16 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+#: A multi-floor home through the bridge (floors travel as Spark-DSG metadata): fully known, ``book``
+#: lies two floors up, so its goals cross storeys; its link model is the planner's default.
+BUILDING = "home"
+
+
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", list(Scenario))
-def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Scenario) -> None:
+@pytest.mark.parametrize(("scenario", "building"), [(s, None) for s in Scenario] + [(Scenario.FULLY_KNOWN, BUILDING)],
+                         ids=[s.value for s in Scenario] + [f"{BUILDING}_building"])
+def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Scenario, building: str | None) -> None:
     import spark_dsg
     import zmq
     from spark_dsg.zmq import DsgSender
@@ -52,10 +58,11 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
     from prophec_msgs_py.spark_dsg_convert import to_spark_dsg
     from prophec_sim.episode.record import Problem
     from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.building_generator import generate_preset
     from prophec_sim.world.generator import generate_house
     from prophec_sim.world.household import World
 
-    house = generate_house(HOUSE_SEED)
+    house = generate_preset(building, 0) if building else generate_house(HOUSE_SEED)
     start_room = house.rooms()[0]
     config = PlannerConfig(seed=3)
     expected = run_episode(house, Problem(start_room, TARGET, scenario), Method.PROPHEC_DOMAIN, config)
@@ -105,6 +112,8 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
         assert [observations[s.index].found for s in expected.steps] == [s.found for s in expected.steps]
         for step in expected.steps:
             assert set(observations[step.index].revealed_node_ids) == set(step.revealed)
+        if building:
+            assert len({house.graph.floor_of(g.node_id) for g in goals.values()} - {None}) >= 2, "goals on 2 floors"
         reports = probe.of(topics.ERRORS, messages.ErrorReport)
         assert reports and all(r.node == "dsg_bridge" and "no room" in r.reason for r in reports), reports
     finally:
