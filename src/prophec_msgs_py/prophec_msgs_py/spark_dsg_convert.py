@@ -561,7 +561,7 @@ def _import_by_rules_checked(dsg: Any, rules: ImportRules) -> DsgImport:
         meta = raw.attributes.metadata.get()
         heights.append((node.id, meta.get(FLOOR_KEY) if isinstance(meta, Mapping) else None, _z(raw)))
     plan = plan_floors(heights)
-    floor_of_room = plan.floor_of_room or {}
+    floor_of_room = plan.floor_of_room
 
     buildings = [b for b in _layer_nodes(dsg, BUILDINGS_LAYER) if not _dropped_predicted(b, warnings)]
     if len(buildings) > 1:

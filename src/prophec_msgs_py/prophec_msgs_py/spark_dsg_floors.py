@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from prophec_msgs_py.scene_graph import FLOOR_LABELS, TRANSITION_RELATIONS, Node, NodeClass, Point, Relation, SceneGraph
@@ -187,20 +187,19 @@ class FloorPlan:
     """Floors of a foreign graph: the floors from the lowest up, each room's floor, each floor's height."""
 
     floors: tuple[tuple[str, str], ...] = ()  # (id, label), lowest first
-    floor_of_room: Mapping[str, str] | None = None
-    height_m: Mapping[str, float] | None = None  # floor id -> mean z of its rooms
+    floor_of_room: Mapping[str, str] = field(default_factory=dict)
+    height_m: Mapping[str, float] = field(default_factory=dict)  # floor id -> mean z of its rooms
 
     def floor_at(self, z_m: float) -> str | None:
         """The floor whose rooms' mean height is nearest ``z_m`` (None when floor-less)."""
-        if not self.height_m:
-            return None
-        return min(self.height_m, key=lambda f: abs(self.height_m[f] - z_m))  # type: ignore[index]
+        heights = self.height_m
+        return min(heights, key=lambda f: abs(heights[f] - z_m)) if heights else None
 
     def floor_nodes(self, rooms: Mapping[str, Node]) -> list[Node]:
         """One floor node per floor, at the mean plan-view position of its rooms."""
         nodes = []
         for floor_id, label in self.floors:
-            members = [rooms[r] for r, f in (self.floor_of_room or {}).items() if f == floor_id]
+            members = [rooms[r] for r, f in self.floor_of_room.items() if f == floor_id]
             xs, ys = [r.position[0] for r in members], [r.position[1] for r in members]
             nodes.append(Node(floor_id, NodeClass.FLOOR, label, (sum(xs) / len(xs), sum(ys) / len(ys))))
         return nodes

@@ -25,6 +25,10 @@ robot's map already covers it). A room the bridge marks explored is also marked 
 flags travel explicitly in the contract (``Node.explored``, ``Node.furnished``), so the planner needs
 no contour or doorways to tell a frontier room from a furnished one. A live graph that drops a node (Hydra merged two objects) cannot be
 a delta: the bridge then publishes a snapshot under the new seq.
+
+Multi-floor buildings need nothing here: ``live_graph`` converts with the converter's floor rule
+(``prophec_msgs_py.spark_dsg_floors``), floors are no containers (never checked), and a check of a
+room on another floor reveals and finds exactly as on the ground floor.
 """
 
 from __future__ import annotations
