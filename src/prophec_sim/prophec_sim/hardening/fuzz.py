@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from prophec_msgs_py.messages.types import DIGEST_HEX_CHARS
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_msgs_py.sim_identity import MAX_KNOWN_MAPS, grid_digest
 from prophec_msgs_py.topics import TopicSpec
@@ -372,7 +373,7 @@ def announce_foreign_maps(monitor: Any, publisher: Any, count: int, context: Fuz
     from prophec_msgs_py.ros_adapter import string_msg
 
     for i in range(count):
-        digest = context.map_digest if context.map_digest and i % 2 else f"{i + 1:064x}"
+        digest = context.map_digest if context.map_digest and i % 2 else format(i + 1, f"0{DIGEST_HEX_CHARS}x")
         info = messages.MapInfo(sim_instance=f"fuzz-foreign-{i}", house_id=context.house_id if i % 3 else "fuzz-other",
                                 digest=digest, width=grid.width if grid is not None else 1,
                                 height=grid.height if grid is not None else 1,
