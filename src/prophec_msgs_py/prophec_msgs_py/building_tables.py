@@ -26,6 +26,7 @@ from prophec_msgs_py.household_tables import (
     parse_household_tables,
 )
 from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 
 #: Resource name of the tables inside this package.
 BUILDING_TABLES_RESOURCE = "building_tables.json"
@@ -35,6 +36,9 @@ BUILDING_TABLES_FORMAT = "prophec-building-tables/1"
 
 #: ``LinkModel.source`` of the office link model.
 OFFICE_LINK_MODEL_SOURCE = "prophec office tables v1"
+
+#: Label of an office building's root node (what ``link_model_for_graph`` keys on).
+OFFICE_BUILDING_LABEL = "office_building"
 
 
 @dataclass(frozen=True)
@@ -117,3 +121,16 @@ def load_building_tables() -> BuildingTables:
 def office_link_model() -> LinkModel:
     """The link model of generated offices (what the planner should know when searching one)."""
     return build_link_model(load_building_tables().office, OFFICE_LINK_MODEL_SOURCE)
+
+
+def link_model_for_graph(graph: SceneGraph) -> LinkModel | None:
+    """The one rule for which link model a planner searches ``graph`` with: the office model when the
+    graph's building node is labelled ``office_building``, else None (the caller's default: the
+    household tables, or the data-set model where the caller knows the house is from the data set).
+
+    Keyed on the graph, not on generator metadata, because the planner node and bag verification only
+    see the graph on the wire; a partially observed graph has its building node from the start."""
+    buildings = graph.of_class(NodeClass.BUILDING)
+    if any(node.label == OFFICE_BUILDING_LABEL for node in buildings):
+        return office_link_model()
+    return None

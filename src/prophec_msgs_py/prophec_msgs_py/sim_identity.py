@@ -7,7 +7,9 @@ latched ``MapInfo`` companion naming instance, house and the SHA-256 digest of t
 binds an episode to the instance of its first scene graph and uses only that instance's map; a
 grid no ``MapInfo`` names, or a map or graph of another house, is rejected and reported naming both.
 A sim restarted with the same house is a new instance of the same house: accepted (its republished
-history is then compared version by version). Pure Python, no rclpy.
+history is then compared version by version). A multi-floor building's sim announces one MapInfo per
+floor (``MapInfo.floor``, ``prophec_msgs_py.floor_maps``); ``MapBook.floors_for`` hands the floors out
+only once every floor of the instance is announced and its grid arrived. Pure Python, no rclpy.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from prophec_msgs_py.floor_maps import missing_floors
+from prophec_msgs_py.messages.types import MAX_FLOORS, MapFloor
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 
 #: Significant digits of the resolution hashed (what survives nav_msgs' float32, as in ``grid_from_msg``).
@@ -78,6 +82,8 @@ class MapBook:
     def __init__(self, max_maps: int = MAX_KNOWN_MAPS) -> None:
         self._grids: OrderedDict[str, tuple[OccupancyGrid, float]] = OrderedDict()  # digest -> grid, received s
         self._infos: OrderedDict[str, tuple[str, str]] = OrderedDict()  # instance -> (house id, digest)
+        #: instance -> floor id -> (floor, digest), for the sims of multi-floor buildings.
+        self._floors: dict[str, dict[str, tuple[MapFloor, str]]] = {}
         self._reported: set[str] = set()  # digests already reported as unannounced
         #: Every digest a MapInfo named (a sim whose map grew announced several; oldest forgotten first).
         self._announced: OrderedDict[str, None] = OrderedDict()
@@ -87,18 +93,48 @@ class MapBook:
         digest = grid_digest(grid)
         self._grids[digest] = (grid, now_s)
         self._grids.move_to_end(digest)
-        while len(self._grids) > self._max:
+        while len(self._grids) > self._max + MAX_FLOORS:  # room for one building's floors beside the others
             self._reported.discard(self._grids.popitem(last=False)[0])
         return digest
 
-    def add_info(self, instance: str, house_id: str, digest: str) -> None:
+    def add_info(self, instance: str, house_id: str, digest: str, floor: MapFloor | None = None) -> None:
+        """Record an announcement; a building's floors (``floor``) each announce their own grid, and
+        its ground floor (index 0) is also the instance's one map (``grid_for``)."""
         self._announced[digest] = None
         while len(self._announced) > MAX_ANNOUNCED_DIGESTS:
             self._announced.popitem(last=False)
+        if floor is not None:
+            floors = self._floors.setdefault(instance, {})
+            if len(floors) < MAX_FLOORS or floor.floor_id in floors:
+                floors[floor.floor_id] = (floor, digest)
+            if floor.index != 0 and instance in self._infos:
+                return
         self._infos[instance] = (house_id, digest)
         self._infos.move_to_end(instance)
         while len(self._infos) > self._max:
-            self._infos.popitem(last=False)
+            self._floors.pop(self._infos.popitem(last=False)[0], None)
+
+    def is_building(self, instance: str) -> bool:
+        """Whether ``instance`` announced floors (a multi-floor building)."""
+        return bool(self._floors.get(instance))
+
+    def floors_for(self, instance: str) -> tuple[list[tuple[MapFloor, OccupancyGrid]], str]:
+        """Every floor of ``instance`` with its grid, and '' once all are announced and received; else
+        ([], what is missing: floors not announced, grids announced but not received yet)."""
+        announced = self._floors.get(instance, {})
+        why = missing_floors([f for f, _ in announced.values()])
+        if why:
+            return [], why
+        have, lacking = [], []
+        for floor, digest in sorted(announced.values(), key=lambda item: item[0].index):
+            entry = self._grids.get(digest)
+            if entry is None:
+                lacking.append(floor.floor_id)
+            else:
+                have.append((floor, entry[0]))
+        if lacking:
+            return [], f"grids of floors {lacking} announced but not received"
+        return have, ""
 
     def grid_for(self, instance: str) -> OccupancyGrid | None:
         """The floor plan ``instance`` announced, once both its MapInfo and its grid arrived."""

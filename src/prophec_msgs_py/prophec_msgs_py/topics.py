@@ -190,13 +190,32 @@ SNAPSHOT_REQUEST = TopicSpec(
     _topic("snapshot_request"), STRING, LATCHED_LAST, "SnapshotRequest",
     "receiver with a gap (or waiting for a version) -> sim: answer with a snapshot at the current seq",
 )
-MAP = TopicSpec(_topic("map"), "nav_msgs/msg/OccupancyGrid", LATCHED_LAST, "", "sim -> executor: floor plan")
+MAP = TopicSpec(_topic("map"), "nav_msgs/msg/OccupancyGrid", LATCHED_LAST, "",
+                "sim -> executor: floor plan (a building's ground floor; every floor on floor_map_topic)")
+#: Where one floor's plan of a multi-floor building goes: ``map/<floor_id>``.
+FLOOR_MAP_PREFIX = "map/"
+
+
+def floor_map_topic(floor_id: str) -> TopicSpec:
+    """The latched map topic of one floor of a building, ``prophec/map/<floor_id>``.
+
+    Why one topic per floor (each reliable, transient local, depth 1, like ``map``): a grid is a
+    "current value" per floor, RViz's Map display shows one floor by picking its topic, a late
+    subscriber gets every floor from the writers' histories, and ``map`` keeps carrying one grid
+    (the ground floor), so floor-less tools and houses are unchanged. Which floors exist, and when a
+    receiver has them all, the floors' ``MapInfo`` say (``MapFloor.index`` of ``count``).
+    """
+    return TopicSpec(_topic(f"{FLOOR_MAP_PREFIX}{floor_id}"), MAP.ros_type, LATCHED_LAST, "",
+                     f"sim -> executor: floor plan of floor {floor_id}")
+
+
 #: Liveliness lease of a sim's MapInfo writer (s): how soon the others learn that a sim is gone, which
 #: tells a restarted sim (the old one is gone) from a second sim on the domain (both alive).
 SIM_LIVELINESS_LEASE_S = 1.0
-#: MapInfos a writer keeps: a bridge whose map grows announces several in a row, and an announcement
-#: overwritten in a depth-1 queue would leave its grid unannounced.
-MAP_INFO_DEPTH = 8
+#: MapInfos a writer keeps: a bridge whose map grows announces several in a row, a building one per
+#: floor (at most ``messages.MAX_FLOORS`` = 16), and an announcement overwritten in a shallow queue
+#: would leave its grid unannounced.
+MAP_INFO_DEPTH = 16
 MAP_INFO = TopicSpec(
     _topic("map_info"), STRING, QosSpec(MAP_INFO_DEPTH, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL,
                                         SIM_LIVELINESS_LEASE_S), "MapInfo",

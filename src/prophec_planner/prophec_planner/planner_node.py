@@ -13,6 +13,10 @@ Requests: an id runs once (``prophec_msgs_py.episode_ids``): a repeat of an earl
 ignored, the same id with other contents is rejected with the fields that differ. A new id while an
 episode runs preempts it: the old episode ends PREEMPTED, naming the new id.
 
+Link model: ``link_model_file`` when set (it always wins); else per episode the rule
+``building_tables.link_model_for_graph`` applied to the episode's first graph: the office tables'
+model for an office building, the household tables' otherwise.
+
 Terminal states: FOUND (an observation found the target), EXHAUSTED (``NoCandidateLeaves``; an
 unreachable goal is only marked tried, as in the runner), FAILED (a ``CancelRequest``; ``max_decisions`` reached; the
 scene-graph history changed under the episode, e.g. a sim restarted with other house parameters;
@@ -43,8 +47,10 @@ from pathlib import Path
 from prophec_msgs_py.episode_ids import RequestLedger, Verdict
 from prophec_msgs_py.graph_tracker import GraphTracker
 from prophec_msgs_py.sim_identity import Source
+from prophec_msgs_py.building_tables import link_model_for_graph
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.ros_adapter import (
     Backlog,
@@ -100,7 +106,8 @@ class PlannerNodeConfig:
 
     # Read-only: the link model is loaded once, at start.
     link_model_file: str = field(
-        default="", metadata={"description": "link-model JSON for hallucination/domain prior; '' = built-in tables"}
+        default="", metadata={"description": "link-model JSON for hallucination/domain prior; '' = built-in tables "
+                                             "(the office tables' model for an office building's graph)"}
     )
     graph_wait_s: float = field(
         default=5.0,
@@ -181,6 +188,8 @@ class PlannerNode(ManagedNode):
         self.request: messages.SearchRequest | None = None
         self.ledger = RequestLedger()
         self.planner = None
+        self.planner_link_model: LinkModel = self.link_model  # the model ``planner`` was made with
+        self.model_episode = ""  # the episode whose link model was chosen from its graph
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[tuple[messages.Observation, str]] = Backlog()
         self.goals: dict[int, messages.LeafGoal] = {}  # decisions this process made
@@ -225,7 +234,7 @@ class PlannerNode(ManagedNode):
             self.get_logger().warning(f"episode {self.request.episode_id} preempted by request {request.episode_id}")
             self._status(EpisodeState.PREEMPTED, f"preempted by request {request.episode_id!r}")
         self.ledger.accept(request)
-        self.request, self.planner = request, planner
+        self.request, self.planner, self.planner_link_model = request, planner, self.link_model
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final, self.acks = {}, {}, None, {}
         self.progress_s = self.requested_s = clock_s(self)
@@ -392,6 +401,22 @@ class PlannerNode(ManagedNode):
         self._job = _Job(request.episode_id, k, self._pool.submit(_decide, planner, state, budget))
         return None
 
+    def _choose_link_model(self, request: messages.SearchRequest, graph: SceneGraph) -> None:
+        """Once per episode, at its first decision (the first graph is here): the link model the graph
+        calls for (``building_tables.link_model_for_graph``: the office model for an office building),
+        unless ``link_model_file`` names one, which always wins. The request's planner was made with the
+        node's model (which checked the request); it is remade only when the rule picks another."""
+        if self.model_episode == request.episode_id:
+            return
+        self.model_episode = request.episode_id
+        chosen = link_model_for_graph(graph) if not self.config.link_model_file else None
+        if chosen is None or chosen is self.planner_link_model:
+            return
+        self.planner = make_planner(request.method, request.planner, chosen)
+        self.planner_link_model = chosen
+        self.get_logger().info(f"episode {request.episode_id}: link model {chosen.source!r} for this graph "
+                               "(an office building)")
+
     @staticmethod
     def _hallucinates(request: messages.SearchRequest) -> bool:
         return method_spec(request.method).planner is PlannerFamily.PROPHEC
@@ -464,6 +489,7 @@ class PlannerNode(ManagedNode):
         except ValueError as exc:
             self._status(EpisodeState.FAILED, str(exc))
             return
+        self._choose_link_model(request, graph)
         state = SearchState(graph, robot_node, request.target, tried, k)
         future = self._decision(request, k, state)
         if future is None:

@@ -11,3 +11,7 @@
     scenario: ""
     # Start room when the request names none; '' = the house's first room.
     start_room: ""
+    # A multi-floor building preset (home, office36, office100, office200) instead of a house; '' = a house.
+    building: ""
+    # Seed of the generated building (used when building is set).
+    building_seed: 0

@@ -55,7 +55,9 @@ from prophec_msgs_py.messages.types import EpisodeStatus as EpisodeStatus
 from prophec_msgs_py.messages.types import ErrorReport as ErrorReport
 from prophec_msgs_py.messages.types import GoalAck as GoalAck
 from prophec_msgs_py.messages.types import LeafGoal as LeafGoal
+from prophec_msgs_py.messages.types import MapFloor as MapFloor
 from prophec_msgs_py.messages.types import MapInfo as MapInfo
+from prophec_msgs_py.messages.types import MAX_FLOORS as MAX_FLOORS
 from prophec_msgs_py.messages.types import Observation as Observation
 from prophec_msgs_py.messages.types import SceneGraphUpdate as SceneGraphUpdate
 from prophec_msgs_py.messages.types import SearchRequest as SearchRequest

@@ -337,6 +337,30 @@ class EpisodeStatus(Message):
         return f"episode={self.episode_id} {self.state.value}{where} after {self.decisions} decisions{why}"
 
 
+#: Most floors a building's maps may announce (the generator builds 1-5; a ``MapFloor`` says how many).
+MAX_FLOORS = 16
+#: Most nodes and edges one floor's travel skeleton may carry (its floor, stairs and lift rooms, links).
+MAX_SKELETON_ITEMS = 256
+
+
+@dataclass(frozen=True, kw_only=True)
+class MapFloor:
+    """Which floor of a building a ``MapInfo``'s grid is, and that floor's travel skeleton.
+
+    ``index`` (0 = the ground floor) of ``count`` floors lets a receiver know when it holds every
+    floor. The skeleton is ground truth about the building's structure, like the grid itself: the
+    building and floor nodes, this floor's stairs and lift rooms (``nodes``) and the containment and
+    ``stairs``/``lift`` edges that touch them (``edges``), so an executor routes across floors exactly
+    as the episode runner does on the ground truth, whatever part of the building the robot has seen.
+    """
+
+    floor_id: Id
+    index: Count
+    count: Count
+    nodes: Annotated[tuple[Node, ...], Length(0, MAX_SKELETON_ITEMS, "MAX_SKELETON_ITEMS")] = ()
+    edges: Annotated[tuple[Edge, ...], Length(0, MAX_SKELETON_ITEMS, "MAX_SKELETON_ITEMS")] = ()
+
+
 @_register("map_info")
 @dataclass(frozen=True, kw_only=True)
 class MapInfo(Message):
@@ -344,7 +368,9 @@ class MapInfo(Message):
 
     ``nav_msgs/OccupancyGrid`` carries only a frame id, so this companion names the sim instance,
     its house and the grid's SHA-256 ``digest`` (``sim_identity.grid_digest``); an executor drives
-    only on a grid whose digest the episode's sim instance announced.
+    only on a grid whose digest the episode's sim instance announced. In a multi-floor building
+    there is one per floor, ``floor`` saying which (None, or omitted on the wire: a floor-less house,
+    whose one grid is on the map topic; older recordings decode unchanged).
     """
 
     sim_instance: Id
@@ -354,14 +380,28 @@ class MapInfo(Message):
     height: Count
     resolution_m: Metres
     frame_id: Id = MAP_FRAME
+    floor: MapFloor | None = None
 
     def _check(self) -> None:
         if any(c not in "0123456789abcdef" for c in self.digest):
             raise _Fault("must be a lower-case hex SHA-256 digest", ".digest")
+        floor = self.floor
+        if floor is None:
+            return
+        if not 1 <= floor.count <= MAX_FLOORS:
+            raise _Fault(f"{floor.count} floors: a building has 1..{MAX_FLOORS}", ".floor.count")
+        if floor.index >= floor.count:
+            raise _Fault(f"index {floor.index} of {floor.count} floors (0-based)", ".floor.index")
+        if not all(c.isascii() and (c.isalnum() or c == "_") for c in floor.floor_id) or floor.floor_id[0].isdigit():
+            raise _Fault(f"{_clip(repr(floor.floor_id))} is not a ROS topic name token ([A-Za-z_][A-Za-z0-9_]*): "
+                         "it names the floor's map topic", ".floor.floor_id")
+        if floor.floor_id not in {n.id for n in floor.nodes}:
+            raise _Fault(f"the skeleton lacks the floor node {floor.floor_id!r}", ".floor.nodes")
 
     def summary(self) -> str:
-        return (f"map of house {self.house_id} from sim instance {self.sim_instance}: {self.width} x {self.height} "
-                f"cells of {self.resolution_m:g} m, digest {self.digest[:12]}")
+        where = "" if self.floor is None else f" floor {self.floor.floor_id} ({self.floor.index + 1}/{self.floor.count})"
+        return (f"map of house {self.house_id}{where} from sim instance {self.sim_instance}: {self.width} x "
+                f"{self.height} cells of {self.resolution_m:g} m, digest {self.digest[:12]}")
 
 
 @_register("error_report")

@@ -6,6 +6,18 @@ at first) to the goal's stand point, publishes the path, moves along it publishi
 at ``speed_mps`` (0 = arrive at once, for tests), then publishes an ``Arrival`` (reached or not,
 path length). The sim turns arrivals into observations (it alone knows the ground truth).
 
+Multi-floor buildings: the sim announces one MapInfo per floor (``MapInfo.floor``) and publishes each
+floor's grid on ``map/<floor_id>``; the executor subscribes to each announced floor's topic, waits
+until every floor of its episode's sim instance is announced and received (``MapBook.floors_for``),
+then adds the floors' stairs/lift skeletons to its observed graph (``floor_maps.navigation_house``:
+one ``House`` with ``floor_grids``) and drives ``world.building_navigation.plan_route``, the runner's
+travel function, so each arrival's length is the runner's ``astar_m`` (metres driven plus the
+stairs/lift costs). The drive follows the legs; a transition takes its cost in metres-equivalent at
+``speed_mps`` and the pose jumps to the next floor's leg (poses and paths are plan-view x-y in
+``map``). A goal that waits past ``goal_wait_s`` for a floor is dropped with a report naming the
+missing floors. Limitation: a building episode that preempts a drive starts at its start room's
+stand point, not where the drive stopped (a mid-drive point has no node to route from).
+
 Floor plans: a grid is used only when a ``MapInfo`` of the episode's sim instance (the instance of its
 first scene graph) announces its digest (``prophec_msgs_py.sim_identity``); a grid no MapInfo announces
 is rejected and reported, and maps, graphs and observations of another house are rejected naming both
@@ -41,6 +53,8 @@ from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.episode_ids import RequestLedger
+from prophec_msgs_py.floor_maps import FloorMapError, navigation_house
+from prophec_msgs_py.house import House
 from prophec_msgs_py.graph_tracker import GraphTracker
 from prophec_msgs_py.managed_node import ManagedNode
 from prophec_msgs_py.sim_identity import MapBook, Source
@@ -64,6 +78,7 @@ from prophec_msgs_py.ros_adapter import (
     yaw_between,
 )
 from prophec_msgs_py.scene_graph import Point
+from prophec_sim.world.building_navigation import Route, plan_route
 from prophec_sim.world.navigation import plan_path
 
 #: Period of the executor's control loop (s): goal checks and pose updates while driving.
@@ -77,6 +92,8 @@ MAP_CLAIM_WAIT_S = 1.0
 MAX_SPEED_MPS = 10.0
 #: Longest wait or re-send period accepted (s): one day.
 MAX_WAIT_S = 86_400.0
+#: Most floor map topics the executor subscribes to (announced floors of every sim it heard).
+MAX_FLOOR_SUBSCRIPTIONS = 64
 
 
 @dataclass(frozen=True)
@@ -146,6 +163,9 @@ class ExecutorNode(ManagedNode):
         self.ack_pub = make_publisher(self, topics.GOAL_ACK)
         self.pose_pub = make_publisher(self, topics.ROBOT_POSE)
         make_subscription(self, topics.MAP, self._on_map)
+        self.floor_subs: dict[str, object] = {}  # floor map topic -> subscription
+        self.map_wait = ""  # what a goal waits for about the floor plans ('' = nothing)
+        self.nav_house: House | None = None  # the building the next drive routes on
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.SCENE_GRAPH, self.tracker.on_message)
         make_subscription(self, topics.OBSERVATION, self._on_observation)
@@ -178,14 +198,22 @@ class ExecutorNode(ManagedNode):
 
     # -- inputs ---------------------------------------------------------------------------------
 
-    def _on_map(self, msg: object) -> None:
+    def _on_map(self, msg: object, topic: str = topics.MAP.name) -> None:
         try:
             self.maps.add_grid(grid_from_msg(msg), clock_s(self))  # type: ignore[arg-type]
         except ValueError as exc:
-            self.errors.report(topics.MAP.name, f"bad map: {exc}")
+            self.errors.report(topic, f"bad map: {exc}")
 
     def _on_map_info(self, info: messages.MapInfo) -> None:
-        self.maps.add_info(info.sim_instance, info.house_id, info.digest)
+        self.maps.add_info(info.sim_instance, info.house_id, info.digest, info.floor)
+        if info.floor is not None:
+            spec = topics.floor_map_topic(info.floor.floor_id)
+            if spec.name not in self.floor_subs and len(self.floor_subs) < MAX_FLOOR_SUBSCRIPTIONS:
+                self.floor_subs[spec.name] = make_subscription(
+                    self, spec, lambda msg, name=spec.name: self._on_map(msg, name))
+            elif spec.name not in self.floor_subs:
+                self.errors.report(topics.MAP_INFO.name, f"floor {info.floor.floor_id!r} ignored: the executor "
+                                   f"follows at most {MAX_FLOOR_SUBSCRIPTIONS} floor map topics")
         self.tracker.reject_foreign(topics.MAP_INFO.name, Source(info.sim_instance, info.house_id),
                                     "map", messages.encode(info))
 
@@ -198,15 +226,44 @@ class ExecutorNode(ManagedNode):
                 f"that no household_sim's MapInfo on {topics.MAP_INFO.name} announces; the executor drives only on "
                 "the floor plan its episode's sim instance announces")
 
-    @property
-    def grid(self) -> OccupancyGrid | None:
-        """The episode's floor plan: the one its scene graph's sim instance announced (graphs that name
-        no instance, older recordings: the newest announced map). None until it arrived."""
+    def _map_instance(self) -> str | None:
+        """The sim instance whose floor plans serve the episode: its scene graph's (graphs that name no
+        instance, older recordings: the newest instance with an announced map)."""
         source = self.tracker.source
         if source is not None:
-            return self.maps.grid_for(source.instance)
-        return next((g for i in reversed(self.tracker.presence.infos) if (g := self.maps.grid_for(i)) is not None),
-                    None)
+            return source.instance
+        return next((i for i in reversed(self.tracker.presence.infos) if self.maps.grid_for(i) is not None), None)
+
+    @property
+    def grid(self) -> OccupancyGrid | None:
+        """The episode's floor plan (a building's ground floor): the one its sim instance announced.
+        None until it arrived."""
+        instance = self._map_instance()
+        return None if instance is None else self.maps.grid_for(instance)
+
+    def _building_ready(self) -> bool:
+        """For a building's episode: every floor announced and received, and the routing house built
+        from them and the current graph (``nav_house``); else False with ``map_wait`` saying why. True
+        at once for a floor-less house."""
+        instance = self._map_instance()
+        self.nav_house = None
+        if instance is None or not self.maps.is_building(instance):
+            return True
+        floors, why = self.maps.floors_for(instance)
+        if why:
+            self.map_wait = f"floor plans of sim instance {instance}: {why}"
+            return False
+        graph = self.tracker.graph
+        assert graph is not None
+        try:
+            self.nav_house = navigation_house(self.maps.house_of(instance) or instance, graph, floors)
+        except FloorMapError as exc:
+            if self.map_wait != str(exc):
+                self.errors.report(topics.MAP_INFO.name, f"cannot route across floors: {exc}")
+            self.map_wait = str(exc)
+            return False
+        self.map_wait = ""
+        return True
 
     def _on_request(self, msg: String) -> None:
         request = new_request(self, self.errors, self.ledger, msg.data)
@@ -312,10 +369,12 @@ class ExecutorNode(ManagedNode):
             verdict = self._judge(pending)
             if verdict == "wait":
                 if clock_s(self) - pending.received_s > self.config.goal_wait_s:
+                    lacking = f" (waiting for {self.map_wait})" if self.map_wait else ""
                     self.errors.report(
                         topics.LEAF_GOAL.name,
                         f"goal {pending.goal.decision_index} ({pending.goal.node_id}) dropped: "
-                        f"its request, map or graph update did not arrive within {self.config.goal_wait_s} s",
+                        f"its request, map or graph update did not arrive within {self.config.goal_wait_s} s"
+                        + lacking,
                         pending.text,
                     )
                 else:
@@ -361,7 +420,7 @@ class ExecutorNode(ManagedNode):
             return reject(f"goal for decision {index}: unknown node {goal.node_id!r}")
         if goal.node_id not in graph.candidate_leaves():
             return reject(f"goal for decision {index}: {goal.node_id!r} is not an unexplored container")
-        return "go"
+        return "go" if self._building_ready() else "wait"
 
     def _robot_node(self) -> str:
         """The last reached leaf, else the start room (how the episode runner places the robot)."""
@@ -382,22 +441,25 @@ class ExecutorNode(ManagedNode):
         except ValueError as exc:
             self._arrive(goal, reached=False, length_m=0.0, reason=f"robot position unknown: {exc}")
             return
-        target = graph.node(goal.node_id).stand_point
-        result = plan_path(self.grid, start, target)
+        if self.nav_house is not None:  # a building: the runner's route across floors
+            route = plan_route(self.nav_house, robot_node, goal.node_id)
+            ok, reason, points, length_m = route.ok, route.reason, route.points, route.cost_m
+        else:
+            result = plan_path(self.grid, start, graph.node(goal.node_id).stand_point)
+            ok, reason, points, length_m = result.ok, result.reason, result.points, result.length_m
+            route = None
         stamp = self.get_clock().now().to_msg()
-        if not result.ok:
-            self.get_logger().warning(f"decision {goal.decision_index}: {goal.node_id} unreachable: {result.reason}")
-            self._arrive(goal, reached=False, length_m=0.0, reason=f"unreachable: {result.reason}")
+        if not ok:
+            self.get_logger().warning(f"decision {goal.decision_index}: {goal.node_id} unreachable: {reason}")
+            self._arrive(goal, reached=False, length_m=0.0, reason=f"unreachable: {reason}")
             return
-        self.path_pub.publish(path_msg(result.points, stamp))
+        self.path_pub.publish(path_msg(points, stamp))
         speed = self.config.speed_mps
         self.ack_pub.publish(string_msg(messages.GoalAck(
             episode_id=goal.episode_id, decision_index=goal.decision_index, node_id=goal.node_id,
-            path_length_m=float(result.length_m), expected_s=float(result.length_m) / speed if speed > 0 else 0.0)))
-        points = result.points
-        steps = np.hypot(*np.diff(np.asarray(points, dtype=float), axis=0).T) if len(points) > 1 else np.zeros(0)
-        cumulative = np.concatenate([[0.0], np.cumsum(steps)])
-        self.drive = _Drive(goal, points, cumulative, result.length_m, clock_s(self))
+            path_length_m=float(length_m), expected_s=float(length_m) / speed if speed > 0 else 0.0)))
+        cumulative = _route_cumulative_m(route) if route is not None else _cumulative_m(points)
+        self.drive = _Drive(goal, points, cumulative, length_m, clock_s(self))
         self._advance()
 
     def _advance(self) -> None:
@@ -451,6 +513,40 @@ class ExecutorNode(ManagedNode):
     def _publish_arrival(self, arrival: messages.Arrival) -> None:
         self.sent[arrival.decision_index] = (arrival, clock_s(self))
         self.arrival_pub.publish(string_msg(arrival))
+
+
+def _cumulative_m(points: tuple[Point, ...]) -> np.ndarray:
+    """Metres from the first point to each point along a polyline."""
+    steps = np.hypot(*np.diff(np.asarray(points, dtype=float), axis=0).T) if len(points) > 1 else np.zeros(0)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def _gap_costs_m(route: Route) -> list[float]:
+    """The transition cost between each two consecutive legs: transitions chained room to room (up two
+    flights without driving in between) fill one gap together."""
+    gaps: list[float] = []
+    previous_to = None
+    for transition in route.transitions:
+        if gaps and transition.from_room == previous_to:
+            gaps[-1] += transition.cost_m
+        else:
+            gaps.append(transition.cost_m)
+        previous_to = transition.to_room
+    return gaps
+
+
+def _route_cumulative_m(route: Route) -> np.ndarray:
+    """Metres(-equivalent) to each of ``route.points``: along each leg, and the stairs/lift cost between
+    one leg's last point and the next leg's first, so the drive takes the route's whole cost."""
+    gaps = _gap_costs_m(route)
+    parts, total = [], 0.0
+    for k, leg in enumerate(route.legs):
+        along = _cumulative_m(leg.path.points)
+        if k > 0:
+            total += gaps[k - 1] if k - 1 < len(gaps) else 0.0
+        parts.append(total + along)
+        total += float(along[-1])
+    return np.concatenate(parts) if parts else np.zeros(1)
 
 
 def main() -> None:

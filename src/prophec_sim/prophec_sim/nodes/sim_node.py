@@ -7,6 +7,14 @@ check. It is also the authority on observations: the executor only reports an ``
 the ``Observation`` (found, revealed ids, ``graph_seq`` of the delta that carries the reveal).
 Why here: only the sim knows the ground truth, so "found" is never computed from a partial copy.
 
+Buildings (``building`` parameter: a preset of ``world.building_generator``, seeded by
+``building_seed``): every floor's grid goes out latched on its own topic ``map/<floor_id>``
+(``topics.floor_map_topic``: one Map display per floor in RViz), each announced first by a MapInfo
+whose ``floor`` names the floor, its index of the floor count and its stairs/lift skeleton
+(``prophec_msgs_py.floor_maps``); ``map`` carries the ground floor, announced by the ground floor's
+MapInfo (same digest). A floor-less house publishes exactly as before: one grid on ``map``, one
+MapInfo without a floor.
+
 Identity: the sim names its process (``sim_instance``, fresh per start) and its house in every
 scene-graph update and observation, and announces its floor plan with a latched ``MapInfo`` (instance,
 house, grid digest; ``prophec_msgs_py.sim_identity``), so receivers reject maps and graphs that are not
@@ -38,13 +46,14 @@ reason when they differ (e.g. a sim restarted with another house seed).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.episode_ids import RequestLedger
+from prophec_msgs_py.floor_maps import map_floors
 from prophec_msgs_py.sim_identity import new_instance_id
 from prophec_msgs_py.house import House
 from prophec_msgs_py.managed_node import ManagedNode
@@ -85,10 +94,24 @@ class SimConfig:
     start_room: str = field(
         default="", metadata={"description": "start room id when the request names none; '' = the first room"}
     )
+    building: str = field(default="", metadata={
+        "description": "multi-floor building preset (home, office36, office100, office200); '' = a house "
+                       "(dataset_file or house_seed)"})
+    building_seed: int = field(default=0, metadata={
+        "description": "seed of the generated building (building set)", "range": (0, messages.INT64_MAX)})
 
     def validate(self) -> SimConfig:
         if self.house_seed < 0:
             raise ValueError(f"house_seed: {self.house_seed} must be >= 0")
+        if self.building_seed < 0:
+            raise ValueError(f"building_seed: {self.building_seed} must be >= 0")
+        if self.building:
+            from prophec_sim.world.building_generator import PRESETS
+
+            if self.building not in PRESETS:
+                raise ValueError(f"building: {self.building!r} is not one of {sorted(PRESETS)} (or '')")
+            if self.dataset_file:
+                raise ValueError("building and dataset_file are exclusive: set one")
         valid = {s.value for s in Scenario}
         if self.scenario and self.scenario not in valid:
             raise ValueError(f"scenario: {self.scenario!r} is not one of {sorted(valid)} (or '')")
@@ -100,6 +123,10 @@ class SimConfig:
 def load_house(config: SimConfig) -> House:
     """The configured house; any loader fault becomes a ``NodeConfigError`` naming the source."""
     try:
+        if config.building:
+            from prophec_sim.world.building_generator import generate_preset
+
+            return generate_preset(config.building, config.building_seed)
         if config.dataset_file:
             from prophec_msgs_py.dataset import load_house as load_dataset_house
 
@@ -108,7 +135,8 @@ def load_house(config: SimConfig) -> House:
 
         return generate_house(config.house_seed)
     except (ValueError, OSError) as exc:
-        source = config.dataset_file or f"generator seed {config.house_seed}"
+        source = (f"building {config.building} seed {config.building_seed}" if config.building else
+                  config.dataset_file or f"generator seed {config.house_seed}")
         raise NodeConfigError(f"cannot load the house from {source}: {exc}") from exc
 
 
@@ -142,6 +170,8 @@ class SimNode(ManagedNode):
         self.graph_pub = make_publisher(self, topics.SCENE_GRAPH)
         self.observation_pub = make_publisher(self, topics.OBSERVATION)
         self.map_pub = make_publisher(self, topics.MAP)
+        self.floors = map_floors(self.house)
+        self.floor_pubs = {f.floor_id: make_publisher(self, topics.floor_map_topic(f.floor_id)) for f in self.floors}
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.ARRIVAL, self._on_arrival)
         make_subscription(self, topics.SNAPSHOT_REQUEST, self._on_snapshot_request)
@@ -163,9 +193,21 @@ class SimNode(ManagedNode):
     def on_activated(self) -> None:
         """The floor plan goes out once the node is active (latched: late subscribers get it),
         announced first by its MapInfo (this instance, the house, the grid's digest)."""
-        grid_msg = grid_to_msg(self.house.grid, self.get_clock().now().to_msg())
-        self.map_info_pub.publish(string_msg(map_info_of(grid_msg, self.instance, self.house.id)))
-        self.map_pub.publish(grid_msg)
+        stamp = self.get_clock().now().to_msg()
+        if not self.floors:
+            grid_msg = grid_to_msg(self.house.grid, stamp)
+            self.map_info_pub.publish(string_msg(map_info_of(grid_msg, self.instance, self.house.id)))
+            self.map_pub.publish(grid_msg)
+            return
+        for floor in self.floors:  # bottom to top: the ground floor's info also announces ``map``
+            grid_msg = grid_to_msg(self.house.floor_grids[floor.floor_id], stamp)
+            info = replace(map_info_of(grid_msg, self.instance, self.house.id), floor=floor)
+            self.map_info_pub.publish(string_msg(info))
+            self.floor_pubs[floor.floor_id].publish(grid_msg)
+            if floor.index == 0:
+                self.map_pub.publish(grid_msg)
+        self.get_logger().info(f"published {len(self.floors)} floor plans on "
+                               f"{', '.join(topics.floor_map_topic(f.floor_id).name for f in self.floors)}")
 
     # -- episode start ----------------------------------------------------------------------------
 

@@ -37,7 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from prophec_msgs_py.building_tables import load_building_tables, office_link_model
+from prophec_msgs_py.building_tables import (
+    OFFICE_BUILDING_LABEL,
+    link_model_for_graph,
+    load_building_tables,
+)
 from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.household_tables import HouseholdTables, load_household_tables
@@ -95,7 +99,7 @@ HOME_FLOOR_CHOICES = (2, 3)
 HOME_STAIRS_WEST_PROBABILITY = 0.5
 
 BUILDING_IDS = {"home": "house", "office": "building"}
-BUILDING_LABELS = {"home": "house", "office": "office_building"}
+BUILDING_LABELS = {"home": "house", "office": OFFICE_BUILDING_LABEL}
 
 
 class BuildingKind(str, Enum):
@@ -473,7 +477,6 @@ def measure_office_statistics(seeds: Iterable[int], config: BuildingConfig = PRE
 
 def link_model_for(house: House) -> LinkModel | None:
     """The link model a planner should use on ``house``: the office one for generated offices, else
-    None (the planner's default, the household tables'; homes are drawn from those)."""
-    if house.meta.get("kind") == BuildingKind.OFFICE.value:
-        return office_link_model()
-    return None
+    None (the planner's default, the household tables'; homes are drawn from those). The rule lives in
+    ``building_tables.link_model_for_graph``, shared with the planner node and bag verification."""
+    return link_model_for_graph(house.graph)

@@ -1,0 +1,80 @@
+"""Multi-floor buildings through the three nodes over real DDS (issue 18): the sim publishes one map
+per floor with its MapInfo, the executor routes across floors, the planner picks the office link
+model, and the node episode equals the pure-Python runner's (same leaves, same distances)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from ros_harness import Probe, ProcessGroup, distinct_by_index
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+
+#: Start-up and discovery of three nodes on a loaded 2-core machine (s).
+STARTUP_TIMEOUT_S = 60.0
+#: One short building episode (s): generation, every decision and every route.
+EPISODE_TIMEOUT_S = 90.0
+#: Distances of the nodes and the runner agree to this (m): same routes, same sums.
+DISTANCE_TOLERANCE_M = 1e-6
+REQUEST_SEED = 0
+
+#: (preset, building seed, start room, target, method): each a complete episode to FOUND whose target
+#: lies on another floor than the start (found with the runner; see the README's figures).
+EPISODES = {
+    "office36": ("office36", 0, "lift_lobby0", "plant", Method.GREEDY_DOMAIN),
+}
+
+
+def _runner(preset: str, seed: int, request: messages.SearchRequest):  # noqa: ANN202 (an EpisodeResult)
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.building_generator import generate_preset, link_model_for
+
+    house = generate_preset(preset, seed)
+    assert request.start_room is not None
+    problem = Problem(request.start_room, request.target, request.scenario)
+    return house, run_episode(house, problem, request.method, request.planner, link_model_for(house))
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("name", sorted(EPISODES))
+def test_a_building_episode_through_the_nodes_equals_the_runner(group: ProcessGroup, name: str) -> None:
+    preset, seed, start_room, target, method = EPISODES[name]
+    probe = Probe("probe_building")
+    try:
+        group.start_suite(params={topics.SIM_NODE: {"building": preset, "building_seed": seed},
+                                  topics.EXECUTOR_NODE: {"speed_mps": 0.0}})
+        assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+        request = messages.SearchRequest(
+            episode_id=f"building-{name}", target=target, method=method, scenario=Scenario.PARTIALLY_OBSERVED,
+            start_room=start_room, planner=PlannerConfig(seed=REQUEST_SEED),
+        )
+        probe.publish(topics.SEARCH_REQUEST, request)
+        status = probe.wait_for_episode(request.episode_id, EPISODE_TIMEOUT_S)
+        assert status is not None, group.logs()
+        house, expected = _runner(preset, seed, request)
+        assert expected.outcome is EpisodeState.FOUND
+        assert status.state is EpisodeState.FOUND, status.summary()
+        goals = distinct_by_index(probe.of(topics.LEAF_GOAL, messages.LeafGoal, request.episode_id))
+        observations = distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, request.episode_id))
+        assert [goals[i].node_id for i in sorted(goals)] == list(expected.leaves_visited)
+        assert sorted(observations) == [s.index for s in expected.steps]
+        for step in expected.steps:
+            got = observations[step.index]
+            assert got.reached is step.reached
+            if step.reached:
+                assert math.isclose(got.path_length_m, step.astar_m, rel_tol=0.0, abs_tol=DISTANCE_TOLERANCE_M), (
+                    step.index, got.path_length_m, step.astar_m)
+        floors = {house.graph.floor_of(step.leaf) for step in expected.steps}
+        assert house.graph.floor_of(expected.steps[-1].leaf) != house.graph.floor_of(start_room)
+        assert len(floors) > 1
+        # One MapInfo per floor, bottom to top, naming its index of the floor count.
+        infos = probe.of(topics.MAP_INFO, messages.MapInfo)
+        announced = sorted({(i.floor.index, i.floor.floor_id, i.floor.count) for i in infos if i.floor is not None})
+        assert announced == [(k, f, len(house.floors())) for k, f in enumerate(house.floors())]
+        assert probe.of(topics.ERRORS, messages.ErrorReport) == []
+    finally:
+        probe.close()
