@@ -130,6 +130,18 @@ GOLDEN: dict[str, Message] = {
         digest="9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08", width=800, height=800,
         resolution_m=0.02,
     ),
+    "map_info_floor": MapInfo(
+        sim_instance="office36-s0@4242-18a2b3c4d5e6f708", house_id="office36-s0",
+        digest="9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08", width=300, height=300,
+        resolution_m=0.05, floor=msgs.MapFloor(
+            floor_id="floor1", index=1, count=3,
+            nodes=(Node("building", NodeClass.BUILDING, "office_building", (7.9, 9.7)),
+                   Node("floor1", NodeClass.FLOOR, "first_floor", (7.9, 9.7)),
+                   Node("stair_hall1", NodeClass.ROOM, "stair_hall", (5.1, 9.7))),
+            edges=(Edge("building", "floor1", Relation.CONTAINS), Edge("floor1", "stair_hall1", Relation.CONTAINS),
+                   Edge("stair_hall0", "stair_hall1", Relation.STAIRS)),
+        ),
+    ),
     "observation_unreached": Observation(
         episode_id="ep-0007-laptop", decision_index=2, node_reached="bed0", found=False, path_length_m=0.0,
         reached=False, reason="goal cell (120, 455) is occupied", graph_seq=5,
