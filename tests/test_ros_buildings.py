@@ -78,3 +78,55 @@ def test_a_building_episode_through_the_nodes_equals_the_runner(group: ProcessGr
         assert probe.of(topics.ERRORS, messages.ErrorReport) == []
     finally:
         probe.close()
+
+
+#: The demo's own limit is 120 s; the subprocess gets a little more.
+DEMO_TIMEOUT_S = 180
+#: Timing fields of a record (they differ between any two runs).
+TIMING_KEYS = {"planning_times_s", "planning_time_s", "wall_time_s"}
+
+
+def _without_timings(value: object) -> object:
+    if isinstance(value, dict):
+        return {k: _without_timings(v) for k, v in value.items() if k not in TIMING_KEYS}
+    if isinstance(value, list):
+        return [_without_timings(v) for v in value]
+    return value
+
+
+@pytest.mark.ros
+def test_the_demo_runs_a_building_through_the_nodes_and_its_bag_verifies(tmp_path) -> None:
+    """``prophec_demo --building office36 --record``: the three nodes (transport ros2), a record equal
+    to ``prophec_episode``'s for the same building, and ``prophec_bag verify`` re-decides every
+    recorded decision with the same link-model rule (the office model)."""
+    import json
+    import subprocess
+    import sys
+
+    args = ["--building", "office36", "--method", "greedy_domain", "--target", "tea", "--start-room", "lift_lobby0"]
+    out, bag, episode_json = tmp_path / "demo", tmp_path / "bag", tmp_path / "episode.json"
+    demo = subprocess.run([sys.executable, "-m", "prophec_sim.nodes.demo", *args, "--out-dir", str(out),
+                           "--record", str(bag)], capture_output=True, text=True, timeout=DEMO_TIMEOUT_S)
+    assert demo.returncode == 0, demo.stdout + demo.stderr
+    record = json.loads((out / "result.json").read_text())
+    assert record["transport"] == "ros2" and record["floors"] == ["floor0", "floor1", "floor2"]
+    assert set(record["node_exit_codes"].values()) == {0}
+    reference = subprocess.run([sys.executable, "-m", "prophec_sim.episode.cli", *args, "--out-json",
+                                str(episode_json)], capture_output=True, text=True, timeout=DEMO_TIMEOUT_S)
+    assert reference.returncode == 0, reference.stderr
+    episode = json.loads(episode_json.read_text())
+    assert record["outcome"] == episode["outcome"] == "found"
+    assert [s["leaf"] for s in record["steps"]] == [s["leaf"] for s in episode["steps"]]
+    for mine, theirs in zip(record["steps"], episode["steps"]):
+        assert math.isclose(mine["astar_m"], theirs["astar_m"], rel_tol=0.0, abs_tol=DISTANCE_TOLERANCE_M)
+    assert _without_timings({k: record[k] for k in episode if k != "steps"}) == _without_timings(
+        {k: v for k, v in episode.items() if k != "steps"})
+    verified = subprocess.run([sys.executable, "-m", "prophec_sim.bags.cli", "verify", str(bag)],
+                              capture_output=True, text=True, timeout=DEMO_TIMEOUT_S)
+    assert verified.returncode == 0, verified.stdout + verified.stderr
+    # An explicit model wins over the rule: the household data-set model re-decides differently.
+    from prophec_msgs_py.statistics import dataset_link_model_path
+
+    other = subprocess.run([sys.executable, "-m", "prophec_sim.bags.cli", "verify", str(bag), "--link-model",
+                            str(dataset_link_model_path())], capture_output=True, text=True, timeout=DEMO_TIMEOUT_S)
+    assert other.returncode == 1, other.stdout + other.stderr

@@ -303,15 +303,3 @@ def test_episode_picture_has_one_panel_per_floor(tmp_path) -> None:
     # Three near-square floor panels stacked (under a wide title); a house's single plan is square-ish.
     assert tall.shape[0] > 1.4 * tall.shape[1]
     assert square.shape[0] < 1.2 * square.shape[1]
-
-
-def test_demo_runs_a_building_through_the_runner(tmp_path) -> None:
-    import json
-
-    from prophec_sim.nodes import demo
-
-    code = demo.main(["--building", "office36", "--method", "greedy_domain", "--target", "mug",
-                      "--out-dir", str(tmp_path)])
-    record = json.loads((tmp_path / "result.json").read_text(encoding="utf-8"))
-    assert code == 0 and record["transport"] == "runner" and record["floors"] == ["floor0", "floor1", "floor2"]
-    assert record["outcome"] == "found" and (tmp_path / "episode.png").stat().st_size > 0

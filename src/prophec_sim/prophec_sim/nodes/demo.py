@@ -5,9 +5,10 @@ limited to this host, sends the search request, prints each decision and observa
 happens, writes the result JSON and the episode picture, stops the nodes cleanly and exits 0 when
 the episode reached a terminal state (found or exhausted).
 
-With ``--building NAME`` (a multi-floor building) the episode runs through the pure-Python runner
-instead: the nodes do not serve multi-floor buildings yet (one ``/prophec/map`` per floor, the
-executor's routes across floors). Same outputs, ``"transport": "runner"`` in the result JSON.
+With ``--building NAME`` (a multi-floor building preset, seeded by ``--house-seed``, default 0) the
+sim generates the building (parameters ``building``, ``building_seed``) and publishes one map per
+floor, the executor routes across floors and the planner uses the office link model for an office
+(the rule of ``building_tables.link_model_for_graph``); ``--record`` records it like a house.
 """
 
 from __future__ import annotations
@@ -84,40 +85,6 @@ def _steps_from_messages(goals: dict[int, messages.LeafGoal], observations: dict
     return tuple(steps)
 
 
-def _run_building_episode(args: argparse.Namespace, house: House, config: PlannerConfig, start_room: str) -> int:
-    """The ``--building`` episode through ``episode.runner`` (printing each decision as it comes)."""
-    from prophec_sim.episode.picture import draw_episode
-    from prophec_sim.episode.record import Problem
-    from prophec_sim.episode.runner import run_episode
-    from prophec_sim.world.building_generator import link_model_for
-
-    log.info("prophec demo: %s (%s, %d floors, %d rooms), find %r from %s, %s, %s; pure-Python runner",
-             house.id, house.source, len(house.floors()), len(house.rooms()), args.target, start_room,
-             args.scenario, args.method)
-
-    def report(step: Step) -> None:
-        floor = house.graph.floor_of(step.leaf)
-        log.info("decision %d: go to %s on %s (%.2f m with stairs/lift, planned in %.1f ms) -> %s", step.index,
-                 step.leaf, floor, step.astar_m, 1e3 * step.planning_time_s,
-                 "FOUND" if step.found else ("not here" if step.reached else "unreachable"))
-
-    started = time.monotonic()
-    problem = Problem(start_room, args.target, Scenario(args.scenario))
-    result = run_episode(house, problem, Method(args.method), config, link_model_for(house), on_step=report)
-    elapsed = time.monotonic() - started
-    out_dir: Path = args.out_dir
-    out_dir.mkdir(parents=True, exist_ok=True)
-    result_path = out_dir / "result.json"
-    record = {**result.to_dict(with_paths=True), "wall_time_s": elapsed, "transport": "runner",
-              "floors": list(house.floors())}
-    result_path.write_text(record_json(record), encoding="utf-8")
-    picture = draw_episode(house, result, out_dir / "episode.png")
-    log.info("%s: %s; %d leaf steps, %.2f m; %.1f s wall time", result.outcome.value, result.reason,
-             result.leaf_steps, result.astar_distance_m, elapsed)
-    log.info("wrote %s and %s", result_path, picture)
-    return 0 if result.outcome in (EpisodeState.FOUND, EpisodeState.EXHAUSTED) else 1
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Run one prophec search episode through the ROS 2 node suite.")
     add_problem_arguments(parser)
@@ -133,13 +100,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = config_from_args(args)
     except (ValueError, OSError) as err:
         parser.exit(2, f"prophec_demo: {err}\n")
-    if args.building:
-        if args.record is not None:
-            parser.exit(2, "prophec_demo: --record needs the nodes, which do not serve --building yet\n")
-        start_room = args.start_room or default_start_room(house)
-        if start_room not in house.rooms():
-            parser.exit(2, f"prophec_demo: start room {start_room!r} is not a room of {house.id}\n")
-        return _run_building_episode(args, house, config, start_room)
     if args.record is not None and args.record.exists():
         parser.exit(2, f"prophec_demo: --record {args.record}: exists already; a bag is never overwritten\n")
     if args.record is not None:
@@ -164,8 +124,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from prophec_sim.nodes.suite import ProcessGroup, SuiteMonitor, distinct_by_index
 
-    house_params = {"dataset_file": str(Path(args.dataset_file).resolve())} if args.dataset_file else {
-        "house_seed": house.meta.get("seed", args.house_seed)}
+    if args.building:
+        house_params: dict[str, Any] = {"building": args.building, "building_seed": house.meta.get("seed", 0)}
+    elif args.dataset_file:
+        house_params = {"dataset_file": str(Path(args.dataset_file).resolve())}
+    else:
+        house_params = {"house_seed": house.meta.get("seed", args.house_seed)}
     group = ProcessGroup(out_dir / "node_logs")
     monitor: SuiteMonitor | None = None
     started = time.monotonic()
@@ -245,7 +209,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     problem = Problem(start_room, args.target, Scenario(args.scenario))
     result = record_of_steps(house, problem, Method(args.method), config, status.state, status.reason, steps)
     record = {**result.to_dict(with_paths=True), "episode_id": episode_id, "wall_time_s": elapsed,
-              "ros_domain_id": domain, "node_exit_codes": codes, "transport": "ros2"}
+              "ros_domain_id": domain, "node_exit_codes": codes, "transport": "ros2",
+              **({"floors": list(house.floors())} if house.is_multi_floor else {})}
     result_path = out_dir / RESULT_FILE
     result_path.write_text(record_json(record), encoding="utf-8")
     from prophec_sim.episode.picture import draw_episode
