@@ -130,3 +130,72 @@ def test_the_demo_runs_a_building_through_the_nodes_and_its_bag_verifies(tmp_pat
     other = subprocess.run([sys.executable, "-m", "prophec_sim.bags.cli", "verify", str(bag), "--link-model",
                             str(dataset_link_model_path())], capture_output=True, text=True, timeout=DEMO_TIMEOUT_S)
     assert other.returncode == 1, other.stdout + other.stderr
+
+
+EXECUTOR = "prophec_sim.nodes.executor_node"
+#: The executor's goal wait in the missing-floor test (s): short, so the drop report comes soon.
+GOAL_WAIT_S = 3.0
+#: Bound on a report or an arrival in the missing-floor test (s).
+REPLY_TIMEOUT_S = 30.0
+
+
+@pytest.mark.ros
+def test_the_executor_waits_for_every_floor_reports_a_missing_one_and_then_drives(group: ProcessGroup) -> None:
+    """A probe plays the sim of office36 but announces only two of its three floors: the goal (on
+    another floor) is dropped after ``goal_wait_s`` with a report naming the missing floor, the
+    executor stays up, and once the third floor is announced the same goal is driven with the
+    runner's route cost."""
+    from dataclasses import replace
+
+    from prophec_msgs_py.floor_maps import map_floors
+    from prophec_msgs_py.ros_adapter import grid_to_msg, map_info_of
+    from prophec_sim.world.building_generator import generate_preset
+    from prophec_sim.world.building_navigation import plan_route
+    from prophec_sim.world.household import World
+
+    house = generate_preset("office36", 0)
+    start, instance, episode_id = "lift_lobby0", f"{house.id}@probe-1", "missing-floor"
+    world = World(house, Scenario.PARTIALLY_OBSERVED, start, "plant")
+    leaf = next(n for n in world.observed.candidate_leaves() if house.graph.floor_of(n) != "floor0")
+    group.start(EXECUTOR, "executor", params={"speed_mps": 0.0, "goal_wait_s": GOAL_WAIT_S})
+    probe = Probe("probe_floor_sim")
+    try:
+        assert probe.wait_for_subscribers(topics.LEAF_GOAL, 1, STARTUP_TIMEOUT_S), group.logs()
+
+        def announce(floor: messages.MapFloor) -> None:
+            grid_msg = grid_to_msg(house.floor_grids[floor.floor_id])
+            probe.publish(topics.MAP_INFO, replace(map_info_of(grid_msg, instance, house.id), floor=floor))
+            probe.publisher(topics.floor_map_topic(floor.floor_id)).publish(grid_msg)
+            if floor.index == 0:
+                probe.publisher(topics.MAP).publish(grid_msg)
+
+        floors = map_floors(house)
+        for floor in floors[:2]:
+            announce(floor)
+        probe.publish(topics.SEARCH_REQUEST, messages.SearchRequest(
+            episode_id=episode_id, target="plant", method=Method.GREEDY_DOMAIN, scenario=Scenario.PARTIALLY_OBSERVED,
+            start_room=start, planner=PlannerConfig(seed=REQUEST_SEED)))
+        probe.publish(topics.SCENE_GRAPH, messages.snapshot_of(world.observed, 0, house.id, episode_id=episode_id,
+                                                               sim_instance=instance))
+        goal = messages.LeafGoal(episode_id=episode_id, decision_index=0, node_id=leaf,
+                                 position=house.graph.node(leaf).stand_point, method=Method.GREEDY_DOMAIN, belief={})
+        probe.publish(topics.LEAF_GOAL, goal)
+
+        def reported() -> list[str]:
+            return [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)
+                    if "dropped" in r.reason and "floor indices [2] of 3 not announced" in r.reason]
+
+        assert probe.spin_until(reported, REPLY_TIMEOUT_S), (
+            [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+        assert probe.of(topics.ARRIVAL, messages.Arrival, episode_id) == []
+        announce(floors[2])
+        probe.spin_for(1.0)  # the new floor's subscription matches the probe's latched grid
+        probe.publish(topics.LEAF_GOAL, goal)
+        arrivals = probe.spin_until(lambda: probe.of(topics.ARRIVAL, messages.Arrival, episode_id), REPLY_TIMEOUT_S)
+        assert arrivals, group.logs()
+        expected = plan_route(house, start, leaf)
+        assert arrivals[0].reached and expected.transitions  # a route that changes floors
+        assert math.isclose(arrivals[0].path_length_m, expected.cost_m, rel_tol=0.0, abs_tol=DISTANCE_TOLERANCE_M)
+        assert all(n.running for n in group.nodes)
+    finally:
+        probe.close()

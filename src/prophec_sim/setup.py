@@ -35,6 +35,7 @@ setup(
             "navigation_benchmark = prophec_sim.world.navigation_benchmark:main",
             "generator_benchmark = prophec_sim.world.generator_benchmark:main",
             "building_benchmark = prophec_sim.episode.building_benchmark:main",
+            "node_benchmark = prophec_sim.nodes.node_benchmark:main",
             "prophec_evaluate = prophec_sim.evaluation.cli:main",
             "prophec_context_choice = prophec_sim.evaluation.context_choice:main",
             "prophec_tune = prophec_sim.evaluation.tune:main",
