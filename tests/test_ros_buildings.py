@@ -24,7 +24,8 @@ REQUEST_SEED = 0
 #: (preset, building seed, start room, target, method): each a complete episode to FOUND whose target
 #: lies on another floor than the start (found with the runner; see the README's figures).
 EPISODES = {
-    "office36": ("office36", 0, "lift_lobby0", "plant", Method.GREEDY_DOMAIN),
+    "office36": ("office36", 0, "lift_lobby0", "plant", Method.GREEDY_DOMAIN),  # 9 decisions, found on floor1
+    "office200": ("office200", 0, "lift_lobby0", "paper_cup", Method.PROPHEC_DOMAIN),  # 4, found on floor1
 }
 
 

@@ -38,7 +38,7 @@ SUITE_NODES = 3
 #: The default episode: office200 from the ground floor's lift lobby, a short complete search.
 DEFAULT_BUILDING = "office200"
 DEFAULT_START_ROOM = "lift_lobby0"
-DEFAULT_TARGET = "mug"
+DEFAULT_TARGET = "paper_cup"
 DEFAULT_OUT_DIR = Path("out") / "node_benchmark"
 
 
