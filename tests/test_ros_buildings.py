@@ -200,3 +200,21 @@ def test_the_executor_waits_for_every_floor_reports_a_missing_one_and_then_drive
         assert all(n.running for n in group.nodes)
     finally:
         probe.close()
+
+
+def test_node_benchmark_reads_the_peak_rss_of_a_live_process_and_none_of_a_gone_one() -> None:
+    import os
+    import resource
+    import subprocess
+    import sys
+
+    from prophec_sim.nodes.node_benchmark import peak_rss_bytes
+
+    own = peak_rss_bytes(os.getpid())
+    by_kernel = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
+    assert own is not None and math.isclose(own, by_kernel, rel_tol=0.1), (own, by_kernel)
+    gone = subprocess.run([sys.executable, "-c", "pass"], check=True)
+    assert gone.returncode == 0
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    assert peak_rss_bytes(child.pid) is None
