@@ -213,8 +213,6 @@ def test_node_benchmark_reads_the_peak_rss_of_a_live_process_and_none_of_a_gone_
     own = peak_rss_bytes(os.getpid())
     by_kernel = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
     assert own is not None and math.isclose(own, by_kernel, rel_tol=0.1), (own, by_kernel)
-    gone = subprocess.run([sys.executable, "-c", "pass"], check=True)
-    assert gone.returncode == 0
     child = subprocess.Popen([sys.executable, "-c", "pass"])
     child.wait()
     assert peak_rss_bytes(child.pid) is None

@@ -1,10 +1,15 @@
 # QoS overrides for `ros2 bag play --qos-profile-overrides-path <this file>`: rosbag2 replays with
 # history depth 10 unless told otherwise; these latched topics keep a whole episode (depth 1000;
-# statuses and errors 100), so a node started while (or after) a bag plays still receives every message.
+# statuses and errors 100; map infos 16, one per floor of a building), so a node started while (or after) a bag plays still receives every message.
 # Generated from prophec_msgs_py.topics (prophec_sim.bags.rosbag2_mcap.play_qos_overrides; a test compares).
 /prophec/scene_graph:
   history: keep_last
   depth: 1000
+  reliability: reliable
+  durability: transient_local
+/prophec/map_info:
+  history: keep_last
+  depth: 16
   reliability: reliable
   durability: transient_local
 /prophec/arrival:
