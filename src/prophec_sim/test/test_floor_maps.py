@@ -127,3 +127,21 @@ def test_one_link_model_rule_for_generator_planner_and_bags() -> None:
     assert link_model_for_graph(home.graph) is None and link_model_for(home) is None
     assert link_model_for_graph(generate_house(4).graph) is None
     assert np.isfinite(len(office_link_model().source))
+
+
+def test_houses_rebuilt_over_one_building_share_its_portal_graph() -> None:
+    """The executor rebuilds its routing house per goal: the portal graph (an A* tree per portal) is
+    reused by structure, and not for other grids even when they are equal."""
+    from prophec_sim.world.building_navigation import _portal_graph
+
+    house = generate_preset("office36", 0)
+    world = World(house, Scenario.PARTIALLY_OBSERVED, "lift_lobby0", "plant")
+    announced = _announced(house)
+    first = navigation_house(house.id, world.observed, announced)
+    world.check(world.observed.candidate_leaves()[0])
+    second = navigation_house(house.id, world.observed, announced)
+    assert first is not second and _portal_graph(first) is _portal_graph(second)
+    copied = [(f, dataclasses.replace(g, occupied=g.occupied.copy())) for f, g in announced]
+    third = navigation_house(house.id, world.observed, copied)
+    assert _portal_graph(third) is not _portal_graph(first)
+    assert _portal_graph(third) == _portal_graph(first)  # equal grids, equal portal graph

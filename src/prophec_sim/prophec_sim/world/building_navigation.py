@@ -24,6 +24,7 @@ from __future__ import annotations
 import heapq
 import math
 import weakref
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -100,12 +101,43 @@ class _PortalGraph:
 
 
 _PORTAL_GRAPHS: weakref.WeakKeyDictionary[House, _PortalGraph] = weakref.WeakKeyDictionary()
+#: Portal graphs by building structure (the grids, the transition edges, the portals' floors and stand
+#: points), for houses rebuilt per goal over the same building (the executor's: observed graph plus
+#: the announced floors): a new ``House`` then reuses the portal graph instead of re-planning it.
+_PORTAL_GRAPHS_BY_STRUCTURE: OrderedDict[tuple, tuple[tuple[OccupancyGrid, ...], _PortalGraph]] = OrderedDict()
+#: Buildings whose portal graphs ``_PORTAL_GRAPHS_BY_STRUCTURE`` keeps (oldest forgotten first).
+MAX_STRUCTURES = 4
+
+
+def _structure_key(house: House) -> tuple:
+    """What a portal graph depends on: grid identities per floor, transition edges, portal placement."""
+    graph = house.graph
+    links = tuple(sorted((e.source, e.target, e.relation.value) for e in graph.edges
+                         if e.relation in TRANSITION_RELATIONS))  # sorted: the portal graph ignores edge order
+    rooms = sorted({room for source, target, _ in links for room in (source, target)})
+    placement = tuple((room, graph.floor_of(room), graph.node(room).stand_point, graph.node(room).position)
+                      for room in rooms)
+    return tuple((floor, id(grid)) for floor, grid in house.floor_grids.items()), links, placement
 
 
 def _portal_graph(house: House) -> _PortalGraph:
     cached = _PORTAL_GRAPHS.get(house)
     if cached is not None:
         return cached
+    key = _structure_key(house)
+    known = _PORTAL_GRAPHS_BY_STRUCTURE.get(key)
+    # The grids are held with the entry, so the ids in the key stay theirs; compare them anyway.
+    if known is not None and all(a is b for a, b in zip(known[0], house.floor_grids.values())):
+        _PORTAL_GRAPHS[house] = known[1]
+        return known[1]
+    built = _build_portal_graph(house)
+    _PORTAL_GRAPHS_BY_STRUCTURE[key] = (tuple(house.floor_grids.values()), built)
+    while len(_PORTAL_GRAPHS_BY_STRUCTURE) > MAX_STRUCTURES:
+        _PORTAL_GRAPHS_BY_STRUCTURE.popitem(last=False)
+    return built
+
+
+def _build_portal_graph(house: House) -> _PortalGraph:
     graph = house.graph
     index: dict[str, int] = {}
     portals: list[_Portal] = []
