@@ -206,13 +206,12 @@ def test_node_benchmark_reads_the_peak_rss_of_a_live_process_and_none_of_a_gone_
     import os
     import resource
     import subprocess
-    import sys
 
     from prophec_sim.nodes.node_benchmark import peak_rss_bytes
 
     own = peak_rss_bytes(os.getpid())
     by_kernel = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
     assert own is not None and math.isclose(own, by_kernel, rel_tol=0.1), (own, by_kernel)
-    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child = subprocess.Popen(["true"])  # a process that ends at once
     child.wait()
     assert peak_rss_bytes(child.pid) is None
