@@ -215,3 +215,39 @@ def test_node_benchmark_reads_the_peak_rss_of_a_live_process_and_none_of_a_gone_
     child = subprocess.Popen(["true"])  # a process that ends at once
     child.wait()
     assert peak_rss_bytes(child.pid) is None
+
+
+@pytest.mark.ros
+def test_an_explicit_link_model_file_wins_over_the_office_rule(group: ProcessGroup) -> None:
+    """The planner node with ``link_model_file`` set decides with that model on an office: its goals
+    are the runner's with the same model, which differ from the office model's."""
+    from prophec_msgs_py.link_model import LinkModel
+    from prophec_msgs_py.statistics import dataset_link_model_path
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.building_generator import generate_preset, link_model_for
+
+    preset, seed, start_room, target, method = EPISODES["office36"]
+    model_file = dataset_link_model_path()
+    group.start_suite(params={topics.SIM_NODE: {"building": preset, "building_seed": seed},
+                              topics.PLANNER_NODE: {"link_model_file": str(model_file)},
+                              topics.EXECUTOR_NODE: {"speed_mps": 0.0}})
+    probe = Probe("probe_link_model")
+    try:
+        assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+        request = messages.SearchRequest(
+            episode_id="building-explicit-model", target=target, method=method, scenario=Scenario.PARTIALLY_OBSERVED,
+            start_room=start_room, planner=PlannerConfig(seed=REQUEST_SEED, max_decisions=5),
+        )
+        probe.publish(topics.SEARCH_REQUEST, request)
+        status = probe.wait_for_episode(request.episode_id, EPISODE_TIMEOUT_S)
+        assert status is not None, group.logs()
+        house = generate_preset(preset, seed)
+        problem = Problem(start_room, target, request.scenario)
+        explicit = run_episode(house, problem, method, request.planner, LinkModel.load(model_file))
+        office = run_episode(house, problem, method, request.planner, link_model_for(house))
+        goals = distinct_by_index(probe.of(topics.LEAF_GOAL, messages.LeafGoal, request.episode_id))
+        assert [goals[i].node_id for i in sorted(goals)] == list(explicit.leaves_visited)
+        assert list(explicit.leaves_visited) != list(office.leaves_visited)
+    finally:
+        probe.close()
