@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from typing import Any
 
@@ -35,6 +35,45 @@ BUILDING_TABLES_FORMAT = "prophec-building-tables/1"
 
 #: ``LinkModel.source`` of the office link model.
 OFFICE_LINK_MODEL_SOURCE = "prophec office tables v1"
+#: ``LinkModel.source`` of the multi-floor home link model (the household tables plus home floors).
+HOME_LINK_MODEL_SOURCE = "prophec household tables v1 + home floors"
+
+
+@dataclass(frozen=True)
+class FloorStatistics:
+    """Measured floors of one building kind (the tables' ``floors`` section): floor labels from the
+    ground up, P(floor count) and per floor label P(rooms on that floor), as link-model rows."""
+
+    floor_labels: tuple[str, ...]
+    floor_count: Mapping[str, float]
+    floor_room_count: Mapping[str, Mapping[str, float]]
+
+
+def _shares(name: str, counts: Any) -> dict[str, float]:
+    if not isinstance(counts, Mapping) or not counts:
+        raise HouseholdTablesError(f"building tables floors.{name}: expected an object of counts")
+    if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in counts.values()):
+        raise HouseholdTablesError(f"building tables floors.{name}: counts must be whole numbers >= 0")
+    total = sum(counts.values())
+    if total <= 0:
+        raise HouseholdTablesError(f"building tables floors.{name}: no building counted")
+    return {str(k): n / total for k, n in counts.items()}
+
+
+def parse_floor_statistics(data: Mapping[str, Any], kind: str) -> FloorStatistics:
+    """One kind's floor statistics from the tables' ``floors`` section (``HouseholdTablesError`` names
+    the fault)."""
+    section = _section(_section(data, "floors"), kind)
+    labels = tuple(_section(section, "floor_labels"))
+    rooms = _section(section, "floor_room_counts")
+    unknown = sorted(set(rooms) - set(labels))
+    if unknown:
+        raise HouseholdTablesError(f"building tables floors.{kind}.floor_room_counts: {unknown} not in floor_labels")
+    return FloorStatistics(
+        floor_labels=labels,
+        floor_count=_shares(f"{kind}.floor_counts", _section(section, "floor_counts")),
+        floor_room_count={label: _shares(f"{kind}.floor_room_counts[{label!r}]", row) for label, row in rooms.items()},
+    )
 
 
 @dataclass(frozen=True)
@@ -58,6 +97,8 @@ class BuildingTables:
     name: str
     office: HouseholdTables
     home: HomeFloorRules
+    office_floors: FloorStatistics
+    home_floors: FloorStatistics
 
 
 def _section(data: Mapping[str, Any], name: str) -> Any:
@@ -97,7 +138,8 @@ def parse_building_tables(data: Mapping[str, Any], household: HouseholdTables) -
         label: _item_table(f"building tables home.structural_objects[{label!r}]", entry)
         for label, entry in structural_raw.items()
     }
-    return BuildingTables(str(data.get("name", "")), office, HomeFloorRules(upper, requires, structural))
+    return BuildingTables(str(data.get("name", "")), office, HomeFloorRules(upper, requires, structural),
+                          parse_floor_statistics(data, "office"), parse_floor_statistics(data, "home"))
 
 
 @functools.cache
@@ -116,4 +158,21 @@ def load_building_tables() -> BuildingTables:
 @functools.cache
 def office_link_model() -> LinkModel:
     """The link model of generated offices (what the planner should know when searching one)."""
-    return build_link_model(load_building_tables().office, OFFICE_LINK_MODEL_SOURCE)
+    tables = load_building_tables()
+    return with_floors(build_link_model(tables.office, OFFICE_LINK_MODEL_SOURCE), tables.office_floors)
+
+
+@functools.cache
+def home_link_model() -> LinkModel:
+    """The link model of generated multi-floor homes: the household one (each floor is drawn from
+    the household tables) with the homes' measured floor statistics."""
+    from prophec_msgs_py.household_tables import default_link_model
+
+    model = replace(default_link_model(), source=HOME_LINK_MODEL_SOURCE)
+    return with_floors(model, load_building_tables().home_floors)
+
+
+def with_floors(model: LinkModel, floors: FloorStatistics) -> LinkModel:
+    """``model`` with the optional floor tables of one building kind (validated)."""
+    return replace(model, floor_labels=floors.floor_labels, floor_count=dict(floors.floor_count),
+                   floor_room_count={k: dict(v) for k, v in floors.floor_room_count.items()}).validate()

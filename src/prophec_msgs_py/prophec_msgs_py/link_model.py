@@ -44,6 +44,13 @@ class LinkModel:
     - ``object_given_furniture``: P(object type | furniture type) for one object on that furniture.
     - ``object_given_room``: P(object type | room type) for one object anywhere in that room.
     - ``direct_in_room``: P(object lies directly in a room, not on furniture | object type).
+
+    Optional, for multi-floor buildings of one kind (None in the paper's houses and in every model
+    written before floors existed; ``to_dict`` then writes exactly what it wrote before):
+
+    - ``floor_labels``: the floor labels from the ground up (a floor node's label gives its level).
+    - ``floor_count``: P(number of floors of a building), keys decimal strings.
+    - ``floor_room_count``: per floor label, P(number of rooms on that floor), keys decimal strings.
     """
 
     room_count: Mapping[str, float]
@@ -55,6 +62,9 @@ class LinkModel:
     object_given_room: Table
     direct_in_room: Mapping[str, float]
     source: str = "unspecified"
+    floor_labels: tuple[str, ...] | None = None
+    floor_count: Mapping[str, float] | None = None
+    floor_room_count: Table | None = None
 
     # -- checks ----------------------------------------------------------------------------------
 
@@ -78,7 +88,34 @@ class LinkModel:
         for obj, p in self.direct_in_room.items():
             if not (isinstance(p, (int, float)) and math.isfinite(p) and 0.0 <= p <= 1.0):
                 raise LinkModelError(f"direct_in_room[{obj!r}]: {p!r} is not a probability")
+        self._validate_floors()
         return self
+
+    def _validate_floors(self) -> None:
+        present = [self.floor_labels is not None, self.floor_count is not None, self.floor_room_count is not None]
+        if not any(present):
+            return
+        if not all(present):
+            raise LinkModelError("floor_labels, floor_count, floor_room_count: give all three or none")
+        assert self.floor_labels is not None and self.floor_count is not None and self.floor_room_count is not None
+        if not self.floor_labels or len(set(self.floor_labels)) != len(self.floor_labels):
+            raise LinkModelError(f"floor_labels: {list(self.floor_labels)!r} must be distinct labels, at least one")
+        _check_row("floor_count", self.floor_count)
+        for key, p in self.floor_count.items():
+            if not key.isdigit() or (p > 0 and not 1 <= int(key) <= len(self.floor_labels)):
+                raise LinkModelError(f"floor_count: key {key!r} is not a floor count in 1..{len(self.floor_labels)}")
+        for label, row in self.floor_room_count.items():
+            if label not in self.floor_labels:
+                raise LinkModelError(f"floor_room_count: {label!r} is not one of floor_labels")
+            _check_row(f"floor_room_count[{label!r}]", row)
+            for key in row:
+                if not key.isdigit():
+                    raise LinkModelError(f"floor_room_count[{label!r}]: key {key!r} is not a whole number")
+
+    @property
+    def has_floors(self) -> bool:
+        """Whether the model knows floors (``floor_labels``, ``floor_count``, ``floor_room_count``)."""
+        return self.floor_labels is not None
 
     # -- look-ups used by the planner ------------------------------------------------------------
 
@@ -111,6 +148,16 @@ class LinkModel:
             "object_given_furniture": {k: dict(v) for k, v in self.object_given_furniture.items()},
             "object_given_room": {k: dict(v) for k, v in self.object_given_room.items()},
             "direct_in_room": dict(self.direct_in_room),
+            **self._floors_dict(),
+        }
+
+    def _floors_dict(self) -> dict[str, Any]:
+        if self.floor_labels is None or self.floor_count is None or self.floor_room_count is None:
+            return {}
+        return {
+            "floor_labels": list(self.floor_labels),
+            "floor_count": dict(self.floor_count),
+            "floor_room_count": {k: dict(v) for k, v in self.floor_room_count.items()},
         }
 
     @classmethod
@@ -128,6 +175,11 @@ class LinkModel:
                 object_given_room={k: dict(v) for k, v in data["object_given_room"].items()},
                 direct_in_room=dict(data["direct_in_room"]),
                 source=str(data.get("source", "unspecified")),
+                floor_labels=tuple(data["floor_labels"]) if "floor_labels" in data else None,
+                floor_count=dict(data["floor_count"]) if "floor_count" in data else None,
+                floor_room_count=(
+                    {k: dict(v) for k, v in data["floor_room_count"].items()} if "floor_room_count" in data else None
+                ),
             )
         except KeyError as err:
             raise LinkModelError(f"missing table {err.args[0]!r}") from None

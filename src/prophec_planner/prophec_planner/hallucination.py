@@ -19,6 +19,19 @@ offset, which is exact for tree-attached additions (``rollout.PointSet`` does th
 Hallucinated furniture of one room is mutually ``near`` (a clique, like the data set), so two pieces
 of one room are at their straight-line distance.
 
+*Buildings* (a graph with floor nodes and a link model with floor tables, ``FloorLayout``): the
+whole-house ``room_count`` is replaced by per-floor counts. On every known floor holding frontier
+rooms, that floor's room count is drawn from ``floor_room_count[floor label]`` conditioned on being
+at least the floor's known rooms, and min(count - known, ``max_rooms``) rooms hang off that floor's
+frontier (and earlier hallucinated) rooms. The building's floor count is drawn from ``floor_count``
+conditioned on the floors seen; every unseen floor gets an *entry* room at the same x-y as its
+*portal*: a frontier stair hall / lift lobby (a room with a ``stairs``/``lift`` edge) on the nearest
+known floor, else any frontier or hallucinated room of that floor (the stairs may lie behind it).
+The entry joins its portal by a lift ride, or by one flight of stairs per floor (a chain of entries),
+so its offset includes ``STAIRS_COST_M`` / ``LIFT_COST_M`` exactly as ``SceneGraph.distance`` counts
+them on ``to_scene_graph``'s graph; then min(count - 1, ``max_rooms`` - 1) more rooms hang off the
+entry's floor. Floor-less graphs take the whole-house path unchanged (same draws, same completions).
+
 Positions are sampled near the node a hallucinated node hangs off, with distances measured on the
 data set (houses 0-199, 0.02 m per pixel): furniture lies uniformly in a disc around its room's
 position, rooms at a fixed offset from their parent room in a uniformly random direction.
@@ -29,13 +42,13 @@ from __future__ import annotations
 import logging
 import math
 from bisect import bisect_right
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
+from prophec_msgs_py.scene_graph import TRANSITION_RELATIONS, Edge, Node, NodeClass, Relation, SceneGraph, edge_weight_m
 from prophec_msgs_py.search import PlannerConfig
 from prophec_msgs_py.tuned import tuned_parameters
 
@@ -66,6 +79,65 @@ class HallucinationGeometry:
 
 class HallucinationError(ValueError):
     """Bad input to the hallucination (shapes, counts); the message names it."""
+
+
+#: Relation codes of ``Completion.slot_relation``: how a hallucinated room joins its parent.
+RELATION_CODES: tuple[Relation, ...] = (Relation.ADJACENT, Relation.STAIRS, Relation.LIFT)
+_ADJACENT, _STAIRS, _LIFT = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class FloorLayout:
+    """The observed building as the floor-aware completion needs it (see the module doc).
+
+    ``frontier_level``: level (index in the link model's ``floor_labels``) of each frontier room;
+    ``frontier_transition``: per frontier room, the relation code of a stairs/lift edge it has, or -1;
+    ``known_rooms``: rooms in the observed graph per known level; ``floor_ids``: the observed floor
+    node of each known level.
+    """
+
+    frontier_level: tuple[int, ...]
+    frontier_transition: tuple[int, ...]
+    known_rooms: Mapping[int, int]
+    floor_ids: Mapping[int, str]
+
+
+def floor_layout(graph: SceneGraph, frontier: Sequence[str], link_model: LinkModel) -> FloorLayout | None:
+    """The ``FloorLayout`` of ``graph``, or None (the whole-house path) when there is no frontier room
+    (nothing to hang a completion off), the graph has no floors, the link model has no floor tables,
+    or a floor label or a room's floor is not known to them."""
+    labels = link_model.floor_labels
+    if labels is None or not frontier:
+        return None
+    floors = graph.of_class(NodeClass.FLOOR)
+    if not floors:
+        return None
+    level_of_label = {label: i for i, label in enumerate(labels)}
+    floor_level: dict[str, int] = {}
+    for floor in floors:
+        if floor.label not in level_of_label:
+            LOG.info("floor label %r is not in the link model: whole-house hallucination", floor.label)
+            return None
+        floor_level[floor.id] = level_of_label[floor.label]
+    known_rooms: dict[int, int] = {}
+    for room in graph.of_class(NodeClass.ROOM):
+        floor_id = graph.floor_of(room.id)
+        if floor_id is None:
+            return None
+        level = floor_level[floor_id]
+        known_rooms[level] = known_rooms.get(level, 0) + 1
+    transition: dict[str, int] = {}
+    for edge in graph.edges:
+        if edge.relation in TRANSITION_RELATIONS:
+            code = RELATION_CODES.index(edge.relation)
+            for end in (edge.source, edge.target):
+                transition[end] = min(transition.get(end, code), code)  # stairs before lift
+    return FloorLayout(
+        frontier_level=tuple(floor_level[graph.floor_of(room) or ""] for room in frontier),
+        frontier_transition=tuple(transition.get(room, -1) for room in frontier),
+        known_rooms=known_rooms,
+        floor_ids={level: floor_id for floor_id, level in floor_level.items()},
+    )
 
 
 def _cdf(probabilities: np.ndarray) -> np.ndarray:
@@ -135,6 +207,11 @@ class HallucinationTables:
         self._adjacency_p, self._count_p, self._furniture_p = adjacency, count, furniture
         self._compile()
         self._extra_cache: dict[tuple[int, int], tuple[list[int], list[float]] | None] = {}
+        self._floor_cache: dict[tuple[int, int, int], tuple[list[int], list[float]] | None] = {}
+        self._floor_count_cache: dict[int, tuple[list[int], list[float]] | None] = {}
+        here = Node("transition", NodeClass.ROOM, "transition", (0.0, 0.0))
+        #: Length (metre-equivalents) the scene graph gives a zero-length edge of each relation code.
+        self.relation_m: tuple[float, ...] = tuple(edge_weight_m(here, here, r) for r in RELATION_CODES)
 
     def _compile(self) -> None:
         self.adjacency_cdf = _cdf(self._adjacency_p)
@@ -195,6 +272,43 @@ class HallucinationTables:
         return self._extra_cache[key]
 
 
+def _truncated(pairs: list[tuple[int, float]]) -> tuple[list[int], list[float]] | None:
+    """(values, CDF) of a distribution given as (value, probability) pairs (equal values merged)."""
+    merged: dict[int, float] = {}
+    for value, p in pairs:
+        if p > 0:
+            merged[value] = merged.get(value, 0.0) + p
+    if not merged or all(v == 0 for v in merged):
+        return None
+    values = sorted(merged)
+    return values, _cdf(np.array([merged[v] for v in values])).tolist()
+
+
+def floor_extra_rooms(tables: HallucinationTables, level: int, known: int, cap: int) -> tuple[list[int], list[float]] | None:
+    """(extra-room counts, CDF) of min(N - known, cap), N ~ P(rooms on floor ``level`` | N >= known),
+    or None when the floor's row gives no extra room (or the model has no row for the level)."""
+    key = (level, known, cap)
+    cache = tables._floor_cache
+    if key not in cache:
+        model = tables.link_model
+        assert model.floor_labels is not None and model.floor_room_count is not None
+        row = model.floor_room_count.get(model.floor_labels[level]) if level < len(model.floor_labels) else None
+        pairs = [(min(int(n) - known, cap), p) for n, p in (row or {}).items() if int(n) >= known]
+        cache[key] = _truncated(pairs) if cap > 0 else None
+    return cache[key]
+
+
+def building_floor_count(tables: HallucinationTables, seen: int) -> tuple[list[int], list[float]] | None:
+    """(floor counts, CDF) of P(F | F >= seen) from the model's ``floor_count``, or None."""
+    cache = tables._floor_count_cache
+    if seen not in cache:
+        model = tables.link_model
+        assert model.floor_count is not None
+        found = _truncated([(int(f), p) for f, p in model.floor_count.items() if int(f) >= seen])
+        cache[seen] = None if found is None or found[0] == [seen] else found
+    return cache[seen]
+
+
 @dataclass(frozen=True)
 class Completion:
     """One hallucinated completion: arrays over its H hallucinated nodes and S room slots.
@@ -213,6 +327,10 @@ class Completion:
     slot_parent: np.ndarray  # (S,) parent slot, -1 for frontier rooms
     slot_row: np.ndarray  # (S,) table row of each slot's room type
     slot_shared: np.ndarray  # (S+1, S+1) metres, see rollout.PointSet
+    #: Buildings only (None on the whole-house path): each slot's floor level, and the relation code
+    #: (``RELATION_CODES``) joining a hallucinated slot to its parent (0 for frontier slots).
+    slot_level: np.ndarray | None = None
+    slot_relation: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -233,11 +351,13 @@ def hallucinate(
     known_rooms: int,
     config: PlannerConfig,
     rng: np.random.Generator,
+    floors: FloorLayout | None = None,
 ) -> Completion:
     """Sample one completion hanging off the given frontier rooms (see the module doc).
 
     ``frontier_rows``: table rows (``tables.row(label)``) of the frontier rooms; ``frontier_positions``:
-    their (k, 2) positions; ``known_rooms``: rooms in the observed graph (explored or not).
+    their (k, 2) positions; ``known_rooms``: rooms in the observed graph (explored or not);
+    ``floors``: the building's ``FloorLayout`` (None: the whole-house path).
     """
     frontier_rows = np.asarray(frontier_rows, dtype=int)
     frontier_positions = np.asarray(frontier_positions, dtype=float).reshape(-1, 2)
@@ -252,7 +372,16 @@ def hallucinate(
     slot_offset = [0.0] * k
     slot_anchor = list(range(k))
     extra_positions: list[tuple[float, float]] = []
-    if k:
+    slot_level: list[int] | None = None
+    slot_relation: list[int] | None = None
+    if floors is not None:
+        if len(floors.frontier_level) != k:
+            raise HallucinationError(f"{k} frontier rows but a floor layout of {len(floors.frontier_level)} rooms")
+        slot_level = list(floors.frontier_level)
+        slot_relation = [_ADJACENT] * k
+        _floor_slots(tables, floors, frontier_positions.tolist(), config.max_rooms, rng, slot_parent, slot_row,
+                     slot_offset, slot_anchor, slot_level, slot_relation, extra_positions)
+    elif k:
         distribution = tables.extra_room_distribution(known_rooms, config.max_rooms)
         if distribution is not None:
             values, cdf = distribution
@@ -326,6 +455,8 @@ def hallucinate(
             slot_parent=np.array(slot_parent, dtype=int),
             slot_row=rows,
             slot_shared=shared,
+            slot_level=None if slot_level is None else np.array(slot_level, dtype=int),
+            slot_relation=None if slot_relation is None else np.array(slot_relation, dtype=int),
         )
     return Completion(
         is_room=np.zeros(pieces, dtype=bool),
@@ -338,7 +469,84 @@ def hallucinate(
         slot_parent=np.array(slot_parent, dtype=int),
         slot_row=rows,
         slot_shared=shared,
+        slot_level=None if slot_level is None else np.array(slot_level, dtype=int),
+        slot_relation=None if slot_relation is None else np.array(slot_relation, dtype=int),
     )
+
+
+def _floor_slots(
+    tables: HallucinationTables, floors: FloorLayout, all_positions: list[list[float]], max_rooms: int,
+    rng: np.random.Generator, slot_parent: list[int], slot_row: list[int], slot_offset: list[float],
+    slot_anchor: list[int], slot_level: list[int], slot_relation: list[int],
+    extra_positions: list[tuple[float, float]],
+) -> None:
+    """The building path of ``hallucinate`` (module doc): appends hallucinated slots to the lists."""
+    adjacency = tables.adjacency_cdf_rows
+    room_offset_m = tables.geometry.room_offset_m
+
+    def add(parent: int, row: int, level: int, relation: int, position: tuple[float, float], length: float) -> int:
+        slot_parent.append(parent)
+        slot_row.append(row)
+        slot_offset.append(slot_offset[parent] + length)
+        slot_anchor.append(slot_anchor[parent])
+        slot_level.append(level)
+        slot_relation.append(relation)
+        all_positions.append(list(position))
+        extra_positions.append(position)
+        return len(slot_row) - 1
+
+    def grow(members: list[int], extra: int, level: int) -> None:
+        for parent_u, type_u, angle_u in rng.random((extra, 3)).tolist():
+            parent = members[min(int(parent_u * len(members)), len(members) - 1)]
+            angle = 2.0 * math.pi * angle_u
+            px, py = all_positions[parent]
+            position = (px + room_offset_m * math.cos(angle), py + room_offset_m * math.sin(angle))
+            row = bisect_right(adjacency[slot_row[parent]], type_u)
+            members.append(add(parent, row, level, _ADJACENT, position, room_offset_m))
+
+    def draw(distribution: tuple[list[int], list[float]] | None) -> int:
+        if distribution is None:
+            return 0
+        values, cdf = distribution
+        return values[bisect_right(cdf, rng.random())]
+
+    known_levels = sorted(floors.known_rooms)
+    for level in known_levels:
+        members = [s for s in range(len(slot_row)) if slot_level[s] == level]
+        if members:
+            grow(members, draw(floor_extra_rooms(tables, level, floors.known_rooms[level], max_rooms)), level)
+    total = draw(building_floor_count(tables, known_levels[-1] + 1)) if known_levels else 0
+    unseen = [level for level in range(total) if level not in floors.known_rooms]
+    portals: dict[int, tuple[int, int] | None] = {}
+    entries: dict[int, int] = {}
+    frontier = len(floors.frontier_level)
+
+    def base_of(level: int) -> int:
+        below = [b for b in known_levels if b < level]
+        return below[-1] if below else known_levels[0]
+
+    for level in sorted(unseen, key=lambda lv: (abs(lv - base_of(lv)), lv)):
+        base = base_of(level)
+        if base not in portals:
+            transitions = [s for s in range(frontier) if slot_level[s] == base and floors.frontier_transition[s] >= 0]
+            pool = transitions or [s for s in range(len(slot_row)) if slot_level[s] == base]
+            if pool:
+                chosen = pool[min(int(rng.random() * len(pool)), len(pool) - 1)]
+                portals[base] = (chosen, floors.frontier_transition[chosen] if transitions else _STAIRS)
+            else:
+                portals[base] = None
+        portal = portals[base]
+        if portal is None:
+            continue
+        portal_slot, relation = portal
+        toward_base = level - 1 if level > base else level + 1
+        parent = portal_slot if relation == _LIFT or toward_base == base else entries.get(toward_base)
+        if parent is None:
+            continue
+        px, py = all_positions[parent]
+        entry = add(parent, slot_row[portal_slot], level, relation, (px, py), tables.relation_m[relation])
+        entries[level] = entry
+        grow([entry], draw(floor_extra_rooms(tables, level, 1, max_rooms - 1)), level)
 
 
 _EMPTY_INT = np.zeros(0, dtype=int)
@@ -364,14 +572,17 @@ def hallucinated_ids(completion: Completion) -> list[str]:
 
 
 def to_scene_graph(
-    observed: SceneGraph, frontier: Sequence[str], completion: Completion, tables: HallucinationTables
+    observed: SceneGraph, frontier: Sequence[str], completion: Completion, tables: HallucinationTables,
+    floors: FloorLayout | None = None,
 ) -> SceneGraph:
     """The completion as a validated ``SceneGraph`` (observed graph + hallucinated nodes and edges).
 
     Not used while planning (too slow for the hot loop); for visualisation and for tests that check
     the array arithmetic against ``SceneGraph.distance_matrix`` and the priors. Hallucinated rooms
-    join their parent room with an ``adjacent`` edge and the building with a ``contains`` edge;
-    hallucinated furniture of one room form a ``near`` clique.
+    join their parent room with an ``adjacent`` edge (an unseen floor's entry: ``stairs`` / ``lift``)
+    and the building with a ``contains`` edge (in a building: their floor, an unseen floor a
+    ``hallucinated/floor<level>`` node of the building); hallucinated furniture of one room form a
+    ``near`` clique. ``floors``: the ``FloorLayout`` the completion was drawn with.
     """
     ids = hallucinated_ids(completion)
     slot_id = list(frontier) + [f"hallucinated/room{s}" for s in range(len(frontier), completion.slot_parent.size)]
@@ -379,14 +590,28 @@ def to_scene_graph(
     nodes: list[Node] = []
     edges: list[Edge] = []
     by_slot: dict[int, list[str]] = {}
+    floor_ids: dict[int, str] = dict(floors.floor_ids) if floors is not None else {}
+    labels = tables.link_model.floor_labels or ()
     for i, node_id in enumerate(ids):
         position = (float(completion.positions[i, 0]), float(completion.positions[i, 1]))
         slot = int(completion.slot[i])
         if completion.is_room[i]:
             nodes.append(Node(node_id, NodeClass.ROOM, tables.room_labels[int(completion.room_row[i])], position))
-            edges.append(Edge(slot_id[int(completion.slot_parent[slot])], node_id, Relation.ADJACENT))
-            if root is not None:
-                edges.append(Edge(root, node_id, Relation.CONTAINS))
+            relation = Relation.ADJACENT
+            holder = root
+            if completion.slot_level is not None and completion.slot_relation is not None:
+                relation = RELATION_CODES[int(completion.slot_relation[slot])]
+                level = int(completion.slot_level[slot])
+                if level not in floor_ids:
+                    floor_ids[level] = f"hallucinated/floor{level}"
+                    centre = observed.nodes[root].position if root is not None else position
+                    nodes.append(Node(floor_ids[level], NodeClass.FLOOR, labels[level], centre))
+                    if root is not None:
+                        edges.append(Edge(root, floor_ids[level], Relation.CONTAINS))
+                holder = floor_ids[level]
+            edges.append(Edge(slot_id[int(completion.slot_parent[slot])], node_id, relation))
+            if holder is not None:
+                edges.append(Edge(holder, node_id, Relation.CONTAINS))
         else:
             label = tables.furniture_labels[int(completion.furniture_col[i])]
             nodes.append(Node(node_id, NodeClass.FURNITURE, label, position))

@@ -91,23 +91,30 @@ class ContextScorer:
 
     def vocabulary(self, tables: HallucinationTables, suffix: tuple[str, ...], target: str) -> VocabularyLogits:
         """Logits for hallucinated nodes whose rooms hang below ``suffix``, the building's context
-        (``(building label,)``, or ``()`` for a graph without a building)."""
+        (``(building label,)``, ``(floor label, building label)`` on a floor of a building, or ``()``
+        for a graph without a building)."""
         cached = self._vocabulary.get((target, suffix))
         rows = tables.row_count
         if cached is not None and cached.rows == rows:
             return cached
         nodes: list[Node] = []
         edges: list[Edge] = []
+        holder = None
         if suffix:
-            nodes.append(Node("building", NodeClass.BUILDING, suffix[0], (0.0, 0.0)))
+            holder = "building"
+            nodes.append(Node("building", NodeClass.BUILDING, suffix[-1], (0.0, 0.0)))
+        if len(suffix) == 2:
+            holder = "floor"
+            nodes.append(Node("floor", NodeClass.FLOOR, suffix[0], (0.0, 0.0)))
+            edges.append(Edge("building", "floor", Relation.CONTAINS))
         ids: list[str] = []
         keys: list[tuple[str, LeafKey]] = []
         support = [tables.furniture_support(r).tolist() for r in range(rows)]
 
         def add_room(node_id: str, label: str, key: tuple[str, LeafKey]) -> None:
             nodes.append(Node(node_id, NodeClass.ROOM, label, (0.0, 0.0)))
-            if suffix:
-                edges.append(Edge("building", node_id, Relation.CONTAINS))
+            if holder is not None:
+                edges.append(Edge(holder, node_id, Relation.CONTAINS))
             if key not in self._cache:
                 ids.append(node_id)
                 keys.append(key)

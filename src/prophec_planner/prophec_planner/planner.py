@@ -47,7 +47,13 @@ from prophec_planner.decision import (
     derived_seed,
     untried_candidates,
 )
-from prophec_planner.hallucination import Completion, HallucinationGeometry, HallucinationTables
+from prophec_planner.hallucination import (
+    Completion,
+    FloorLayout,
+    HallucinationGeometry,
+    HallucinationTables,
+    floor_layout,
+)
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
 from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
@@ -125,11 +131,15 @@ class CompletionBuilder:
         frontier_idx = np.array([i for i, c in enumerate(candidates) if is_frontier_room(graph, c)], dtype=int)
         frontier_rows = np.array([self.tables.row(graph.nodes[candidates[i]].label) for i in frontier_idx], dtype=int)
         frontier_positions = metric.positions[known[frontier_idx]]
-        vocabulary = None
+        floors = floor_layout(graph, [candidates[i] for i in frontier_idx], self.tables.link_model)
+        vocabulary: VocabularyLogits | FloorVocabulary | None = None
         if frontier_idx.size:
             root = graph.root
             suffix = (graph.nodes[root].label,) if root is not None else ()
-            vocabulary = self.scorer.vocabulary(self.tables, suffix, state.target)
+            if floors is None:
+                vocabulary = self.scorer.vocabulary(self.tables, suffix, state.target)
+            else:
+                vocabulary = FloorVocabulary.build(self.scorer, self.tables, suffix, state.target)
 
         robot = index[state.robot_node]
         known_slot = np.full(count, -1)
@@ -146,7 +156,7 @@ class CompletionBuilder:
         plain_belief = self._softmax(known_logits, config.temperature)
         plain_executable = np.arange(count)
         draws = iter_completion_draws(
-            self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence
+            self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence, floors
         )
         return candidates, sequence, self._views(draws, config, known, known_points, robot_points, metric, frontier_idx,
                                                  known_logits, vocabulary, plain_points, plain_belief, plain_executable)
@@ -324,8 +334,27 @@ def _point_set(
     )
 
 
+@dataclass(frozen=True)
+class FloorVocabulary:
+    """``VocabularyLogits`` of every floor label of the link model, stacked: [level, row(, column)]
+    (a hallucinated node's context ends with its floor's label and the building's)."""
+
+    room_bare: np.ndarray  # (levels, rows)
+    room_furnished: np.ndarray  # (levels, rows)
+    furniture: np.ndarray  # (levels, rows, furniture columns)
+
+    @classmethod
+    def build(cls, scorer: ContextScorer, tables: HallucinationTables, suffix: tuple[str, ...],
+              target: str) -> FloorVocabulary:
+        labels = tables.link_model.floor_labels or ()
+        per_floor = [scorer.vocabulary(tables, (label, *suffix), target) for label in labels]
+        return cls(np.stack([v.room_bare for v in per_floor]), np.stack([v.room_furnished for v in per_floor]),
+                   np.stack([v.furniture for v in per_floor]))
+
+
 def _completion_logits(
-    known_logits: np.ndarray, frontier_idx: np.ndarray, completion: Completion, vocabulary: VocabularyLogits
+    known_logits: np.ndarray, frontier_idx: np.ndarray, completion: Completion,
+    vocabulary: VocabularyLogits | FloorVocabulary,
 ) -> np.ndarray:
     """Logits of the known leaves and the hallucinated nodes of one completion.
 
@@ -333,6 +362,8 @@ def _completion_logits(
     about the completed graph: for the domain prior, only the objects lying directly in it); a room
     without any keeps its bare logit.
     """
+    if isinstance(vocabulary, FloorVocabulary):
+        return _floor_completion_logits(known_logits, frontier_idx, completion, vocabulary)
     furnished = completion.furniture_per_slot() > 0
     logits = known_logits
     frontier_furnished = furnished[: frontier_idx.size]
@@ -343,6 +374,28 @@ def _completion_logits(
     rows = completion.room_row
     room_logits = np.where(furnished[completion.slot], vocabulary.room_furnished[rows], vocabulary.room_bare[rows])
     furniture_logits = vocabulary.furniture[rows, np.maximum(completion.furniture_col, 0)]
+    return np.concatenate([logits, np.where(completion.is_room, room_logits, furniture_logits)])
+
+
+def _floor_completion_logits(
+    known_logits: np.ndarray, frontier_idx: np.ndarray, completion: Completion, vocabulary: FloorVocabulary
+) -> np.ndarray:
+    """``_completion_logits`` of a building's completion: each node scored with its floor's row."""
+    assert completion.slot_level is not None
+    furnished = completion.furniture_per_slot() > 0
+    logits = known_logits
+    k = frontier_idx.size
+    frontier_furnished = furnished[:k]
+    if frontier_furnished.any():
+        logits = known_logits.copy()
+        rows = completion.slot_row[:k][frontier_furnished]
+        levels = completion.slot_level[:k][frontier_furnished]
+        logits[frontier_idx[frontier_furnished]] = vocabulary.room_furnished[levels, rows]
+    rows = completion.room_row
+    levels = completion.slot_level[completion.slot]
+    room_logits = np.where(furnished[completion.slot], vocabulary.room_furnished[levels, rows],
+                           vocabulary.room_bare[levels, rows])
+    furniture_logits = vocabulary.furniture[levels, rows, np.maximum(completion.furniture_col, 0)]
     return np.concatenate([logits, np.where(completion.is_room, room_logits, furniture_logits)])
 
 

@@ -25,7 +25,7 @@ from prophec_planner.decision import (
     derived_seed,
     untried_candidates,
 )
-from prophec_planner.hallucination import HallucinationTables, hallucinated_ids, to_scene_graph
+from prophec_planner.hallucination import HallucinationTables, floor_layout, hallucinated_ids, to_scene_graph
 from prophec_planner.planner import is_frontier_room
 from prophec_planner.rollout import MIN_REMAINING_MASS
 from prophec_planner.sampling import draw_completions
@@ -128,15 +128,16 @@ class ReferencePlanner:
         frontier_positions = [graph.nodes[c].position for c in frontier]
         known_rooms = sum(1 for node in graph if node.node_class is NodeClass.ROOM)
         sequence = decision_seed_sequence(config, state)
+        floors = floor_layout(graph, frontier, self.tables.link_model)  # None: a floor-less house
         draws = draw_completions(
-            self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence
+            self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence, floors
         )
 
         completions = []
         for draw in draws:
             completion = draw.completion
             extra = hallucinated_ids(completion)
-            completed = to_scene_graph(graph, frontier, completion, self.tables) if extra else graph
+            completed = to_scene_graph(graph, frontier, completion, self.tables, floors) if extra else graph
             leaves = tuple(candidates) + tuple(extra)
             anchors = tuple(candidates) + tuple(frontier[int(a)] for a in completion.anchor)
             logits = [float(x) for x in self.prior.logits(completed, list(leaves), state.target)]

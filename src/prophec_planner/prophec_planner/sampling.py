@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from prophec_msgs_py.search import PlannerConfig
 
-from prophec_planner.hallucination import Completion, HallucinationTables, hallucinate
+from prophec_planner.hallucination import Completion, FloorLayout, HallucinationTables, hallucinate
 
 
 @dataclass(frozen=True)
@@ -35,10 +35,11 @@ def draw_completions(
     known_leaves: int,
     config: PlannerConfig,
     sequence: np.random.SeedSequence,
+    floors: FloorLayout | None = None,
 ) -> list[CompletionDraw]:
     """The g completion draws of one decision (see the module doc), in stream order."""
     return list(iter_completion_draws(tables, frontier_rows, frontier_positions, known_rooms, known_leaves, config,
-                                      sequence))
+                                      sequence, floors))
 
 
 def iter_completion_draws(
@@ -49,11 +50,12 @@ def iter_completion_draws(
     known_leaves: int,
     config: PlannerConfig,
     sequence: np.random.SeedSequence,
+    floors: FloorLayout | None = None,
 ) -> Iterator[CompletionDraw]:
     """The same draws one at a time: completion i depends only on stream i (``spawn`` keys do not
     depend on g), so an anytime planner that stops after k draws used exactly the first k of g."""
     for child in sequence.spawn(config.hallucinations):
         rng = np.random.default_rng(child)
-        completion = hallucinate(tables, frontier_rows, frontier_positions, known_rooms, config, rng)
+        completion = hallucinate(tables, frontier_rows, frontier_positions, known_rooms, config, rng, floors)
         noise = rng.standard_exponential(size=(config.trajectories, known_leaves + completion.size))
         yield CompletionDraw(completion, noise)

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from prophec_msgs_py.building_tables import load_building_tables, office_link_model
+from prophec_msgs_py.building_tables import home_link_model, load_building_tables, office_link_model
 from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.household_tables import HouseholdTables, load_household_tables
@@ -471,9 +471,49 @@ def measure_office_statistics(seeds: Iterable[int], config: BuildingConfig = PRE
     return room_statistics(graphs, load_building_tables().office.room_types)
 
 
+#: Presets whose floors the floor statistics are measured over, per building kind.
+FLOOR_STATISTICS_PRESETS = {"office": ("office36", "office100", "office200"), "home": ("home",)}
+
+
+def measure_floor_statistics(seeds: Iterable[int], kind: str) -> dict[str, Any]:
+    """Floor counts and rooms per floor (by floor label) over the generated buildings of ``kind``'s
+    presets (``FLOOR_STATISTICS_PRESETS``), every seed of each: the ``floors`` section of the
+    building tables, which the link models' ``floor_count`` and ``floor_room_count`` are read from."""
+    try:
+        presets = FLOOR_STATISTICS_PRESETS[kind]
+    except KeyError:
+        raise GeneratorError(f"kind: {kind!r} is not one of {sorted(FLOOR_STATISTICS_PRESETS)}") from None
+    floor_counts: dict[str, int] = {}
+    room_counts: dict[str, dict[str, int]] = {}
+    buildings = 0
+    seed_list = list(seeds)
+    for preset in presets:
+        for seed in seed_list:
+            house = generate_preset(preset, seed)
+            buildings += 1
+            per_floor = house.meta["rooms_per_floor"]
+            key = str(len(per_floor))
+            floor_counts[key] = floor_counts.get(key, 0) + 1
+            for level, rooms in enumerate(per_floor):
+                row = room_counts.setdefault(FLOOR_LABELS[level], {})
+                row[str(rooms)] = row.get(str(rooms), 0) + 1
+    return {
+        "buildings": buildings,
+        "presets": list(presets),
+        "floor_labels": list(FLOOR_LABELS),
+        "floor_counts": dict(sorted(floor_counts.items(), key=lambda kv: int(kv[0]))),
+        "floor_room_counts": {
+            label: dict(sorted(row.items(), key=lambda kv: int(kv[0]))) for label, row in room_counts.items()
+        },
+    }
+
+
 def link_model_for(house: House) -> LinkModel | None:
-    """The link model a planner should use on ``house``: the office one for generated offices, else
-    None (the planner's default, the household tables'; homes are drawn from those)."""
+    """The link model a planner should use on ``house``: the office one for generated offices, the
+    household one with the homes' floor statistics for generated homes, else None (the planner's
+    default, the household tables')."""
     if house.meta.get("kind") == BuildingKind.OFFICE.value:
         return office_link_model()
+    if house.meta.get("kind") == BuildingKind.HOME.value:
+        return home_link_model()
     return None
