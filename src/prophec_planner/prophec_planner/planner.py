@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.scene_graph import LeafRule, SceneGraph
+from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import (
@@ -83,6 +83,9 @@ class CompletionView:
     executable: np.ndarray  # (L,) candidate index each point is executed through (its anchor)
     noise: np.ndarray  # (m, L) the draw's trajectory noise
     plain: bool  # nothing hallucinated: the observed graph's own points and belief (shared objects)
+    #: Floor code of every point, robot included (a link-model level where the model knows the
+    #: floor's label); None in a floor-less graph. PROPHE-C+'s straight metric reads it.
+    level: np.ndarray | None = None
 
     @property
     def robot(self) -> int:
@@ -155,20 +158,23 @@ class CompletionBuilder:
         plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((frontier_idx.size + 1,) * 2))
         plain_belief = self._softmax(known_logits, config.temperature)
         plain_executable = np.arange(count)
+        known_level = _floor_codes(graph, (*candidates, state.robot_node), self.tables.link_model)
         draws = iter_completion_draws(
             self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence, floors
         )
         return candidates, sequence, self._views(draws, config, known, known_points, robot_points, metric, frontier_idx,
-                                                 known_logits, vocabulary, plain_points, plain_belief, plain_executable)
+                                                 known_logits, vocabulary, plain_points, plain_belief, plain_executable,
+                                                 known_level)
 
     def _views(self, draws: Iterator[CompletionDraw], config: PlannerConfig, known: np.ndarray, known_points: Any,
                robot_points: Any, metric: Any, frontier_idx: np.ndarray, known_logits: np.ndarray, vocabulary: Any,
-               plain_points: Any, plain_belief: np.ndarray, plain_executable: np.ndarray) -> Iterator[CompletionView]:
+               plain_points: Any, plain_belief: np.ndarray, plain_executable: np.ndarray,
+               known_level: np.ndarray | None) -> Iterator[CompletionView]:
         count = known.size
         for draw in draws:
             completion = draw.completion
             if completion.size == 0 or vocabulary is None:
-                yield CompletionView(plain_points, plain_belief, plain_executable, draw.noise, True)
+                yield CompletionView(plain_points, plain_belief, plain_executable, draw.noise, True, known_level)
                 continue
             hallucinated = (
                 metric.port[known[frontier_idx[completion.anchor]]],
@@ -184,7 +190,23 @@ class CompletionBuilder:
             if config.leaf_rule is LeafRule.PAPER:
                 belief = paper_leaf_belief(belief, count, frontier_idx, completion)
             executable = np.concatenate([plain_executable, frontier_idx[completion.anchor]])
-            yield CompletionView(points, belief, executable, draw.noise, False)
+            level = None
+            if known_level is not None:
+                hallucinated_level = (known_level[frontier_idx[completion.anchor]] if completion.slot_level is None
+                                      else completion.slot_level[completion.slot])
+                level = np.concatenate([known_level[:count], hallucinated_level, known_level[count:]])
+            yield CompletionView(points, belief, executable, draw.noise, False, level)
+
+
+def _floor_codes(graph: SceneGraph, ids: Sequence[str], link_model: LinkModel) -> np.ndarray | None:
+    """Floor code of each node: its floor's level in ``link_model.floor_labels`` (the levels a
+    building's completion uses), else a code of its own per floor; None in a floor-less graph."""
+    floors = graph.of_class(NodeClass.FLOOR)
+    if not floors:
+        return None
+    labels = link_model.floor_labels or ()
+    code = {f.id: labels.index(f.label) if f.label in labels else len(labels) + i for i, f in enumerate(floors)}
+    return np.array([code.get(graph.floor_of(node) or "", -1) for node in ids], dtype=int)
 
 
 def mean_belief(inputs: DecisionInputs) -> dict[str, float]:

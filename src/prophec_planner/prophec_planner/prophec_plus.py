@@ -12,7 +12,9 @@ The rule of the ``prophec_plus_*`` methods (``PROPHEC_PLUS_RULE``, chosen on the
   lower is better. The paper's value, sum_k b_k(a_k) - eta d_k, trades belief against metres at a
   fixed exchange rate instead (``Objective.PAPER``).
 - *Metric* ``STRAIGHT``: straight lines between stand points (inf where the scene graph has no
-  path). Scene-graph paths run through room centres, which makes checking the room on the way to a
+  path); in a multi-floor building, between points on different floors the scene-graph distance
+  (through the stairs or lift, with its cost: a straight line through a ceiling is no route;
+  ``PlusRule.floors_by_graph``). Scene-graph paths run through room centres, which makes checking the room on the way to a
   piece of furniture look free; the robot drives A* paths that do not pass room centres.
 - ``Metric.GRID`` (measured, see the ablation): the metres of the house's occupancy grid
   (``grid_distances``, A* geodesics computed once per map and cached) between the stand points of
@@ -39,6 +41,7 @@ draws). Priors plug in through the method table (``methods.METHODS``) like every
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -101,12 +104,22 @@ def _metric(view: CompletionView, metric: MetricChoice) -> DistanceFn:
     if metric is None or metric is Metric.GRAPH:
         return graph
     positions = view.points.positions
+    level = view.level
 
     def straight(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         delta = positions[u] - positions[v]
         return np.where(np.isinf(graph(u, v)), math.inf, np.hypot(delta[:, 0], delta[:, 1]))
 
-    return straight
+    if level is None:
+        return straight
+
+    def straight_per_floor(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        through = graph(u, v)
+        delta = positions[u] - positions[v]
+        line = np.where(np.isinf(through), math.inf, np.hypot(delta[:, 0], delta[:, 1]))
+        return np.where(level[u] == level[v], line, through)
+
+    return straight_per_floor
 
 
 def anchor_geodesics(
@@ -171,6 +184,9 @@ class PlusRule:
     #: Exact search: may a hallucinated node be the first step (executed through its anchor)? The
     #: best of many randomly placed hallucinated nodes is optimistically biased (optimiser's curse).
     hallucinated_first: bool = True
+    #: ``Metric.STRAIGHT`` in a multi-floor building: points on different floors at their scene-graph
+    #: distance (stairs/lift costs included); False: plan-view straight lines (as before floors).
+    floors_by_graph: bool = True
 
     def __post_init__(self) -> None:
         if self.aggregate is Aggregate.MEAN and self.search is not Search.EXACT:
@@ -382,6 +398,8 @@ class ProphecPlusPlanner:
 
     def _costs(self, view: CompletionView, count: int, anchors: np.ndarray | None) -> CompletionCosts:
         config, rule = self.config, self.rule
+        if not rule.floors_by_graph and view.level is not None:
+            view = dataclasses.replace(view, level=None)
         metric: MetricChoice = rule.metric
         if metric is Metric.GRID:
             metric = Metric.STRAIGHT if anchors is None else grid_metric(view, anchors)

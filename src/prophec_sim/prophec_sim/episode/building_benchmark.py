@@ -1,8 +1,11 @@
 """Figures for multi-floor buildings: generation time per size, scene-graph message sizes, and the
 planner's decision time on generated offices.
 
-    building_benchmark [--buildings 10] [--decisions 30] [--method prophec_domain]
-    building_benchmark --measure 200    # prints the office tables' "measured" section (office36 preset)
+    building_benchmark [--buildings 10] [--decisions 30] [--method prophec_domain --method prophec_plus_domain]
+    building_benchmark --decisions-only --method prophec_plus_domain --method prophec_plus_glove
+    building_benchmark --measure 200         # prints the office tables' "measured" section (office36 preset)
+    building_benchmark --measure-floors 200  # prints the tables' "floors" section (offices and homes)
+    building_benchmark --upper-floor 20      # episodes on upper-floor-only targets, floors hallucinated or not
 
 Speed and size targets are checked here (printed figures), never by timed test assertions.
 """
@@ -15,15 +18,30 @@ import sys
 import time
 from collections.abc import Sequence
 
+import dataclasses
+
 import numpy as np
 
 from prophec_msgs_py.building_tables import office_link_model
+from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.messages import delta_between, encode, snapshot_of
+from prophec_msgs_py.scene_graph import NodeClass
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_planner.decision import SearchPlanner
 from prophec_planner.factory import make_planner
+from prophec_planner.methods import PlannerFamily, method_spec
+from prophec_planner.priors import make_prior
+from prophec_planner.prophec_plus import PROPHEC_PLUS_RULE, ProphecPlusPlanner
 
 from prophec_sim.episode.planner_benchmark import episodes, repeat, rss_mb
-from prophec_sim.world.building_generator import PRESETS, generate_preset, measure_office_statistics
+from prophec_sim.episode.record import Problem
+from prophec_sim.episode.runner import run_episode
+from prophec_sim.world.building_generator import (
+    PRESETS,
+    generate_preset,
+    measure_floor_statistics,
+    measure_office_statistics,
+)
 from prophec_sim.world.building_navigation import plan_route
 from prophec_sim.world.household import World
 
@@ -39,6 +57,14 @@ BENCHMARK_SEED = 0
 DELTA_CHECKS = 10
 #: Routes timed per office (random container pairs, seeded).
 ROUTES = 50
+#: Methods whose decisions are timed by default (PROPHE-C and PROPHE-C+ on the domain prior).
+DEFAULT_METHODS = (Method.PROPHEC_DOMAIN.value, Method.PROPHEC_PLUS_DOMAIN.value)
+#: The issue's decision-median targets (milliseconds) per timed preset.
+DECISION_TARGET_MS = {"office36": 50.0, "office200": 250.0}
+#: Methods of the upper-floor comparison (``--upper-floor``).
+UPPER_FLOOR_METHODS = (Method.PROPHEC_DOMAIN, Method.PROPHEC_PLUS_DOMAIN)
+#: Office preset of the upper-floor comparison (tuning seeds 0.. only; the evaluation keeps 1000+).
+UPPER_FLOOR_PRESET = "office36"
 
 
 def time_generation(name: str, seeds: Sequence[int]) -> np.ndarray:
@@ -100,19 +126,123 @@ def decision_times(name: str, scenario: Scenario, method: Method, decisions: int
     return np.asarray(timings.times_s), np.asarray(timings.leaves)
 
 
+def decision_lines(methods: Sequence[Method], decisions: int) -> list[str]:
+    """One line per (preset, scenario, method): decisions timed, leaves, median and p95 against the
+    issue's target."""
+    lines = []
+    for method in methods:
+        for name in DECISION_PRESETS:
+            for scenario in Scenario:
+                times, leaves = decision_times(name, scenario, method, decisions)
+                if times.size == 0:
+                    lines.append(f"decide {name} {scenario.value} {method.value}: no decision timed")
+                    continue
+                median = float(np.median(times)) * 1e3
+                target = DECISION_TARGET_MS[name]
+                lines.append(
+                    f"decide {name} {scenario.value} {method.value}: decisions={times.size} "
+                    f"leaves_median={np.median(leaves):.0f} median_ms={median:.2f} "
+                    f"p95_ms={np.percentile(times, 95) * 1e3:.2f} target_median_ms<{target:.0f} "
+                    f"{'met' if median < target else 'MISSED'}"
+                )
+    return lines
+
+
+def without_floors(model: LinkModel) -> LinkModel:
+    """``model`` without its floor tables: the planner then hallucinates as before floors existed."""
+    return dataclasses.replace(model, floor_labels=None, floor_count=None, floor_room_count=None)
+
+
+def upper_floor_problems(seeds: Sequence[int]) -> list[tuple[int, Problem]]:
+    """Per office seed, one problem whose target lies on upper floors only: the first object type
+    (sorted) held by no ground-floor container, searched from the building's first room (ground
+    floor), partially observed. Seeds without such a type give none."""
+    problems = []
+    for seed in seeds:
+        house = generate_preset(UPPER_FLOOR_PRESET, seed)
+        graph = house.graph
+        ground = house.floors()[0]
+        on_ground = {n.label for n in graph.of_class(NodeClass.OBJECT) if graph.floor_of(n.id) == ground}
+        upper = sorted({n.label for n in graph.of_class(NodeClass.OBJECT)} - on_ground)
+        if upper:
+            problems.append((seed, Problem(house.rooms()[0], upper[0], Scenario.PARTIALLY_OBSERVED)))
+    return problems
+
+
+def _before_planner(method: Method, config: PlannerConfig, link_model: LinkModel) -> SearchPlanner:
+    """``method`` as it planned before floors: no floor tables, PROPHE-C+'s plan-view straight lines."""
+    model = without_floors(link_model)
+    if method_spec(method).planner is PlannerFamily.PROPHEC_PLUS:
+        prior = make_prior(method_spec(method).prior, model, config.similarity_scale)
+        return ProphecPlusPlanner(method, config, prior, model, rule=dataclasses.replace(PROPHEC_PLUS_RULE,
+                                                                                        floors_by_graph=False))
+    return make_planner(method, config, model)
+
+
+def upper_floor_effect(seeds: Sequence[int], config: PlannerConfig) -> list[str]:
+    """Lines comparing, on the same problems, each method as it plans now (floor tables, unseen
+    floors hallucinated, PROPHE-C+'s straight lines only within a floor) and as it planned before."""
+    model = office_link_model()
+    problems = upper_floor_problems(seeds)
+    lines = [f"upper-floor problems: {len(problems)} of {len(seeds)} {UPPER_FLOOR_PRESET} seeds "
+             f"{seeds[0]}..{seeds[-1]} (partially observed, start on the ground floor)"]
+    for method in UPPER_FLOOR_METHODS:
+        figures: dict[str, list[tuple[int, float, bool]]] = {"before": [], "after": []}
+        for seed, problem in problems:
+            house = generate_preset(UPPER_FLOOR_PRESET, seed)
+            planners = {"before": _before_planner(method, config, model), "after": make_planner(method, config, model)}
+            for when, planner in planners.items():
+                result = run_episode(house, problem, method, config, model, planner=planner)
+                figures[when].append((result.leaf_steps, result.astar_distance_m, result.found))
+        before, after = (np.array([f[:2] for f in figures[w]], dtype=float) for w in ("before", "after"))
+        found = {w: sum(f[2] for f in figures[w]) for w in figures}
+        steps_diff, metres_diff = (after - before).T
+        lines.append(
+            f"upper-floor {method.value}: problems={len(problems)} found before={found['before']} after={found['after']} "
+            f"leaf_steps mean before={before[:, 0].mean():.1f} after={after[:, 0].mean():.1f} "
+            f"(median {np.median(before[:, 0]):.0f} -> {np.median(after[:, 0]):.0f}; paired mean diff {steps_diff.mean():+.1f}) "
+            f"astar_m mean before={before[:, 1].mean():.1f} after={after[:, 1].mean():.1f} "
+            f"(median {np.median(before[:, 1]):.1f} -> {np.median(after[:, 1]):.1f}; paired mean diff {metres_diff.mean():+.1f}) "
+            f"after shorter/equal/longer={int((metres_diff < 0).sum())}/{int((metres_diff == 0).sum())}/{int((metres_diff > 0).sum())}"
+        )
+    return lines
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--buildings", type=int, default=DEFAULT_BUILDINGS, help="buildings timed per preset")
     parser.add_argument("--decisions", type=int, default=DEFAULT_DECISIONS, help="decisions timed per size and scenario")
-    parser.add_argument("--method", default=Method.PROPHEC_DOMAIN.value, choices=[m.value for m in Method])
+    parser.add_argument("--method", action="append", choices=[m.value for m in Method],
+                        help=f"method whose decisions are timed (repeat for several; default {' '.join(DEFAULT_METHODS)})")
+    parser.add_argument("--decisions-only", action="store_true", help="time decisions only (no generation, sizes, routes)")
     parser.add_argument("--measure", type=int, default=0, metavar="N",
                         help="instead, print the office tables' measured section over N office36 buildings as JSON")
+    parser.add_argument("--measure-floors", type=int, default=0, metavar="N",
+                        help="instead, print the tables' floors section over seeds 0..N-1 of every office and home preset")
+    parser.add_argument("--upper-floor", type=int, default=0, metavar="N",
+                        help=f"instead, run episodes on {UPPER_FLOOR_PRESET} seeds 0..N-1 whose target lies on upper "
+                             "floors only, with and without the floor tables, and print the paired figures")
     args = parser.parse_args(argv)
+    if args.upper_floor:
+        for line in upper_floor_effect(list(range(args.upper_floor)), PlannerConfig()):
+            sys.stdout.write(line + "\n")
+        return 0
+    if args.measure_floors:
+        seeds = range(args.measure_floors)
+        floors: dict[str, object] = {kind: measure_floor_statistics(seeds, kind) for kind in ("office", "home")}
+        floors["seeds"] = f"0..{args.measure_floors - 1}"
+        sys.stdout.write(json.dumps(floors, indent=1) + "\n")
+        return 0
     if args.measure:
         stats = measure_office_statistics(range(args.measure))
         stats["seeds"] = f"0..{args.measure - 1}"
         stats["config"] = 'PRESETS["office36"]'
         sys.stdout.write(json.dumps(stats, indent=1) + "\n")
+        return 0
+    methods = [Method(m) for m in (args.method or DEFAULT_METHODS)]
+    if args.decisions_only:
+        for line in decision_lines(methods, args.decisions):
+            sys.stdout.write(line + "\n")
         return 0
     for name in PRESETS:
         times = time_generation(name, list(range(args.buildings)))
@@ -130,18 +260,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(f"routes {name}: first_ms={first:.1f} (builds the portal graph) routes={times.size} "
                          f"median_ms={np.median(times):.1f} p95_ms={np.percentile(times, 95):.1f} "
                          f"changing_floors={crossing:.0%}\n")
-    method = Method(args.method)
-    for name in DECISION_PRESETS:
-        for scenario in Scenario:
-            times, leaves = decision_times(name, scenario, method, args.decisions)
-            if times.size == 0:
-                sys.stdout.write(f"decide {name} {scenario.value}: no decision timed\n")
-                continue
-            sys.stdout.write(
-                f"decide {name} {scenario.value} {method.value}: decisions={times.size} "
-                f"leaves_median={np.median(leaves):.0f} median_ms={np.median(times) * 1e3:.2f} "
-                f"p95_ms={np.percentile(times, 95) * 1e3:.2f}\n"
-            )
+    for line in decision_lines(methods, args.decisions):
+        sys.stdout.write(line + "\n")
     current, peak = rss_mb()
     sys.stdout.write(f"memory: this process (generator, world and planner together) rss_mib={current:.0f} "
                      f"peak_rss_mib={peak:.0f}\n")

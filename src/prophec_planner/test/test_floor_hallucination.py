@@ -1,0 +1,223 @@
+"""Hallucination at building scale: rooms per floor, unseen floors behind stairs and lifts, the fast
+planner against its readable twin on buildings, and floor-less houses untouched."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from prophec_msgs_py.building_tables import home_link_model, office_link_model
+from prophec_msgs_py.household_tables import default_link_model
+from prophec_msgs_py.house import House
+from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.scene_graph import LIFT_COST_M, STAIRS_COST_M, NodeClass, Relation
+from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_planner.decision import SearchState
+from prophec_planner.hallucination import (
+    RELATION_CODES,
+    FloorLayout,
+    HallucinationTables,
+    building_floor_count,
+    floor_extra_rooms,
+    floor_layout,
+    hallucinate,
+    hallucinated_ids,
+    to_scene_graph,
+)
+from prophec_planner.planner import ProphecPlanner
+from prophec_planner.priors import PriorKind, make_prior
+from prophec_planner.prophec_plus import PROPHEC_PLUS_RULE, Metric, ProphecPlusPlanner, _metric
+from prophec_planner.reference_planner import ReferencePlanner
+from prophec_sim.world.building_generator import generate_preset, link_model_for
+from prophec_sim.world.generator import generate_house
+from prophec_sim.world.household import World
+from test_reference_planner import assert_same
+
+#: Checks made before a decision under test (a stair hall first where one is offered).
+STEPS = (0, 2, 5)
+
+
+def _world(house: House, scenario: Scenario, steps: int, seed: int, target: str = "stapler") -> World:
+    world = World(house, scenario, house.rooms()[0], target)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        leaves = [c for c in world.observed.candidate_leaves() if c not in world.checked]
+        if world.found or not leaves:
+            break
+        stairs = [c for c in leaves if world.observed.nodes[c].label == "stair_hall"]
+        world.check(stairs[0] if stairs else leaves[int(rng.integers(len(leaves)))])
+    return world
+
+
+def _state(world: World, target: str, steps: int) -> SearchState:
+    return SearchState(world.observed, world.robot_node, target, frozenset(world.checked), steps)
+
+
+def test_floor_distributions_condition_on_the_known_rooms() -> None:
+    tables = HallucinationTables(office_link_model())
+    values, cdf = floor_extra_rooms(tables, 0, 12, 6)  # office floors hold 12, 25 or 40 rooms
+    assert values == [0, 6] and math.isclose(cdf[0], 1 / 3) and cdf[-1] == 1.0
+    values, _ = floor_extra_rooms(tables, 0, 30, 50)
+    assert values == [10]  # only the 40-room floor holds 30 known rooms
+    assert floor_extra_rooms(tables, 0, 41, 6) is None
+    assert building_floor_count(tables, 5) is None  # 5 floors seen: no office has more
+    values, cdf = building_floor_count(tables, 4)
+    assert values == [4, 5] and math.isclose(cdf[0], 0.5)
+
+
+def test_no_layout_without_floors_or_floor_tables() -> None:
+    house = generate_house(3)
+    world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop")
+    frontier = [c for c in world.observed.candidate_leaves() if world.observed.is_frontier_room(c)]
+    assert frontier and floor_layout(world.observed, frontier, home_link_model()) is None
+    office = _world(generate_preset("office36", 0), Scenario.PARTIALLY_OBSERVED, 0, 0).observed
+    frontier = [c for c in office.candidate_leaves() if office.is_frontier_room(c)]
+    assert floor_layout(office, frontier, default_link_model()) is None
+    assert floor_layout(office, [], office_link_model()) is None
+    layout = floor_layout(office, frontier, office_link_model())
+    assert layout is not None and set(layout.known_rooms) == {0} and set(layout.frontier_level) == {0}
+
+
+def test_unseen_floors_hang_off_the_stairs_with_their_cost() -> None:
+    """Office36 after entering the ground floor's stair hall: the first floor's stair hall is known
+    (a frontier room with a stairs edge); the second floor is unseen. Completions put second-floor
+    rooms behind that stair hall, one flight (STAIRS_COST_M) further, and ``SceneGraph.distance`` on
+    the completed graph agrees with the offsets."""
+    house = generate_preset("office36", 0)
+    world = World(house, Scenario.PARTIALLY_OBSERVED, house.meta["stair_halls"][0], "stapler")
+    graph = world.observed
+    model = office_link_model()
+    tables = HallucinationTables(model)
+    frontier = [c for c in graph.candidate_leaves() if graph.is_frontier_room(c)]
+    layout = floor_layout(graph, frontier, model)
+    assert layout is not None and set(layout.known_rooms) == {0, 1}
+    upper_hall = house.meta["stair_halls"][1]
+    assert layout.frontier_transition[frontier.index(upper_hall)] == RELATION_CODES.index(Relation.STAIRS)
+    rows = np.array([tables.row(graph.nodes[c].label) for c in frontier])
+    positions = np.array([graph.nodes[c].position for c in frontier])
+    rooms = sum(1 for n in graph if n.node_class is NodeClass.ROOM)
+    seen_unseen = False
+    for seed in range(20):
+        completion = hallucinate(tables, rows, positions, rooms, PlannerConfig(), np.random.default_rng(seed), layout)
+        assert completion.slot_level is not None and completion.slot_relation is not None
+        on_second = np.flatnonzero(completion.is_room & (completion.slot_level[completion.slot] == 2))
+        if on_second.size == 0:
+            continue
+        seen_unseen = True
+        completed = to_scene_graph(graph, frontier, completion, tables, layout)
+        ids = hallucinated_ids(completion)
+        for i in on_second.tolist():
+            anchor = frontier[int(completion.anchor[i])]
+            assert anchor == upper_hall or graph.floor_of(anchor) == "floor1"
+            assert completion.offset[i] >= STAIRS_COST_M
+            assert math.isclose(completed.distance(anchor, ids[i]), completion.offset[i], rel_tol=1e-9)
+            assert completed.nodes[completed.floor_of(ids[i])].label == "second_floor"
+    assert seen_unseen, "no completion of 20 imagined the unseen second floor"
+
+
+def test_unseen_floors_without_a_known_transition() -> None:
+    """Only the ground floor known and no stair hall seen: the first unseen floor hangs off a room of
+    the ground floor by one flight, the next off it by another; a lift portal joins every floor
+    directly (one ride)."""
+    model = office_link_model()
+    tables = HallucinationTables(model)
+    rows = np.array([tables.row("office"), tables.row("corridor")])
+    positions = np.array([[1.0, 2.0], [5.0, 2.0]])
+    for transition, cost in ((-1, STAIRS_COST_M), (RELATION_CODES.index(Relation.LIFT), LIFT_COST_M)):
+        layout = FloorLayout((0, 0), (-1, transition), {0: 2}, {0: "floor0"})
+        levels_seen: set[int] = set()
+        for seed in range(30):
+            c = hallucinate(tables, rows, positions, 2, PlannerConfig(), np.random.default_rng(seed), layout)
+            assert c.slot_level is not None and c.slot_relation is not None
+            for s in range(2, c.slot_parent.size):
+                if c.slot_relation[s] == 0:
+                    assert c.slot_level[s] == c.slot_level[c.slot_parent[s]]
+                    continue
+                level, parent = int(c.slot_level[s]), int(c.slot_parent[s])
+                levels_seen.add(level)
+                room = np.flatnonzero(c.is_room & (c.slot == s))[0]
+                parent_offset = 0.0 if parent < 2 else c.offset[np.flatnonzero(c.is_room & (c.slot == parent))[0]]
+                assert c.offset[room] == pytest.approx(parent_offset + cost, abs=1e-5)
+                if transition == -1:
+                    assert int(c.slot_level[parent]) == level - 1
+                else:
+                    assert parent == 1  # the lift lobby itself
+        assert levels_seen == {1, 2, 3, 4}
+
+
+CASES = [
+    (preset, scenario, steps)
+    for preset in ("office36", "home")
+    for scenario in Scenario
+    for steps in STEPS
+]
+
+
+@pytest.mark.parametrize(("preset", "scenario", "steps"), CASES)
+@pytest.mark.parametrize("kind", [PriorKind.DOMAIN, PriorKind.UNIFORM])
+def test_fast_planner_equals_reference_on_buildings(preset: str, scenario: Scenario, steps: int, kind: PriorKind) -> None:
+    house = generate_preset(preset, steps)
+    model = link_model_for(house)
+    assert model is not None and model.has_floors
+    target = "stapler" if preset == "office36" else "book"
+    world = _world(house, scenario, steps, steps, target)
+    if world.found:
+        pytest.skip("found before the decision under test")
+    config = PlannerConfig(hallucinations=3, trajectories=12, seed=steps, max_rooms=4, max_furniture_per_room=4)
+    prior = make_prior(kind, model, config.similarity_scale)
+    fast = ProphecPlanner(Method.PROPHEC_DOMAIN, config, prior, model).plan(_state(world, target, steps))
+    slow = ReferencePlanner(Method.PROPHEC_DOMAIN, config, prior, model).plan(_state(world, target, steps))
+    assert_same(fast, slow)
+    if scenario is Scenario.PARTIALLY_OBSERVED:
+        assert any(c.belief.size > len(fast.candidates) for c in fast.completions), "nothing hallucinated"
+
+
+@pytest.mark.parametrize("house_seed", [0, 5, 11])
+@pytest.mark.parametrize("method", [Method.PROPHEC_DOMAIN, Method.PROPHEC_PLUS_DOMAIN])
+def test_floor_tables_leave_floorless_houses_alone(house_seed: int, method: Method) -> None:
+    """A floor-less house plans the same with a link model that has floor tables as without them:
+    same first actions, values and beliefs, bit for bit (the whole-house path)."""
+    from prophec_planner.factory import make_planner
+
+    house = generate_house(house_seed)
+    world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop")
+    plain = default_link_model()
+    floored = dataclasses.replace(home_link_model(), source=plain.source)
+    config = PlannerConfig(seed=house_seed)
+    for index in range(3):
+        state = SearchState(world.observed, world.robot_node, "laptop", frozenset(world.checked), index)
+        a = make_planner(method, config, plain).decide(state)
+        b = make_planner(method, config, floored).decide(state)
+        assert (a.leaf, a.first_actions, a.best_values, a.belief) == (b.leaf, b.first_actions, b.best_values, b.belief)
+        if world.found:
+            break
+        world.check(a.leaf)
+
+
+def test_plus_straight_metric_takes_the_stairs_between_floors() -> None:
+    """PROPHE-C+'s straight lines stay within a floor; between floors the scene-graph distance (with
+    the stairs cost) applies, and ``floors_by_graph=False`` restores plan-view lines."""
+    house = generate_preset("office36", 0)
+    model = office_link_model()
+    world = World(house, Scenario.FULLY_KNOWN, house.rooms()[0], "stapler")
+    state = _state(world, "stapler", 0)
+    planner = ProphecPlusPlanner(Method.PROPHEC_PLUS_DOMAIN, PlannerConfig(), make_prior(PriorKind.DOMAIN, model, 1.0),
+                                 model)
+    _, _, views = planner.completions.build_lazily(state, planner.config)
+    view = next(iter(views))
+    assert view.level is not None
+    u = np.full(view.robot, view.robot)
+    v = np.arange(view.robot)
+    straight = _metric(view, Metric.STRAIGHT)(u, v)
+    graph = view.points.pair_distance(u, v)
+    plan_view = np.hypot(*(view.points.positions[v] - view.points.positions[u]).T)
+    other_floor = view.level[v] != view.level[view.robot]
+    assert other_floor.any() and (~other_floor).any()
+    np.testing.assert_array_equal(straight[other_floor], graph[other_floor])
+    assert (graph[other_floor] >= STAIRS_COST_M).all()
+    np.testing.assert_allclose(straight[~other_floor], plan_view[~other_floor])
+    flat = dataclasses.replace(view, level=None)
+    np.testing.assert_allclose(_metric(flat, Metric.STRAIGHT)(u, v), plan_view)
+    assert dataclasses.replace(PROPHEC_PLUS_RULE, floors_by_graph=False).floors_by_graph is False
