@@ -431,18 +431,7 @@ def hallucinate(
 
     shared = np.zeros((slots + 1, slots + 1))
     if rooms:
-        chains = {}
-        for s in range(k, slots):
-            chain = [s]
-            while slot_parent[chain[-1]] >= 0:
-                chain.append(slot_parent[chain[-1]])
-            chains[s] = chain
-        for a in range(k, slots):
-            for b in range(a, slots):
-                members_b = set(chains[b])
-                common = next((s for s in chains[a] if s in members_b), None)
-                if common is not None:
-                    shared[a, b] = shared[b, a] = slot_offset[common]
+        shared[k:slots, k:slots] = shared_offsets(slot_parent, offsets, k)
         room_slots = np.arange(k, slots)
         return Completion(
             is_room=np.arange(rooms + pieces) < rooms,
@@ -472,6 +461,19 @@ def hallucinate(
         slot_level=None if slot_level is None else np.array(slot_level, dtype=int),
         slot_relation=None if slot_relation is None else np.array(slot_relation, dtype=int),
     )
+
+
+def shared_offsets(slot_parent: Sequence[int], offsets: np.ndarray, k: int) -> np.ndarray:
+    """(S-k, S-k) offset of the deepest common ancestor slot of every two hallucinated slots (0 when
+    they hang off different frontier rooms): the max offset over their common ancestors, offsets
+    growing down a tree. A slot's parent always precedes it, so ancestor rows build in one pass."""
+    slots = len(slot_parent)
+    ancestors = np.eye(slots, dtype=bool)
+    for s in range(k, slots):
+        ancestors[s] |= ancestors[slot_parent[s]]
+    hallucinated = ancestors[k:]
+    common = hallucinated[:, None, :] & hallucinated[None, :, :]
+    return np.where(common, offsets[None, None, :], 0.0).max(axis=2)
 
 
 def _floor_slots(

@@ -221,3 +221,36 @@ def test_plus_straight_metric_takes_the_stairs_between_floors() -> None:
     flat = dataclasses.replace(view, level=None)
     np.testing.assert_allclose(_metric(flat, Metric.STRAIGHT)(u, v), plan_view)
     assert dataclasses.replace(PROPHEC_PLUS_RULE, floors_by_graph=False).floors_by_graph is False
+
+
+def _shared_offsets_by_chains(slot_parent: list[int], offsets: list[float], k: int) -> np.ndarray:
+    """Readable twin of ``hallucination.shared_offsets``: walk both chains up to the first common slot."""
+    chains = {}
+    for s in range(k, len(slot_parent)):
+        chain = [s]
+        while slot_parent[chain[-1]] >= 0:
+            chain.append(slot_parent[chain[-1]])
+        chains[s] = chain
+    out = np.zeros((len(slot_parent) - k,) * 2)
+    for a in range(k, len(slot_parent)):
+        for b in range(k, len(slot_parent)):
+            common = next((s for s in chains[a] if s in set(chains[b])), None)
+            if common is not None:
+                out[a - k, b - k] = offsets[common]
+    return out
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_shared_offsets_equal_the_chain_walk(seed: int) -> None:
+    from prophec_planner.hallucination import shared_offsets
+
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(1, 4))
+    parents = [-1] * k
+    offsets = [0.0] * k
+    for s in range(k, k + int(rng.integers(1, 30))):
+        parent = int(rng.integers(s))
+        parents.append(parent)
+        offsets.append(offsets[parent] + float(rng.choice([0.0, 4.5, STAIRS_COST_M])))
+    fast = shared_offsets(parents, np.array(offsets), k)
+    np.testing.assert_array_equal(fast, _shared_offsets_by_chains(parents, offsets, k))

@@ -82,4 +82,8 @@ def test_without_floors_is_the_floorless_model() -> None:
 def test_upper_floor_effect_prints_paired_lines() -> None:
     lines = upper_floor_effect([0], PlannerConfig(max_decisions=3))
     assert lines[0].startswith("upper-floor problems: 1 of 1")
-    assert [line.split(":")[0] for line in lines[1:]] == ["upper-floor prophec_domain", "upper-floor prophec_plus_domain"]
+    assert [line.split(":")[0] for line in lines[1:]] == [
+        "upper-floor prophec_domain before -> after",
+        "upper-floor prophec_plus_domain before -> tables_only",
+        "upper-floor prophec_plus_domain before -> after",
+    ]

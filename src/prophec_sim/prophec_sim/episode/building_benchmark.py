@@ -169,42 +169,52 @@ def upper_floor_problems(seeds: Sequence[int]) -> list[tuple[int, Problem]]:
     return problems
 
 
-def _before_planner(method: Method, config: PlannerConfig, link_model: LinkModel) -> SearchPlanner:
-    """``method`` as it planned before floors: no floor tables, PROPHE-C+'s plan-view straight lines."""
-    model = without_floors(link_model)
-    if method_spec(method).planner is PlannerFamily.PROPHEC_PLUS:
+def _variant_planner(method: Method, config: PlannerConfig, link_model: LinkModel, variant: str) -> SearchPlanner:
+    """``method`` as one variant of the comparison plans (``UPPER_FLOOR_VARIANTS``)."""
+    tables = variant != "before"
+    model = link_model if tables else without_floors(link_model)
+    if method_spec(method).planner is PlannerFamily.PROPHEC_PLUS and variant != "after":
         prior = make_prior(method_spec(method).prior, model, config.similarity_scale)
-        return ProphecPlusPlanner(method, config, prior, model, rule=dataclasses.replace(PROPHEC_PLUS_RULE,
-                                                                                        floors_by_graph=False))
+        rule = dataclasses.replace(PROPHEC_PLUS_RULE, floors_by_graph=False)
+        return ProphecPlusPlanner(method, config, prior, model, rule=rule)
     return make_planner(method, config, model)
+
+
+#: Variants of the upper-floor comparison: as before floors (no floor tables, PROPHE-C+'s plan-view
+#: straight lines), floor tables only (PROPHE-C+ still on plan-view lines), and as now.
+UPPER_FLOOR_VARIANTS = ("before", "tables_only", "after")
 
 
 def upper_floor_effect(seeds: Sequence[int], config: PlannerConfig) -> list[str]:
     """Lines comparing, on the same problems, each method as it plans now (floor tables, unseen
-    floors hallucinated, PROPHE-C+'s straight lines only within a floor) and as it planned before."""
+    floors hallucinated, PROPHE-C+'s straight lines only within a floor) and as it planned before
+    (PROPHE-C+ also with the floor tables alone)."""
     model = office_link_model()
     problems = upper_floor_problems(seeds)
     lines = [f"upper-floor problems: {len(problems)} of {len(seeds)} {UPPER_FLOOR_PRESET} seeds "
              f"{seeds[0]}..{seeds[-1]} (partially observed, start on the ground floor)"]
     for method in UPPER_FLOOR_METHODS:
-        figures: dict[str, list[tuple[int, float, bool]]] = {"before": [], "after": []}
+        variants = UPPER_FLOOR_VARIANTS if method_spec(method).planner is PlannerFamily.PROPHEC_PLUS else ("before", "after")
+        figures: dict[str, list[tuple[int, float, bool]]] = {v: [] for v in variants}
         for seed, problem in problems:
             house = generate_preset(UPPER_FLOOR_PRESET, seed)
-            planners = {"before": _before_planner(method, config, model), "after": make_planner(method, config, model)}
-            for when, planner in planners.items():
+            for variant in variants:
+                planner = _variant_planner(method, config, model, variant)
                 result = run_episode(house, problem, method, config, model, planner=planner)
-                figures[when].append((result.leaf_steps, result.astar_distance_m, result.found))
-        before, after = (np.array([f[:2] for f in figures[w]], dtype=float) for w in ("before", "after"))
-        found = {w: sum(f[2] for f in figures[w]) for w in figures}
-        steps_diff, metres_diff = (after - before).T
-        lines.append(
-            f"upper-floor {method.value}: problems={len(problems)} found before={found['before']} after={found['after']} "
-            f"leaf_steps mean before={before[:, 0].mean():.1f} after={after[:, 0].mean():.1f} "
-            f"(median {np.median(before[:, 0]):.0f} -> {np.median(after[:, 0]):.0f}; paired mean diff {steps_diff.mean():+.1f}) "
-            f"astar_m mean before={before[:, 1].mean():.1f} after={after[:, 1].mean():.1f} "
-            f"(median {np.median(before[:, 1]):.1f} -> {np.median(after[:, 1]):.1f}; paired mean diff {metres_diff.mean():+.1f}) "
-            f"after shorter/equal/longer={int((metres_diff < 0).sum())}/{int((metres_diff == 0).sum())}/{int((metres_diff > 0).sum())}"
-        )
+                figures[variant].append((result.leaf_steps, result.astar_distance_m, result.found))
+        before = np.array([f[:2] for f in figures["before"]], dtype=float)
+        for variant in variants[1:]:
+            after = np.array([f[:2] for f in figures[variant]], dtype=float)
+            steps_diff, metres_diff = (after - before).T
+            lines.append(
+                f"upper-floor {method.value} before -> {variant}: problems={len(problems)} "
+                f"found={sum(f[2] for f in figures['before'])} -> {sum(f[2] for f in figures[variant])} "
+                f"leaf_steps mean {before[:, 0].mean():.1f} -> {after[:, 0].mean():.1f} "
+                f"(median {np.median(before[:, 0]):.0f} -> {np.median(after[:, 0]):.0f}; paired mean diff {steps_diff.mean():+.1f}) "
+                f"astar_m mean {before[:, 1].mean():.1f} -> {after[:, 1].mean():.1f} "
+                f"(median {np.median(before[:, 1]):.1f} -> {np.median(after[:, 1]):.1f}; paired mean diff {metres_diff.mean():+.1f}) "
+                f"shorter/equal/longer={int((metres_diff < 0).sum())}/{int((metres_diff == 0).sum())}/{int((metres_diff > 0).sum())}"
+            )
     return lines
 
 
