@@ -500,7 +500,7 @@ def measure_floor_statistics(seeds: Iterable[int], kind: str) -> dict[str, Any]:
     return {
         "buildings": buildings,
         "presets": list(presets),
-        "floor_labels": list(FLOOR_LABELS),
+        "floor_labels": [label for label in FLOOR_LABELS if label in room_counts],
         "floor_counts": dict(sorted(floor_counts.items(), key=lambda kv: int(kv[0]))),
         "floor_room_counts": {
             label: dict(sorted(row.items(), key=lambda kv: int(kv[0]))) for label, row in room_counts.items()
