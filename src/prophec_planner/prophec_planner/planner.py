@@ -6,7 +6,8 @@ Per decision (``ProphecPlanner.decide``):
 1. *Leaves*: the untried candidate leaves of the observed graph (``SceneGraph.candidate_leaves``).
    None left raises ``NoCandidateLeaves``.
 2. *Hallucination* (``hallucination.hallucinate``): g completions, each from its own stream
-   (``SeedSequence([config.seed, decision_index]).spawn(g)``), as array overlays on the observed graph.
+   (``SeedSequence([config.seed, decision_index]).spawn(g)``), as array overlays on the observed graph;
+   in a building with a floor-aware link model, rooms per floor and unseen floors (``floor_layout``).
 3. *Belief*: per completion, softmax(logits / temperature) over the known leaves plus the
    hallucinated rooms and furniture. Under the paper's leaf rule (``LeafRule.PAPER``, the default) a
    room that received hallucinated furniture is no leaf of that completion (belief 0, the rest
@@ -36,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.scene_graph import LeafRule, SceneGraph
+from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import (
@@ -47,7 +48,13 @@ from prophec_planner.decision import (
     derived_seed,
     untried_candidates,
 )
-from prophec_planner.hallucination import Completion, HallucinationGeometry, HallucinationTables
+from prophec_planner.hallucination import (
+    Completion,
+    FloorLayout,
+    HallucinationGeometry,
+    HallucinationTables,
+    floor_layout,
+)
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
 from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
@@ -77,6 +84,9 @@ class CompletionView:
     executable: np.ndarray  # (L,) candidate index each point is executed through (its anchor)
     noise: np.ndarray  # (m, L) the draw's trajectory noise
     plain: bool  # nothing hallucinated: the observed graph's own points and belief (shared objects)
+    #: Floor code of every point, robot included (a link-model level where the model knows the
+    #: floor's label); None in a floor-less graph. PROPHE-C+'s straight metric reads it.
+    level: np.ndarray | None = None
 
     @property
     def robot(self) -> int:
@@ -125,11 +135,15 @@ class CompletionBuilder:
         frontier_idx = np.array([i for i, c in enumerate(candidates) if is_frontier_room(graph, c)], dtype=int)
         frontier_rows = np.array([self.tables.row(graph.nodes[candidates[i]].label) for i in frontier_idx], dtype=int)
         frontier_positions = metric.positions[known[frontier_idx]]
-        vocabulary = None
+        floors = floor_layout(graph, [candidates[i] for i in frontier_idx], self.tables.link_model)
+        vocabulary: VocabularyLogits | FloorVocabulary | None = None
         if frontier_idx.size:
             root = graph.root
             suffix = (graph.nodes[root].label,) if root is not None else ()
-            vocabulary = self.scorer.vocabulary(self.tables, suffix, state.target)
+            if floors is None:
+                vocabulary = self.scorer.vocabulary(self.tables, suffix, state.target)
+            else:
+                vocabulary = FloorVocabulary.build(self.scorer, self.tables, suffix, state.target)
 
         robot = index[state.robot_node]
         known_slot = np.full(count, -1)
@@ -145,20 +159,23 @@ class CompletionBuilder:
         plain_points = _point_set(known_points, robot_points, None, metric, np.zeros((frontier_idx.size + 1,) * 2))
         plain_belief = self._softmax(known_logits, config.temperature)
         plain_executable = np.arange(count)
+        known_level = _floor_codes(graph, (*candidates, state.robot_node), self.tables.link_model)
         draws = iter_completion_draws(
-            self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence
+            self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence, floors
         )
         return candidates, sequence, self._views(draws, config, known, known_points, robot_points, metric, frontier_idx,
-                                                 known_logits, vocabulary, plain_points, plain_belief, plain_executable)
+                                                 known_logits, vocabulary, plain_points, plain_belief, plain_executable,
+                                                 known_level)
 
     def _views(self, draws: Iterator[CompletionDraw], config: PlannerConfig, known: np.ndarray, known_points: Any,
                robot_points: Any, metric: Any, frontier_idx: np.ndarray, known_logits: np.ndarray, vocabulary: Any,
-               plain_points: Any, plain_belief: np.ndarray, plain_executable: np.ndarray) -> Iterator[CompletionView]:
+               plain_points: Any, plain_belief: np.ndarray, plain_executable: np.ndarray,
+               known_level: np.ndarray | None) -> Iterator[CompletionView]:
         count = known.size
         for draw in draws:
             completion = draw.completion
             if completion.size == 0 or vocabulary is None:
-                yield CompletionView(plain_points, plain_belief, plain_executable, draw.noise, True)
+                yield CompletionView(plain_points, plain_belief, plain_executable, draw.noise, True, known_level)
                 continue
             hallucinated = (
                 metric.port[known[frontier_idx[completion.anchor]]],
@@ -174,7 +191,23 @@ class CompletionBuilder:
             if config.leaf_rule is LeafRule.PAPER:
                 belief = paper_leaf_belief(belief, count, frontier_idx, completion)
             executable = np.concatenate([plain_executable, frontier_idx[completion.anchor]])
-            yield CompletionView(points, belief, executable, draw.noise, False)
+            level = None
+            if known_level is not None:
+                hallucinated_level = (known_level[frontier_idx[completion.anchor]] if completion.slot_level is None
+                                      else completion.slot_level[completion.slot])
+                level = np.concatenate([known_level[:count], hallucinated_level, known_level[count:]])
+            yield CompletionView(points, belief, executable, draw.noise, False, level)
+
+
+def _floor_codes(graph: SceneGraph, ids: Sequence[str], link_model: LinkModel) -> np.ndarray | None:
+    """Floor code of each node: its floor's level in ``link_model.floor_labels`` (the levels a
+    building's completion uses), else a code of its own per floor; None in a floor-less graph."""
+    floors = graph.of_class(NodeClass.FLOOR)
+    if not floors:
+        return None
+    labels = link_model.floor_labels or ()
+    code = {f.id: labels.index(f.label) if f.label in labels else len(labels) + i for i, f in enumerate(floors)}
+    return np.array([code.get(graph.floor_of(node) or "", -1) for node in ids], dtype=int)
 
 
 def mean_belief(inputs: DecisionInputs) -> dict[str, float]:
@@ -324,8 +357,27 @@ def _point_set(
     )
 
 
+@dataclass(frozen=True)
+class FloorVocabulary:
+    """``VocabularyLogits`` of every floor label of the link model, stacked: [level, row(, column)]
+    (a hallucinated node's context ends with its floor's label and the building's)."""
+
+    room_bare: np.ndarray  # (levels, rows)
+    room_furnished: np.ndarray  # (levels, rows)
+    furniture: np.ndarray  # (levels, rows, furniture columns)
+
+    @classmethod
+    def build(cls, scorer: ContextScorer, tables: HallucinationTables, suffix: tuple[str, ...],
+              target: str) -> FloorVocabulary:
+        labels = tables.link_model.floor_labels or ()
+        per_floor = [scorer.vocabulary(tables, (label, *suffix), target) for label in labels]
+        return cls(np.stack([v.room_bare for v in per_floor]), np.stack([v.room_furnished for v in per_floor]),
+                   np.stack([v.furniture for v in per_floor]))
+
+
 def _completion_logits(
-    known_logits: np.ndarray, frontier_idx: np.ndarray, completion: Completion, vocabulary: VocabularyLogits
+    known_logits: np.ndarray, frontier_idx: np.ndarray, completion: Completion,
+    vocabulary: VocabularyLogits | FloorVocabulary,
 ) -> np.ndarray:
     """Logits of the known leaves and the hallucinated nodes of one completion.
 
@@ -333,6 +385,8 @@ def _completion_logits(
     about the completed graph: for the domain prior, only the objects lying directly in it); a room
     without any keeps its bare logit.
     """
+    if isinstance(vocabulary, FloorVocabulary):
+        return _floor_completion_logits(known_logits, frontier_idx, completion, vocabulary)
     furnished = completion.furniture_per_slot() > 0
     logits = known_logits
     frontier_furnished = furnished[: frontier_idx.size]
@@ -343,6 +397,28 @@ def _completion_logits(
     rows = completion.room_row
     room_logits = np.where(furnished[completion.slot], vocabulary.room_furnished[rows], vocabulary.room_bare[rows])
     furniture_logits = vocabulary.furniture[rows, np.maximum(completion.furniture_col, 0)]
+    return np.concatenate([logits, np.where(completion.is_room, room_logits, furniture_logits)])
+
+
+def _floor_completion_logits(
+    known_logits: np.ndarray, frontier_idx: np.ndarray, completion: Completion, vocabulary: FloorVocabulary
+) -> np.ndarray:
+    """``_completion_logits`` of a building's completion: each node scored with its floor's row."""
+    assert completion.slot_level is not None
+    furnished = completion.furniture_per_slot() > 0
+    logits = known_logits
+    k = frontier_idx.size
+    frontier_furnished = furnished[:k]
+    if frontier_furnished.any():
+        logits = known_logits.copy()
+        rows = completion.slot_row[:k][frontier_furnished]
+        levels = completion.slot_level[:k][frontier_furnished]
+        logits[frontier_idx[frontier_furnished]] = vocabulary.room_furnished[levels, rows]
+    rows = completion.room_row
+    levels = completion.slot_level[completion.slot]
+    room_logits = np.where(furnished[completion.slot], vocabulary.room_furnished[levels, rows],
+                           vocabulary.room_bare[levels, rows])
+    furniture_logits = vocabulary.furniture[levels, rows, np.maximum(completion.furniture_col, 0)]
     return np.concatenate([logits, np.where(completion.is_room, room_logits, furniture_logits)])
 
 
