@@ -35,11 +35,21 @@ from prophec_sim.evaluation.problems import (
     HouseSource,
     sample_problems,
 )
+from prophec_sim.evaluation.building_set import BUILDING_TEST_SEED_BASE, DEFAULT_BUILDINGS, parse_buildings
 from prophec_sim.evaluation.results import EPISODES_CSV
 from prophec_sim.evaluation.summary import BOOTSTRAP_RESAMPLES, SUMMARY_MD
 from prophec_sim.evaluation.via_ros import verify_via_ros
 
 LOG = logging.getLogger(__name__)
+
+
+#: The evaluation's problem sets: the paper's houses (data set or generated) or generated buildings.
+SET_HOUSES = "houses"
+SET_BUILDINGS = "buildings"
+
+
+#: Output folder of ``--set buildings`` when ``--out`` is not given.
+DEFAULT_BUILDINGS_OUT_DIR = Path("out/evaluation_buildings")
 
 
 def _names(text: str, kind: type, what: str) -> tuple[Any, ...]:
@@ -55,7 +65,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         description="Evaluate the search methods on seeded object-search problems (the paper's protocol).",
     )
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, help=f"output folder (default {DEFAULT_OUT_DIR})")
+    parser.add_argument(
+        "--set", dest="problem_set", choices=[SET_HOUSES, SET_BUILDINGS], default=SET_HOUSES,
+        help="houses (default: the paper's houses, --dataset or generated) or buildings (generated multi-floor "
+        f"homes and offices, generator seeds from {BUILDING_TEST_SEED_BASE}; see --buildings)",
+    )
+    default_buildings = ",".join(f"{p}={n}" for p, n in DEFAULT_BUILDINGS)
+    parser.add_argument(
+        "--buildings", default=default_buildings,
+        help=f"--set buildings: problems per scenario of each building preset (default {default_buildings})",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=None,
+        help=f"output folder (default {DEFAULT_OUT_DIR}; --set buildings: {DEFAULT_BUILDINGS_OUT_DIR})",
+    )
     parser.add_argument("--problems", type=int, default=DEFAULT_PROBLEMS, help=f"problems per scenario (default {DEFAULT_PROBLEMS})")
     parser.add_argument(
         "--floor-problems", type=int, default=DEFAULT_FLOOR_PROBLEMS,
@@ -91,7 +114,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--leaf-rule", choices=[r.value for r in LeafRule], default=PlannerConfig().leaf_rule.value,
         help="which unexplored containers are actions (default paper: furniture and rooms without furniture)",
     )
-    parser.add_argument("--max-decisions", type=int, default=PlannerConfig().max_decisions, help="decisions before an episode fails")
+    parser.add_argument(
+        "--max-decisions", type=int, default=PlannerConfig().max_decisions,
+        help="step cap: decisions before an episode fails (counted as capped in the buildings summary)",
+    )
     parser.add_argument("--via-ros", type=int, default=0, metavar="K", help="also run the first K problems through the ROS nodes and compare")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
@@ -101,16 +127,22 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    buildings_set = args.problem_set == SET_BUILDINGS
+    if args.out is None:
+        args.out = DEFAULT_BUILDINGS_OUT_DIR if buildings_set else DEFAULT_OUT_DIR
     level = getattr(logging, args.log_level)
     logging.basicConfig(level=min(level, logging.INFO), format="%(levelname)s %(name)s: %(message)s")
     try:
+        if buildings_set and (args.dataset is not None or args.household_tables):
+            raise EvaluationError("--set buildings: the buildings are generated; --dataset and --household-tables do not apply")
+        buildings = parse_buildings(args.buildings) if buildings_set else ()
         options = EvaluationOptions(
             out_dir=args.out,
             problems=args.problems,
             floor_problems=args.floor_problems,
             methods=tuple(args.methods),
             scenarios=tuple(args.scenarios),
-            source=HouseSource(args.dataset, args.house_pool, args.split, args.household_tables),
+            source=HouseSource(args.dataset, args.house_pool, args.split, args.household_tables, buildings),
             seed=args.seed,
             workers=args.workers,
             resume=args.resume,
@@ -132,7 +164,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if report.errors:
         sys.stderr.write(f"{len(report.errors)} episodes failed:\n" + "\n".join(report.errors) + "\n")
         status = 1
-    if args.via_ros:
+    if args.via_ros and buildings_set:
+        sys.stderr.write("--via-ros: not available for the buildings set (the nodes' building support is separate work)\n")
+        status = 2
+    elif args.via_ros:
         problems = sample_problems(options.source, min(args.via_ros, options.problems), options.seed)
         mismatches = verify_via_ros(problems, options, report.rows, args.out / "ros_logs")
         if mismatches:

@@ -9,7 +9,9 @@ Protocol (one master seed makes the whole run reproduce):
   paper's draw), not lying directly in the start room (visible at the start), whose nearest
   container is reachable by A* (else the draw is repeated). ``floor_problems`` more problems draw
   targets lying on a room's floor from ``SeedSequence([seed, 1, i])``; they are summarised as
-  separate rows. The same problems are used in both scenarios and by every method (paired
+  separate rows. The buildings set (``HouseSource.buildings``, ``prophec_evaluate --set buildings``)
+  draws its own problems per building size instead (``evaluation.building_set``) and is summarised
+  per size (``evaluation.building_summary``). The same problems are used in both scenarios and by every method (paired
   comparisons: ``prophec_sim.evaluation.paired``). The planner seed of the problem
   (``PlannerConfig.seed``) comes from the same stream and is written into the CSV.
 * **Episodes** run through ``prophec_sim.episode.runner.run_episode`` (the reference loop the ROS nodes
@@ -52,7 +54,7 @@ import multiprocessing
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +63,13 @@ from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_sim.evaluation.bounds import (
     DEFAULT_MAX_LEAVES,
     HARD_MAX_LEAVES,
+)
+from prophec_sim.evaluation.building_set import preset_of, sample_building_problems
+from prophec_sim.evaluation.building_summary import (
+    BuildingGroup,
+    buildings_json,
+    markdown_buildings,
+    summarise_buildings,
 )
 from prophec_sim.evaluation.figures import plot_figures
 from prophec_sim.evaluation.paired import paired_differences
@@ -173,6 +182,8 @@ class EvaluationReport:
     errors: list[str]
     wall_s: float
     files: list[Path]
+    #: the buildings set: its per-size summaries (empty for houses)
+    building_groups: list[BuildingGroup] = field(default_factory=list)
 
 
 def _prepare_out(options: EvaluationOptions) -> tuple[Path, list[dict[str, Any]]]:
@@ -310,9 +321,12 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
     started = time.perf_counter()
     csv_path, stored = _prepare_out(options)
     out = csv_path.parent
-    LOG.info("sampling %d problems (seed %d) from %s", options.problems, options.seed, options.source.describe())
-    problems = sample_problems(options.source, options.problems, options.seed)
-    problems += sample_problems(options.source, options.floor_problems, options.seed, TargetPlacement.FLOOR)
+    LOG.info("sampling problems (seed %d) from %s", options.seed, options.source.split_label)
+    if options.source.buildings:  # its own counts per building size; targets on furniture only
+        problems = sample_building_problems(options.source, options.seed)
+    else:
+        problems = sample_problems(options.source, options.problems, options.seed)
+        problems += sample_problems(options.source, options.floor_problems, options.seed, TargetPlacement.FLOOR)
     _write_problems(out / PROBLEMS_CSV, problems)
     _check_stored(stored, problems)
     done = {row_key(r) for r in stored}
@@ -343,6 +357,8 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
     selected = [r for r in rows if r["problem_id"] in wanted_ids and r["scenario"] in scenarios and r["method"] in methods]
     order = {key: i for i, key in enumerate((p.problem_id, s, m) for p in problems for s in scenarios for m in methods)}
     selected.sort(key=lambda r: order[row_key(r)])
+    if options.source.buildings:
+        return _report_buildings(options, selected, methods, scenarios, csv_path, len(tasks), skipped, errors, started)
     paper = [r for r in selected if r["placement"] == TargetPlacement.FURNITURE.value]
     floor = [r for r in selected if r["placement"] == TargetPlacement.FLOOR.value]
     summaries = summarise(paper, options.seed, options.bootstrap_resamples, methods, scenarios)
@@ -380,3 +396,44 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
     files = [csv_path, out / PROBLEMS_CSV, out / MANIFEST_JSON, out / SUMMARY_MD, out / SUMMARY_JSON]
     files += plot_figures(paper, methods, out, options.source.split_label)
     return EvaluationReport(selected, summaries, floor_summaries, len(tasks), skipped, errors, wall_s, files)
+
+
+def _report_buildings(
+    options: EvaluationOptions,
+    rows: list[dict[str, Any]],
+    methods: list[str],
+    scenarios: list[str],
+    csv_path: Path,
+    ran: int,
+    skipped: int,
+    errors: list[str],
+    started: float,
+) -> EvaluationReport:
+    """The buildings set's summary (per building size, ``evaluation.building_summary``) and figures
+    (per size, in ``<out>/<preset>/``)."""
+    out = csv_path.parent
+    cap = options.config.max_decisions
+    groups = summarise_buildings(rows, options.seed, cap, methods, scenarios, options.bootstrap_resamples)
+    wall_s = time.perf_counter() - started
+    header = {
+        "houses": options.source.split_label,
+        "problems per scenario": ", ".join(f"{n} {p}" for p, n in options.source.buildings)
+        + " (targets held by furniture; start rooms on the ground floor)",
+        "source": json.dumps(options.source.describe()),
+        "master seed": options.seed,
+        "planner": json.dumps(options.manifest()["planner"]),
+        "step cap": f"{cap} decisions per episode",
+        "episodes": f"{len(rows)} ({ran - len(errors)} run now, {skipped} resumed, {len(errors)} failed)",
+        "episodes' wall time": f"{sum(float(r['episode_s']) for r in rows):.0f} s summed over episodes "
+        "(of the invocations that ran them)",
+        "wall time this invocation": f"{wall_s:.1f} s with {options.workers} worker(s)",
+    }
+    (out / SUMMARY_MD).write_text(markdown_buildings(groups, header, options.bootstrap_resamples, cap), encoding="utf-8")
+    (out / SUMMARY_JSON).write_text(json.dumps(buildings_json(groups, header), indent=1) + "\n", encoding="utf-8")
+    files = [csv_path, out / PROBLEMS_CSV, out / MANIFEST_JSON, out / SUMMARY_MD, out / SUMMARY_JSON]
+    for group in groups:
+        subset = [r for r in rows if preset_of(str(r["house_ref"])) == group.group]
+        (out / group.group).mkdir(exist_ok=True)
+        files += plot_figures(subset, methods, out / group.group, f"{group.group}: {options.source.split_label}")
+    summaries = [c.summary for g in groups for c in g.cells]
+    return EvaluationReport(rows, summaries, [], ran, skipped, errors, wall_s, files, groups)

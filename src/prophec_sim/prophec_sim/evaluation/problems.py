@@ -10,6 +10,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -42,12 +43,77 @@ class EvaluationError(ValueError):
 GENERATOR_PREFIX = "generator:"
 
 
+#: House reference of a generated building: ``building:<preset>:<seed>`` (``evaluation.building_set``).
+BUILDING_PREFIX = "building:"
+
+
+def building_ref(preset: str, seed: int) -> str:
+    return f"{BUILDING_PREFIX}{preset}:{seed}"
+
+
+def parse_building_ref(ref: str) -> tuple[str, int]:
+    """(preset, generator seed) of a ``building:<preset>:<seed>`` reference."""
+    preset, _, seed = ref[len(BUILDING_PREFIX):].partition(":")
+    try:
+        return preset, int(seed)
+    except ValueError:
+        raise EvaluationError(f"house reference {ref!r}: expected {BUILDING_PREFIX}<preset>:<seed>") from None
+
+
+#: First generator seed of the buildings test set (the office tables are measured over seeds 0..199).
+BUILDING_TEST_SEED_BASE = 1000
+
+
+def _presets() -> dict[str, Any]:
+    from prophec_sim.world.building_generator import PRESETS
+
+    return PRESETS
+
+
+def check_building_counts(counts: Sequence[tuple[str, int]]) -> tuple[tuple[str, int], ...]:
+    """The (preset, problems) pairs as a tuple; a clear error for an unknown preset, a repeat or a bad count."""
+    presets = _presets()
+    out: list[tuple[str, int]] = []
+    for item in counts:
+        try:
+            preset, count = item
+        except (TypeError, ValueError):
+            raise EvaluationError(f"buildings: {item!r} must be a (preset, problems) pair") from None
+        if preset not in presets:
+            raise EvaluationError(f"buildings: {preset!r} is not one of {sorted(presets)}")
+        if any(preset == p for p, _ in out):
+            raise EvaluationError(f"buildings: {preset!r} is given twice")
+        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
+            raise EvaluationError(f"buildings: {preset}={count!r} must be a whole number >= 0")
+        out.append((preset, count))
+    return tuple(out)
+
+
+def building_refs(counts: Sequence[tuple[str, int]]) -> tuple[str, ...]:
+    return tuple(building_ref(p, BUILDING_TEST_SEED_BASE + i) for p, n in counts for i in range(n))
+
+
+def buildings_label(counts: Sequence[tuple[str, int]]) -> str:
+    sizes = ", ".join(f"{n} {p}" for p, n in counts)
+    return (f"generated buildings ({sizes}), generator seeds from {BUILDING_TEST_SEED_BASE} "
+            "(disjoint from the tables' seeds 0..199)")
+
+
+def describe_buildings(counts: Sequence[tuple[str, int]]) -> dict[str, Any]:
+    """The source in the run manifest: the seeds, not the presets or counts (a run can be extended
+    by more problems or another preset and resume)."""
+    return {"kind": "buildings", "seed_base": BUILDING_TEST_SEED_BASE,
+            "link_model": "building_generator.link_model_for(house), else the household tables"}
+
+
 @dataclass(frozen=True)
 class HouseSource:
-    """Where problems' houses come from: one split of a data-set folder, or generator seeds 0 .. pool-1.
+    """Where problems' houses come from: one split of a data-set folder, generator seeds 0 .. pool-1,
+    or the buildings set (``buildings`` = ((preset, problems), ...): ``evaluation.building_set``).
 
     The split only applies to the data set (the prior and the parameters are tuned on its tuning
-    split); generated houses are never tuned on, so they have none.
+    split); generated houses are never tuned on, so they have none. The buildings set's seeds are
+    disjoint from those its tables were measured on (``BUILDING_TEST_SEED_BASE``).
     """
 
     dataset_dir: Path | None = None
@@ -55,8 +121,14 @@ class HouseSource:
     split: Split = Split.TEST
     #: data-set houses only: also run them with the hand-written household tables (to report both priors)
     household_tables: bool = False
+    #: the buildings set: (building preset, problems per scenario) pairs; empty = houses
+    buildings: tuple[tuple[str, int], ...] = ()
 
     def __post_init__(self) -> None:
+        if self.buildings:
+            if self.dataset_dir is not None:
+                raise EvaluationError("buildings: the buildings set is generated; it takes no --dataset")
+            object.__setattr__(self, "buildings", check_building_counts(self.buildings))
         if self.dataset_dir is None and (not isinstance(self.pool, int) or self.pool < 1):
             raise EvaluationError(f"house pool: {self.pool!r} must be a whole number >= 1")
         try:
@@ -67,12 +139,17 @@ class HouseSource:
     @property
     def split_label(self) -> str:
         """What every table and figure says about its houses."""
+        if self.buildings:
+            return buildings_label(self.buildings)
         if self.dataset_dir is None:
             return f"generated houses, seeds 0..{self.pool - 1} (no split: nothing is tuned on them)"
         return f"data set, {describe_split(self.split)}"
 
     def refs(self) -> tuple[str, ...]:
-        """House references, in a fixed order: data-set file names or ``generator:<seed>``."""
+        """House references, in a fixed order: data-set file names, ``generator:<seed>`` or
+        ``building:<preset>:<seed>``."""
+        if self.buildings:
+            return building_refs(self.buildings)
         if self.dataset_dir is None:
             return tuple(f"{GENERATOR_PREFIX}{seed}" for seed in range(self.pool))
         from prophec_msgs_py.dataset import DatasetError, split_houses
@@ -84,6 +161,14 @@ class HouseSource:
         return tuple(p.name for p in files)
 
     def load(self, ref: str) -> House:
+        if ref.startswith(BUILDING_PREFIX):
+            from prophec_sim.world.building_generator import GeneratorError, generate_preset
+
+            preset, seed = parse_building_ref(ref)
+            try:
+                return generate_preset(preset, seed)
+            except GeneratorError as err:
+                raise EvaluationError(f"house reference {ref!r}: {err}") from None
         if ref.startswith(GENERATOR_PREFIX):
             from prophec_sim.world.generator import generate_house
 
@@ -105,11 +190,22 @@ class HouseSource:
         split for data-set houses, the generator's own hand-written tables for generated houses."""
         return default_link_model() if self.dataset_dir is None or self.household_tables else dataset_link_model()
 
+    def link_model_of(self, house: House) -> LinkModel:
+        """The link model the methods use on ``house``: in the buildings set the building's own
+        (``building_generator.link_model_for``: the office tables for offices), else ``link_model()``."""
+        if self.buildings:
+            from prophec_sim.world.building_generator import link_model_for
+
+            return link_model_for(house) or self.link_model()
+        return self.link_model()
+
     def link_model_file(self) -> str:
         """The same model as a planner node's ``link_model_file`` parameter ('' = built-in tables)."""
         return "" if self.dataset_dir is None or self.household_tables else str(dataset_link_model_path())
 
     def describe(self) -> dict[str, Any]:
+        if self.buildings:
+            return describe_buildings(self.buildings)
         if self.dataset_dir is None:
             return {"kind": "generator", "pool": self.pool, "link_model": self.link_model().source}
         return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve()), "split": self.split.value,

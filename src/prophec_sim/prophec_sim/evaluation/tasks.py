@@ -102,7 +102,7 @@ class _WorkerState:
     base_config: PlannerConfig
     bound_max_leaves: int
     link_model: LinkModel
-    priors: dict[str, Any]
+    priors: dict[tuple[str, str], Any]  # (link model source, prior kind) -> prior
     houses: _HouseCache
     bounds: OrderedDict[tuple[str, str], LayoutBound] = field(default_factory=OrderedDict)
     paths: OrderedDict[str, PathMemo] = field(default_factory=OrderedDict)  # per house ref, LRU
@@ -134,21 +134,33 @@ def init_worker(
         # a worker interrupted mid-task left the pool's exit hanging.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     link_model = source.link_model()
-    priors: dict[str, Any] = {}
+    priors: dict[tuple[str, str], Any] = {}
     for method in methods:
         kind = prior_for_method(Method(method))
-        if kind.value not in priors:
-            priors[kind.value] = make_prior(kind, link_model, base_config.similarity_scale)
-            _warm_up(priors[kind.value], sorted(link_model.object_types)[0])
+        if (link_model.source, kind.value) not in priors:
+            prior = priors[(link_model.source, kind.value)] = make_prior(kind, link_model, base_config.similarity_scale)
+            _warm_up(prior, sorted(link_model.object_types)[0])
     _STATE = _WorkerState(source, base_config, bound_max_leaves, link_model, priors, _HouseCache(source))
 
 
-def _bound_for(state: _WorkerState, house: House, spec: ProblemSpec, kind: str) -> LayoutBound:
+def _prior_for(state: _WorkerState, link_model: LinkModel, kind: str) -> Any:
+    """The bound's prior of ``kind`` under ``link_model`` (a building's own model is made on first use)."""
+    from prophec_planner.priors import make_prior
+
+    key = (link_model.source, kind)
+    prior = state.priors.get(key)
+    if prior is None:
+        prior = state.priors[key] = make_prior(kind, link_model, state.base_config.similarity_scale)
+    return prior
+
+
+def _bound_for(state: _WorkerState, house: House, spec: ProblemSpec, kind: str, link_model: LinkModel) -> LayoutBound:
     key = (spec.problem_id, kind)
     bound = state.bounds.get(key)
     if bound is None:
         config = state.base_config
-        bound = layout_bound(house, spec, state.priors[kind], config.temperature, state.bound_max_leaves, config.leaf_rule)
+        prior = _prior_for(state, link_model, kind)
+        bound = layout_bound(house, spec, prior, config.temperature, state.bound_max_leaves, config.leaf_rule)
         state.bounds[key] = bound
         while len(state.bounds) > BOUND_CACHE_SIZE:
             state.bounds.popitem(last=False)
@@ -185,13 +197,14 @@ def run_task(spec: ProblemSpec, scenario: str, method: str) -> dict[str, Any]:
         raise EvaluationError("run_task called in a process without init_worker")
     started = time.perf_counter()
     house = state.houses.get(spec.house_ref)
+    link_model = state.link_model if not state.source.buildings else state.source.link_model_of(house)
     config = replace(state.base_config, seed=spec.seed)
     result = run_episode(
-        house, Problem(spec.start_room, spec.target, Scenario(scenario)), Method(method), config, state.link_model,
+        house, Problem(spec.start_room, spec.target, Scenario(scenario)), Method(method), config, link_model,
         paths=_paths_for(state, spec.house_ref, house),
     )
     episode_s = time.perf_counter() - started
-    bound = _bound_for(state, house, spec, prior_for_method(Method(method)).value)
+    bound = _bound_for(state, house, spec, prior_for_method(Method(method)).value, link_model)
     visited = [s.leaf for s in result.steps if s.reached]
     order_m = bound.order_expected_m(visited)
     times_ms = np.asarray(result.planning_times_s, dtype=float) * 1e3
