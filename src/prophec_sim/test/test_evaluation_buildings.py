@@ -148,9 +148,15 @@ def test_small_buildings_run_writes_per_size_summary_counts_capped_and_pairs(tmp
         r["found"] == "0" for r in rows if r["house_ref"].startswith("building:office36") and r["scenario"] == "partially_observed"
     )
 
-    # determinism: a fresh run elsewhere gives the same rows (timings aside); a rerun here resumes all
-    again = harness.run_evaluation(small_options(tmp_path / "again"))
+    # determinism: a fresh pooled run elsewhere gives the same rows (timings aside); a rerun here resumes all
+    again = harness.run_evaluation(small_options(tmp_path / "again", workers=2))  # pooled: completion order varies
     assert [results.comparable(r) for r in again.rows] == [results.comparable(r) for r in report.rows]
+    untimed = [name for name in results.CSV_FIELDS if name not in results.TIMING_FIELDS]
+    assert [[r[n] for n in untimed] for r in read_csv(tmp_path / "again" / results.EPISODES_CSV)] == [
+        [r[n] for n in untimed] for r in rows]  # the same file, row for row
+    assert [(r["problem_id"], r["scenario"], r["method"]) for r in rows] == [
+        (p, s, m.value) for p in ("home-0000", "office36-0000") for s in ("fully_known", "partially_observed")
+        for m in METHODS]  # task order, whatever the completion order
     resumed = harness.run_evaluation(small_options(out))
     assert (resumed.ran, resumed.skipped) == (0, len(rows))
     assert [results.comparable(r) for r in resumed.rows] == [results.comparable(r) for r in report.rows]

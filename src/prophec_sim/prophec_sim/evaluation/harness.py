@@ -358,6 +358,9 @@ def run_evaluation(options: EvaluationOptions) -> EvaluationReport:
     order = {key: i for i, key in enumerate((p.problem_id, s, m) for p in problems for s in scenarios for m in methods)}
     selected.sort(key=lambda r: order[row_key(r)])
     if options.source.buildings:
+        # Completion order depends on the workers: the set's CSV ends in task order, so that a re-run
+        # writes the same file (timing columns aside); rows of other methods or problems stay, last.
+        _write_rows(csv_path, sorted(rows, key=lambda r: (order.get(row_key(r), len(order)), row_key(r))))
         return _report_buildings(options, selected, methods, scenarios, csv_path, len(tasks), skipped, errors, started)
     paper = [r for r in selected if r["placement"] == TargetPlacement.FURNITURE.value]
     floor = [r for r in selected if r["placement"] == TargetPlacement.FLOOR.value]
