@@ -88,6 +88,11 @@ def test_bad_buildings_input_is_named(tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as stop:
         cli.main(["--set", "buildings", "--dataset", str(tmp_path), "--out", str(tmp_path / "x")])
     assert stop.value.code == 2
+    with pytest.raises(SystemExit) as stop:  # refused before any episode runs
+        cli.main(["--set", "buildings", "--via-ros", "1", "--out", str(tmp_path / "y")])
+    assert stop.value.code == 2 and not (tmp_path / "y").exists()
+    with pytest.raises(problems.EvaluationError, match="not the buildings set"):
+        building_set.sample_building_problems(problems.HouseSource(pool=3), seed=0)
 
 
 # -- a small run -----------------------------------------------------------------------------------------

@@ -135,6 +135,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if buildings_set and (args.dataset is not None or args.household_tables):
             raise EvaluationError("--set buildings: the buildings are generated; --dataset and --household-tables do not apply")
+        if buildings_set and args.via_ros:
+            raise EvaluationError("--set buildings: --via-ros is not available (the nodes serving buildings are separate work)")
         buildings = parse_buildings(args.buildings) if buildings_set else ()
         options = EvaluationOptions(
             out_dir=args.out,
@@ -164,10 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if report.errors:
         sys.stderr.write(f"{len(report.errors)} episodes failed:\n" + "\n".join(report.errors) + "\n")
         status = 1
-    if args.via_ros and buildings_set:
-        sys.stderr.write("--via-ros: not available for the buildings set (the nodes' building support is separate work)\n")
-        status = 2
-    elif args.via_ros:
+    if args.via_ros:
         problems = sample_problems(options.source, min(args.via_ros, options.problems), options.seed)
         mismatches = verify_via_ros(problems, options, report.rows, args.out / "ros_logs")
         if mismatches:
