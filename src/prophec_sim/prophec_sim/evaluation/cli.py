@@ -68,7 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--set", dest="problem_set", choices=[SET_HOUSES, SET_BUILDINGS], default=SET_HOUSES,
         help="houses (default: the paper's houses, --dataset or generated) or buildings (generated multi-floor "
-        f"homes and offices, generator seeds from {BUILDING_TEST_SEED_BASE}; see --buildings)",
+        f"homes and offices, generator seeds from {BUILDING_TEST_SEED_BASE}; see --buildings; --problems and "
+        "--floor-problems apply to houses only)",
     )
     default_buildings = ",".join(f"{p}={n}" for p, n in DEFAULT_BUILDINGS)
     parser.add_argument(
