@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from prophec_msgs_py.building_tables import office_link_model
+from prophec_msgs_py.building_tables import home_link_model, office_link_model
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.scene_graph import NodeClass
 from prophec_msgs_py.search import Method, PlannerConfig
@@ -68,8 +68,8 @@ def test_each_building_gets_its_own_link_model() -> None:
     office = source.load(problems.building_ref("office36", building_set.BUILDING_TEST_SEED_BASE))
     home = source.load(problems.building_ref("home", building_set.BUILDING_TEST_SEED_BASE))
     assert source.link_model_of(office).source == office_link_model().source
-    assert source.link_model_of(home).source == default_link_model().source
-    assert office_link_model().source != default_link_model().source
+    assert source.link_model_of(home).source == home_link_model().source
+    assert len({office_link_model().source, home_link_model().source, default_link_model().source}) == 3
 
 
 def test_bad_buildings_input_is_named(tmp_path: Path) -> None:

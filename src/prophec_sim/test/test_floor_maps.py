@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from prophec_msgs_py import messages
-from prophec_msgs_py.building_tables import link_model_for_graph, office_link_model
+from prophec_msgs_py.building_tables import home_link_model, link_model_for_graph, office_link_model
+from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.floor_maps import FloorMapError, map_floors, navigation_house
 from prophec_msgs_py.messages import MessageError
 from prophec_msgs_py.search import Scenario
@@ -124,9 +125,9 @@ def test_an_older_map_info_without_a_floor_still_decodes() -> None:
 def test_one_link_model_rule_for_generator_planner_and_bags() -> None:
     office, home = generate_preset("office36", 0), generate_preset("home", 0)
     assert link_model_for_graph(office.graph) is office_link_model() is link_model_for(office)
-    assert link_model_for_graph(home.graph) is None and link_model_for(home) is None
-    assert link_model_for_graph(generate_house(4).graph) is None
-    assert np.isfinite(len(office_link_model().source))
+    assert link_model_for_graph(home.graph) is home_link_model() is link_model_for(home)
+    assert home_link_model().floor_count and not default_link_model().floor_count
+    assert link_model_for_graph(generate_house(4).graph) is None  # floor-less: the caller's default
 
 
 def test_houses_rebuilt_over_one_building_share_its_portal_graph() -> None:
