@@ -50,7 +50,6 @@ from prophec_planner.decision import (
 )
 from prophec_planner.hallucination import (
     Completion,
-    FloorLayout,
     HallucinationGeometry,
     HallucinationTables,
     floor_layout,

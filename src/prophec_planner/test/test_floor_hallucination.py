@@ -11,7 +11,6 @@ import pytest
 from prophec_msgs_py.building_tables import home_link_model, office_link_model
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.house import House
-from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import LIFT_COST_M, STAIRS_COST_M, NodeClass, Relation
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_planner.decision import SearchState

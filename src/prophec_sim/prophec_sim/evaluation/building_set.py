@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import math
 import zlib
-from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from prophec_msgs_py.house import House

@@ -24,8 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.house import House
-from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import EpisodeState, Method, Scenario
 from prophec_msgs_py.statistics import dataset_link_model_path
 from prophec_planner.decision import decision_record
 from prophec_sim.episode.cli import (
