@@ -5,24 +5,26 @@ It loads a Spark-DSG file (``dsg_file``) or receives Hydra's live graph over ZMQ
 (``container_list``: YAML of the furniture labels), and publishes what the sim would: a snapshot on
 /prophec/scene_graph when a search request starts an episode, one delta per completed check, the
 ``Observation`` for each ``Arrival`` (found computed from the graph: see
-``prophec_sim.hydra.bridge`` for when a check is complete), and a floor plan on /prophec/map. A
-Spark-DSG graph has no floor plan, so the map is all free over the graph's extent plus
-``map_margin_m``: the executor's A* then drives straight lines. Graphs that do not convert, and
-arrivals the bridge cannot serve, are reported on /prophec/errors; the node keeps its last good graph.
+``prophec_sim.hydra.bridge`` for when a check is complete), and the floor plans. A Spark-DSG graph
+has no floor plan, so a grid is all free over the extent of its nodes plus ``map_margin_m``
+(``prophec_sim.hydra.bridge_maps``): a floor-less graph gets one on /prophec/map; a graph with floors
+gets one per floor on /prophec/map/<floor_id>, each announced by a MapInfo carrying its ``MapFloor``
+(the sim's announcement, ``floor_maps.map_floors``), with the ground floor also on /prophec/map, so
+the executor routes across floors with stairs and lift costs as for the sim. Graphs that do not
+convert, and arrivals the bridge cannot serve, are reported on /prophec/errors; the node keeps its
+last good graph.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros_adapter import (
     ErrorReporter,
     NodeConfigError,
@@ -38,6 +40,7 @@ from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.sim_identity import new_instance_id
 from prophec_msgs_py.spark_dsg_convert import DsgConvertError, ImportRules, load_dsg
 from prophec_sim.hydra.bridge import DEFAULT_SETTLE_S, LIVE_HOUSE_ID, BridgeEpisode, BridgeError, live_graph
+from prophec_sim.hydra.bridge_maps import BridgeMapError, FloorPlan, PublishedPlans, bridge_house, floor_plans
 
 #: The node's name (its parameters live under ``/dsg_bridge``).
 NODE_NAME = topics.DSG_BRIDGE_NODE
@@ -57,8 +60,9 @@ class BridgeConfig:
     settle_s: float = field(default=DEFAULT_SETTLE_S,
                             metadata={"description": "seconds of an unchanged live graph that complete a check"})
     poll_period_s: float = field(default=0.05, metadata={"description": "period of the ZMQ poll and check timer (s)"})
-    map_resolution_m: float = field(default=0.05, metadata={"description": "cell size of the all-free map (m)"})
-    map_margin_m: float = field(default=2.0, metadata={"description": "free margin around the graph's extent (m)"})
+    map_resolution_m: float = field(default=0.05, metadata={"description": "cell size of the all-free maps (m)"})
+    map_margin_m: float = field(default=2.0,
+                                metadata={"description": "free margin around the graph's (a floor's) extent (m)"})
 
     def validate(self) -> BridgeConfig:
         if bool(self.dsg_file) == bool(self.zmq_url):
@@ -69,16 +73,6 @@ class BridgeConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: {getattr(self, name)} must be > 0")
         return self
-
-
-def free_map(graph: SceneGraph, resolution_m: float, margin_m: float) -> OccupancyGrid:
-    """An all-free grid covering every node's position and stand point plus ``margin_m``."""
-    points = [p for n in graph for p in (n.position, n.stand_point)]
-    xs, ys = [p[0] for p in points], [p[1] for p in points]
-    low_x, low_y = min(xs) - margin_m, min(ys) - margin_m
-    width = int(np.ceil((max(xs) + margin_m - low_x) / resolution_m)) + 1
-    height = int(np.ceil((max(ys) + margin_m - low_y) / resolution_m)) + 1
-    return OccupancyGrid(np.zeros((height, width), dtype=bool), resolution_m, (low_x, low_y))
 
 
 class DsgBridgeNode(Node):
@@ -98,7 +92,10 @@ class DsgBridgeNode(Node):
         self.map_info_pub = make_publisher(self, topics.MAP_INFO)
         self.live: SceneGraph | None = None
         self.house_id = LIVE_HOUSE_ID
-        self.map_extent: tuple[float, float, float, float] | None = None
+        #: The floor plans sent so far (a floor's grid is replaced when the graph outgrows it).
+        self.plans = PublishedPlans()
+        #: Floor map topic -> publisher, created as floors appear in the live graph.
+        self.floor_pubs: dict[str, object] = {}
         self.episode: BridgeEpisode | None = None
         self.waiting_request: messages.SearchRequest | None = None
         self.receiver = None
@@ -106,7 +103,7 @@ class DsgBridgeNode(Node):
             try:
                 dsg = load_dsg(self.config.dsg_file)
                 self._set_live(dsg)
-            except DsgConvertError as exc:
+            except (DsgConvertError, BridgeMapError) as exc:
                 raise NodeConfigError(f"dsg_file: {exc}") from exc
         else:
             from spark_dsg.zmq import DsgReceiver
@@ -122,26 +119,34 @@ class DsgBridgeNode(Node):
     # -- the live graph ----------------------------------------------------------------------------
 
     def _set_live(self, dsg: object) -> None:
-        """Convert a received graph (raises ``DsgConvertError``) and make it the live graph."""
+        """Convert a received graph and make it the live graph, publishing the floor plans it needs
+        (a grown extent, a new or changed floor; each grid after the MapInfo announcing it, as the
+        sim). Raises ``DsgConvertError`` or ``BridgeMapError`` and keeps the last good graph."""
         live = live_graph(dsg, self.rules)
+        plans = floor_plans(bridge_house(live.house_id, live.graph, self.config.map_resolution_m,
+                                         self.config.map_margin_m))
         for warning in live.imported.warnings:
             self.get_logger().warning(f"Spark-DSG import: {warning}")
         self.house_id = live.house_id
         self.live = live.graph
-        self._publish_map_if_grown(live.graph)
+        for plan in self.plans.update(plans):
+            self._publish_plan(plan)
         if self.episode is not None:
             self.episode.on_live_graph(live.graph, time.monotonic())
 
-    def _publish_map_if_grown(self, graph: SceneGraph) -> None:
-        grid = free_map(graph, self.config.map_resolution_m, self.config.map_margin_m)
-        extent = (grid.origin[0], grid.origin[1], grid.width * grid.resolution_m, grid.height * grid.resolution_m)
-        old = self.map_extent
-        if old is None or extent[0] < old[0] or extent[1] < old[1] or extent[0] + extent[2] > old[0] + old[2] \
-                or extent[1] + extent[3] > old[1] + old[3]:
-            self.map_extent = extent
-            grid_msg = grid_to_msg(grid, self.get_clock().now().to_msg())
-            self.map_info_pub.publish(string_msg(map_info_of(grid_msg, self.instance, self.house_id)))
-            self.map_pub.publish(grid_msg)
+    def _publish_plan(self, plan: FloorPlan) -> None:
+        grid_msg = grid_to_msg(plan.grid, self.get_clock().now().to_msg())
+        info = replace(map_info_of(grid_msg, self.instance, self.house_id), floor=plan.floor)
+        self.map_info_pub.publish(string_msg(info))
+        if plan.floor is None or plan.floor.index == 0:
+            self.map_pub.publish(grid_msg)  # a building's ground floor is also ``map``, as from the sim
+        if plan.floor is not None:
+            spec = topics.floor_map_topic(plan.floor.floor_id)
+            if spec.name not in self.floor_pubs:
+                self.floor_pubs[spec.name] = make_publisher(self, spec)
+            self.floor_pubs[spec.name].publish(grid_msg)
+            self.get_logger().info(f"floor {plan.floor.index} of {plan.floor.count} ({plan.floor.floor_id}): "
+                                   f"{plan.grid.width} x {plan.grid.height} all-free grid on {spec.name}")
 
     def _tick(self) -> None:
         if self.receiver is not None:
