@@ -44,6 +44,26 @@ def _free_port() -> int:
 #: A multi-floor home through the bridge (floors travel as Spark-DSG metadata): fully known, ``book``
 #: lies two floors up, so its goals cross storeys; its link model is the planner's default.
 BUILDING = "home"
+#: The executor's reported distances and ``plan_route`` on the bridge's floor grids agree to this (m).
+DISTANCE_TOLERANCE_M = 1e-6
+
+
+def _expected_distances(house, scenario: Scenario, start_room: str, goals: list[str]) -> list:  # noqa: ANN001
+    """The routes the executor should drive for ``goals`` (all reached, in order): ``plan_route`` on the
+    bridge's all-free floor grids of the graph the stand-in streams first (fully known: it only gains
+    explored flags, so the grids never change)."""
+    from prophec_msgs_py.spark_dsg_convert import to_spark_dsg
+    from prophec_sim.hydra.bridge import live_graph
+    from prophec_sim.hydra.bridge_maps import bridge_house
+    from prophec_sim.nodes.dsg_bridge_node import BridgeConfig
+    from prophec_sim.world.building_navigation import plan_route
+    from prophec_sim.world.household import World
+
+    first = World(house, scenario, start_room, TARGET).observed
+    defaults = BridgeConfig()
+    nav = bridge_house(house.id, live_graph(to_spark_dsg(first, house.id)).graph, defaults.map_resolution_m,
+                       defaults.map_margin_m)
+    return [plan_route(nav, a, b) for a, b in zip([start_room, *goals], goals)]
 
 
 @pytest.mark.ros
@@ -114,6 +134,18 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
             assert set(observations[step.index].revealed_node_ids) == set(step.revealed)
         if building:
             assert len({house.graph.floor_of(g.node_id) for g in goals.values()} - {None}) >= 2, "goals on 2 floors"
+            # The executor drove per-floor routes: each arrival's length is plan_route's cost on the
+            # bridge's floor grids, stairs and lift costs included (one all-free map would have none).
+            arrivals = distinct_by_index(probe.of(topics.ARRIVAL, messages.Arrival, "hydra-1"))
+            order = sorted(arrivals)
+            assert all(arrivals[i].reached for i in order)
+            routes = _expected_distances(house, scenario, start_room, [arrivals[i].node_id for i in order])
+            assert [arrivals[i].path_length_m for i in order] == pytest.approx(
+                [r.cost_m for r in routes], abs=DISTANCE_TOLERANCE_M)
+            assert sum(len(r.transitions) for r in routes) >= 1, "some goal needs stairs or a lift"
+            for i, route in zip(order, routes):
+                assert arrivals[i].path_length_m == pytest.approx(
+                    route.driven_m + sum(t.cost_m for t in route.transitions), abs=DISTANCE_TOLERANCE_M)
         reports = probe.of(topics.ERRORS, messages.ErrorReport)
         assert reports and all(r.node == "dsg_bridge" and "no room" in r.reason for r in reports), reports
     finally:
