@@ -42,7 +42,8 @@ def _free_port() -> int:
 
 
 #: A multi-floor home through the bridge (floors travel as Spark-DSG metadata): fully known, ``book``
-#: lies two floors up, so its goals cross storeys; its link model is the planner's default.
+#: lies two floors up, so its goals cross storeys; the runner and the planner node pick its link model
+#: by the one rule (``building_tables.link_model_for_graph``).
 BUILDING = "home"
 #: The executor's reported distances and ``plan_route`` on the bridge's floor grids agree to this (m).
 DISTANCE_TOLERANCE_M = 1e-6
@@ -64,6 +65,21 @@ def _expected_distances(house, scenario: Scenario, start_room: str, goals: list[
     nav = bridge_house(house.id, live_graph(to_spark_dsg(first, house.id)).graph, defaults.map_resolution_m,
                        defaults.map_margin_m)
     return [plan_route(nav, a, b) for a, b in zip([start_room, *goals], goals)]
+
+
+def _building_with_bad_floor_id(bad_id: str = "ground floor"):  # noqa: ANN202 (House, SceneGraph)
+    """The home building, and its graph with the ground floor renamed to ``bad_id`` (no topic name)."""
+    from dataclasses import replace
+
+    from prophec_msgs_py.scene_graph import SceneGraph
+    from prophec_sim.world.building_generator import generate_preset
+
+    house = generate_preset(BUILDING, 0)
+    ground = house.floors()[0]
+    renamed = lambda i: bad_id if i == ground else i  # noqa: E731
+    bad = SceneGraph([replace(n, id=bad_id) if n.id == ground else n for n in house.graph],
+                     [replace(e, source=renamed(e.source), target=renamed(e.target)) for e in house.graph.edges])
+    return house, bad
 
 
 @pytest.mark.ros
@@ -167,12 +183,21 @@ def test_parameter_file_matches_the_bridge_config() -> None:
 
 
 @pytest.mark.ros
-def test_a_bad_graph_file_stops_the_bridge_with_a_clear_reason(group: ProcessGroup, tmp_path: Path) -> None:
-    bad = tmp_path / "bad.json"
-    bad.write_text("{nope", encoding="utf-8")
-    node = group.start(BRIDGE, "bridge", params={"dsg_file": str(bad)})
+@pytest.mark.parametrize("bad", ["unreadable", "floor_id"])
+def test_a_bad_graph_file_stops_the_bridge_with_a_clear_reason(group: ProcessGroup, tmp_path: Path, bad: str) -> None:
+    path = tmp_path / "bad.json"
+    if bad == "unreadable":
+        path.write_text("{nope", encoding="utf-8")
+        reason = "bad.json: not a readable Spark-DSG graph"
+    else:
+        from prophec_msgs_py.spark_dsg_convert import save_dsg, to_spark_dsg
+
+        house, graph = _building_with_bad_floor_id()
+        save_dsg(to_spark_dsg(graph, house.id), path)
+        reason = "dsg_file: floor id 'ground floor' cannot name a map topic"
+    node = group.start(BRIDGE, "bridge", params={"dsg_file": str(path)})
     assert node.wait(STARTUP_TIMEOUT_S) == EXIT_BAD_CONFIG
-    assert "bad.json: not a readable Spark-DSG graph" in node.output()
+    assert reason in node.output()
 
 
 @pytest.mark.ros
@@ -210,3 +235,53 @@ def test_episode_on_a_static_graph_file_checks_complete_when_the_graph_stays_qui
         assert probe.of(topics.ERRORS, messages.ErrorReport) == []
     finally:
         probe.close()
+
+
+@pytest.mark.ros
+def test_a_streamed_building_gets_one_announced_grid_per_floor_and_a_bad_floor_id_is_reported(
+    group: ProcessGroup,
+) -> None:
+    """A graph whose floor id cannot name a topic is reported and publishes nothing (the node stays
+    up); the good building then goes out as one MapInfo per floor, the ground floor also on ``map``."""
+    import zmq
+    from spark_dsg.zmq import DsgSender
+
+    from prophec_msgs_py.ros_adapter import grid_from_msg
+    from prophec_msgs_py.sim_identity import grid_digest
+    from prophec_msgs_py.spark_dsg_convert import to_spark_dsg
+
+    house, bad = _building_with_bad_floor_id()
+    url = f"tcp://127.0.0.1:{_free_port()}"
+    context = zmq.Context()
+    sender = DsgSender(url, context=context)
+    probe = Probe()
+    try:
+        bridge = group.start(BRIDGE, "bridge", params={"zmq_url": url})
+
+        def reported() -> bool:
+            sender.send(to_spark_dsg(bad, house.id))
+            probe.spin_for(SEND_PERIOD_S)
+            return any("cannot name a map topic" in r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport))
+
+        assert probe.spin_until(reported, STARTUP_TIMEOUT_S), group.logs()
+        assert bridge.running and probe.of(topics.MAP_INFO, messages.MapInfo) == []
+        report = next(r for r in probe.of(topics.ERRORS, messages.ErrorReport) if "map topic" in r.reason)
+        assert "'ground floor'" in report.reason
+
+        def announced() -> bool:
+            sender.send(to_spark_dsg(house.graph, house.id))
+            probe.spin_for(SEND_PERIOD_S)
+            return len(probe.of(topics.MAP_INFO, messages.MapInfo)) >= len(house.floors())
+
+        assert probe.spin_until(announced, STARTUP_TIMEOUT_S), group.logs()
+        probe.spin_until(lambda: probe.raw[topics.MAP.name], STARTUP_TIMEOUT_S)
+        infos = probe.of(topics.MAP_INFO, messages.MapInfo)
+        assert [(i.floor.floor_id, i.floor.index, i.floor.count) for i in infos] == [
+            (f, k, len(house.floors())) for k, f in enumerate(house.floors())]
+        assert all(i.house_id == house.id and i.sim_instance == infos[0].sim_instance for i in infos)
+        assert grid_digest(grid_from_msg(probe.raw[topics.MAP.name][-1])) == infos[0].digest
+    finally:
+        probe.close()
+        group.close()
+        sender._socket.close(linger=0)
+        context.term()
