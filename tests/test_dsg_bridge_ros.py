@@ -5,6 +5,7 @@ containers marked in its metadata). No sim runs: "found" is the bridge's reading
 
 from __future__ import annotations
 
+import math
 import socket
 import time
 from pathlib import Path
@@ -13,7 +14,7 @@ import pytest
 from ros_harness import Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.scene_graph import NodeClass
+from prophec_msgs_py.scene_graph import TRANSITION_COST_M, NodeClass
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
 HOUSE_SEED = 7
@@ -47,6 +48,8 @@ def _free_port() -> int:
 BUILDING = "home"
 #: The executor's reported distances and ``plan_route`` on the bridge's floor grids agree to this (m).
 DISTANCE_TOLERANCE_M = 1e-6
+#: The partially observed home's target: found on floor1 after 15 checks, so floor1 appears mid-episode.
+PO_TARGET = "trash_can"
 
 
 def _expected_distances(house, scenario: Scenario, start_room: str, goals: list[str]) -> list:  # noqa: ANN001
@@ -84,9 +87,12 @@ def _building_with_bad_floor_id(bad_id: str = "ground floor"):  # noqa: ANN202 (
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize(("scenario", "building"), [(s, None) for s in Scenario] + [(Scenario.FULLY_KNOWN, BUILDING)],
-                         ids=[s.value for s in Scenario] + [f"{BUILDING}_building"])
-def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Scenario, building: str | None) -> None:
+@pytest.mark.parametrize(("scenario", "building", "target"),
+                         [(s, None, TARGET) for s in Scenario] + [(Scenario.FULLY_KNOWN, BUILDING, TARGET),
+                                                                  (Scenario.PARTIALLY_OBSERVED, BUILDING, PO_TARGET)],
+                         ids=[s.value for s in Scenario] + [f"{BUILDING}_building", f"{BUILDING}_building_partial"])
+def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Scenario, building: str | None,
+                                              target: str) -> None:
     import spark_dsg
     import zmq
     from spark_dsg.zmq import DsgSender
@@ -94,14 +100,16 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
     from prophec_msgs_py.spark_dsg_convert import to_spark_dsg
     from prophec_sim.episode.record import Problem
     from prophec_sim.episode.runner import run_episode
-    from prophec_sim.world.building_generator import generate_preset
+    from prophec_sim.world.building_generator import generate_preset, link_model_for
     from prophec_sim.world.generator import generate_house
     from prophec_sim.world.household import World
 
     house = generate_preset(building, 0) if building else generate_house(HOUSE_SEED)
     start_room = house.rooms()[0]
     config = PlannerConfig(seed=3)
-    expected = run_episode(house, Problem(start_room, TARGET, scenario), Method.PROPHEC_DOMAIN, config)
+    # The planner node picks the link model by the one rule; the runner is given the same model.
+    expected = run_episode(house, Problem(start_room, target, scenario), Method.PROPHEC_DOMAIN, config,
+                           link_model=link_model_for(house) if building else None)
     assert expected.found and expected.leaf_steps >= 2, "pick a problem that needs several checks"
 
     url = f"tcp://127.0.0.1:{_free_port()}"
@@ -109,11 +117,11 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
     sender = DsgSender(url, context=context)
     probe = Probe()
     try:
-        world = World(house, scenario, start_room, TARGET)
+        world = World(house, scenario, start_room, target)
         group.start(BRIDGE, "bridge", params={"zmq_url": url, "settle_s": SETTLE_S})
         group.start(EXECUTOR, "executor", params={"speed_mps": 0.0})
         group.start(PLANNER, "planner")
-        request = messages.SearchRequest(episode_id="hydra-1", target=TARGET, method=Method.PROPHEC_DOMAIN,
+        request = messages.SearchRequest(episode_id="hydra-1", target=target, method=Method.PROPHEC_DOMAIN,
                                          scenario=scenario, start_room=start_room, planner=config)
         assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
         probe.publish(topics.SEARCH_REQUEST, request)
@@ -150,6 +158,21 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
             assert set(observations[step.index].revealed_node_ids) == set(step.revealed)
         if building:
             assert len({house.graph.floor_of(g.node_id) for g in goals.values()} - {None}) >= 2, "goals on 2 floors"
+        if building and scenario is Scenario.PARTIALLY_OBSERVED:
+            # The grids grow with the graph (cell alignment moves), so no exact figure: a goal on another
+            # floor than the robot costs at least the plan-view distance plus a transition.
+            arrivals = distinct_by_index(probe.of(topics.ARRIVAL, messages.Arrival, "hydra-1"))
+            robot, crossings = start_room, 0
+            for i in sorted(arrivals):
+                goal = arrivals[i].node_id
+                assert arrivals[i].reached, arrivals[i]
+                if house.graph.floor_of(goal) != house.graph.floor_of(robot):
+                    crossings += 1
+                    least = math.dist(house.graph.node(robot).stand_point, house.graph.node(goal).stand_point)
+                    assert arrivals[i].path_length_m >= least + min(TRANSITION_COST_M.values()), (robot, goal)
+                robot = goal
+            assert crossings >= 1
+        elif building:
             # The executor drove per-floor routes: each arrival's length is plan_route's cost on the
             # bridge's floor grids, stairs and lift costs included (one all-free map would have none).
             arrivals = distinct_by_index(probe.of(topics.ARRIVAL, messages.Arrival, "hydra-1"))
