@@ -151,7 +151,8 @@ def test_the_converter_and_the_bridge_core_import_no_rclpy() -> None:
     import sys
 
     code = (
-        "import sys, prophec_msgs_py.spark_dsg_convert as c, prophec_sim.hydra.bridge, prophec_sim.hydra.cli; "
+        "import sys, prophec_msgs_py.spark_dsg_convert as c, prophec_sim.hydra.bridge, prophec_sim.hydra.bridge_maps, "
+        "prophec_sim.hydra.cli; "
         "from prophec_sim.world.generator import generate_house; "
         "g = generate_house(1).graph; assert c.from_spark_dsg(c.to_spark_dsg(g)).graph == g; "
         "assert 'rclpy' not in sys.modules, 'rclpy imported'"

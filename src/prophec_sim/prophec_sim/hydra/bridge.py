@@ -28,7 +28,8 @@ a delta: the bridge then publishes a snapshot under the new seq.
 
 Multi-floor buildings need nothing here: ``live_graph`` converts with the converter's floor rule
 (``prophec_msgs_py.spark_dsg_floors``), floors are no containers (never checked), and a check of a
-room on another floor reveals and finds exactly as on the ground floor.
+room on another floor reveals and finds exactly as on the ground floor. The floor plans the node
+publishes for them (one all-free grid per floor) are ``prophec_sim.hydra.bridge_maps``.
 """
 
 from __future__ import annotations

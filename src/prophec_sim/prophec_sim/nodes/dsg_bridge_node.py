@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
@@ -95,7 +96,7 @@ class DsgBridgeNode(Node):
         #: The floor plans sent so far (a floor's grid is replaced when the graph outgrows it).
         self.plans = PublishedPlans()
         #: Floor map topic -> publisher, created as floors appear in the live graph.
-        self.floor_pubs: dict[str, object] = {}
+        self.floor_pubs: dict[str, Publisher] = {}
         self.episode: BridgeEpisode | None = None
         self.waiting_request: messages.SearchRequest | None = None
         self.receiver = None
@@ -135,6 +136,7 @@ class DsgBridgeNode(Node):
             self.episode.on_live_graph(live.graph, time.monotonic())
 
     def _publish_plan(self, plan: FloorPlan) -> None:
+        """One plan out: its MapInfo first, then the grid on its floor's topic (and ``map``)."""
         grid_msg = grid_to_msg(plan.grid, self.get_clock().now().to_msg())
         info = replace(map_info_of(grid_msg, self.instance, self.house_id), floor=plan.floor)
         self.map_info_pub.publish(string_msg(info))
