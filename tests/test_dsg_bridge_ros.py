@@ -5,6 +5,7 @@ containers marked in its metadata). No sim runs: "found" is the bridge's reading
 
 from __future__ import annotations
 
+import math
 import socket
 import time
 from pathlib import Path
@@ -13,7 +14,7 @@ import pytest
 from ros_harness import Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.scene_graph import NodeClass
+from prophec_msgs_py.scene_graph import TRANSITION_COST_M, NodeClass
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
 HOUSE_SEED = 7
@@ -42,15 +43,56 @@ def _free_port() -> int:
 
 
 #: A multi-floor home through the bridge (floors travel as Spark-DSG metadata): fully known, ``book``
-#: lies two floors up, so its goals cross storeys; its link model is the planner's default.
+#: lies two floors up, so its goals cross storeys; the runner and the planner node pick its link model
+#: by the one rule (``building_tables.link_model_for_graph``).
 BUILDING = "home"
+#: The executor's reported distances and ``plan_route`` on the bridge's floor grids agree to this (m).
+DISTANCE_TOLERANCE_M = 1e-6
+#: The partially observed home's target: found on floor1 after 15 checks, so floor1 appears mid-episode.
+PO_TARGET = "trash_can"
+
+
+def _expected_distances(house, scenario: Scenario, start_room: str, goals: list[str]) -> list:  # noqa: ANN001
+    """The routes the executor should drive for ``goals`` (all reached, in order): ``plan_route`` on the
+    bridge's all-free floor grids of the graph the stand-in streams first (fully known: it only gains
+    explored flags, so the grids never change)."""
+    from prophec_msgs_py.spark_dsg_convert import to_spark_dsg
+    from prophec_sim.hydra.bridge import live_graph
+    from prophec_sim.hydra.bridge_maps import bridge_house
+    from prophec_sim.nodes.dsg_bridge_node import BridgeConfig
+    from prophec_sim.world.building_navigation import plan_route
+    from prophec_sim.world.household import World
+
+    first = World(house, scenario, start_room, TARGET).observed
+    defaults = BridgeConfig()
+    nav = bridge_house(house.id, live_graph(to_spark_dsg(first, house.id)).graph, defaults.map_resolution_m,
+                       defaults.map_margin_m)
+    return [plan_route(nav, a, b) for a, b in zip([start_room, *goals], goals)]
+
+
+def _building_with_bad_floor_id(bad_id: str = "ground floor"):  # noqa: ANN202 (House, SceneGraph)
+    """The home building, and its graph with the ground floor renamed to ``bad_id`` (no topic name)."""
+    from dataclasses import replace
+
+    from prophec_msgs_py.scene_graph import SceneGraph
+    from prophec_sim.world.building_generator import generate_preset
+
+    house = generate_preset(BUILDING, 0)
+    ground = house.floors()[0]
+    renamed = lambda i: bad_id if i == ground else i  # noqa: E731
+    bad = SceneGraph([replace(n, id=bad_id) if n.id == ground else n for n in house.graph],
+                     [replace(e, source=renamed(e.source), target=renamed(e.target)) for e in house.graph.edges])
+    return house, bad
 
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize(("scenario", "building"), [(s, None) for s in Scenario] + [(Scenario.FULLY_KNOWN, BUILDING)],
-                         ids=[s.value for s in Scenario] + [f"{BUILDING}_building"])
-def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Scenario, building: str | None) -> None:
+@pytest.mark.parametrize(("scenario", "building", "target"),
+                         [(s, None, TARGET) for s in Scenario] + [(Scenario.FULLY_KNOWN, BUILDING, TARGET),
+                                                                  (Scenario.PARTIALLY_OBSERVED, BUILDING, PO_TARGET)],
+                         ids=[s.value for s in Scenario] + [f"{BUILDING}_building", f"{BUILDING}_building_partial"])
+def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Scenario, building: str | None,
+                                              target: str) -> None:
     import spark_dsg
     import zmq
     from spark_dsg.zmq import DsgSender
@@ -58,14 +100,16 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
     from prophec_msgs_py.spark_dsg_convert import to_spark_dsg
     from prophec_sim.episode.record import Problem
     from prophec_sim.episode.runner import run_episode
-    from prophec_sim.world.building_generator import generate_preset
+    from prophec_sim.world.building_generator import generate_preset, link_model_for
     from prophec_sim.world.generator import generate_house
     from prophec_sim.world.household import World
 
     house = generate_preset(building, 0) if building else generate_house(HOUSE_SEED)
     start_room = house.rooms()[0]
     config = PlannerConfig(seed=3)
-    expected = run_episode(house, Problem(start_room, TARGET, scenario), Method.PROPHEC_DOMAIN, config)
+    # The planner node picks the link model by the one rule; the runner is given the same model.
+    expected = run_episode(house, Problem(start_room, target, scenario), Method.PROPHEC_DOMAIN, config,
+                           link_model=link_model_for(house) if building else None)
     assert expected.found and expected.leaf_steps >= 2, "pick a problem that needs several checks"
 
     url = f"tcp://127.0.0.1:{_free_port()}"
@@ -73,11 +117,11 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
     sender = DsgSender(url, context=context)
     probe = Probe()
     try:
-        world = World(house, scenario, start_room, TARGET)
+        world = World(house, scenario, start_room, target)
         group.start(BRIDGE, "bridge", params={"zmq_url": url, "settle_s": SETTLE_S})
         group.start(EXECUTOR, "executor", params={"speed_mps": 0.0})
         group.start(PLANNER, "planner")
-        request = messages.SearchRequest(episode_id="hydra-1", target=TARGET, method=Method.PROPHEC_DOMAIN,
+        request = messages.SearchRequest(episode_id="hydra-1", target=target, method=Method.PROPHEC_DOMAIN,
                                          scenario=scenario, start_room=start_room, planner=config)
         assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
         probe.publish(topics.SEARCH_REQUEST, request)
@@ -114,6 +158,33 @@ def test_episode_on_a_graph_streamed_over_zmq(group: ProcessGroup, scenario: Sce
             assert set(observations[step.index].revealed_node_ids) == set(step.revealed)
         if building:
             assert len({house.graph.floor_of(g.node_id) for g in goals.values()} - {None}) >= 2, "goals on 2 floors"
+        if building and scenario is Scenario.PARTIALLY_OBSERVED:
+            # The grids grow with the graph (cell alignment moves), so no exact figure: a goal on another
+            # floor than the robot costs at least the plan-view distance plus a transition.
+            arrivals = distinct_by_index(probe.of(topics.ARRIVAL, messages.Arrival, "hydra-1"))
+            robot, crossings = start_room, 0
+            for i in sorted(arrivals):
+                goal = arrivals[i].node_id
+                assert arrivals[i].reached, arrivals[i]
+                if house.graph.floor_of(goal) != house.graph.floor_of(robot):
+                    crossings += 1
+                    least = math.dist(house.graph.node(robot).stand_point, house.graph.node(goal).stand_point)
+                    assert arrivals[i].path_length_m >= least + min(TRANSITION_COST_M.values()), (robot, goal)
+                robot = goal
+            assert crossings >= 1
+        elif building:
+            # The executor drove per-floor routes: each arrival's length is plan_route's cost on the
+            # bridge's floor grids, stairs and lift costs included (one all-free map would have none).
+            arrivals = distinct_by_index(probe.of(topics.ARRIVAL, messages.Arrival, "hydra-1"))
+            order = sorted(arrivals)
+            assert all(arrivals[i].reached for i in order)
+            routes = _expected_distances(house, scenario, start_room, [arrivals[i].node_id for i in order])
+            assert [arrivals[i].path_length_m for i in order] == pytest.approx(
+                [r.cost_m for r in routes], abs=DISTANCE_TOLERANCE_M)
+            assert sum(len(r.transitions) for r in routes) >= 1, "some goal needs stairs or a lift"
+            for i, route in zip(order, routes):
+                assert arrivals[i].path_length_m == pytest.approx(
+                    route.driven_m + sum(t.cost_m for t in route.transitions), abs=DISTANCE_TOLERANCE_M)
         reports = probe.of(topics.ERRORS, messages.ErrorReport)
         assert reports and all(r.node == "dsg_bridge" and "no room" in r.reason for r in reports), reports
     finally:
@@ -135,12 +206,21 @@ def test_parameter_file_matches_the_bridge_config() -> None:
 
 
 @pytest.mark.ros
-def test_a_bad_graph_file_stops_the_bridge_with_a_clear_reason(group: ProcessGroup, tmp_path: Path) -> None:
-    bad = tmp_path / "bad.json"
-    bad.write_text("{nope", encoding="utf-8")
-    node = group.start(BRIDGE, "bridge", params={"dsg_file": str(bad)})
+@pytest.mark.parametrize("bad", ["unreadable", "floor_id"])
+def test_a_bad_graph_file_stops_the_bridge_with_a_clear_reason(group: ProcessGroup, tmp_path: Path, bad: str) -> None:
+    path = tmp_path / "bad.json"
+    if bad == "unreadable":
+        path.write_text("{nope", encoding="utf-8")
+        reason = "bad.json: not a readable Spark-DSG graph"
+    else:
+        from prophec_msgs_py.spark_dsg_convert import save_dsg, to_spark_dsg
+
+        house, graph = _building_with_bad_floor_id()
+        save_dsg(to_spark_dsg(graph, house.id), path)
+        reason = "dsg_file: floor id 'ground floor' cannot name a map topic"
+    node = group.start(BRIDGE, "bridge", params={"dsg_file": str(path)})
     assert node.wait(STARTUP_TIMEOUT_S) == EXIT_BAD_CONFIG
-    assert "bad.json: not a readable Spark-DSG graph" in node.output()
+    assert reason in node.output()
 
 
 @pytest.mark.ros
@@ -178,3 +258,53 @@ def test_episode_on_a_static_graph_file_checks_complete_when_the_graph_stays_qui
         assert probe.of(topics.ERRORS, messages.ErrorReport) == []
     finally:
         probe.close()
+
+
+@pytest.mark.ros
+def test_a_streamed_building_gets_one_announced_grid_per_floor_and_a_bad_floor_id_is_reported(
+    group: ProcessGroup,
+) -> None:
+    """A graph whose floor id cannot name a topic is reported and publishes nothing (the node stays
+    up); the good building then goes out as one MapInfo per floor, the ground floor also on ``map``."""
+    import zmq
+    from spark_dsg.zmq import DsgSender
+
+    from prophec_msgs_py.ros_adapter import grid_from_msg
+    from prophec_msgs_py.sim_identity import grid_digest
+    from prophec_msgs_py.spark_dsg_convert import to_spark_dsg
+
+    house, bad = _building_with_bad_floor_id()
+    url = f"tcp://127.0.0.1:{_free_port()}"
+    context = zmq.Context()
+    sender = DsgSender(url, context=context)
+    probe = Probe()
+    try:
+        bridge = group.start(BRIDGE, "bridge", params={"zmq_url": url})
+
+        def reported() -> bool:
+            sender.send(to_spark_dsg(bad, house.id))
+            probe.spin_for(SEND_PERIOD_S)
+            return any("cannot name a map topic" in r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport))
+
+        assert probe.spin_until(reported, STARTUP_TIMEOUT_S), group.logs()
+        assert bridge.running and probe.of(topics.MAP_INFO, messages.MapInfo) == []
+        report = next(r for r in probe.of(topics.ERRORS, messages.ErrorReport) if "map topic" in r.reason)
+        assert "'ground floor'" in report.reason
+
+        def announced() -> bool:
+            sender.send(to_spark_dsg(house.graph, house.id))
+            probe.spin_for(SEND_PERIOD_S)
+            return len(probe.of(topics.MAP_INFO, messages.MapInfo)) >= len(house.floors())
+
+        assert probe.spin_until(announced, STARTUP_TIMEOUT_S), group.logs()
+        probe.spin_until(lambda: probe.raw[topics.MAP.name], STARTUP_TIMEOUT_S)
+        infos = probe.of(topics.MAP_INFO, messages.MapInfo)
+        assert [(i.floor.floor_id, i.floor.index, i.floor.count) for i in infos] == [
+            (f, k, len(house.floors())) for k, f in enumerate(house.floors())]
+        assert all(i.house_id == house.id and i.sim_instance == infos[0].sim_instance for i in infos)
+        assert grid_digest(grid_from_msg(probe.raw[topics.MAP.name][-1])) == infos[0].digest
+    finally:
+        probe.close()
+        group.close()
+        sender._socket.close(linger=0)
+        context.term()
