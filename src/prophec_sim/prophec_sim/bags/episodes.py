@@ -1,5 +1,6 @@
 """The search episodes a bag holds (request, graph updates, goals, observations, statuses per
-episode id), whether one is fully recorded yet, and the ``prophec_bag info`` summary.
+episode id), whether one is fully recorded yet, the building floors its MapInfos announce (and
+whether each floor's grid is in the bag), and the ``prophec_bag info`` summary.
 """
 
 from __future__ import annotations
@@ -16,13 +17,16 @@ from prophec_sim.bags.storage import (
     CHUNK_MAX_AGE_S,
     JSON_TOPICS,
     NS_PER_S,
-    TOPIC_SPECS,
     BagContents,
     BagError,
     BagMessage,
     MissingTopics,
     read_live,
+    topic_spec,
 )
+
+#: What reading one recorded JSON message may raise (a bag faithfully records injected garbage too).
+UNREADABLE = (messages.MessageError, BagError, ValueError, KeyError, IndexError, struct.error)
 
 
 @dataclass
@@ -71,7 +75,7 @@ def episodes_of(contents: BagContents) -> Episodes:
             continue
         try:
             payload = item.payload()
-        except (messages.MessageError, BagError, ValueError, KeyError, IndexError, struct.error):
+        except UNREADABLE:
             undecodable[item.topic] = undecodable.get(item.topic, 0) + 1
             continue
         if isinstance(payload, messages.SearchRequest):
@@ -127,9 +131,31 @@ def wait_until_recorded(path: Path | str, episode_id: str, timeout_s: float, pol
         time.sleep(poll_s)
 
 
+def floors_of(contents: BagContents) -> list[dict[str, Any]]:
+    """Every building floor a recorded ``MapInfo`` announces (first announcement per sim instance and
+    floor), with its map topic and how many grids the bag holds on it, by sim instance and floor index."""
+    counts = contents.counts()
+    floors: dict[tuple[str, str], dict[str, Any]] = {}
+    for item in contents.on(topics.MAP_INFO.resolved()):
+        try:
+            info = messages.decode(item.text(), messages.MapInfo)
+        except UNREADABLE:
+            continue  # counted as undecodable by episodes_of's caller
+        if info.floor is None or (info.sim_instance, info.floor.floor_id) in floors:
+            continue
+        topic = topics.floor_map_topic(info.floor.floor_id).resolved()
+        floors[(info.sim_instance, info.floor.floor_id)] = {
+            "sim_instance": info.sim_instance, "house_id": info.house_id, "floor_id": info.floor.floor_id,
+            "index": info.floor.index, "count": info.floor.count, "digest": info.digest, "topic": topic,
+            "grids": counts.get(topic, 0),
+        }
+    return sorted(floors.values(), key=lambda f: (f["sim_instance"], f["index"], f["floor_id"]))
+
+
 def summarize(contents: BagContents) -> dict[str, Any]:
-    """JSON-ready summary: storage, completeness, duration, counts per topic, one entry per episode."""
-    prophec = [name for name in contents.topic_types if name in TOPIC_SPECS]
+    """JSON-ready summary: storage, completeness, duration, counts per topic, one entry per episode,
+    the announced building floors."""
+    prophec = [name for name in contents.topic_types if topic_spec(name) is not None]
     if not prophec:
         present = ", ".join(contents.topic_types) or "none"
         raise MissingTopics(f"{contents.path}: none of the prophec topics is in this bag (topics: {present})")
@@ -169,6 +195,7 @@ def summarize(contents: BagContents) -> dict[str, Any]:
         "topics": {name: {"type": contents.topic_types[name], "count": counts.get(name, 0)}
                    for name in contents.topic_types},
         "episodes": episodes,
+        "floors": floors_of(contents),
         "undecodable": dict(grouped.undecodable),
         "orphan_messages": grouped.orphans,
     }
@@ -195,6 +222,12 @@ def format_info(summary: Mapping[str, Any]) -> str:
             lines.append(f"    goals: {' -> '.join(ep['goals'])}")
         if ep["conflicting_goals"]:
             lines.append(f"    WARNING: different goals recorded for decisions {ep['conflicting_goals']}")
+    if summary["floors"]:
+        lines.append(f"floors:    {len(summary['floors'])} announced by MapInfo")
+        for floor in summary["floors"]:
+            grids = f"{floor['grids']} grid(s)" if floor["grids"] else "grid NOT RECORDED"
+            lines.append(f"  {floor['floor_id']} ({floor['index'] + 1}/{floor['count']}) of {floor['house_id']} from "
+                         f"{floor['sim_instance']}: digest {floor['digest'][:12]}, {floor['topic']}: {grids}")
     lines.append("topics:")
     width = max((len(name) for name in summary["topics"]), default=0)
     for name, entry in summary["topics"].items():

@@ -2,7 +2,11 @@
 
 Recorder: one raw (CDR bytes) subscription per topic, with the topic's QoS from
 ``prophec_msgs_py.topics`` (latched topics subscribed TRANSIENT_LOCAL so a late recorder still gets
-their history) and a deep reader history, feeding a ``BagWriter``. SIGINT/SIGTERM only set a stop
+their history) and a deep reader history, feeding a ``BagWriter``. A building's floor maps
+(``/prophec/map/<floor_id>``, one topic per floor) are not a fixed list: while ``map`` is recorded,
+the recorder reads every ``MapInfo`` and, for each floor one announces, adds that floor's topic to
+the bag and subscribes to it. No race: a floor grid is latched (transient local, depth 1), so a
+grid published before the subscription existed is still delivered to it. SIGINT/SIGTERM only set a stop
 flag: the spin loop ends, the writer closes normally and the bag is complete. When a
 subscription's matched publisher count changes the recorder logs ``matched N publisher(s) on
 TOPIC``, so a launcher can wait until the recorder hears a node before starting an episode (a
@@ -41,11 +45,11 @@ from std_msgs.msg import String
 from prophec_msgs_py import messages, topics
 from prophec_sim.bags.playback import ScheduledMessage, StopFlag, lockstep_gates
 from prophec_sim.bags.storage import (
-    TOPIC_SPECS,
     BagContents,
     BagError,
     BagWriter,
     select_topics,
+    topic_spec,
 )
 from prophec_sim.nodes.suite import NodeProcess, ProcessGroup
 
@@ -63,6 +67,9 @@ DEFAULT_LINGER_S = 1.0
 MATCHED_RE = re.compile(r"matched (\d+) publisher\(s\) on (\S+)")
 #: Log line (start) of a recorder whose subscriptions exist and whose stop signals are handled.
 READY_TEXT = "recorder ready"
+#: Most floor map topics one recording follows (the floors every sim on the domain announced):
+#: ``messages.MAX_FLOORS`` per building, a few sims.
+MAX_FLOOR_TOPICS = 64
 
 
 def message_class(ros_type: str) -> type:
@@ -87,7 +94,9 @@ def _init_context() -> Context:
 
 
 class BagRecorder:
-    """Raw subscriptions on ``specs`` writing into ``writer``; ``poll`` flushes chunks and logs matches."""
+    """Raw subscriptions on ``specs`` writing into ``writer``; ``poll`` flushes chunks and logs matches.
+
+    With ``topics.MAP`` among ``specs`` every floor map a ``MapInfo`` announces is recorded too."""
 
     def __init__(self, context: Context, writer: BagWriter, specs: Sequence[TopicSpec]) -> None:
         self.node = rclpy.create_node(RECORDER_NODE, context=context)
@@ -95,12 +104,43 @@ class BagRecorder:
         self._subscriptions: dict[str, Any] = {}
         self._matched: dict[str, int] = {}
         for spec in specs:
-            deep = spec.qos if spec.qos.depth >= EPISODE_HISTORY_DEPTH else replace(spec.qos, depth=EPISODE_HISTORY_DEPTH)
-            name = spec.resolved()  # bags record full names (/prophec/... from the root namespace)
-            self._subscriptions[name] = self.node.create_subscription(
-                message_class(spec.ros_type), name, self._writer_for(name), qos_profile(deep), raw=True,
-            )
-            self._matched[name] = 0
+            self._subscribe(spec)
+        self.floor_topics: list[str] = []  # floor map topics added because a MapInfo announced them
+        if topics.MAP in specs:
+            # Its own (decoding) subscription: floors are followed whether or not map_info is recorded.
+            self.node.create_subscription(String, topics.MAP_INFO.resolved(), self._on_map_info,
+                                          qos_profile(topics.MAP_INFO.qos))
+
+    def _subscribe(self, spec: TopicSpec) -> None:
+        deep = spec.qos if spec.qos.depth >= EPISODE_HISTORY_DEPTH else replace(spec.qos, depth=EPISODE_HISTORY_DEPTH)
+        name = spec.resolved()  # bags record full names (/prophec/... from the root namespace)
+        self._subscriptions[name] = self.node.create_subscription(
+            message_class(spec.ros_type), name, self._writer_for(name), qos_profile(deep), raw=True,
+        )
+        self._matched[name] = 0
+
+    def _on_map_info(self, msg: String) -> None:
+        """A floor's MapInfo: record that floor's map topic from now on (its latched grid still comes)."""
+        try:
+            info = messages.decode(msg.data, messages.MapInfo)
+        except messages.MessageError as exc:
+            self.node.get_logger().warning(f"{topics.MAP_INFO.resolved()}: not a MapInfo, no floor followed: {exc}")
+            return
+        if info.floor is None:
+            return
+        spec = topics.floor_map_topic(info.floor.floor_id)
+        name = spec.resolved()
+        if name in self._subscriptions:
+            return
+        if len(self.floor_topics) >= MAX_FLOOR_TOPICS:
+            self.node.get_logger().warning(f"floor map {name} not recorded: the recorder follows at most "
+                                           f"{MAX_FLOOR_TOPICS} floor map topics")
+            return
+        self.writer.add_topic(name, spec.ros_type, spec.qos)
+        self._subscribe(spec)
+        self.floor_topics.append(name)
+        self.node.get_logger().info(f"recording floor map {name} (floor {info.floor.index + 1} of "
+                                    f"{info.floor.count} announced by sim instance {info.sim_instance})")
 
     def _writer_for(self, topic: str) -> Callable[[bytes, Any], None]:
         def write(data: bytes, info: Any) -> None:
@@ -156,7 +196,9 @@ def record(out: Path, topic_names: Sequence[str] = (), duration_s: float | None 
     elapsed = time.monotonic() - started
     busy = sum(1 for n in writer.counts.values() if n)
     why = f"signal {signal.Signals(stop.signal).name}" if stop.signal else "duration reached"
-    report(f"wrote {writer.count} messages on {busy} of {len(specs)} topics in {elapsed:.1f} s to {out} "
+    floors = len(writer.counts) - len(specs)
+    report(f"wrote {writer.count} messages on {busy} of {len(writer.counts)} topics"
+           f"{f' ({floors} floor maps)' if floors else ''} in {elapsed:.1f} s to {out} "
            f"({writer.size_bytes() / 1024:.1f} KiB); stopped by {why}")
     return 0
 
@@ -182,7 +224,7 @@ class BagPlayer:
         self.executor.add_node(self.node)
         self.publishers: dict[str, Any] = {}
         for name in played:
-            spec = TOPIC_SPECS.get(name)
+            spec = topic_spec(name)  # floor maps too: latched depth 1, like the map
             qos = spec.qos if spec is not None else DEFAULT_PLAY_QOS
             self.publishers[name] = self.node.create_publisher(
                 message_class(contents.topic_types[name]), name, qos_profile(qos))

@@ -70,8 +70,36 @@ NS_PER_S = 1_000_000_000
 JSON_TOPICS: Mapping[str, TopicSpec] = {spec.resolved(): spec for spec in topics.ALL_TOPICS if spec.payload}
 
 
-#: Topic specs by name.
+#: Topic specs by name (the fixed topics; a building's floor maps are named by ``topic_spec``).
 TOPIC_SPECS: Mapping[str, TopicSpec] = {spec.resolved(): spec for spec in topics.ALL_TOPICS}
+
+
+#: Full-name prefix of a building's floor map topics (``/prophec/map/<floor_id>``, ``topics.floor_map_topic``).
+FLOOR_MAP_TOPIC_PREFIX = topics.resolve(f"{topics.NAMESPACE}/{topics.FLOOR_MAP_PREFIX}")
+
+
+def floor_id_of(name: str) -> str | None:
+    """The floor id of a floor map topic's full name (``/prophec/map/floor1`` -> ``floor1``), else None.
+
+    The id must be one ROS name token, the rule ``MapInfo`` applies to ``MapFloor.floor_id``."""
+    if not name.startswith(FLOOR_MAP_TOPIC_PREFIX):
+        return None
+    floor_id = name[len(FLOOR_MAP_TOPIC_PREFIX):]
+    if not floor_id or floor_id[0].isdigit() or not all(c.isascii() and (c.isalnum() or c == "_") for c in floor_id):
+        return None
+    return floor_id
+
+
+def topic_spec(name: str) -> TopicSpec | None:
+    """The spec of a full topic name: a fixed prophec topic or a floor's map topic; None for others.
+
+    Why a function and not only ``TOPIC_SPECS``: the floor map topics are as many as a building has
+    floors, named by the floors' ids, so they are recognised by their name."""
+    spec = TOPIC_SPECS.get(name)
+    if spec is not None:
+        return spec
+    floor_id = floor_id_of(name)
+    return None if floor_id is None else topics.floor_map_topic(floor_id)
 
 
 class BagError(Exception):
@@ -129,16 +157,18 @@ def rosbags_qos(spec: QosSpec) -> Any:
 
 
 def select_topics(names: Sequence[str] | None) -> tuple[TopicSpec, ...]:
-    """The topic specs named (all prophec topics when ``names`` is empty); unknown names raise."""
+    """The topic specs named (all prophec topics when ``names`` is empty; a floor's map topic,
+    ``map/<floor_id>``, by name); unknown names raise."""
     if not names:
         return topics.ALL_TOPICS
     chosen = []
     for name in names:
         relative = name if name.startswith(("/", f"{topics.NAMESPACE}/")) else f"{topics.NAMESPACE}/{name}"
         full = topics.resolve(relative)
-        spec = TOPIC_SPECS.get(full)
+        spec = topic_spec(full)
         if spec is None:
-            raise MissingTopics(f"unknown topic {name!r} (known: {', '.join(TOPIC_SPECS)})")
+            raise MissingTopics(f"unknown topic {name!r} (known: {', '.join(TOPIC_SPECS)}, "
+                                f"{FLOOR_MAP_TOPIC_PREFIX}<floor_id>)")
         if spec not in chosen:
             chosen.append(spec)
     return tuple(chosen)
@@ -273,7 +303,7 @@ def write_bag(path: Path | str, items: Iterable[BagMessage], specs: Iterable[Top
     are added with their ``topics.py`` QoS, or none."""
     with BagWriter(path, specs) as writer:
         for item in items:
-            spec = TOPIC_SPECS.get(item.topic)
+            spec = topic_spec(item.topic)
             writer.add_topic(item.topic, item.ros_type, spec.qos if spec else None)
             writer.write(item.topic, item.log_time_ns, item.data)
     return Path(path)
