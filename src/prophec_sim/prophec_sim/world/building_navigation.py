@@ -205,6 +205,20 @@ def plan_route(house: House, from_node: str, to_node: str, paths: PathMemo | Non
     return _route_between(house, (start_floor, start), (goal_floor, goal))
 
 
+def plan_route_from(house: House, start: tuple[str, Point], to_node: str) -> Route:
+    """The cheapest route from a point on a floor, ``start = (floor_id, (x, y))``, to a node's stand
+    point. Why: a drive stopped between two nodes (a preempted episode) leaves the robot at a point
+    no node names; the next drive starts there, on that floor."""
+    floor, point = start
+    if floor not in house.floor_grids:
+        return Route.failure(f"start floor {floor!r} is not a floor of house {house.id!r} "
+                             f"(floors: {sorted(house.floor_grids)})")
+    goal_floor = house.graph.floor_of(to_node)
+    if goal_floor is None:
+        return Route.failure(f"node {to_node!r} lies on no floor of house {house.id!r}")
+    return _route_between(house, (floor, point), (goal_floor, house.graph.node(to_node).stand_point))
+
+
 def _route_between(house: House, start: tuple[str, Point], goal: tuple[str, Point]) -> Route:
     portal_graph = _portal_graph(house)
     portals = portal_graph.portals
@@ -292,10 +306,11 @@ def _snapped_cell(grid: OccupancyGrid, point: Point) -> tuple[int, int] | None:
     return None if not probe.ok else grid.cell_of(probe.points[0])
 
 
-def reference_route_cost(house: House, from_node: str, to_node: str) -> float:
-    """The same cost as ``plan_route(...).cost_m``, by one plain Dijkstra over every free cell of every
-    floor (8-connected, no corner cutting, steps of 1 or sqrt(2) cells) plus one link per transition
-    between its two portal cells. Slow: for tests on small buildings."""
+def reference_route_cost(house: House, from_node: str | tuple[str, Point], to_node: str) -> float:
+    """The same cost as ``plan_route(...).cost_m`` (``plan_route_from`` when ``from_node`` is a
+    ``(floor_id, point)``), by one plain Dijkstra over every free cell of every floor (8-connected,
+    no corner cutting, steps of 1 or sqrt(2) cells) plus one link per transition between its two
+    portal cells. Slow: for tests on small buildings."""
     graph = house.graph
     floors = house.floors()
     grids = [house.floor_grids[f] for f in floors]
@@ -314,9 +329,11 @@ def reference_route_cost(house: House, from_node: str, to_node: str) -> float:
             a, b = ends
             links.setdefault(a, []).append((b, cost))  # type: ignore[arg-type]
             links.setdefault(b, []).append((a, cost))  # type: ignore[arg-type]
-    start_k = floor_index[graph.floor_of(from_node)]  # type: ignore[index]
+    start_floor, start_point = (from_node if isinstance(from_node, tuple)
+                                else (graph.floor_of(from_node), graph.node(from_node).stand_point))
+    start_k = floor_index[start_floor]  # type: ignore[index]
     goal_k = floor_index[graph.floor_of(to_node)]  # type: ignore[index]
-    start_cell = _snapped_cell(grids[start_k], graph.node(from_node).stand_point)
+    start_cell = _snapped_cell(grids[start_k], start_point)
     goal_cell = _snapped_cell(grids[goal_k], graph.node(to_node).stand_point)
     if start_cell is None or goal_cell is None:
         return math.inf
