@@ -15,8 +15,9 @@ travel function, so each arrival's length is the runner's ``astar_m`` (metres dr
 stairs/lift costs). The drive follows the legs; a transition takes its cost in metres-equivalent at
 ``speed_mps`` and the pose jumps to the next floor's leg (poses and paths are plan-view x-y in
 ``map``). A goal that waits past ``goal_wait_s`` for a floor is dropped with a report naming the
-missing floors. Limitation: a building episode that preempts a drive starts at its start room's
-stand point, not where the drive stopped (a mid-drive point has no node to route from).
+missing floors. A building episode that preempts a drive continues from where the drive stopped, on
+that floor (``building_navigation.plan_route_from``); a drive stopped during a stairs/lift
+transition counts as not yet on its way (it continues from the transition's start).
 
 Floor plans: a grid is used only when a ``MapInfo`` of the episode's sim instance (the instance of its
 first scene graph) announces its digest (``prophec_msgs_py.sim_identity``); a grid no MapInfo announces
@@ -78,7 +79,7 @@ from prophec_msgs_py.ros_adapter import (
     yaw_between,
 )
 from prophec_msgs_py.scene_graph import Point
-from prophec_sim.world.building_navigation import Route, plan_route
+from prophec_sim.world.building_navigation import Route, plan_route, plan_route_from
 from prophec_sim.world.navigation import plan_path
 
 #: Period of the executor's control loop (s): goal checks and pose updates while driving.
@@ -94,6 +95,9 @@ MAX_SPEED_MPS = 10.0
 MAX_WAIT_S = 86_400.0
 #: Most floor map topics the executor subscribes to (announced floors of every sim it heard).
 MAX_FLOOR_SUBSCRIPTIONS = 64
+#: Decimals of the stop point in the preemption log line (m): 1 um, finer than any grid cell, so the
+#: logged point is where the next drive starts.
+STOP_POINT_DIGITS = 6
 
 
 @dataclass(frozen=True)
@@ -132,13 +136,15 @@ class ExecutorConfig:
 
 @dataclass
 class _Drive:
-    """A path being driven: points, cumulative length (m) and the start time."""
+    """A path being driven: points, the floor of each point (None in a floor-less house), cumulative
+    length (m) and the start time."""
 
     goal: messages.LeafGoal
     points: tuple[Point, ...]
     cumulative_m: np.ndarray
     length_m: float
     started_s: float
+    floors: tuple[str | None, ...]
 
 
 @dataclass
@@ -173,8 +179,9 @@ class ExecutorNode(ManagedNode):
         self.cancels = CancelWatch(self, self.errors, self._on_cancel)
         self.ends = EpisodeEnds(self, self.errors)
         self.ledger = RequestLedger()
-        #: Where a preempting episode's first drive starts (None = its start room's stand point).
-        self.start_point: Point | None = None
+        #: Where a preempting episode's first drive starts: (floor or None, point); None = its start
+        #: room's stand point.
+        self.start_point: tuple[str | None, Point] | None = None
         self.request: messages.SearchRequest | None = None
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[messages.Observation] = Backlog()
@@ -281,24 +288,28 @@ class ExecutorNode(ManagedNode):
         for observation in self.early_observations.take(lambda item: True):
             self._keep(observation)
 
-    def _preempted_at(self, request: messages.SearchRequest) -> Point | None:
-        """Where the robot is when ``request`` (without a start room) preempts a running episode: the
-        point a stopped drive reached, else the stand point of the last reached container; None when no
-        episode runs (the new episode starts at its start room, as the episode runner does)."""
+    def _preempted_at(self, request: messages.SearchRequest) -> tuple[str | None, Point] | None:
+        """Where the robot is (floor, point) when ``request`` (without a start room) preempts a running
+        episode: the point a stopped drive reached, else the stand point of the last reached container;
+        None when no episode runs (the new episode starts at its start room, as the episode runner
+        does). The floor is None in a floor-less house."""
         old = self.request
         if old is None or request.start_room or self.ends.ended(old.episode_id) or self.cancels.cancelled(
                 old.episode_id) is not None:
             return None
         if self.drive is not None:
-            here, _ = self._pose_on(self.drive)
-            self.get_logger().warning(f"episode {old.episode_id} preempted by {request.episode_id}: stopping at "
-                                      f"({here[0]:.2f}, {here[1]:.2f}) during decision {self.drive.goal.decision_index}")
-            return here
+            floor, here = self._stop_point(self.drive)
+            on = "" if floor is None else f" on {floor}"
+            self.get_logger().warning(
+                f"episode {old.episode_id} preempted by {request.episode_id}: stopping at "
+                f"({here[0]:.{STOP_POINT_DIGITS}f}, {here[1]:.{STOP_POINT_DIGITS}f}){on} during decision "
+                f"{self.drive.goal.decision_index}")
+            return floor, here
         graph = self.tracker.graph
         reached = [o.node_reached for _, o in sorted(self.observations.items()) if o.reached]
         if graph is None or not reached or reached[-1] not in graph:
             return None
-        return graph.node(reached[-1]).stand_point
+        return graph.floor_of(reached[-1]), graph.node(reached[-1]).stand_point
 
     def _on_observation(self, msg: String) -> None:
         observation = self.errors.decode(topics.OBSERVATION.name, msg.data, messages.Observation)
@@ -436,13 +447,17 @@ class ExecutorNode(ManagedNode):
         try:
             robot_node = self._robot_node()
             start = graph.node(robot_node).stand_point
-            if goal.decision_index == 0 and self.start_point is not None:
-                start = self.start_point  # a preempting episode starts where the robot stopped
+            stopped = self.start_point if goal.decision_index == 0 else None
+            if stopped is not None:
+                start = stopped[1]  # a preempting episode starts where the robot stopped
         except ValueError as exc:
             self._arrive(goal, reached=False, length_m=0.0, reason=f"robot position unknown: {exc}")
             return
         if self.nav_house is not None:  # a building: the runner's route across floors
-            route = plan_route(self.nav_house, robot_node, goal.node_id)
+            if stopped is not None and stopped[0] is not None:
+                route = plan_route_from(self.nav_house, (stopped[0], start), goal.node_id)
+            else:
+                route = plan_route(self.nav_house, robot_node, goal.node_id)
             ok, reason, points, length_m = route.ok, route.reason, route.points, route.cost_m
         else:
             result = plan_path(self.grid, start, graph.node(goal.node_id).stand_point)
@@ -459,7 +474,9 @@ class ExecutorNode(ManagedNode):
             episode_id=goal.episode_id, decision_index=goal.decision_index, node_id=goal.node_id,
             path_length_m=float(length_m), expected_s=float(length_m) / speed if speed > 0 else 0.0)))
         cumulative = _route_cumulative_m(route) if route is not None else _cumulative_m(points)
-        self.drive = _Drive(goal, points, cumulative, length_m, clock_s(self))
+        floors = (tuple(leg.floor for leg in route.legs for _ in leg.path.points) if route is not None
+                  else (None,) * len(points))
+        self.drive = _Drive(goal, points, cumulative, length_m, clock_s(self), floors)
         self._advance()
 
     def _advance(self) -> None:
@@ -480,15 +497,36 @@ class ExecutorNode(ManagedNode):
         here, yaw = self._pose_on(drive, travelled)
         self.pose_pub.publish(pose_stamped(here, yaw, stamp))
 
-    def _pose_on(self, drive: _Drive, travelled: float | None = None) -> tuple[Point, float]:
-        """Position and heading ``travelled`` metres along the drive's path (default: now)."""
+    def _travelled_m(self, drive: _Drive, travelled: float | None = None) -> float:
+        """Metres(-equivalent) along the drive ``travelled`` (default: now), at most its length."""
         if travelled is None:
             travelled = drive.cumulative_m[-1] if self.config.speed_mps == 0.0 else (
                 (clock_s(self) - drive.started_s) * self.config.speed_mps)
-        travelled = min(float(travelled), float(drive.cumulative_m[-1]))
+        return min(float(travelled), float(drive.cumulative_m[-1]))
+
+    @staticmethod
+    def _segment_of(drive: _Drive, travelled: float) -> int:
+        """Index of the drive's segment (points i, i + 1) holding ``travelled``."""
+        return min(int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1, len(drive.points) - 2)
+
+    def _stop_point(self, drive: _Drive) -> tuple[str | None, Point]:
+        """Floor and point where the drive stops now. A stop during a stairs/lift transition (a segment
+        joining two floors' legs) is at the transition's start: the ride is not taken half."""
+        travelled = self._travelled_m(drive)
+        if len(drive.points) < 2:
+            return drive.floors[-1], drive.points[-1]
+        i = self._segment_of(drive, travelled)
+        if drive.floors[i] != drive.floors[i + 1] and travelled < drive.cumulative_m[-1]:
+            return drive.floors[i], drive.points[i]
+        here, _ = self._pose_on(drive, travelled)
+        return drive.floors[i + 1], here
+
+    def _pose_on(self, drive: _Drive, travelled: float | None = None) -> tuple[Point, float]:
+        """Position and heading ``travelled`` metres along the drive's path (default: now)."""
+        travelled = self._travelled_m(drive, travelled)
         if len(drive.points) < 2:
             return drive.points[-1], 0.0
-        i = min(int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1, len(drive.points) - 2)
+        i = self._segment_of(drive, travelled)
         a, b = drive.points[i], drive.points[i + 1]
         span = drive.cumulative_m[i + 1] - drive.cumulative_m[i]
         share = (travelled - drive.cumulative_m[i]) / span if span > 0 else 1.0
