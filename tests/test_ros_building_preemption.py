@@ -106,3 +106,47 @@ def test_a_preempted_building_drive_continues_from_its_stop_point(group: Process
         assert probe.of(topics.ERRORS, messages.ErrorReport) == []
     finally:
         probe.close()
+
+
+def _reference_stop(route, travelled: float) -> tuple[str, tuple[float, float]]:  # noqa: ANN001
+    """The slow readable twin of ``executor_node.stop_point``: walk the legs and rides in order."""
+    left = travelled
+    gaps = [t.cost_m for t in route.transitions]  # office36's routes take one ride between two legs
+    for k, leg in enumerate(route.legs):
+        points = leg.path.points
+        for a, b in zip(points, points[1:]):
+            step = math.dist(a, b)
+            if left <= step:
+                share = left / step if step > 0 else 1.0
+                return leg.floor, (a[0] + share * (b[0] - a[0]), a[1] + share * (b[1] - a[1]))
+            left -= step
+        if k < len(gaps):
+            if left < gaps[k]:
+                return leg.floor, points[-1]  # on the ride: still at its start
+            left -= gaps[k]
+    return route.legs[-1].floor, route.legs[-1].path.points[-1]
+
+
+def test_a_stop_is_on_a_floor_and_a_stop_during_a_ride_is_at_its_start() -> None:
+    from prophec_sim.nodes.executor_node import drive_of_route, stop_point
+    from prophec_sim.world.building_generator import generate_preset
+    from prophec_sim.world.building_navigation import plan_route
+
+    house = generate_preset("office36", 0)
+    goal_node = "corridor3"  # floor1: a short drive to the lift, the ride, a drive on floor1
+    route = plan_route(house, "corridor1", goal_node)
+    assert route.ok and len(route.transitions) == 1 and all(len(leg.path.points) > 1 for leg in route.legs)
+    goal = messages.LeafGoal(episode_id="e", decision_index=0, node_id=goal_node,
+                             position=house.graph.node(goal_node).stand_point, method=Method.GREEDY_DOMAIN, belief={})
+    drive = drive_of_route(goal, route, 0.0)
+    first_leg = route.legs[0].path.length_m
+    ride = route.transitions[0].cost_m
+    samples = [k * route.cost_m / 40 for k in range(41)] + [first_leg + ride / 2, first_leg + ride - 1e-9]
+    floors = set()
+    for travelled in samples:
+        floor, point = stop_point(drive, travelled)
+        want_floor, want_point = _reference_stop(route, travelled)
+        assert floor == want_floor and math.dist(point, want_point) < 1e-6, (travelled, floor, point, want_point)
+        floors.add(floor)
+    assert stop_point(drive, first_leg + ride / 2) == (route.legs[0].floor, route.legs[0].path.points[-1])
+    assert floors == {route.legs[0].floor, route.legs[-1].floor}

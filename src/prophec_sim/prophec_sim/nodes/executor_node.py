@@ -473,10 +473,8 @@ class ExecutorNode(ManagedNode):
         self.ack_pub.publish(string_msg(messages.GoalAck(
             episode_id=goal.episode_id, decision_index=goal.decision_index, node_id=goal.node_id,
             path_length_m=float(length_m), expected_s=float(length_m) / speed if speed > 0 else 0.0)))
-        cumulative = _route_cumulative_m(route) if route is not None else _cumulative_m(points)
-        floors = (tuple(leg.floor for leg in route.legs for _ in leg.path.points) if route is not None
-                  else (None,) * len(points))
-        self.drive = _Drive(goal, points, cumulative, length_m, clock_s(self), floors)
+        self.drive = (drive_of_route(goal, route, clock_s(self)) if route is not None
+                      else _Drive(goal, points, _cumulative_m(points), length_m, clock_s(self), (None,) * len(points)))
         self._advance()
 
     def _advance(self) -> None:
@@ -504,33 +502,13 @@ class ExecutorNode(ManagedNode):
                 (clock_s(self) - drive.started_s) * self.config.speed_mps)
         return min(float(travelled), float(drive.cumulative_m[-1]))
 
-    @staticmethod
-    def _segment_of(drive: _Drive, travelled: float) -> int:
-        """Index of the drive's segment (points i, i + 1) holding ``travelled``."""
-        return min(int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1, len(drive.points) - 2)
-
     def _stop_point(self, drive: _Drive) -> tuple[str | None, Point]:
-        """Floor and point where the drive stops now. A stop during a stairs/lift transition (a segment
-        joining two floors' legs) is at the transition's start: the ride is not taken half."""
-        travelled = self._travelled_m(drive)
-        if len(drive.points) < 2:
-            return drive.floors[-1], drive.points[-1]
-        i = self._segment_of(drive, travelled)
-        if drive.floors[i] != drive.floors[i + 1] and travelled < drive.cumulative_m[-1]:
-            return drive.floors[i], drive.points[i]
-        here, _ = self._pose_on(drive, travelled)
-        return drive.floors[i + 1], here
+        """Floor and point where the drive stops now (``stop_point``)."""
+        return stop_point(drive, self._travelled_m(drive))
 
     def _pose_on(self, drive: _Drive, travelled: float | None = None) -> tuple[Point, float]:
         """Position and heading ``travelled`` metres along the drive's path (default: now)."""
-        travelled = self._travelled_m(drive, travelled)
-        if len(drive.points) < 2:
-            return drive.points[-1], 0.0
-        i = self._segment_of(drive, travelled)
-        a, b = drive.points[i], drive.points[i + 1]
-        span = drive.cumulative_m[i + 1] - drive.cumulative_m[i]
-        share = (travelled - drive.cumulative_m[i]) / span if span > 0 else 1.0
-        return (a[0] + share * (b[0] - a[0]), a[1] + share * (b[1] - a[1])), yaw_between(a, b)
+        return pose_along(drive, self._travelled_m(drive, travelled))
 
     def _arrive(self, goal: messages.LeafGoal, reached: bool, length_m: float, reason: str) -> None:
         arrival = messages.Arrival(
@@ -551,6 +529,34 @@ class ExecutorNode(ManagedNode):
     def _publish_arrival(self, arrival: messages.Arrival) -> None:
         self.sent[arrival.decision_index] = (arrival, clock_s(self))
         self.arrival_pub.publish(string_msg(arrival))
+
+
+def _segment_of(drive: _Drive, travelled: float) -> int:
+    """Index of the drive's segment (points i, i + 1) holding ``travelled``."""
+    return min(int(np.searchsorted(drive.cumulative_m, travelled, side="right")) - 1, len(drive.points) - 2)
+
+
+def pose_along(drive: _Drive, travelled: float) -> tuple[Point, float]:
+    """Position and heading ``travelled`` metres(-equivalent) along the drive's path."""
+    if len(drive.points) < 2:
+        return drive.points[-1], 0.0
+    i = _segment_of(drive, travelled)
+    a, b = drive.points[i], drive.points[i + 1]
+    span = drive.cumulative_m[i + 1] - drive.cumulative_m[i]
+    share = (travelled - drive.cumulative_m[i]) / span if span > 0 else 1.0
+    return (a[0] + share * (b[0] - a[0]), a[1] + share * (b[1] - a[1])), yaw_between(a, b)
+
+
+def stop_point(drive: _Drive, travelled: float) -> tuple[str | None, Point]:
+    """Floor and point of a drive stopped ``travelled`` metres(-equivalent) along. A stop during a
+    stairs/lift transition (the segment joining two floors' legs) is at the transition's start: the
+    ride is not taken half, and a plan-view point between two floors is on neither."""
+    if len(drive.points) < 2:
+        return drive.floors[-1], drive.points[-1]
+    i = _segment_of(drive, travelled)
+    if drive.floors[i] != drive.floors[i + 1] and travelled < drive.cumulative_m[-1]:
+        return drive.floors[i], drive.points[i]
+    return drive.floors[i + 1], pose_along(drive, travelled)[0]
 
 
 def _cumulative_m(points: tuple[Point, ...]) -> np.ndarray:
@@ -585,6 +591,12 @@ def _route_cumulative_m(route: Route) -> np.ndarray:
         parts.append(total + along)
         total += float(along[-1])
     return np.concatenate(parts) if parts else np.zeros(1)
+
+
+def drive_of_route(goal: messages.LeafGoal, route: Route, started_s: float) -> _Drive:
+    """The drive along a building route: its points, their floors, the metres(-equivalent) to each."""
+    floors = tuple(leg.floor for leg in route.legs for _ in leg.path.points)
+    return _Drive(goal, route.points, _route_cumulative_m(route), route.cost_m, started_s, floors)
 
 
 def main() -> None:
