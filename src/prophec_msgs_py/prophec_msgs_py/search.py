@@ -70,8 +70,29 @@ PARAMETER_MAXIMA: dict[str, int] = {
     "hallucinations": 1_000,
     "max_rooms": 1_000,
     "max_furniture_per_room": 1_000,
+    "unseen_floor_rooms": 1_000,
     "max_decisions": 10_000,
 }
+
+
+class FloorHallucination(str, Enum):
+    """How a multi-floor building is completed (``hallucination.floor_layout``; floor-less graphs
+    are completed the same way under every setting).
+
+    ``off``: as one house, the whole-building ``room_count`` path (no floor tables, no unseen floors);
+    ``unseen_floors``: the known floors as one house (the whole-building ``room_count``, up to
+    ``max_rooms`` extra rooms in all) plus imagined unseen floors; ``all``: every known floor drawn
+    from its own ``floor_room_count`` (up to ``max_rooms`` extra rooms each) plus unseen floors.
+    """
+
+    OFF = "off"
+    UNSEEN_FLOORS = "unseen_floors"
+    ALL = "all"
+
+
+#: ``PlannerConfig.floor_hallucination`` when not given (tuning-seed comparison:
+#: ``docs/evaluation/building_hallucination_tuning.md``).
+FLOOR_HALLUCINATION_DEFAULT = FloorHallucination.ALL
 
 
 class ConfigError(ValueError):
@@ -99,6 +120,11 @@ class PlannerConfig:
         seed: master seed; each decision derives its own streams from it.
         leaf_rule: which unexplored containers are actions (``LeafRule``): ``paper`` (default, the
             paper's: furniture and rooms without known furniture) or ``containers`` (every one).
+        floor_hallucination: how a multi-floor building is completed (``FloorHallucination``); None
+            (or absent on the wire: payloads from before it existed) becomes ``FLOOR_HALLUCINATION_DEFAULT``,
+            chosen on the buildings set's tuning seeds (``docs/evaluation/building_hallucination_tuning.md``).
+        unseen_floor_rooms: imagined rooms per unseen floor, at most, entry room included (rooms);
+            None (or absent on the wire): ``max_rooms``.
 
     Every instance is valid: the checks run in ``__post_init__`` (and so in ``dataclasses.replace``),
     so code downstream of where a config enters never re-validates one.
@@ -115,6 +141,8 @@ class PlannerConfig:
     max_decisions: int = 200
     seed: int = 0
     leaf_rule: LeafRule = LeafRule.PAPER
+    floor_hallucination: FloorHallucination | None = None
+    unseen_floor_rooms: int | None = None
 
     def __post_init__(self) -> None:
         positive_ints = ("horizon", "trajectories", "hallucinations", "max_rooms", "max_decisions")
@@ -124,8 +152,11 @@ class PlannerConfig:
                 raise ConfigError(f"{name}: {value!r} must be a whole number >= 1")
         if not isinstance(self.max_furniture_per_room, int) or self.max_furniture_per_room < 0:
             raise ConfigError(f"max_furniture_per_room: {self.max_furniture_per_room!r} must be a whole number >= 0")
+        rooms = self.unseen_floor_rooms
+        if rooms is not None and (not isinstance(rooms, int) or isinstance(rooms, bool) or rooms < 1):
+            raise ConfigError(f"unseen_floor_rooms: {rooms!r} must be a whole number >= 1 (or null: max_rooms)")
         for name, maximum in PARAMETER_MAXIMA.items():
-            if getattr(self, name) > maximum:
+            if (getattr(self, name) or 0) > maximum:
                 raise ConfigError(f"{name}: {getattr(self, name)!r} is above the maximum {maximum}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or not 0 <= self.seed < 2**63:
             raise ConfigError(f"seed: {self.seed!r} must be a whole number in [0, 2^63)")
@@ -139,6 +170,17 @@ class PlannerConfig:
             object.__setattr__(self, "leaf_rule", LeafRule(self.leaf_rule))
         except ValueError:
             raise ConfigError(f"leaf_rule: {self.leaf_rule!r} is not one of {[r.value for r in LeafRule]}") from None
+        setting = FLOOR_HALLUCINATION_DEFAULT if self.floor_hallucination is None else self.floor_hallucination
+        try:
+            object.__setattr__(self, "floor_hallucination", FloorHallucination(setting))
+        except ValueError:
+            raise ConfigError(f"floor_hallucination: {self.floor_hallucination!r} is not one of "
+                              f"{[f.value for f in FloorHallucination]}") from None
+
+    @property
+    def unseen_floor_cap(self) -> int:
+        """Imagined rooms per unseen floor, at most (rooms): ``unseen_floor_rooms``, else ``max_rooms``."""
+        return self.max_rooms if self.unseen_floor_rooms is None else self.unseen_floor_rooms
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

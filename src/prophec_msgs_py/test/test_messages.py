@@ -48,7 +48,7 @@ from prophec_msgs_py.messages import (
     to_wire,
 )
 from prophec_msgs_py.scene_graph import Edge, LeafRule, Node, NodeClass, Relation, SceneGraph
-from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import FLOOR_HALLUCINATION_DEFAULT, EpisodeState, FloorHallucination, Method, PlannerConfig, Scenario
 
 GOLDEN_DIR = Path(__file__).parent / "golden"
 
@@ -109,6 +109,7 @@ GOLDEN: dict[str, Message] = {
         planner=PlannerConfig(  # every field explicit: the golden file must not follow default changes
             horizon=3, trajectories=50, hallucinations=3, eta_per_m=0.05, temperature=0.5, similarity_scale=10.0,
             max_rooms=6, max_furniture_per_room=6, max_decisions=200, seed=42, leaf_rule=LeafRule.PAPER,
+            floor_hallucination=FloorHallucination.ALL, unseen_floor_rooms=None,
         ),
     ),
     "leaf_goal": LeafGoal(
@@ -753,8 +754,24 @@ def test_planner_config_errors_name_the_planner_field() -> None:
     wire["planner"]["leaf_rule"] = "rooms"
     rejects(text_of(wire), "search_request.planner.leaf_rule", "'rooms' is not one of paper, containers")
     wire = json.loads(golden_text("search_request"))
+    wire["planner"]["floor_hallucination"] = "some"
+    rejects(text_of(wire), "search_request.planner.floor_hallucination", "'some' is not one of off, unseen_floors, all")
+    wire = json.loads(golden_text("search_request"))
+    wire["planner"]["unseen_floor_rooms"] = 0
+    rejects(text_of(wire), "search_request.planner.unseen_floor_rooms", "must be a whole number >= 1")
+    wire = json.loads(golden_text("search_request"))
     wire["method"] = "prophec_lg"
     rejects(text_of(wire), "search_request.method", "'prophec_lg' is not one of random, greedy_domain")
+
+
+def test_search_request_without_the_floor_fields_decodes_with_their_defaults() -> None:
+    """Payloads written before ``floor_hallucination`` / ``unseen_floor_rooms`` existed still decode."""
+    wire = json.loads(golden_text("search_request"))
+    del wire["planner"]["floor_hallucination"], wire["planner"]["unseen_floor_rooms"]
+    request = decode(text_of(wire))
+    assert isinstance(request, SearchRequest)
+    assert request.planner.floor_hallucination is FLOOR_HALLUCINATION_DEFAULT
+    assert request.planner.unseen_floor_rooms is None and request.planner.unseen_floor_cap == request.planner.max_rooms
 
 
 def test_semantic_checks_of_leaf_goal_observation_and_status() -> None:

@@ -30,7 +30,12 @@ known floor, else any frontier or hallucinated room of that floor (the stairs ma
 The entry joins its portal by a lift ride, or by one flight of stairs per floor (a chain of entries),
 so its offset includes ``STAIRS_COST_M`` / ``LIFT_COST_M`` exactly as ``SceneGraph.distance`` counts
 them on ``to_scene_graph``'s graph; then min(count - 1, ``max_rooms`` - 1) more rooms hang off the
-entry's floor. Floor-less graphs take the whole-house path unchanged (same draws, same completions).
+entry's floor (``PlannerConfig.unseen_floor_rooms`` caps that floor's rooms instead when set).
+``PlannerConfig.floor_hallucination`` chooses: ``all`` (the above), ``unseen_floors`` (the known
+floors drawn as one house, the whole-house ``room_count`` path below ``max_rooms`` in all, each room
+on its parent's floor; then the unseen floors as above) or ``off`` (no ``FloorLayout``: the building
+is completed as one house). Floor-less graphs take the whole-house path unchanged under every setting
+(same draws, same completions).
 
 Positions are sampled near the node a hallucinated node hangs off, with distances measured on the
 data set (houses 0-199, 0.02 m per pixel): furniture lies uniformly in a disc around its room's
@@ -49,7 +54,7 @@ import numpy as np
 
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import TRANSITION_RELATIONS, Edge, Node, NodeClass, Relation, SceneGraph, edge_weight_m
-from prophec_msgs_py.search import PlannerConfig
+from prophec_msgs_py.search import FloorHallucination, PlannerConfig
 from prophec_msgs_py.tuned import tuned_parameters
 
 LOG = logging.getLogger(__name__)
@@ -102,12 +107,13 @@ class FloorLayout:
     floor_ids: Mapping[int, str]
 
 
-def floor_layout(graph: SceneGraph, frontier: Sequence[str], link_model: LinkModel) -> FloorLayout | None:
-    """The ``FloorLayout`` of ``graph``, or None (the whole-house path) when there is no frontier room
-    (nothing to hang a completion off), the graph has no floors, the link model has no floor tables,
-    or a floor label or a room's floor is not known to them."""
+def floor_layout(graph: SceneGraph, frontier: Sequence[str], link_model: LinkModel,
+                 setting: FloorHallucination = FloorHallucination.ALL) -> FloorLayout | None:
+    """The ``FloorLayout`` of ``graph``, or None (the whole-house path) when ``setting`` is ``off``,
+    there is no frontier room (nothing to hang a completion off), the graph has no floors, the link
+    model has no floor tables, or a floor label or a room's floor is not known to them."""
     labels = link_model.floor_labels
-    if labels is None or not frontier:
+    if FloorHallucination(setting) is FloorHallucination.OFF or labels is None or not frontier:
         return None
     floors = graph.of_class(NodeClass.FLOOR)
     if not floors:
@@ -379,7 +385,7 @@ def hallucinate(
             raise HallucinationError(f"{k} frontier rows but a floor layout of {len(floors.frontier_level)} rooms")
         slot_level = list(floors.frontier_level)
         slot_relation = [_ADJACENT] * k
-        _floor_slots(tables, floors, frontier_positions.tolist(), config.max_rooms, rng, slot_parent, slot_row,
+        _floor_slots(tables, floors, frontier_positions.tolist(), known_rooms, config, rng, slot_parent, slot_row,
                      slot_offset, slot_anchor, slot_level, slot_relation, extra_positions)
     elif k:
         distribution = tables.extra_room_distribution(known_rooms, config.max_rooms)
@@ -477,8 +483,8 @@ def shared_offsets(slot_parent: Sequence[int], offsets: np.ndarray, k: int) -> n
 
 
 def _floor_slots(
-    tables: HallucinationTables, floors: FloorLayout, all_positions: list[list[float]], max_rooms: int,
-    rng: np.random.Generator, slot_parent: list[int], slot_row: list[int], slot_offset: list[float],
+    tables: HallucinationTables, floors: FloorLayout, all_positions: list[list[float]], known_rooms: int,
+    config: PlannerConfig, rng: np.random.Generator, slot_parent: list[int], slot_row: list[int], slot_offset: list[float],
     slot_anchor: list[int], slot_level: list[int], slot_relation: list[int],
     extra_positions: list[tuple[float, float]],
 ) -> None:
@@ -497,14 +503,16 @@ def _floor_slots(
         extra_positions.append(position)
         return len(slot_row) - 1
 
-    def grow(members: list[int], extra: int, level: int) -> None:
+    def grow(members: list[int], extra: int, level: int | None) -> None:
+        """``extra`` rooms, each off a uniformly chosen member; on ``level`` (None: its parent's)."""
         for parent_u, type_u, angle_u in rng.random((extra, 3)).tolist():
             parent = members[min(int(parent_u * len(members)), len(members) - 1)]
             angle = 2.0 * math.pi * angle_u
             px, py = all_positions[parent]
             position = (px + room_offset_m * math.cos(angle), py + room_offset_m * math.sin(angle))
             row = bisect_right(adjacency[slot_row[parent]], type_u)
-            members.append(add(parent, row, level, _ADJACENT, position, room_offset_m))
+            on = slot_level[parent] if level is None else level
+            members.append(add(parent, row, on, _ADJACENT, position, room_offset_m))
 
     def draw(distribution: tuple[list[int], list[float]] | None) -> int:
         if distribution is None:
@@ -512,11 +520,16 @@ def _floor_slots(
         values, cdf = distribution
         return values[bisect_right(cdf, rng.random())]
 
+    max_rooms = config.max_rooms
     known_levels = sorted(floors.known_rooms)
-    for level in known_levels:
-        members = [s for s in range(len(slot_row)) if slot_level[s] == level]
-        if members:
-            grow(members, draw(floor_extra_rooms(tables, level, floors.known_rooms[level], max_rooms)), level)
+    if config.floor_hallucination is FloorHallucination.UNSEEN_FLOORS:
+        # The known floors as one house (the whole-house path's draw), each room on its parent's floor.
+        grow(list(range(len(slot_row))), draw(tables.extra_room_distribution(known_rooms, max_rooms)), None)
+    else:
+        for level in known_levels:
+            members = [s for s in range(len(slot_row)) if slot_level[s] == level]
+            if members:
+                grow(members, draw(floor_extra_rooms(tables, level, floors.known_rooms[level], max_rooms)), level)
     total = draw(building_floor_count(tables, known_levels[-1] + 1)) if known_levels else 0
     unseen = [level for level in range(total) if level not in floors.known_rooms]
     portals: dict[int, tuple[int, int] | None] = {}
@@ -548,7 +561,7 @@ def _floor_slots(
         px, py = all_positions[parent]
         entry = add(parent, slot_row[portal_slot], level, relation, (px, py), tables.relation_m[relation])
         entries[level] = entry
-        grow([entry], draw(floor_extra_rooms(tables, level, 1, max_rooms - 1)), level)
+        grow([entry], draw(floor_extra_rooms(tables, level, 1, config.unseen_floor_cap - 1)), level)
 
 
 _EMPTY_INT = np.zeros(0, dtype=int)

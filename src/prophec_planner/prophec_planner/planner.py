@@ -134,7 +134,8 @@ class CompletionBuilder:
         frontier_idx = np.array([i for i, c in enumerate(candidates) if is_frontier_room(graph, c)], dtype=int)
         frontier_rows = np.array([self.tables.row(graph.nodes[candidates[i]].label) for i in frontier_idx], dtype=int)
         frontier_positions = metric.positions[known[frontier_idx]]
-        floors = floor_layout(graph, [candidates[i] for i in frontier_idx], self.tables.link_model)
+        floors = floor_layout(graph, [candidates[i] for i in frontier_idx], self.tables.link_model,
+                              config.floor_hallucination)
         vocabulary: VocabularyLogits | FloorVocabulary | None = None
         if frontier_idx.size:
             root = graph.root

@@ -128,7 +128,7 @@ class ReferencePlanner:
         frontier_positions = [graph.nodes[c].position for c in frontier]
         known_rooms = sum(1 for node in graph if node.node_class is NodeClass.ROOM)
         sequence = decision_seed_sequence(config, state)
-        floors = floor_layout(graph, frontier, self.tables.link_model)  # None: a floor-less house
+        floors = floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination)  # None: one house
         draws = draw_completions(
             self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence, floors
         )

@@ -12,7 +12,7 @@ from prophec_msgs_py.building_tables import home_link_model, office_link_model
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.house import House
 from prophec_msgs_py.scene_graph import LIFT_COST_M, STAIRS_COST_M, NodeClass, Relation
-from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import FloorHallucination, Method, PlannerConfig, Scenario
 from prophec_planner.decision import SearchState
 from prophec_planner.hallucination import (
     RELATION_CODES,
@@ -77,6 +77,68 @@ def test_no_layout_without_floors_or_floor_tables() -> None:
     assert floor_layout(office, [], office_link_model()) is None
     layout = floor_layout(office, frontier, office_link_model())
     assert layout is not None and set(layout.known_rooms) == {0} and set(layout.frontier_level) == {0}
+    assert floor_layout(office, frontier, office_link_model(), FloorHallucination.UNSEEN_FLOORS) == layout
+    assert floor_layout(office, frontier, office_link_model(), FloorHallucination.OFF) is None
+
+
+def _known_and_unseen(c: object, known_levels: set[int]) -> tuple[list[int], dict[int, int]]:
+    """Hallucinated slots on known floors, and rooms per unseen floor, of completion ``c``."""
+    levels = c.slot_level  # type: ignore[attr-defined]
+    k = int(np.count_nonzero(c.slot_parent < 0))  # type: ignore[attr-defined]
+    on_known = [s for s in range(k, levels.size) if int(levels[s]) in known_levels]
+    unseen: dict[int, int] = {}
+    for s in range(k, levels.size):
+        if int(levels[s]) not in known_levels:
+            unseen[int(levels[s])] = unseen.get(int(levels[s]), 0) + 1
+    return on_known, unseen
+
+
+def test_unseen_floors_setting_draws_the_known_floors_as_one_house() -> None:
+    """``unseen_floors``: the known floors get the whole-house room count (a home: at most max_rooms
+    rooms in all, each extra room on its parent's floor) and unseen floors as ``all`` draws them;
+    ``all`` gives known floors more rooms (per-floor counts); ``unseen_floor_rooms`` caps an unseen
+    floor's rooms."""
+    model = home_link_model()
+    tables = HallucinationTables(model)
+    rows = np.array([tables.row("hallway"), tables.row("kitchen")])
+    positions = np.array([[1.0, 2.0], [5.0, 2.0]])
+    layout = FloorLayout((0, 0), (-1, -1), {0: 3}, {0: "floor0"})
+    known_totals = {setting: 0 for setting in (FloorHallucination.UNSEEN_FLOORS, FloorHallucination.ALL)}
+    unseen_seen = False
+    for setting in known_totals:
+        for max_rooms, cap in ((4, None), (8, None), (8, 2)):
+            config = PlannerConfig(max_rooms=max_rooms, floor_hallucination=setting, unseen_floor_rooms=cap)
+            for seed in range(40):
+                c = hallucinate(tables, rows, positions, 3, config, np.random.default_rng(seed), layout)
+                on_known, unseen = _known_and_unseen(c, {0})
+                for s in on_known:
+                    assert c.slot_level[s] == c.slot_level[c.slot_parent[s]]
+                if setting is FloorHallucination.UNSEEN_FLOORS:
+                    assert 3 + len(on_known) <= max_rooms
+                known_totals[setting] += len(on_known)
+                unseen_seen |= bool(unseen)
+                assert all(n <= (cap or max_rooms) for n in unseen.values())
+    assert unseen_seen
+    assert known_totals[FloorHallucination.UNSEEN_FLOORS] < known_totals[FloorHallucination.ALL]
+
+
+def test_unseen_floors_setting_keeps_the_whole_house_draw_on_known_floors() -> None:
+    """``unseen_floors`` puts on the known floors exactly the rooms the whole-house path draws (same
+    stream, same draws first), so only the unseen floors come on top."""
+    model = home_link_model()
+    tables = HallucinationTables(model)
+    rows = np.array([tables.row("hallway"), tables.row("kitchen")])
+    positions = np.array([[1.0, 2.0], [5.0, 2.0]])
+    layout = FloorLayout((0, 0), (-1, -1), {0: 2}, {0: "floor0"})
+    config = PlannerConfig(floor_hallucination=FloorHallucination.UNSEEN_FLOORS)
+    for seed in range(30):
+        plain = hallucinate(tables, rows, positions, 2, config, np.random.default_rng(seed))
+        floored = hallucinate(tables, rows, positions, 2, config, np.random.default_rng(seed), layout)
+        on_known, _ = _known_and_unseen(floored, {0})
+        extra = plain.extra_rooms
+        assert len(on_known) == extra
+        assert floored.slot_parent[: 2 + extra].tolist() == plain.slot_parent.tolist()
+        assert floored.slot_row[: 2 + extra].tolist() == plain.slot_row.tolist()
 
 
 def test_unseen_floors_hang_off_the_stairs_with_their_cost() -> None:
@@ -171,6 +233,65 @@ def test_fast_planner_equals_reference_on_buildings(preset: str, scenario: Scena
     assert_same(fast, slow)
     if scenario is Scenario.PARTIALLY_OBSERVED:
         assert any(c.belief.size > len(fast.candidates) for c in fast.completions), "nothing hallucinated"
+
+
+@pytest.mark.parametrize(("preset", "scenario", "steps"), [c for c in CASES if c[1] is Scenario.PARTIALLY_OBSERVED])
+@pytest.mark.parametrize("setting", [FloorHallucination.OFF, FloorHallucination.UNSEEN_FLOORS])
+def test_fast_planner_equals_reference_per_setting(preset: str, scenario: Scenario, steps: int,
+                                                    setting: FloorHallucination) -> None:
+    """The readable twin follows every ``floor_hallucination`` setting (``all``: the test above)."""
+    house = generate_preset(preset, steps)
+    model = link_model_for(house)
+    assert model is not None
+    target = "stapler" if preset == "office36" else "book"
+    world = _world(house, scenario, steps, steps, target)
+    if world.found:
+        pytest.skip("found before the decision under test")
+    config = PlannerConfig(hallucinations=3, trajectories=12, seed=steps, max_rooms=4, max_furniture_per_room=4,
+                           floor_hallucination=setting, unseen_floor_rooms=2)
+    prior = make_prior(PriorKind.DOMAIN, model, config.similarity_scale)
+    fast = ProphecPlanner(Method.PROPHEC_DOMAIN, config, prior, model).plan(_state(world, target, steps))
+    slow = ReferencePlanner(Method.PROPHEC_DOMAIN, config, prior, model).plan(_state(world, target, steps))
+    assert_same(fast, slow)
+
+
+def test_off_completes_a_building_as_without_floor_tables() -> None:
+    """``off``: a building plans exactly as with a link model without floor tables (the whole-building
+    ``room_count`` path of commit 31acee4)."""
+    from prophec_planner.factory import make_planner
+
+    house = generate_preset("home", 2)
+    world = _world(house, Scenario.PARTIALLY_OBSERVED, 2, 2, "book")
+    floored = home_link_model()
+    plain = dataclasses.replace(floored, floor_labels=None, floor_count=None, floor_room_count=None)
+    off = PlannerConfig(seed=3, floor_hallucination=FloorHallucination.OFF)
+    differs = False
+    for method in (Method.PROPHEC_DOMAIN, Method.PROPHEC_PLUS_DOMAIN):
+        state = _state(world, "book", 2)
+        a = make_planner(method, off, floored).decide(state)
+        b = make_planner(method, off, plain).decide(state)
+        assert (a.leaf, a.first_actions, a.best_values, a.belief) == (b.leaf, b.first_actions, b.best_values, b.belief)
+        c = make_planner(method, PlannerConfig(seed=3), floored).decide(state)
+        differs |= (c.best_values, c.belief) != (a.best_values, a.belief)
+    assert differs, "the default setting planned as off: the test shows nothing"
+
+
+@pytest.mark.parametrize("setting", list(FloorHallucination))
+@pytest.mark.parametrize("house_seed", [0, 5])
+def test_floorless_houses_ignore_the_floor_setting(house_seed: int, setting: FloorHallucination) -> None:
+    """A floor-less house plans bit for bit the same under every ``floor_hallucination`` setting."""
+    from prophec_planner.factory import make_planner
+
+    house = generate_house(house_seed)
+    world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop")
+    model = dataclasses.replace(home_link_model(), source=default_link_model().source)
+    base = PlannerConfig(seed=house_seed)
+    other = dataclasses.replace(base, floor_hallucination=setting, unseen_floor_rooms=2)
+    for method in (Method.PROPHEC_DOMAIN, Method.PROPHEC_PLUS_DOMAIN):
+        state = SearchState(world.observed, world.robot_node, "laptop", frozenset(world.checked), 0)
+        a = make_planner(method, base, model).decide(state)
+        b = make_planner(method, other, model).decide(state)
+        assert (a.leaf, a.first_actions, a.best_values, a.belief) == (b.leaf, b.first_actions, b.best_values, b.belief)
 
 
 @pytest.mark.parametrize("house_seed", [0, 5, 11])
