@@ -2,9 +2,10 @@
 
 * **Buildings.** Problem ``i`` of preset P (``world.building_generator.PRESETS``: ``home``,
   ``office36``, ``office100``, ``office200``) runs on its own building, generated from seed
-  ``BUILDING_TEST_SEED_BASE + i``. The office tables' measured room statistics (the office link
-  model) come from seeds 0..199 (``building_benchmark --measure 200``), so the set starts at seed
-  1000: nothing it reports on was measured or tuned on.
+  ``HouseSource.building_seed_base + i``, by default ``BUILDING_TEST_SEED_BASE`` = 1000. The office
+  tables' measured room statistics (the office link model) come from seeds 0..199 (``building_benchmark
+  --measure 200``), so the test set starts at seed 1000: nothing it reports on was measured or tuned
+  on. ``--building-seed-base 0`` runs the same set on the tuning seeds (to choose planner settings).
 * **Draw.** Problem ``i`` of P draws from its own stream ``SeedSequence([seed, BUILDING_STREAM,
   crc32(P), i])`` (independent of the other presets and of how many problems are asked for): a
   start room uniformly among the *ground floor's* rooms (where a robot enters a building), then a
@@ -27,7 +28,7 @@ from prophec_msgs_py.house import House
 
 from prophec_sim.evaluation.problems import (
     BUILDING_PREFIX,
-    BUILDING_TEST_SEED_BASE,
+    BUILDING_TEST_SEED_BASE,  # noqa: F401  (re-exported: the CLI and tests read it here)
     MAX_PROBLEM_DRAWS,
     EvaluationError,
     HouseSource,
@@ -109,7 +110,7 @@ def sample_building_problems(source: HouseSource, seed: int) -> list[ProblemSpec
             draw_stream, seed_stream = np.random.SeedSequence(key).spawn(2)
             rng = np.random.default_rng(draw_stream)
             planner_seed = int(seed_stream.generate_state(1, np.uint64)[0] >> np.uint64(1))  # < 2^63
-            ref = building_ref(preset, BUILDING_TEST_SEED_BASE + index)
+            ref = building_ref(preset, source.building_seed_base + index)
             house = source.load(ref)
             for _ in range(MAX_PROBLEM_DRAWS):
                 drawn = _draw(house, rng)

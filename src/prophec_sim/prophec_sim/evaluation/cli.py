@@ -14,7 +14,7 @@ from typing import Any
 
 from prophec_msgs_py.dataset import Split
 from prophec_msgs_py.scene_graph import LeafRule
-from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import FloorHallucination, Method, PlannerConfig, Scenario
 
 from prophec_sim.evaluation.bounds import (
     DEFAULT_MAX_LEAVES,
@@ -75,6 +75,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--buildings", default=default_buildings,
         help=f"--set buildings: problems per scenario of each building preset (default {default_buildings})",
+    )
+    parser.add_argument(
+        "--building-seed-base", type=int, default=BUILDING_TEST_SEED_BASE,
+        help=f"--set buildings: first generator seed (default {BUILDING_TEST_SEED_BASE}: the test set; 0: the "
+        "tuning seeds 0..199 the building tables were measured on, for choosing settings)",
+    )
+    parser.add_argument(
+        "--floor-hallucination", choices=[f.value for f in FloorHallucination],
+        default=PlannerConfig().floor_hallucination.value,
+        help="how the planners complete a multi-floor building (PlannerConfig.floor_hallucination; default "
+        f"{PlannerConfig().floor_hallucination.value}); floor-less houses are unaffected",
+    )
+    parser.add_argument(
+        "--unseen-floor-rooms", type=int, default=None, metavar="ROOMS",
+        help="imagined rooms per unseen floor, at most (PlannerConfig.unseen_floor_rooms; default: max_rooms)",
     )
     parser.add_argument(
         "--out", type=Path, default=None,
@@ -138,6 +153,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise EvaluationError("--set buildings: the buildings are generated; --dataset and --household-tables do not apply")
         if buildings_set and args.via_ros:
             raise EvaluationError("--set buildings: --via-ros is not available (the nodes serving buildings are separate work)")
+        if not buildings_set and args.building_seed_base != BUILDING_TEST_SEED_BASE:
+            raise EvaluationError("--building-seed-base applies to --set buildings only")
         buildings = parse_buildings(args.buildings) if buildings_set else ()
         options = EvaluationOptions(
             out_dir=args.out,
@@ -145,13 +162,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             floor_problems=args.floor_problems,
             methods=tuple(args.methods),
             scenarios=tuple(args.scenarios),
-            source=HouseSource(args.dataset, args.house_pool, args.split, args.household_tables, buildings),
+            source=HouseSource(args.dataset, args.house_pool, args.split, args.household_tables, buildings,
+                               args.building_seed_base),
             seed=args.seed,
             workers=args.workers,
             resume=args.resume,
             bound_max_leaves=args.bound_max_leaves,
             bootstrap_resamples=args.bootstrap_resamples,
-            config=replace(PlannerConfig(), max_decisions=args.max_decisions, leaf_rule=LeafRule(args.leaf_rule)),
+            config=replace(PlannerConfig(), max_decisions=args.max_decisions, leaf_rule=LeafRule(args.leaf_rule),
+                           floor_hallucination=FloorHallucination(args.floor_hallucination),
+                           unseen_floor_rooms=args.unseen_floor_rooms),
             progress=not args.no_progress,
             log_level=level,
         ).validate()

@@ -74,11 +74,11 @@ from prophec_sim.evaluation.building_summary import (
 from prophec_sim.evaluation.figures import plot_figures
 from prophec_sim.evaluation.paired import paired_differences
 from prophec_sim.evaluation.problems import (
-    BUILDING_TEST_SEED_BASE,
     EvaluationError,
     HouseSource,
     ProblemSpec,
     TargetPlacement,
+    building_seeds_label,
     sample_problems,
 )
 from prophec_sim.evaluation.results import (
@@ -438,7 +438,7 @@ def _report_buildings(
     for group in groups:
         subset = [r for r in rows if preset_of(str(r["house_ref"])) == group.group]
         (out / group.group).mkdir(exist_ok=True)
-        label = f"{group.group}: buildings set, generator seeds from {BUILDING_TEST_SEED_BASE}"  # fits the title
+        label = f"{group.group}: buildings set, {building_seeds_label(options.source.building_seed_base)}"  # fits the title
         files += plot_figures(subset, methods, out / group.group, label)
     summaries = [c.summary for g in groups for c in g.cells]
     return EvaluationReport(rows, summaries, [], ran, skipped, errors, wall_s, files, groups)

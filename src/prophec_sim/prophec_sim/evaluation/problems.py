@@ -89,20 +89,32 @@ def check_building_counts(counts: Sequence[tuple[str, int]]) -> tuple[tuple[str,
     return tuple(out)
 
 
-def building_refs(counts: Sequence[tuple[str, int]]) -> tuple[str, ...]:
-    return tuple(building_ref(p, BUILDING_TEST_SEED_BASE + i) for p, n in counts for i in range(n))
+#: Generator seeds the building tables were measured on (0..199): the buildings set's tuning seeds.
+BUILDING_TUNING_SEEDS = 200
 
 
-def buildings_label(counts: Sequence[tuple[str, int]]) -> str:
+def building_refs(counts: Sequence[tuple[str, int]], seed_base: int = BUILDING_TEST_SEED_BASE) -> tuple[str, ...]:
+    return tuple(building_ref(p, seed_base + i) for p, n in counts for i in range(n))
+
+
+def building_seeds_label(seed_base: int) -> str:
+    """Which seeds a buildings run used: the test set (from 1000) or tuning seeds (what the tables were measured on)."""
+    if seed_base >= BUILDING_TEST_SEED_BASE:
+        return f"generator seeds from {seed_base}"
+    return f"TUNING generator seeds from {seed_base} (not the test set)"
+
+
+def buildings_label(counts: Sequence[tuple[str, int]], seed_base: int = BUILDING_TEST_SEED_BASE) -> str:
     sizes = ", ".join(f"{n} {p}" for p, n in counts)
-    return (f"generated buildings ({sizes}), generator seeds from {BUILDING_TEST_SEED_BASE} "
-            "(disjoint from the tables' seeds 0..199)")
+    if seed_base >= BUILDING_TEST_SEED_BASE:
+        return f"generated buildings ({sizes}), {building_seeds_label(seed_base)} (disjoint from the tables' seeds 0..199)"
+    return f"generated buildings ({sizes}), {building_seeds_label(seed_base)}"
 
 
-def describe_buildings(counts: Sequence[tuple[str, int]]) -> dict[str, Any]:
+def describe_buildings(counts: Sequence[tuple[str, int]], seed_base: int = BUILDING_TEST_SEED_BASE) -> dict[str, Any]:
     """The source in the run manifest: the seeds, not the presets or counts (a run can be extended
     by more problems or another preset and resume)."""
-    return {"kind": "buildings", "seed_base": BUILDING_TEST_SEED_BASE,
+    return {"kind": "buildings", "seed_base": seed_base,
             "link_model": "building_generator.link_model_for(house), else the household tables"}
 
 
@@ -123,8 +135,13 @@ class HouseSource:
     household_tables: bool = False
     #: the buildings set: (building preset, problems per scenario) pairs; empty = houses
     buildings: tuple[tuple[str, int], ...] = ()
+    #: the buildings set: first generator seed (default the test set; 0 = the tuning seeds 0..199)
+    building_seed_base: int = BUILDING_TEST_SEED_BASE
 
     def __post_init__(self) -> None:
+        base = self.building_seed_base
+        if not isinstance(base, int) or isinstance(base, bool) or base < 0:
+            raise EvaluationError(f"building seed base: {base!r} must be a whole number >= 0")
         if self.buildings:
             if self.dataset_dir is not None:
                 raise EvaluationError("buildings: the buildings set is generated; it takes no --dataset")
@@ -140,7 +157,7 @@ class HouseSource:
     def split_label(self) -> str:
         """What every table and figure says about its houses."""
         if self.buildings:
-            return buildings_label(self.buildings)
+            return buildings_label(self.buildings, self.building_seed_base)
         if self.dataset_dir is None:
             return f"generated houses, seeds 0..{self.pool - 1} (no split: nothing is tuned on them)"
         return f"data set, {describe_split(self.split)}"
@@ -149,7 +166,7 @@ class HouseSource:
         """House references, in a fixed order: data-set file names, ``generator:<seed>`` or
         ``building:<preset>:<seed>``."""
         if self.buildings:
-            return building_refs(self.buildings)
+            return building_refs(self.buildings, self.building_seed_base)
         if self.dataset_dir is None:
             return tuple(f"{GENERATOR_PREFIX}{seed}" for seed in range(self.pool))
         from prophec_msgs_py.dataset import DatasetError, split_houses
@@ -205,7 +222,7 @@ class HouseSource:
 
     def describe(self) -> dict[str, Any]:
         if self.buildings:
-            return describe_buildings(self.buildings)
+            return describe_buildings(self.buildings, self.building_seed_base)
         if self.dataset_dir is None:
             return {"kind": "generator", "pool": self.pool, "link_model": self.link_model().source}
         return {"kind": "dataset", "dir": str(Path(self.dataset_dir).resolve()), "split": self.split.value,
