@@ -177,3 +177,37 @@ def test_cli_runs_the_buildings_set(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "## home, fully_known: 1 problems" in capsys.readouterr().out
     assert [r["house_ref"] for r in read_csv(out / results.PROBLEMS_CSV)] == [
         problems.building_ref("home", building_set.BUILDING_TEST_SEED_BASE)]
+
+
+def test_building_seed_base_moves_the_set_to_the_tuning_seeds(tmp_path: Path) -> None:
+    """``building_seed_base`` only moves the generator seeds (problem draws keep their own streams);
+    the labels say TUNING seeds, the manifest records the base; bad bases and planner settings are named."""
+    tuning = problems.HouseSource(buildings=(("home", 2),), building_seed_base=0)
+    drawn = building_set.sample_building_problems(tuning, seed=0)
+    assert [problems.parse_building_ref(p.house_ref) for p in drawn] == [("home", 0), ("home", 1)]
+    test_set = building_set.sample_building_problems(problems.HouseSource(buildings=(("home", 2),)), seed=0)
+    assert [problems.parse_building_ref(p.house_ref)[1] for p in test_set] == [1000, 1001]
+    assert "TUNING" in tuning.split_label and "TUNING" not in problems.HouseSource(buildings=SMALL).split_label
+    assert tuning.describe()["seed_base"] == 0
+    with pytest.raises(problems.EvaluationError, match="building seed base"):
+        problems.HouseSource(buildings=SMALL, building_seed_base=-1)
+    with pytest.raises(SystemExit) as stop:  # houses take no building seed base
+        cli.main(["--building-seed-base", "0", "--out", str(tmp_path / "h")])
+    assert stop.value.code == 2
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["--set", "buildings", "--unseen-floor-rooms", "0", "--out", str(tmp_path / "u")])
+    assert stop.value.code == 2 and not (tmp_path / "u").exists()
+
+
+def test_cli_passes_the_floor_setting_and_seed_base(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "tuning"
+    status = cli.main(["--set", "buildings", "--buildings", "home=1", "--methods", "greedy_domain",
+                       "--scenarios", "partially_observed", "--out", str(out), "--workers", "1", "--no-progress",
+                       "--bootstrap-resamples", "50", "--building-seed-base", "0", "--floor-hallucination", "off",
+                       "--unseen-floor-rooms", "3"])
+    assert status == 0
+    capsys.readouterr()
+    assert [r["house_ref"] for r in read_csv(out / results.PROBLEMS_CSV)] == [problems.building_ref("home", 0)]
+    manifest = json.loads((out / "run.json").read_text(encoding="utf-8"))
+    assert manifest["planner"]["floor_hallucination"] == "off" and manifest["planner"]["unseen_floor_rooms"] == 3
+    assert manifest["source"]["seed_base"] == 0
