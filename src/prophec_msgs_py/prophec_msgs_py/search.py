@@ -90,9 +90,12 @@ class FloorHallucination(str, Enum):
     ALL = "all"
 
 
-#: ``PlannerConfig.floor_hallucination`` when not given (tuning-seed comparison:
-#: ``docs/evaluation/building_hallucination_tuning.md``).
-FLOOR_HALLUCINATION_DEFAULT = FloorHallucination.ALL
+_BUILDINGS = tuned_parameters().buildings
+#: ``PlannerConfig.floor_hallucination`` / ``unseen_floor_rooms`` when not given: the ``buildings``
+#: section of ``tuned_parameters.json``, chosen on the buildings set's tuning seeds
+#: (``docs/evaluation/building_hallucination_tuning.md``); without it, ``all`` and no cap.
+FLOOR_HALLUCINATION_DEFAULT = FloorHallucination(_BUILDINGS["floor_hallucination"]) if _BUILDINGS else FloorHallucination.ALL
+UNSEEN_FLOOR_ROOMS_DEFAULT: int | None = _BUILDINGS["unseen_floor_rooms"] if _BUILDINGS else None
 
 
 class ConfigError(ValueError):
@@ -124,7 +127,8 @@ class PlannerConfig:
             (or absent on the wire: payloads from before it existed) becomes ``FLOOR_HALLUCINATION_DEFAULT``,
             chosen on the buildings set's tuning seeds (``docs/evaluation/building_hallucination_tuning.md``).
         unseen_floor_rooms: imagined rooms per unseen floor, at most, entry room included (rooms);
-            None (or absent on the wire): ``max_rooms``.
+            None (or absent on the wire) becomes ``UNSEEN_FLOOR_ROOMS_DEFAULT`` (tuned, as above), and
+            when that is None too the cap is ``max_rooms`` (never more than ``max_rooms``).
 
     Every instance is valid: the checks run in ``__post_init__`` (and so in ``dataclasses.replace``),
     so code downstream of where a config enters never re-validates one.
@@ -152,6 +156,8 @@ class PlannerConfig:
                 raise ConfigError(f"{name}: {value!r} must be a whole number >= 1")
         if not isinstance(self.max_furniture_per_room, int) or self.max_furniture_per_room < 0:
             raise ConfigError(f"max_furniture_per_room: {self.max_furniture_per_room!r} must be a whole number >= 0")
+        if self.unseen_floor_rooms is None:
+            object.__setattr__(self, "unseen_floor_rooms", UNSEEN_FLOOR_ROOMS_DEFAULT)
         rooms = self.unseen_floor_rooms
         if rooms is not None and (not isinstance(rooms, int) or isinstance(rooms, bool) or rooms < 1):
             raise ConfigError(f"unseen_floor_rooms: {rooms!r} must be a whole number >= 1 (or null: max_rooms)")
@@ -179,8 +185,8 @@ class PlannerConfig:
 
     @property
     def unseen_floor_cap(self) -> int:
-        """Imagined rooms per unseen floor, at most (rooms): ``unseen_floor_rooms``, else ``max_rooms``."""
-        return self.max_rooms if self.unseen_floor_rooms is None else self.unseen_floor_rooms
+        """Imagined rooms per unseen floor, at most (rooms): ``unseen_floor_rooms`` up to ``max_rooms``."""
+        return self.max_rooms if self.unseen_floor_rooms is None else min(self.unseen_floor_rooms, self.max_rooms)
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

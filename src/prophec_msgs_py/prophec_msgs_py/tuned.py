@@ -27,6 +27,10 @@ TUNED_FORMAT = "prophec-tuned/1"
 PLANNER_KEYS = ("eta_per_m", "similarity_scale", "temperature")
 #: Hallucination distances the file sets (metres).
 HALLUCINATION_KEYS = ("furniture_radius_m", "room_offset_m")
+#: Optional section: the building-scale completion chosen on the buildings set's tuning seeds
+#: (``floor_hallucination``: a ``search.FloorHallucination`` value, checked there; ``unseen_floor_rooms``:
+#: rooms or null; ``provenance``). Files without it load as before.
+BUILDINGS_KEYS = ("floor_hallucination", "unseen_floor_rooms", "provenance")
 
 
 class TunedParametersError(ValueError):
@@ -39,15 +43,35 @@ class TunedParameters:
     hallucination: Mapping[str, float]
     not_tuned: Mapping[str, Any]
     provenance: Mapping[str, Any]
+    buildings: Mapping[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "format": TUNED_FORMAT,
             "planner": dict(self.planner),
             "hallucination": dict(self.hallucination),
             "not_tuned": dict(self.not_tuned),
             "provenance": dict(self.provenance),
         }
+        if self.buildings is not None:
+            out["buildings"] = dict(self.buildings)
+        return out
+
+
+def _buildings(data: Mapping[str, Any]) -> Mapping[str, Any] | None:
+    section = data.get("buildings")
+    if section is None:
+        return None
+    if not isinstance(section, dict) or set(section) != set(BUILDINGS_KEYS):
+        raise TunedParametersError(f"buildings: need exactly the keys {list(BUILDINGS_KEYS)}, got {section!r}")
+    if not isinstance(section["floor_hallucination"], str):
+        raise TunedParametersError(f"buildings.floor_hallucination: {section['floor_hallucination']!r} must be a string")
+    rooms = section["unseen_floor_rooms"]
+    if rooms is not None and (isinstance(rooms, bool) or not isinstance(rooms, int) or rooms < 1):
+        raise TunedParametersError(f"buildings.unseen_floor_rooms: {rooms!r} must be a whole number >= 1 or null")
+    if not isinstance(section["provenance"], dict):
+        raise TunedParametersError("buildings.provenance: expected an object")
+    return MappingProxyType(dict(section))
 
 
 def _values(data: Mapping[str, Any], section: str, keys: tuple[str, ...]) -> Mapping[str, float]:
@@ -72,6 +96,7 @@ def parse_tuned(data: Any) -> TunedParameters:
         _values(data, "hallucination", HALLUCINATION_KEYS),
         MappingProxyType(dict(data["not_tuned"])),
         MappingProxyType(dict(data["provenance"])),
+        _buildings(data),
     )
 
 

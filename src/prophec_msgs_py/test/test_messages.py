@@ -48,7 +48,7 @@ from prophec_msgs_py.messages import (
     to_wire,
 )
 from prophec_msgs_py.scene_graph import Edge, LeafRule, Node, NodeClass, Relation, SceneGraph
-from prophec_msgs_py.search import FLOOR_HALLUCINATION_DEFAULT, EpisodeState, FloorHallucination, Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import FLOOR_HALLUCINATION_DEFAULT, UNSEEN_FLOOR_ROOMS_DEFAULT, EpisodeState, FloorHallucination, Method, PlannerConfig, Scenario
 
 GOLDEN_DIR = Path(__file__).parent / "golden"
 
@@ -109,7 +109,7 @@ GOLDEN: dict[str, Message] = {
         planner=PlannerConfig(  # every field explicit: the golden file must not follow default changes
             horizon=3, trajectories=50, hallucinations=3, eta_per_m=0.05, temperature=0.5, similarity_scale=10.0,
             max_rooms=6, max_furniture_per_room=6, max_decisions=200, seed=42, leaf_rule=LeafRule.PAPER,
-            floor_hallucination=FloorHallucination.ALL, unseen_floor_rooms=None,
+            floor_hallucination=FloorHallucination.UNSEEN_FLOORS, unseen_floor_rooms=3,
         ),
     ),
     "leaf_goal": LeafGoal(
@@ -771,7 +771,8 @@ def test_search_request_without_the_floor_fields_decodes_with_their_defaults() -
     request = decode(text_of(wire))
     assert isinstance(request, SearchRequest)
     assert request.planner.floor_hallucination is FLOOR_HALLUCINATION_DEFAULT
-    assert request.planner.unseen_floor_rooms is None and request.planner.unseen_floor_cap == request.planner.max_rooms
+    assert request.planner.unseen_floor_rooms == UNSEEN_FLOOR_ROOMS_DEFAULT
+    assert request.planner.unseen_floor_cap == (UNSEEN_FLOOR_ROOMS_DEFAULT or request.planner.max_rooms)
 
 
 def test_semantic_checks_of_leaf_goal_observation_and_status() -> None:

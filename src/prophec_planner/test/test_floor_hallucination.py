@@ -12,7 +12,7 @@ from prophec_msgs_py.building_tables import home_link_model, office_link_model
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.house import House
 from prophec_msgs_py.scene_graph import LIFT_COST_M, STAIRS_COST_M, NodeClass, Relation
-from prophec_msgs_py.search import FloorHallucination, Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import PARAMETER_MAXIMA, FloorHallucination, Method, PlannerConfig, Scenario
 from prophec_planner.decision import SearchState
 from prophec_planner.hallucination import (
     RELATION_CODES,
@@ -33,6 +33,10 @@ from prophec_sim.world.building_generator import generate_preset, link_model_for
 from prophec_sim.world.generator import generate_house
 from prophec_sim.world.household import World
 from test_reference_planner import assert_same
+
+#: The ``all`` setting spelled out (tests of its draws must not follow a change of the tuned default);
+#: an unseen-floor cap of PARAMETER_MAXIMA means none (the cap never exceeds ``max_rooms``).
+ALL = {"floor_hallucination": FloorHallucination.ALL, "unseen_floor_rooms": PARAMETER_MAXIMA["unseen_floor_rooms"]}
 
 #: Checks made before a decision under test (a stair hall first where one is offered).
 STEPS = (0, 2, 5)
@@ -117,7 +121,7 @@ def test_unseen_floors_setting_draws_the_known_floors_as_one_house() -> None:
                     assert 3 + len(on_known) <= max_rooms
                 known_totals[setting] += len(on_known)
                 unseen_seen |= bool(unseen)
-                assert all(n <= (cap or max_rooms) for n in unseen.values())
+                assert all(n <= min(cap or max_rooms, max_rooms) for n in unseen.values())
     assert unseen_seen
     assert known_totals[FloorHallucination.UNSEEN_FLOORS] < known_totals[FloorHallucination.ALL]
 
@@ -161,7 +165,7 @@ def test_unseen_floors_hang_off_the_stairs_with_their_cost() -> None:
     rooms = sum(1 for n in graph if n.node_class is NodeClass.ROOM)
     seen_unseen = False
     for seed in range(20):
-        completion = hallucinate(tables, rows, positions, rooms, PlannerConfig(), np.random.default_rng(seed), layout)
+        completion = hallucinate(tables, rows, positions, rooms, PlannerConfig(**ALL), np.random.default_rng(seed), layout)
         assert completion.slot_level is not None and completion.slot_relation is not None
         on_second = np.flatnonzero(completion.is_room & (completion.slot_level[completion.slot] == 2))
         if on_second.size == 0:
@@ -190,7 +194,7 @@ def test_unseen_floors_without_a_known_transition() -> None:
         layout = FloorLayout((0, 0), (-1, transition), {0: 2}, {0: "floor0"})
         levels_seen: set[int] = set()
         for seed in range(30):
-            c = hallucinate(tables, rows, positions, 2, PlannerConfig(), np.random.default_rng(seed), layout)
+            c = hallucinate(tables, rows, positions, 2, PlannerConfig(**ALL), np.random.default_rng(seed), layout)
             assert c.slot_level is not None and c.slot_relation is not None
             for s in range(2, c.slot_parent.size):
                 if c.slot_relation[s] == 0:
@@ -226,7 +230,7 @@ def test_fast_planner_equals_reference_on_buildings(preset: str, scenario: Scena
     world = _world(house, scenario, steps, steps, target)
     if world.found:
         pytest.skip("found before the decision under test")
-    config = PlannerConfig(hallucinations=3, trajectories=12, seed=steps, max_rooms=4, max_furniture_per_room=4)
+    config = PlannerConfig(hallucinations=3, trajectories=12, seed=steps, max_rooms=4, max_furniture_per_room=4, **ALL)
     prior = make_prior(kind, model, config.similarity_scale)
     fast = ProphecPlanner(Method.PROPHEC_DOMAIN, config, prior, model).plan(_state(world, target, steps))
     slow = ReferencePlanner(Method.PROPHEC_DOMAIN, config, prior, model).plan(_state(world, target, steps))
@@ -271,9 +275,9 @@ def test_off_completes_a_building_as_without_floor_tables() -> None:
         a = make_planner(method, off, floored).decide(state)
         b = make_planner(method, off, plain).decide(state)
         assert (a.leaf, a.first_actions, a.best_values, a.belief) == (b.leaf, b.first_actions, b.best_values, b.belief)
-        c = make_planner(method, PlannerConfig(seed=3), floored).decide(state)
+        c = make_planner(method, PlannerConfig(seed=3, **ALL), floored).decide(state)
         differs |= (c.best_values, c.belief) != (a.best_values, a.belief)
-    assert differs, "the default setting planned as off: the test shows nothing"
+    assert differs, "all planned as off: the test shows nothing"
 
 
 @pytest.mark.parametrize("setting", list(FloorHallucination))
@@ -285,7 +289,7 @@ def test_floorless_houses_ignore_the_floor_setting(house_seed: int, setting: Flo
     house = generate_house(house_seed)
     world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop")
     model = dataclasses.replace(home_link_model(), source=default_link_model().source)
-    base = PlannerConfig(seed=house_seed)
+    base = PlannerConfig(seed=house_seed, **ALL)
     other = dataclasses.replace(base, floor_hallucination=setting, unseen_floor_rooms=2)
     for method in (Method.PROPHEC_DOMAIN, Method.PROPHEC_PLUS_DOMAIN):
         state = SearchState(world.observed, world.robot_node, "laptop", frozenset(world.checked), 0)

@@ -40,6 +40,21 @@ def test_malformed_tuned_files_are_named() -> None:
         parse_tuned({**good, "hallucination": {"furniture_radius_m": 4.5, "room_offset_m": -1.0}})
 
 
+def test_buildings_section_is_optional_and_checked() -> None:
+    """The building-scale choice (``buildings``) is optional (older files load) and validated by name."""
+    good = tuned_parameters().to_dict()
+    without = {k: v for k, v in good.items() if k != "buildings"}
+    assert parse_tuned(without).buildings is None and "buildings" not in parse_tuned(without).to_dict()
+    section = {"floor_hallucination": "off", "unseen_floor_rooms": None, "provenance": {"seeds": "0..29"}}
+    assert parse_tuned({**without, "buildings": section}).to_dict()["buildings"] == section
+    with pytest.raises(TunedParametersError, match="buildings: need exactly"):
+        parse_tuned({**without, "buildings": {"floor_hallucination": "off"}})
+    with pytest.raises(TunedParametersError, match=r"buildings\.unseen_floor_rooms"):
+        parse_tuned({**without, "buildings": {**section, "unseen_floor_rooms": 0}})
+    with pytest.raises(TunedParametersError, match=r"buildings\.floor_hallucination"):
+        parse_tuned({**without, "buildings": {**section, "floor_hallucination": 3}})
+
+
 def test_stage_configurations_hold_the_current_value_first() -> None:
     configs = tune.stage_configurations(CURRENT, "eta_per_m", (0.0, 0.02, 0.05))
     # the current 0.02 once (it is also a grid value), first

@@ -322,6 +322,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             ],
         },
     }
+    if tuned.buildings is not None:  # chosen on the buildings set, not by this sweep: carried over
+        data["buildings"] = dict(tuned.buildings)
     parse_tuned(data)  # what is written must load
     out = args.out or tuned_resource_path()
     out.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
