@@ -7,7 +7,7 @@ Per decision (``ProphecPlanner.decide``):
    None left raises ``NoCandidateLeaves``.
 2. *Hallucination* (``hallucination.hallucinate``): g completions, each from its own stream
    (``SeedSequence([config.seed, decision_index]).spawn(g)``), as array overlays on the observed graph;
-   in a building with a floor-aware link model, rooms per floor and unseen floors (``floor_layout``).
+   in a building with a floor-aware link model, as ``config.floor_hallucination`` says (``floor_layout``).
 3. *Belief*: per completion, softmax(logits / temperature) over the known leaves plus the
    hallucinated rooms and furniture. Under the paper's leaf rule (``LeafRule.PAPER``, the default) a
    room that received hallucinated furniture is no leaf of that completion (belief 0, the rest
