@@ -3,17 +3,23 @@
 Before: a finished id published again ran its episode again from decision 0; the same id with another
 target was silently ignored; a preempted episode's last status stayed ``searching`` forever, a request
 sent just before the newest got no status, and the robot jumped back to a start room.
+
+Two clients' requests back to back (two writers): DDS orders samples per writer only, so the nodes
+may receive them in different orders. Before the fix each node let the latest arrival preempt; under
+load the sim and executor ran one episode and the planner the other (its goals rejected forever).
+Now every node lets the newest-issued request (DDS source timestamp, then id) win.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.ros_adapter import make_publisher, string_msg
@@ -24,6 +30,11 @@ EXECUTOR = "prophec_sim.nodes.executor_node"
 PLANNER = "prophec_planner.planner_node"
 HOUSE_SEED = 7
 TARGET = "book"
+#: Gap between the two clients' publications in the agreement test (s): the second is issued
+#: measurably later by source timestamp, while both are in flight together.
+ISSUE_GAP_S = 0.005
+#: The rejection a node disagreeing on the current episode publishes (the executor's, for a goal).
+DISAGREEMENT = "current episode is"
 #: Node start-up + discovery bound (s).
 STARTUP_TIMEOUT_S = 30.0
 #: Bound on one episode at speed 0 (s).
@@ -108,6 +119,37 @@ def test_back_to_back_requests_preempt_and_every_end_stays_latched(harness) -> N
         assert ended is not None and ended.state is EpisodeState.PREEMPTED
     finally:
         late.close()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("first, second", [("agree-b", "agree-a"), ("agree-a", "agree-b")],
+                         ids=["b-then-a", "a-then-b"])
+def test_every_node_lets_the_later_issued_of_two_requests_win(harness, first: str, second: str) -> None:
+    """Two writers publish ``first`` then, ``ISSUE_GAP_S`` later, ``second``: whatever order each node
+    receives them in, all three run ``second`` (the planner to FOUND, the executor driving its goals,
+    the sim revealing its arrivals) and ``first`` ends PREEMPTED naming ``second``."""
+    group, probe = harness
+    _start(group, probe)
+    writers = {first: make_publisher(probe.node, topics.SEARCH_REQUEST), second: probe.publisher(topics.SEARCH_REQUEST)}
+    assert probe.spin_until(lambda: all(w.get_subscription_count() >= 3 for w in writers.values()), STARTUP_TIMEOUT_S)
+    writers[first].publish(string_msg(_request(first)))
+    time.sleep(ISSUE_GAP_S)
+    writers[second].publish(string_msg(_request(second)))
+    loser = probe.wait_for_episode(first, EPISODE_TIMEOUT_S)
+    assert loser is not None, group.logs()
+    assert loser.state is EpisodeState.PREEMPTED and repr(second) in loser.reason, loser.summary()
+    winner = probe.wait_for_episode(second, EPISODE_TIMEOUT_S)
+    assert winner is not None and winner.state is EpisodeState.FOUND, group.logs()
+    assert not _errors(probe, DISAGREEMENT), [r.reason for r in _errors(probe, DISAGREEMENT)]
+    assert not probe.of(topics.LEAF_GOAL, messages.LeafGoal, first), "the planner planned the older request"
+    assert not probe.of(topics.ARRIVAL, messages.Arrival, first), "the executor drove for the older request"
+    acked = {a.decision_index for a in probe.of(topics.GOAL_ACK, messages.GoalAck, second)}
+    assert acked == set(range(winner.decisions)), (acked, winner.decisions)
+    observed = distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, second))
+    assert len(observed) == winner.decisions and observed[winner.decisions - 1].found  # the sim revealed it
+    assert not probe.of(topics.OBSERVATION, messages.Observation, first)
+    graphs = probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate)
+    assert graphs and graphs[-1].episode_id == second, "the sim's current episode is not the newer request"
 
 
 def _poses(probe: Probe) -> list[tuple[float, float]]:

@@ -14,6 +14,7 @@ their values). The second rclpy module of this package, beside ``ros_adapter``.
 
 from __future__ import annotations
 
+import inspect
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -32,6 +33,22 @@ AUTOSTART_DEFAULT = True
 INACTIVE_BUFFER_MESSAGES = 4 * EPISODE_HISTORY_DEPTH
 
 
+def takes_message_info(callback: Callable[..., None]) -> bool:
+    """Whether rclpy hands ``callback`` the MessageInfo too: it does when the callback cannot take one
+    argument but takes two (rclpy's own test, ``Subscription.callback``), so the gate must keep both."""
+    signature = inspect.signature(callback)
+    try:
+        signature.bind(object())
+        return False
+    except TypeError:
+        pass
+    try:
+        signature.bind(object(), object())
+        return True
+    except TypeError:
+        return False
+
+
 class ManagedNode(LifecycleNode):
     """A lifecycle node whose entities are made by ``configure()`` and gated by the active state."""
 
@@ -41,7 +58,7 @@ class ManagedNode(LifecycleNode):
         self.active = False
         self.config_error = ""
         self._entities: list[tuple[str, Any]] = []
-        self._held: deque[tuple[Callable[[Any], None], Any]] = deque(maxlen=INACTIVE_BUFFER_MESSAGES)
+        self._held: deque[tuple[Callable[..., None], tuple[Any, ...]]] = deque(maxlen=INACTIVE_BUFFER_MESSAGES)
         self._guard_change_state_service()
         descriptor = ParameterDescriptor(
             name=AUTOSTART_PARAMETER, type=ParameterType.PARAMETER_BOOL, read_only=True,
@@ -91,7 +108,7 @@ class ManagedNode(LifecycleNode):
             self._entities.append(("publisher", publisher))
         return publisher
 
-    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[[Any], None], *args: Any,
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., None], *args: Any,
                             **kwargs: Any) -> Any:
         if not self._configuring:  # rclpy's own (the /clock of use_sim_time): never gated
             return super().create_subscription(msg_type, topic, callback, *args, **kwargs)
@@ -100,9 +117,16 @@ class ManagedNode(LifecycleNode):
             if self.active:
                 callback(msg)
             else:
-                self._held.append((callback, msg))
+                self._held.append((callback, (msg,)))
 
-        subscription = super().create_subscription(msg_type, topic, gated, *args, **kwargs)
+        def gated_with_info(msg: Any, msg_info: Any) -> None:
+            if self.active:
+                callback(msg, msg_info)  # type: ignore[call-arg]
+            else:
+                self._held.append((callback, (msg, msg_info)))
+
+        wrapper = gated_with_info if takes_message_info(callback) else gated
+        subscription = super().create_subscription(msg_type, topic, wrapper, *args, **kwargs)
         self._entities.append(("subscription", subscription))
         return subscription
 
@@ -140,8 +164,8 @@ class ManagedNode(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = True
         while self._held:
-            callback, msg = self._held.popleft()
-            callback(msg)
+            callback, received = self._held.popleft()
+            callback(*received)
         self.on_activated()
         self.get_logger().info("active")
         return TransitionCallbackReturn.SUCCESS

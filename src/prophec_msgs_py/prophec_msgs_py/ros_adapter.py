@@ -38,7 +38,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from prophec_msgs_py import messages
-from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.episode_ids import RequestLedger, RequestOrder, Verdict
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.sim_identity import grid_digest
@@ -115,7 +115,7 @@ def make_publisher(node: Node, topic: TopicSpec):  # noqa: ANN201 (rclpy Publish
 
 
 def make_subscription(  # noqa: ANN201 (rclpy Subscription)
-    node: Node, topic: TopicSpec, callback: Callable[[Any], None], min_depth: int = 0, event_callbacks: Any = None
+    node: Node, topic: TopicSpec, callback: Callable[..., None], min_depth: int = 0, event_callbacks: Any = None
 ):
     """Subscribe with the topic's reader QoS (``TopicSpec.reader_qos``); ``min_depth`` deepens the
     reader's history (a monitor that must see every message of a topic, even when it spins late)."""
@@ -349,22 +349,66 @@ class EpisodeEnds:
             self._ids.append(status.episode_id)
 
 
-# -- map, pose and path conversions ---------------------------------------------------------------------
+# -- search requests: the newest-issued one wins on every node -------------------------------------
 
 
-def new_request(node: Node, errors: ErrorReporter, ledger: RequestLedger, text: str) -> messages.SearchRequest | None:
-    """The search request in ``text`` when it starts a new episode on this node, else None. A malformed
-    request is reported; a repeat or a conflicting repeat is only logged here (the planner reports
-    those on the errors topic, once for the suite)."""
+#: Key of the publisher's DDS source timestamp (ns) in the MessageInfo rclpy hands a subscription
+#: callback that takes two arguments ``(msg, msg_info)``.
+SOURCE_TIMESTAMP_KEY = "source_timestamp"
+
+
+def request_order(request: messages.SearchRequest, msg_info: Any) -> RequestOrder:
+    """When ``request`` was issued: its sample's DDS source timestamp, ties broken by episode id.
+
+    Raises ``ValueError`` when the MessageInfo carries no usable source timestamp."""
+    try:
+        source_ns = int(msg_info[SOURCE_TIMESTAMP_KEY])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"request {request.episode_id!r}: no DDS source timestamp in its message info "
+                         f"({exc!r})") from None
+    return RequestOrder(source_ns, request.episode_id)
+
+
+def classify_request(errors: ErrorReporter, ledger: RequestLedger, text: str, msg_info: Any
+                     ) -> tuple[messages.SearchRequest, RequestOrder, Verdict, str] | None:
+    """Decode a search request and judge it by the ledger's rule (``episode_ids``): the request, its
+    order, the verdict and its reason; None when it is malformed (reported). A NEW request's order is
+    recorded at once (``RequestLedger.saw``), so an older request is superseded by it on every node
+    even when this node goes on to reject the newer one's contents."""
     request = errors.decode(SEARCH_REQUEST.name, text, messages.SearchRequest)
     if request is None:
         return None
-    verdict, why = ledger.classify(request)
+    try:
+        order = request_order(request, msg_info)
+    except ValueError as exc:
+        errors.report(SEARCH_REQUEST.name, str(exc), text)
+        return None
+    verdict, why = ledger.classify(request, order)
+    if verdict is Verdict.NEW:
+        ledger.saw(order)
+    return request, order, verdict, why
+
+
+def new_request(node: Node, errors: ErrorReporter, ledger: RequestLedger, text: str, msg_info: Any
+                ) -> tuple[messages.SearchRequest, RequestOrder] | None:
+    """The search request in ``text`` and its order when it starts a new episode on this node, else
+    None. A malformed request is reported; a repeat, a conflicting repeat or a superseded request is
+    only logged here (the planner reports those, once for the suite: errors, or the superseded
+    request's PREEMPTED status). The caller ``ledger.accept``s the request once it starts it."""
+    judged = classify_request(errors, ledger, text, msg_info)
+    if judged is None:
+        return None
+    request, order, verdict, why = judged
+    if verdict is Verdict.SUPERSEDED:
+        ledger.supersede(request)
     if verdict is not Verdict.NEW:
         if why:
             node.get_logger().warning(why)
         return None
-    return request
+    return request, order
+
+
+# -- map, pose and path conversions ---------------------------------------------------------------------
 
 
 def grid_to_msg(grid: OccupancyGrid, stamp: Any = None) -> GridMsg:

@@ -43,8 +43,9 @@ import traceback
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from prophec_msgs_py.episode_ids import RequestLedger, Verdict
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict, superseded_reason
 from prophec_msgs_py.graph_tracker import GraphTracker
 from prophec_msgs_py.sim_identity import Source
 from prophec_msgs_py.building_tables import link_model_for_graph
@@ -57,6 +58,7 @@ from prophec_msgs_py.ros_adapter import (
     CancelWatch,
     ErrorReporter,
     NodeConfigError,
+    classify_request,
     clock_s,
     declare_config,
     main_for,
@@ -214,13 +216,18 @@ class PlannerNode(ManagedNode):
 
     # -- inputs ---------------------------------------------------------------------------------
 
-    def _on_request(self, msg: String) -> None:
-        request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
-        if request is None:
+    def _on_request(self, msg: String, msg_info: Any) -> None:
+        """A search request; ``msg_info`` (rclpy's MessageInfo) carries its source timestamp, which
+        orders it against the other requests (``RequestLedger``: the newest-issued one wins)."""
+        judged = classify_request(self.errors, self.ledger, msg.data, msg_info)
+        if judged is None:
             return
-        verdict, why = self.ledger.classify(request)
+        request, order, verdict, why = judged
         if verdict is Verdict.CURRENT:
             return  # the latched request again
+        if verdict is Verdict.SUPERSEDED:
+            self._end_superseded(request, why)
+            return
         if verdict is not Verdict.NEW:
             self.get_logger().warning(why)
             self.errors.report(topics.SEARCH_REQUEST.name, why, msg.data)
@@ -233,7 +240,7 @@ class PlannerNode(ManagedNode):
         if self.request is not None and self.final is None:
             self.get_logger().warning(f"episode {self.request.episode_id} preempted by request {request.episode_id}")
             self._status(EpisodeState.PREEMPTED, f"preempted by request {request.episode_id!r}")
-        self.ledger.accept(request)
+        self.ledger.accept(request, order)
         self.request, self.planner, self.planner_link_model = request, planner, self.link_model
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final, self.acks = {}, {}, None, {}
@@ -302,6 +309,17 @@ class PlannerNode(ManagedNode):
         self.progress_s = clock_s(self)
 
     # -- decisions ---------------------------------------------------------------------------------
+
+    def _end_superseded(self, request: messages.SearchRequest, why: str) -> None:
+        """A request issued before the newest one seen never runs; its terminal status (PREEMPTED,
+        naming the newer request, latched like every status) tells a client waiting on it."""
+        newer = self.ledger.supersede(request)
+        self.get_logger().warning(why)
+        status = messages.EpisodeStatus(episode_id=request.episode_id, state=EpisodeState.PREEMPTED,
+                                        reason=superseded_reason(request.episode_id, newer), decisions=0,
+                                        found_at=None, stamp_s=clock_s(self))
+        self.get_logger().info(f"episode {status.summary()}")
+        self.status_pub.publish(string_msg(status))
 
     def _status(self, state: EpisodeState, reason: str = "", found_at: str | None = None) -> None:
         assert self.request is not None

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from std_msgs.msg import String
@@ -272,12 +273,15 @@ class ExecutorNode(ManagedNode):
         self.map_wait = ""
         return True
 
-    def _on_request(self, msg: String) -> None:
-        request = new_request(self, self.errors, self.ledger, msg.data)
-        if request is None:
+    def _on_request(self, msg: String, msg_info: Any) -> None:
+        """A search request; ``msg_info`` (rclpy's MessageInfo) carries its source timestamp, which
+        orders it against the other requests (``RequestLedger``: the newest-issued one wins)."""
+        judged = new_request(self, self.errors, self.ledger, msg.data, msg_info)
+        if judged is None:
             return
+        request, order = judged
         self.start_point = self._preempted_at(request)
-        self.ledger.accept(request)
+        self.ledger.accept(request, order)
         self.request = request
         self.tracker.reset(request.episode_id)
         self.observations = {}

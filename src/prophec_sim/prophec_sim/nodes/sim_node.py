@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 from std_msgs.msg import String
 
@@ -211,10 +212,13 @@ class SimNode(ManagedNode):
 
     # -- episode start ----------------------------------------------------------------------------
 
-    def _on_request(self, msg: String) -> None:
-        request = new_request(self, self.errors, self.ledger, msg.data)
-        if request is None:
+    def _on_request(self, msg: String, msg_info: Any) -> None:
+        """A search request; ``msg_info`` (rclpy's MessageInfo) carries its source timestamp, which
+        orders it against the other requests (``RequestLedger``: the newest-issued one wins)."""
+        judged = new_request(self, self.errors, self.ledger, msg.data, msg_info)
+        if judged is None:
             return
+        request, order = judged
         if self.config.scenario and request.scenario.value != self.config.scenario:
             self.errors.report(
                 topics.SEARCH_REQUEST.name,
@@ -236,7 +240,7 @@ class SimNode(ManagedNode):
         except (WorldError, ValueError) as exc:
             self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {exc}", msg.data)
             return
-        self.ledger.accept(request)
+        self.ledger.accept(request, order)
         self.episode = _Episode(request, world, start_room, seq=0)
         self._publish_snapshot("episode start")
         self.get_logger().info(
