@@ -26,6 +26,8 @@ from prophec_msgs_py.messages import SearchRequest
 
 #: Ids a node remembers (oldest forgotten first): far more than a client keeps waiting on.
 REMEMBERED_IDS = 1000
+#: Nanoseconds per millisecond (a superseded request's reason says how much earlier it was issued).
+NS_PER_MS = 1_000_000
 
 
 @dataclass(frozen=True, order=True)
@@ -86,7 +88,7 @@ class RequestLedger:
             if self.newest is not None and order < self.newest:
                 return Verdict.SUPERSEDED, (
                     f"request {request.episode_id!r} superseded: request {self.newest.episode_id!r} was issued "
-                    f"after it ({(self.newest.source_ns - order.source_ns) / 1e6:.3f} ms later by source "
+                    f"after it ({(self.newest.source_ns - order.source_ns) / NS_PER_MS:.3f} ms later by source "
                     "timestamp), so it never runs")
             return Verdict.NEW, ""
         changed = differences(known, request)
