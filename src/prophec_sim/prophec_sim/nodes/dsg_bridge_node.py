@@ -20,12 +20,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
+from prophec_msgs_py.episode_ids import RequestLedger, RequestOrder
 from prophec_msgs_py.ros_adapter import (
     ErrorReporter,
     NodeConfigError,
@@ -35,6 +37,7 @@ from prophec_msgs_py.ros_adapter import (
     main_for,
     make_publisher,
     make_subscription,
+    new_request,
     string_msg,
 )
 from prophec_msgs_py.scene_graph import SceneGraph
@@ -98,7 +101,9 @@ class DsgBridgeNode(Node):
         #: Floor map topic -> publisher, created as floors appear in the live graph.
         self.floor_pubs: dict[str, Publisher] = {}
         self.episode: BridgeEpisode | None = None
-        self.waiting_request: messages.SearchRequest | None = None
+        self.waiting_request: tuple[messages.SearchRequest, RequestOrder] | None = None
+        #: Requests seen and the newest-issued order: the suite's one preemption rule (``episode_ids``).
+        self.ledger = RequestLedger()
         self.receiver = None
         if self.config.dsg_file:
             try:
@@ -158,8 +163,8 @@ class DsgBridgeNode(Node):
             except (DsgConvertError, RuntimeError, ValueError) as exc:  # a corrupt binary fails inside recv
                 self.errors.report(ZMQ_SOURCE, f"graph from {self.config.zmq_url} not converted: {exc}")
         if self.waiting_request is not None and self.live is not None:
-            request, self.waiting_request = self.waiting_request, None
-            self._start(request)
+            judged, self.waiting_request = self.waiting_request, None
+            self._start(*judged)
         if self.episode is not None:
             done = self.episode.poll(time.monotonic())
             if done is not None:
@@ -174,24 +179,26 @@ class DsgBridgeNode(Node):
 
     # -- episodes -----------------------------------------------------------------------------------
 
-    def _on_request(self, msg: String) -> None:
-        request = self.errors.decode(topics.SEARCH_REQUEST.name, msg.data, messages.SearchRequest)
-        if request is None:
+    def _on_request(self, msg: String, msg_info: Any) -> None:
+        """A search request, admitted as the sim admits it (``ros_adapter.new_request``: repeats and
+        requests issued before the newest one seen do not start an episode), so the bridge, planner
+        and executor agree on the running episode whatever order requests arrive in."""
+        judged = new_request(self, self.errors, self.ledger, msg.data, msg_info)
+        if judged is None:
             return
-        if self.episode is not None and request.episode_id == self.episode.request.episode_id:
-            return  # the latched request again
         if self.live is None:
-            self.waiting_request = request  # started by the first graph that arrives
+            self.waiting_request = judged  # started by the first graph that arrives
             return
-        self._start(request)
+        self._start(*judged)
 
-    def _start(self, request: messages.SearchRequest) -> None:
+    def _start(self, request: messages.SearchRequest, order: RequestOrder) -> None:
         assert self.live is not None
         try:
             self.episode, snapshot = BridgeEpisode.start(request, self.house_id, self.live, self.config.settle_s)
         except BridgeError as exc:
             self.errors.report(topics.SEARCH_REQUEST.name, str(exc))
             return
+        self.ledger.accept(request, order)
         self.graph_pub.publish(string_msg(snapshot))
         self.get_logger().info(f"episode {request.episode_id}: find {request.target!r} from "
                                f"{self.episode.start_room}; snapshot of {len(self.episode.published)} nodes")
