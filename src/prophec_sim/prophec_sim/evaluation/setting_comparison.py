@@ -117,7 +117,7 @@ def compare_runs(runs: Sequence[Run], reference: str, scenario: str, rng: np.ran
 
 
 def markdown(comparison: Comparison, names: Sequence[str], reference: str) -> str:
-    lines = [f"| group | method | problems found by every run | " + " | ".join(f"`{n}` m" for n in names) + " |",
+    lines = ["| group | method | problems found by every run | " + " | ".join(f"`{n}` m" for n in names) + " |",
              "|---|---|---|" + "---|" * len(names)]
     for cell in comparison.cells:
         figures = " | ".join(f"{comparison.means[n][cell]:.1f}" for n in names)
