@@ -116,7 +116,8 @@ def test_sim_restarted_with_another_house_fails_the_episode_with_a_clear_reason(
         assert status is not None, run.group.logs()
         assert status.state is EpisodeState.FAILED, status.summary()
         assert f"gen-{OTHER_HOUSE_SEED}" in status.reason and f"gen-{settings.house_seed}" in status.reason
-        planner_errors = [e for e in run.monitor.of(topics.ERRORS, messages.ErrorReport) if e.node == topics.PLANNER_NODE]
+        # The report travels on /prophec/errors, beside the status: it may still be queued here.
+        planner_errors = run.monitor.wait_for_report(topics.PLANNER_NODE, lambda e: "house" in e.reason)
         assert any("house" in e.reason for e in planner_errors), planner_errors
         assert all(node.running for node in run.group.nodes[-3:]), run.group.logs()
     finally:

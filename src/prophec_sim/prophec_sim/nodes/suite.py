@@ -279,6 +279,23 @@ class SuiteMonitor:
             self.spin_until(complete, trailing_s)
         return status
 
+    def reports_of(self, node: str) -> list[messages.ErrorReport]:
+        """The ``ErrorReport``s node ``node`` published on /prophec/errors, received so far."""
+        return [r for r in self.of(topics.ERRORS, messages.ErrorReport) if r.node == node]
+
+    def wait_for_report(self, node: str, predicate: Callable[[messages.ErrorReport], bool],
+                        timeout_s: float = TRAILING_MESSAGE_TIMEOUT_S) -> list[messages.ErrorReport]:
+        """``reports_of(node)``, once one of them satisfies ``predicate`` (spinning at most ``timeout_s``).
+
+        Why: a node publishes the report before the status that follows from it (the planner's
+        FAILED on a changed house), but on another topic. When both samples wait in this monitor
+        together (a loaded machine), the status subscription, created first, is served first, so a
+        ``spin_until`` on the status returns with the report still queued: read after it without
+        spinning on, /prophec/errors looks empty.
+        """
+        self.spin_until(lambda: any(predicate(r) for r in self.reports_of(node)), timeout_s)
+        return self.reports_of(node)
+
     def paths(self) -> list[tuple[Point, ...]]:
         """The A* paths the executor published, in order, as map-frame points."""
         return [tuple((p.pose.position.x, p.pose.position.y) for p in msg.poses) for msg in self.raw[topics.PATH.name]]
