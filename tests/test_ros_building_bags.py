@@ -18,7 +18,7 @@ import pytest
 from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import EpisodeState, Method, Scenario
 from prophec_sim.bags import cli as bag_cli
 from prophec_sim.bags import episodes, playback, storage
 
