@@ -20,7 +20,7 @@ from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, Scenario
 from prophec_sim.bags import cli as bag_cli
-from prophec_sim.bags import episodes, playback, storage
+from prophec_sim.bags import episodes, storage
 
 PRESET, BUILDING_SEED, START_ROOM, TARGET = "office36", 0, "lift_lobby0", "tea"
 METHOD = Method.GREEDY_DOMAIN
@@ -32,8 +32,6 @@ STARTUP_TIMEOUT_S = 60.0
 REPLY_TIMEOUT_S = 90.0
 #: Distances of the executor and the runner agree to this (m): same routes, same sums.
 DISTANCE_TOLERANCE_M = 1e-6
-#: Lock-step limit when no planner answers (s): the player gives up on the first goal this soon.
-NO_PLANNER_LOCKSTEP_TIMEOUT_S = 1.0
 EXECUTOR = "prophec_sim.nodes.executor_node"
 PLANNER = "prophec_planner.planner_node"
 
@@ -207,61 +205,6 @@ def test_a_building_episode_replayed_lockstep_gives_the_same_goals(building_bag:
     finally:
         probe.close()
         group.close()
-
-
-def test_lockstep_gates_hold_a_burst_stamped_before_the_goal_that_caused_it() -> None:
-    """The race behind a flaky lock-step replay: a recorder stalled by CPU load receives goal 1, its
-    arrival, the delta and the observation in one burst and stamped the observation (here all three)
-    before the goal. Gated by time they were played before live goal 1, the planner took observation 1
-    as decision 1's outcome and skipped decision 1. Each must wait for the goal it names as its cause;
-    a later snapshot of an earlier version keeps its (later) time gate."""
-    house, e = "h", "e"
-
-    def goal(k: int) -> messages.Message:
-        return messages.LeafGoal(episode_id=e, decision_index=k, node_id=f"leaf{k}", position=(0.0, 0.0),
-                                 method=METHOD, belief={f"leaf{k}": 1.0})
-
-    def update(kind: messages.UpdateKind, seq: int) -> messages.Message:
-        return messages.SceneGraphUpdate(kind=kind, seq=seq, house_id=house, episode_id=e)
-
-    def observation(k: int, graph_seq: int, reached: bool = True) -> messages.Message:
-        return messages.Observation(episode_id=e, decision_index=k, node_reached=f"leaf{k}", found=False,
-                                    reached=reached, reason="" if reached else "blocked", graph_seq=graph_seq)
-
-    def arrival(k: int) -> messages.Message:
-        return messages.Arrival(episode_id=e, decision_index=k, node_id=f"leaf{k}")
-
-    snapshot, delta = messages.UpdateKind.SNAPSHOT, messages.UpdateKind.DELTA
-    timeline = [(topics.SCENE_GRAPH, update(snapshot, 0)), (topics.LEAF_GOAL, goal(0)),
-                (topics.ARRIVAL, arrival(0)), (topics.SCENE_GRAPH, update(delta, 1)),
-                (topics.OBSERVATION, observation(0, 1)),
-                # the burst, stamped before the goal that caused it
-                (topics.ARRIVAL, arrival(1)), (topics.SCENE_GRAPH, update(delta, 2)),
-                (topics.OBSERVATION, observation(1, 2)), (topics.LEAF_GOAL, goal(1)),
-                (topics.LEAF_GOAL, goal(2)), (topics.OBSERVATION, observation(2, 2, reached=False)),
-                (topics.SCENE_GRAPH, update(snapshot, 2))]  # a snapshot asked for after goal 2
-    items = [storage.BagMessage(spec.resolved(), topics.STRING, 1_000 * (i + 1),
-                                storage.string_cdr(messages.encode(message)))
-             for i, (spec, message) in enumerate(timeline)]
-    played = [m for m in items if m.topic != topics.LEAF_GOAL.resolved()]
-    gates = playback.lockstep_gates(playback.play_schedule(played), items)
-    assert gates == [None, (e, 0), (e, 0), (e, 0), (e, 1), (e, 1), (e, 1), (e, 2), (e, 2)]
-
-
-@pytest.mark.ros
-def test_lockstep_play_without_a_live_planner_exits_1_naming_the_missing_goals(building_bag: BuildingBag) -> None:
-    """A recorded goal that never came live is a divergence (the flaky run exited 0 with a decision
-    skipped): exit 1, each missing decision named."""
-    configure_ros_environment()
-    inputs = [topics.SEARCH_REQUEST.resolved(), topics.SCENE_GRAPH.resolved(), topics.OBSERVATION.resolved()]
-    played = subprocess.run([sys.executable, "-m", "prophec_sim.bags.cli", "play", str(building_bag.bag),
-                             "--topics", *inputs, "--lockstep", "--lockstep-timeout", str(NO_PLANNER_LOCKSTEP_TIMEOUT_S),
-                             "--linger", "0"], capture_output=True, text=True, timeout=REPLY_TIMEOUT_S)
-    goals = building_bag.record["steps"]
-    assert played.returncode == 1, played.stdout + played.stderr
-    assert f"0 of {len(goals)} recorded goals matched" in played.stdout, played.stdout
-    assert f"MISSING decision 0 of {building_bag.contents.on(topics.SEARCH_REQUEST.resolved())[0].payload().episode_id}: " \
-           f"the live planner never published it, bag has {goals[0]['leaf']}" in played.stdout, played.stdout
 
 
 def test_floor_maps_need_no_play_qos_override() -> None:

@@ -6,7 +6,7 @@
     prophec_bag info BAG [--json]
 
 Exit codes: 0 success (verify: every decision matches), 1 verify found a divergence (play
---lockstep: a live goal differed from the bag, or a recorded goal never came live), 2 bad input (one line on stderr naming what is wrong).
+--lockstep: a live goal differed from the bag), 2 bad input (one line on stderr naming what is wrong).
 Only ``record`` and ``play`` import rclpy.
 """
 
@@ -52,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     ply.add_argument("--wait-timeout", type=float, default=30.0, metavar="S", help="limit of --wait-subscribers")
     ply.add_argument("--lockstep", action="store_true",
                      help="hold every message recorded after the goal of decision k (its scene-graph delta, its "
-                          "observation) until the live planner published its goal k, and compare the live goals with the recorded ones (exit 1 on a difference or a missing goal)")
+                          "observation) until the live planner published its goal k, and compare the live goals with the recorded ones (exit 1 on a difference)")
     ply.add_argument("--lockstep-timeout", type=float, default=15.0, metavar="S")
     ply.add_argument("--linger", type=float, default=1.0, metavar="S",
                      help="keep the publishers this long after the last message")

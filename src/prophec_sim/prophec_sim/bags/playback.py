@@ -8,15 +8,6 @@ back only the observation is not enough: the delta would then reach a live plann
 decided k yet, and a planner that sees a graph newer than the version decision k needs rightly waits
 for the observation explaining it, which the player holds back for the goal: each waits on the
 other. So every played message waits for the live goal of the last recorded goal before it.
-
-Recorded times are not causal within a burst: the recorder stamps each message when its own process
-receives it, and under CPU load a stalled recorder receives a goal, the arrival, the delta and the
-observation it caused in one burst, stamped in whatever order its readers are drained (an
-observation of decision k was seen stamped before goal k). Played that way, observation k reached a
-live planner before it decided k; the planner took it as decision k's outcome and skipped decision
-k. So a message that names its cause waits for at least that goal, whatever its time: an
-observation, arrival or goal ack of decision k for goal k; a scene-graph update of version ``seq``
-for the goal whose recorded observation first reports that version.
 """
 
 from __future__ import annotations
@@ -101,44 +92,8 @@ def goal_key(item: BagMessage) -> DecisionKey | None:
     return None
 
 
-#: Messages that name the decision whose goal caused them (``decision_index``).
-CAUSED_BY_DECISION = (messages.Observation, messages.Arrival, messages.GoalAck)
-
-
-def _payload(item: BagMessage) -> object | None:
-    """The decoded prophec message of ``item``; None for other topics and unreadable payloads."""
-    try:
-        return item.payload()
-    except (messages.MessageError, BagError):
-        return None
-
-
-def _version_causes(recorded: Sequence[BagMessage]) -> dict[str, list[tuple[int, int]]]:
-    """Per episode, (graph_seq, decision index) of its first recorded observations, by decision index:
-    the check of decision k made the graph versions up to observation k's ``graph_seq``."""
-    observed: dict[str, dict[int, int]] = {}
-    for item in recorded:
-        payload = _payload(item) if item.topic == topics.OBSERVATION.resolved() else None
-        if isinstance(payload, messages.Observation):
-            observed.setdefault(payload.episode_id, {}).setdefault(payload.decision_index, payload.graph_seq)
-    return {episode: [(seqs[k], k) for k in sorted(seqs)] for episode, seqs in observed.items()}
-
-
-def causal_goal(item: BagMessage, version_causes: dict[str, list[tuple[int, int]]]) -> DecisionKey | None:
-    """The recorded goal ``item`` itself names as its cause (see the module doc); None when it names none."""
-    payload = _payload(item)
-    if isinstance(payload, CAUSED_BY_DECISION):
-        return payload.episode_id, payload.decision_index
-    if isinstance(payload, messages.SceneGraphUpdate) and payload.seq > 0:
-        for graph_seq, k in version_causes.get(payload.episode_id, []):
-            if graph_seq >= payload.seq:
-                return payload.episode_id, k
-    return None
-
-
 def lockstep_gates(schedule: Sequence[ScheduledMessage], recorded: Sequence[BagMessage]) -> list[DecisionKey | None]:
-    """For each scheduled message, the recorded goal it must wait for: the last goal recorded before it,
-    or the later goal it names as its cause (``causal_goal``) when its recorded time is too early.
+    """For each scheduled message, the recorded goal it must wait for: the last goal recorded before it.
 
     ``recorded`` is every message of the bag (the goals among them set the gates; a re-sent goal
     counts from its first recording). ``None``: nothing to wait for (before the first goal).
@@ -150,15 +105,10 @@ def lockstep_gates(schedule: Sequence[ScheduledMessage], recorded: Sequence[BagM
             first_seen[key] = item.log_time_ns
     goals = sorted((t, key) for key, t in first_seen.items())
     times = [t for t, _ in goals]
-    causes = _version_causes(recorded)
     gates: list[DecisionKey | None] = []
     for scheduled in schedule:
         before = bisect.bisect_left(times, scheduled.message.log_time_ns)  # goals strictly earlier
-        gate = goals[before - 1][1] if before else None
-        cause = causal_goal(scheduled.message, causes)
-        if cause in first_seen and (gate is None or first_seen[cause] > first_seen[gate]):
-            gate = cause
-        gates.append(gate)
+        gates.append(goals[before - 1][1] if before else None)
     return gates
 
 

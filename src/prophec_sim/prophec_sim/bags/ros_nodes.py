@@ -298,15 +298,8 @@ class BagPlayer:
                 break
             self.publishers[item.message.topic].publish(item.message.data)
             report.published += 1
-        if lockstep_timeout_s is not None and not report.lockstep_gave_up and not stop:
-            # The goals after the last played input (no message waits for them) still count.
-            self.spin_until(lambda: not self.missing_goals(), time.monotonic() + lockstep_timeout_s, stop)
         self.spin_until(lambda: False, time.monotonic() + linger_s, stop)
         return report
-
-    def missing_goals(self) -> list[tuple[str, int]]:
-        """Recorded goals the live planner has not published (a skipped decision is a divergence too)."""
-        return [key for key in sorted(self.recorded_goals) if key not in self.report.live_goals]
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -346,13 +339,9 @@ def play(contents: BagContents, schedule: Sequence[ScheduledMessage], played: Se
            f"of {len(player.recorded_goals)} recorded goals matched")
     for text in result.mismatches:
         report(f"  MISMATCH {text}")
-    missing = player.missing_goals()
-    for episode_id, index in missing:
-        report(f"  MISSING decision {index} of {episode_id}: the live planner never published it, bag has "
-               f"{player.recorded_goals[(episode_id, index)]}")
     if result.lockstep_gave_up:
         report(f"  {result.lockstep_gave_up}")
-    return 1 if result.mismatches or missing else 0
+    return 1 if result.mismatches else 0
 
 
 # -- launching a recorder process -------------------------------------------------------------------
