@@ -16,6 +16,8 @@ import numpy as np
 from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 
+from prophec_planner.planner_maps import PlannerMaps
+
 
 class PlannerError(ValueError):
     """A search state is malformed (unknown robot node, unknown tried ids, empty target)."""
@@ -27,13 +29,15 @@ class NoCandidateLeaves(Exception):
 
 @dataclass(frozen=True)
 class SearchState:
-    """What a decision is made from: the observed graph only, never ground truth."""
+    """What a decision is made from: the observed graph and the published floor plans (``maps``;
+    None without a map), never ground truth."""
 
     graph: SceneGraph
     robot_node: str
     target: str
     tried: frozenset[str] = frozenset()
     decision_index: int = 0
+    maps: PlannerMaps | None = None
 
 
 @dataclass(frozen=True)
