@@ -8,6 +8,7 @@ to their logic and keeps the Jazzy idioms (signal handling, try_shutdown) in one
 from __future__ import annotations
 
 import array
+import inspect
 from collections import deque
 import math
 import sys
@@ -40,12 +41,21 @@ from visualization_msgs.msg import MarkerArray
 from prophec_msgs_py import messages
 from prophec_msgs_py.episode_ids import RequestLedger, RequestOrder, Verdict
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.ros.message_security import (
+    SECURITY_ATTRIBUTE,
+    MessageSecurity,
+    RejectHandler,
+    rejection_reason,
+    sealed_topic,
+    security_of,
+)
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.sim_identity import grid_digest
 from prophec_msgs_py.topics import (
     CANCEL_REQUEST,
     EPISODE_HISTORY_DEPTH,
     EPISODE_STATUS,
+    ERRORS,
     MAP_FRAME_ID,
     SEARCH_REQUEST,
     Durability,
@@ -111,18 +121,44 @@ def qos_profile(spec: QosSpec) -> QoSProfile:
 
 
 def make_publisher(node: Node, topic: TopicSpec):  # noqa: ANN201 (rclpy Publisher)
-    return node.create_publisher(MESSAGE_TYPES[topic.ros_type], topic.name, qos_profile(topic.qos))
+    """A publisher with the topic's QoS; with the node's message security on (``configure_security``)
+    a JSON topic's publisher seals every message in a signed envelope (``message_security``)."""
+    publisher = node.create_publisher(MESSAGE_TYPES[topic.ros_type], topic.name, qos_profile(topic.qos))
+    security = security_of(node)
+    return security.seal(publisher) if security is not None and sealed_topic(topic) else publisher
+
+
+def takes_message_info(callback: Callable[..., None]) -> bool:
+    """Whether rclpy hands ``callback`` the MessageInfo too: it does when the callback cannot take one
+    argument but takes two (rclpy's own test, ``Subscription.callback``), so a wrapper must keep both."""
+    signature = inspect.signature(callback)
+    try:
+        signature.bind(object())
+        return False
+    except TypeError:
+        pass
+    try:
+        signature.bind(object(), object())
+        return True
+    except TypeError:
+        return False
 
 
 def make_subscription(  # noqa: ANN201 (rclpy Subscription)
     node: Node, topic: TopicSpec, callback: Callable[..., None], min_depth: int = 0, event_callbacks: Any = None
 ):
     """Subscribe with the topic's reader QoS (``TopicSpec.reader_qos``); ``min_depth`` deepens the
-    reader's history (a monitor that must see every message of a topic, even when it spins late)."""
+    reader's history (a monitor that must see every message of a topic, even when it spins late).
+    With the node's message security on, a JSON topic's envelopes are opened first: ``callback`` gets
+    the verified payload, and a rejected message is reported and never reaches it."""
     # A reader requests the writer's liveliness lease: with an infinite requested lease no liveliness
     # events reached SimPresence here (a second sim went unnoticed), with the writer's lease they do.
     qos = topic.reader_qos
     spec = qos if qos.depth >= min_depth else replace(qos, depth=min_depth)
+    security = security_of(node)
+    if security is not None and sealed_topic(topic):  # only verified payloads reach ``callback``
+        callback = security.opener(topic, node.resolve_topic_name(topic.name), callback,
+                                   takes_message_info(callback))
     return node.create_subscription(MESSAGE_TYPES[topic.ros_type], topic.name, callback, qos_profile(spec),
                                     event_callbacks=event_callbacks)
 
@@ -285,6 +321,48 @@ class ErrorReporter:
         except messages.MessageError as exc:
             self.report(topic, str(exc), text)
             return None
+
+
+# -- message security (signed envelopes) ------------------------------------------------------------
+
+
+def configure_security(node: Node, config: Any = None, on_reject: RejectHandler | None = None
+                       ) -> MessageSecurity | None:
+    """Turn the node's message security on or off, before it makes any publisher or subscription.
+
+    ``config`` (a ``security.node_security.SecurityConfig``) defaults to the node's parameters
+    ``secure``, ``keystore``, ``enclave``, ``max_message_age_s`` and ``max_clock_ahead_s``, declared
+    here. With ``secure`` on, the enclave's key and the keystore's CAs load once, now; every JSON
+    message the node publishes is signed and every one it receives is verified. A rejection goes to
+    ``on_reject``, by default an ``ErrorReport`` on ``errors`` whose reason names the check that failed
+    and ends with the node's tally. A bad keystore or enclave raises ``NodeConfigError`` naming it.
+    Returns the node's ``MessageSecurity`` (None: off, the wire format is plain prophec JSON).
+    """
+    from prophec_msgs_py.security.errors import KeystoreError
+    from prophec_msgs_py.security.node_security import NodeSecurity, SecurityConfig
+
+    if config is None:
+        config = declare_config(node, SecurityConfig)
+    setattr(node, SECURITY_ATTRIBUTE, None)
+    try:
+        security = NodeSecurity.configure(config, node.get_name(), node.get_namespace(),
+                                          node.context.get_domain_id())
+    except KeystoreError as exc:
+        raise NodeConfigError(f"message security of {node.get_name()}: {exc}") from None
+    if security is None:
+        return None
+    link = MessageSecurity(security)
+    setattr(node, SECURITY_ATTRIBUTE, link)
+    if on_reject is None:
+        reporter = ErrorReporter(node, ERRORS)  # made after the link: its reports are signed too
+
+        def on_reject(topic: str, error: Any, text: str) -> None:
+            reporter.report(topic, rejection_reason(error, link.tally), text)
+
+    link.on_reject = on_reject
+    node.get_logger().info(f"message security on: signing as {security.key.enclave}, verifying against "
+                           f"{security.config.keystore} (authentication only: messages are not encrypted)")
+    return link
 
 
 # -- cancel requests ------------------------------------------------------------------------------------

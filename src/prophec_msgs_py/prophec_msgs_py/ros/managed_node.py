@@ -14,7 +14,6 @@ their values). Part of the package's ROS layer, beside ``ros.adapter``.
 
 from __future__ import annotations
 
-import inspect
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -23,7 +22,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from prophec_msgs_py.ros.adapter import NodeConfigError
+from prophec_msgs_py.ros.adapter import NodeConfigError, configure_security, takes_message_info
 from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
 
 #: Parameter saying whether a node configures and activates itself at start.
@@ -31,22 +30,6 @@ AUTOSTART_PARAMETER = "autostart"
 AUTOSTART_DEFAULT = True
 #: Messages kept while a node is configured but not active (all subscriptions together).
 INACTIVE_BUFFER_MESSAGES = 4 * EPISODE_HISTORY_DEPTH
-
-
-def takes_message_info(callback: Callable[..., None]) -> bool:
-    """Whether rclpy hands ``callback`` the MessageInfo too: it does when the callback cannot take one
-    argument but takes two (rclpy's own test, ``Subscription.callback``), so the gate must keep both."""
-    signature = inspect.signature(callback)
-    try:
-        signature.bind(object())
-        return False
-    except TypeError:
-        pass
-    try:
-        signature.bind(object(), object())
-        return True
-    except TypeError:
-        return False
 
 
 class ManagedNode(LifecycleNode):
@@ -156,6 +139,7 @@ class ManagedNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._configuring = True
         try:
+            configure_security(self)  # before configure(): its publishers and subscriptions sign and verify
             self.configure()
         except NodeConfigError as exc:
             self.config_error = str(exc)

@@ -12,7 +12,7 @@ are ``AuthenticationError`` (the node reports it on ``/prophec/errors`` and drop
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from prophec_msgs_py import topics
@@ -35,20 +35,28 @@ ENCLAVE_PARAMETER = "enclave"
 MAX_AGE_PARAMETER = "max_message_age_s"
 MAX_FUTURE_PARAMETER = "max_clock_ahead_s"
 KEYSTORE_ENV = "ROS_SECURITY_KEYSTORE"
+
+
 @dataclass(frozen=True)
 class SecurityConfig:
     """Message-level security settings of one node (frozen from its parameters)."""
 
     #: Sign every prophec message published and accept only verified ones.
-    secure: bool = False
+    secure: bool = field(default=False, metadata={
+        "description": "sign every prophec JSON message published and accept only verified ones (signed "
+                       "envelopes; authentication, not encryption)"})
     #: Keystore folder (``prophec_security create-keystore``); empty: ``$ROS_SECURITY_KEYSTORE``.
-    keystore: str = ""
+    keystore: str = field(default="", metadata={
+        "description": f"keystore folder (prophec_security create-suite); '' = ${KEYSTORE_ENV}"})
     #: This node's enclave; empty: ``/prophec/<node name>`` (what ``prophec_security create-suite`` makes).
-    enclave: str = ""
+    enclave: str = field(default="", metadata={
+        "description": "this node's enclave in the keystore; '' = /prophec/<node name>"})
     #: Oldest a message on a non-latched topic may be when it arrives (s).
-    max_message_age_s: float = DEFAULT_MAX_AGE_S
+    max_message_age_s: float = field(default=DEFAULT_MAX_AGE_S, metadata={
+        "description": "oldest a message on a non-latched topic may be when it arrives (s)"})
     #: How far a sender's clock may run ahead of this node's (s).
-    max_clock_ahead_s: float = DEFAULT_MAX_FUTURE_S
+    max_clock_ahead_s: float = field(default=DEFAULT_MAX_FUTURE_S, metadata={
+        "description": "how far a sender's clock may run ahead of this node's (s)"})
 
     def resolved(self, node_name: str) -> SecurityConfig:
         """The settings with defaults filled in and checked; ``KeystoreError`` naming the fault."""

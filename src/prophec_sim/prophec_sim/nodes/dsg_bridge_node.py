@@ -36,6 +36,7 @@ from prophec_msgs_py.episode_ids import RequestLedger, RequestOrder
 from prophec_msgs_py.ros.adapter import (
     ErrorReporter,
     NodeConfigError,
+    configure_security,
     declare_config,
     grid_to_msg,
     map_info_of,
@@ -100,6 +101,7 @@ class BridgeConfig:
 class DsgBridgeNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        configure_security(self)  # secure/keystore/enclave parameters: sign and verify from here on
         self.config: BridgeConfig = declare_config(self, BridgeConfig)
         try:
             self.rules = ImportRules.from_yaml(self.config.container_list) if self.config.container_list else ImportRules()

@@ -71,6 +71,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--namespace", default=topics.ROOT_NAMESPACE,
                         help="namespace of the suite, e.g. /robot1 (its topics are <namespace>/prophec/...)")
     parser.add_argument("--episode-id", default=None, help="episode id (default: search-<random hex>)")
+    parser.add_argument("--secure", action="store_true",
+                        help="sign the request and accept only verified messages (the suite's nodes run with "
+                             "secure:=true; authentication only, messages are not encrypted)")
+    parser.add_argument("--keystore", default="",
+                        help="keystore folder for --secure (default: $ROS_SECURITY_KEYSTORE)")
+    parser.add_argument("--enclave", default="",
+                        help=f"this client's enclave for --secure (default: /prophec/{CLIENT_NODE})")
     parser.add_argument("--timeout-s", type=float, default=DEFAULT_TIMEOUT_S,
                         help=f"give up (and cancel) after this many seconds (default {DEFAULT_TIMEOUT_S:g})")
     parser.add_argument("--discovery-timeout-s", type=float, default=DEFAULT_DISCOVERY_TIMEOUT_S,
@@ -107,13 +114,14 @@ def request_from_args(args: argparse.Namespace) -> tuple[messages.SearchRequest,
 class SearchFollower:
     """A node (private context, no rclpy signal handlers) that sends one request and follows it."""
 
-    def __init__(self, request: messages.SearchRequest, namespace: str, out: Any = sys.stdout) -> None:
+    def __init__(self, request: messages.SearchRequest, namespace: str, out: Any = sys.stdout,
+                 security: Any = None) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
-        from prophec_msgs_py.ros.adapter import make_publisher, make_subscription
+        from prophec_msgs_py.ros.adapter import configure_security, make_publisher, make_subscription
 
         self.request = request
         self.out = out
@@ -122,6 +130,9 @@ class SearchFollower:
         self.node = rclpy.create_node(CLIENT_NODE, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        if security is not None:  # a rejected message is logged (the client is not a reporting node)
+            configure_security(self.node, security, lambda topic, error, _text: self.node.get_logger().warning(
+                f"rejected message on {topic}: {error}"))
         self.request_pub = make_publisher(self.node, topics.SEARCH_REQUEST)
         self.cancel_pub = make_publisher(self.node, topics.CANCEL_REQUEST)
         self.status: messages.EpisodeStatus | None = None
@@ -226,14 +237,29 @@ class SearchFollower:
         rclpy.try_shutdown(context=self.context)
 
 
-def run(request: messages.SearchRequest, namespace: str, timeout_s: float, discovery_timeout_s: float) -> int:
+def security_from_args(args: argparse.Namespace) -> Any:
+    """The client's ``SecurityConfig`` for ``--secure`` (None without it); ``ValueError`` naming a bad
+    keystore or enclave, checked before anything is sent."""
+    if not args.secure:
+        if args.keystore or args.enclave:
+            raise ValueError("--keystore and --enclave need --secure")
+        return None
+    from prophec_msgs_py.security.node_security import NodeSecurity, SecurityConfig
+
+    config = SecurityConfig(secure=True, keystore=args.keystore, enclave=args.enclave)
+    NodeSecurity.configure(config, CLIENT_NODE)  # loads and checks the key and keystore (KeystoreError)
+    return config
+
+
+def run(request: messages.SearchRequest, namespace: str, timeout_s: float, discovery_timeout_s: float,
+        security: Any = None) -> int:
     interrupted: list[int] = []
 
     def on_signal(signum: int, _frame: Any) -> None:
         interrupted.append(signum)
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    follower = SearchFollower(request, namespace)
+    follower = SearchFollower(request, namespace, security=security)
     try:
         missing = follower.send(discovery_timeout_s)
         if missing:
@@ -272,7 +298,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)  # argparse exits 2 on a malformed command line
     request, namespace = request_from_args(args)  # a ValueError here is bad input (exit 2)
-    return run(request, namespace, args.timeout_s, args.discovery_timeout_s)
+    security = security_from_args(args)
+    return run(request, namespace, args.timeout_s, args.discovery_timeout_s, security)
 
 
 if __name__ == "__main__":

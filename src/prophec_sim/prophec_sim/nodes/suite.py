@@ -17,7 +17,7 @@ from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.ros.adapter import make_publisher, make_subscription, string_msg
+from prophec_msgs_py.ros.adapter import configure_security, make_publisher, make_subscription, string_msg
 from prophec_msgs_py.scene_graph import Point
 
 #: How long goals and observations may trail an episode's terminal status (s).
@@ -30,12 +30,19 @@ class SuiteMonitor:
     """An rclpy node (private Context) that talks to the suite: the demo's console and the tests' probe.
 
     It subscribes to every JSON topic, decodes with the contract and keeps everything it received.
+    With ``security`` it is a signed participant like a client (``configure_security``).
     """
 
-    def __init__(self, name: str = "prophec_probe", namespace: str = topics.ROOT_NAMESPACE) -> None:
+    def __init__(self, name: str = "prophec_probe", namespace: str = topics.ROOT_NAMESPACE,
+                 security: Any = None) -> None:
+        """``security`` (a ``SecurityConfig`` with ``secure`` on) makes the monitor sign what it sends
+        and verify what it receives; its own rejections are kept in ``rejections`` (not reported)."""
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, namespace=topics.validate_namespace(namespace), context=self.context)
+        self.rejections: list[tuple[str, Any]] = []
+        if security is not None:
+            configure_security(self.node, security, lambda topic, error, _text: self.rejections.append((topic, error)))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.received: dict[str, list[Any]] = {}
