@@ -9,6 +9,11 @@ With ``--building NAME`` (a multi-floor building preset, seeded by ``--house-see
 sim generates the building (parameters ``building``, ``building_seed``) and publishes one map per
 floor, the executor routes across floors and the planner uses the office link model for an office
 (the rule of ``building_tables.link_model_for_graph``); ``--record`` records it like a house.
+
+With ``--secure`` it makes a keystore (a throwaway temporary one, or ``--keystore DIR``) with one
+enclave per node and one for the demo's monitor, and runs every node with ``secure:=true``: each
+prophec message is signed by its sender's enclave key and verified by its receivers
+(``prophec_msgs_py.ros.message_security``; authentication, not encryption).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import sys
+import tempfile
 import time
 import uuid
 from collections.abc import Sequence
@@ -51,6 +57,10 @@ DEFAULT_OUT_DIR = Path("out") / "demo"
 #: File names of the result record and the episode picture inside the output folder.
 RESULT_FILE = "result.json"
 PICTURE_FILE = "episode.png"
+#: The demo monitor's node name (its enclave is ``/prophec/prophec_demo`` with ``--secure``).
+DEMO_NODE = "prophec_demo"
+#: The permissions role of the demo monitor: a client (requests and cancels).
+CLIENT_ROLE = "client"
 #: Subscribers of the search request that must be matched (sim, planner, executor).
 SUITE_NODES = 3
 #: How long the recorder gets to write the episode's last messages before it is stopped (s).
@@ -58,6 +68,19 @@ RECORD_DRAIN_TIMEOUT_S = 10.0
 #: Topics the bag recorder (``--record``) must hear a node on before the request goes out: every
 #: topic except the request itself (its publisher is the demo's; latched, so a late match is harmless).
 RECORDER_WAIT_TOPICS = tuple(t.resolved() for t in topics.ALL_TOPICS if t not in topics.USER_TOPICS)
+
+
+def make_demo_keystore(root: Path, domain_id: int) -> tuple[Any, dict[str, Any]]:
+    """A keystore at ``root`` with the suite's enclaves and the demo's own (a client), for ``domain_id``:
+    the demo monitor's ``SecurityConfig`` and the parameters that turn every node's security on."""
+    from prophec_msgs_py.security import keystore
+    from prophec_msgs_py.security.node_security import SecurityConfig
+
+    keystore.create_suite(root, domain_id=domain_id)
+    enclave = keystore.suite_enclave(DEMO_NODE)
+    keystore.create_enclave(root, enclave, domain_id)
+    keystore.create_permissions(root, enclave, CLIENT_ROLE, node_name=DEMO_NODE, domain_id=domain_id)
+    return SecurityConfig(secure=True, keystore=str(root)), {"secure": True, "keystore": str(root)}
 
 
 def decision_of_goal(goal: messages.LeafGoal) -> dict[str, Any]:
@@ -94,7 +117,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--timeout-s", type=float, default=DEFAULT_TIMEOUT_S, help="episode time limit (s)")
     parser.add_argument("--record", type=Path, default=None, metavar="PATH",
                         help="record every topic of the episode into a new rosbag2 (MCAP) bag folder PATH")
+    parser.add_argument("--secure", action="store_true",
+                        help="run every node with message security: each prophec message signed by its sender's "
+                             "enclave key and verified by its receivers (authentication, not encryption)")
+    parser.add_argument("--keystore", type=Path, default=None, metavar="DIR",
+                        help="with --secure: make the keystore in DIR (a new folder, kept) instead of a "
+                             "throwaway temporary one")
     args = parser.parse_args(argv)
+    if args.keystore is not None and not args.secure:
+        raise ValueError("--keystore needs --secure")
+    if args.keystore is not None and args.keystore.exists():
+        raise ValueError(f"--keystore {args.keystore}: exists already; the demo makes a new keystore")
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     house = load_house_from_args(args.house_seed, args.dataset_file, building=args.building)
     config = config_from_args(args)
@@ -121,6 +154,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     from prophec_sim.nodes.suite import SuiteMonitor, distinct_by_index
     from prophec_sim.processes.group import ProcessGroup
 
+    throwaway = None
+    security = None
+    secure_params: dict[str, Any] = {}
+    if args.secure:
+        keystore = args.keystore
+        if keystore is None:
+            throwaway = tempfile.TemporaryDirectory(prefix="prophec_keystore_")
+            keystore = Path(throwaway.name) / "keystore"
+        security, secure_params = make_demo_keystore(keystore.resolve(), domain)
+        log.info("message security on: keystore %s, one enclave per node (signed, not encrypted)", keystore)
+
     if args.building:
         house_params: dict[str, Any] = {"building": args.building, "building_seed": house.meta.get("seed", 0)}
     elif args.dataset_file:
@@ -139,11 +183,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         # data-set houses: the link model fitted on the tuning split (as prophec_episode and the evaluation)
         planner_params = {"link_model_file": str(dataset_link_model_path())} if args.dataset_file else {}
         group.start_suite(with_files=False, params={  # the nodes of launch/search.launch.py
-            topics.SIM_NODE: {**house_params, "scenario": args.scenario, "start_room": start_room},
-            topics.PLANNER_NODE: planner_params,
-            topics.EXECUTOR_NODE: {"speed_mps": args.speed_mps},
+            topics.SIM_NODE: {**house_params, "scenario": args.scenario, "start_room": start_room, **secure_params},
+            topics.PLANNER_NODE: {**planner_params, **secure_params},
+            topics.EXECUTOR_NODE: {"speed_mps": args.speed_mps, **secure_params},
         })
-        monitor = SuiteMonitor("prophec_demo")
+        monitor = SuiteMonitor(DEMO_NODE, security=security)
         if recorder is not None:
             from prophec_sim.bags.readiness import RecorderNotReady, wait_recorder
 
@@ -191,16 +235,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.record is not None:
             from prophec_sim.bags.episodes import wait_until_recorded
 
-            if not wait_until_recorded(args.record, episode_id, RECORD_DRAIN_TIMEOUT_S):
+            if not wait_until_recorded(args.record, episode_id, RECORD_DRAIN_TIMEOUT_S,
+                                       keystore=security.keystore if security is not None else None):
                 log.warning("the bag recorder had not written the end of the episode after %.0f s; the bag may "
                             "lack its last messages", RECORD_DRAIN_TIMEOUT_S)
         goals = distinct_by_index(monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode_id))
         observations = distinct_by_index(monitor.of(topics.OBSERVATION, messages.Observation, episode_id))
         paths = monitor.paths()
+        rejected = monitor.rejections
     finally:
         if monitor is not None:
             monitor.close()
         codes = group.close()
+        if throwaway is not None:
+            throwaway.cleanup()
     elapsed = time.monotonic() - started
     steps = _steps_from_messages(goals, observations, paths)
     problem = Problem(start_room, args.target, Scenario(args.scenario))
@@ -216,7 +264,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     log.info("%s: %s; %s, %s; %.1f s wall time", status.state.value, status.reason,
              counted(result.leaf_steps, "leaf step"), metres(result.astar_distance_m), elapsed)
     log.info("wrote %s and %s; nodes stopped with exit codes %s", result_path, picture, codes)
-    if args.record is not None:
+    if args.secure:
+        log.info("message security: every prophec message was signed; the demo rejected %d it received%s",
+                 len(rejected), "".join(f"\n  {topic}: {error}" for topic, error in rejected))
+    if args.record is not None and args.secure:
+        if args.keystore is not None:
+            log.info("recorded the signed episode into %s (check it with: prophec_bag verify %s --keystore %s)",
+                     args.record, args.record, args.keystore)
+        else:
+            log.info("recorded the signed episode into %s; its throwaway keystore is gone (run with --keystore DIR "
+                     "to keep one for prophec_bag verify --keystore DIR)", args.record)
+    elif args.record is not None:
         log.info("recorded the episode into %s (inspect with: prophec_bag info %s)", args.record, args.record)
     clean_exit = all(code == 0 for code in codes.values())
     return search_exit_code(status.state is EpisodeState.FOUND) if clean_exit else EXIT_NOT_FOUND
