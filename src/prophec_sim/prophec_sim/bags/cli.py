@@ -2,9 +2,12 @@
 
     prophec_bag record OUT [--namespace NS] [--topics T ...] [--duration S] [--ready-file FILE]
     prophec_bag play BAG [--namespace NS] [--rate R] [--topics T ...] [--start-offset S] [--lockstep] [--wait-subscribers N]
-    prophec_bag verify BAG [--episode ID] [--set NAME=VALUE ...] [--method M] [--link-model FILE] [--json]
-    prophec_bag info BAG [--json]
+    prophec_bag verify BAG [--episode ID] [--set NAME=VALUE ...] [--method M] [--link-model FILE] [--json] [--keystore DIR]
+    prophec_bag info BAG [--json] [--keystore DIR]
     prophec_bag reindex BAG [--json]
+
+A bag recorded with ``secure`` on carries signed envelopes: ``verify`` and ``info`` need
+``--keystore DIR`` to check them (``bags.envelopes``); verify exits 1 when any is rejected.
 
 Exit codes: 0 success (verify: every decision matches), 1 verify found a divergence (play
 --lockstep: a live goal differed from the bag), 2 bad input (one line on stderr naming what is wrong),
@@ -22,12 +25,13 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from prophec_msgs_py.search import Method
 
 from prophec_msgs_py import topics
 from prophec_msgs_py.cli_errors import CliParser, bad_input_guard, report_bad_input
-from prophec_sim.bags import episodes, playback, storage, verify
+from prophec_sim.bags import envelopes, episodes, playback, storage, verify
 
 PROG = "prophec_bag"
 EXIT_OK = 0
@@ -80,10 +84,16 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("--method", choices=[m.value for m in Method], default=None, help="override the method")
     ver.add_argument("--link-model", type=Path, default=None, help="link-model JSON (default: built-in tables)")
     ver.add_argument("--json", action="store_true", help="print the results as JSON")
+    ver.add_argument("--keystore", type=Path, default=None, metavar="DIR",
+                     help="a bag recorded with secure on: check every message's signed envelope against the "
+                          "keystore DIR (certificate, signature, permissions, replays), then verify the decisions "
+                          "on the opened payloads (exit 1 when any envelope is rejected)")
 
     inf = sub.add_parser("info", help="summarise a bag: episodes, decisions, outcome, counts per topic")
     inf.add_argument("bag", type=Path)
     inf.add_argument("--json", action="store_true", help="print the summary as JSON")
+    inf.add_argument("--keystore", type=Path, default=None, metavar="DIR",
+                     help="a bag recorded with secure on: open its signed envelopes, checked against DIR")
 
     rix = sub.add_parser("reindex", help="rebuild the bag a killed recorder left (no metadata.yaml, no MCAP "
                                          "summary) into a complete bag: like ros2 bag reindex, and the MCAP file "
@@ -93,8 +103,18 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _opened(contents: storage.BagContents, keystore: Path | None) -> tuple[storage.BagContents, Any]:
+    """The bag's contents with envelopes opened (``--keystore``) and the check's findings (None
+    without a keystore; a bag with envelopes then raises ``BagError`` naming the option)."""
+    if keystore is None:
+        return envelopes.require_plain(contents), None
+    return envelopes.open_envelopes(contents, keystore)
+
+
 def _info(args: argparse.Namespace) -> int:
-    contents = storage.read_bag(args.bag)
+    contents, check = _opened(storage.read_bag(args.bag), args.keystore)
+    if check is not None and not args.json:
+        print(check.describe())
     summary = episodes.summarize(contents)
     print(json.dumps(summary, indent=1) if args.json else episodes.format_info(summary))
     return EXIT_OK
@@ -110,18 +130,22 @@ def _verify(args: argparse.Namespace) -> int:
         except (ValueError, OSError) as exc:
             raise storage.BagError(f"--link-model {args.link_model}: {exc}") from None
     overrides = verify.parse_overrides(args.overrides)
-    contents = storage.read_bag(args.bag)
+    contents, check = _opened(storage.read_bag(args.bag), args.keystore)
     results = verify.verify_bag(contents, link_model, overrides, Method(args.method) if args.method else None,
                               args.episode)
     if args.json:
         print(json.dumps({"bag": str(args.bag), "complete": contents.complete, "recovery_note": contents.recovery_note,
+                          **({"envelopes": check.to_dict()} if check is not None else {}),
                           "results": [r.to_dict() for r in results]}, indent=1))
     else:
         if not contents.complete:
             print(f"note: {contents.recovery_note}")
+        if check is not None:
+            print(check.describe())
         for result in results:
             print(result.describe())
-    return EXIT_OK if all(r.ok for r in results) else EXIT_DIVERGED
+    authentic = check is None or check.ok
+    return EXIT_OK if authentic and all(r.ok for r in results) else EXIT_DIVERGED
 
 
 def _namespace(option: str, value: str) -> str:

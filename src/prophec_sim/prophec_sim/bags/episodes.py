@@ -105,26 +105,32 @@ def episodes_of(contents: BagContents) -> Episodes:
     return Episodes(tuple(records.values()), undecodable, orphans)
 
 
-def episode_fully_recorded(path: Path | str, episode_id: str) -> bool:
+def episode_fully_recorded(path: Path | str, episode_id: str, keystore: Path | str | None = None) -> bool:
     """True once the bag being recorded holds the episode's terminal status and every observation it counts.
 
     Why: the recorder is one more subscriber; stopping it as soon as *another* node saw the end of
-    the episode can cut the last messages still queued for it.
+    the episode can cut the last messages still queued for it. ``keystore``: the bag of a secured
+    suite, whose signed envelopes are opened first (``bags.envelopes``).
     """
     try:
         contents = read_live(path)
     except BagError:
         return False
+    if keystore is not None:
+        from prophec_sim.bags.envelopes import open_envelopes
+
+        contents, _ = open_envelopes(contents, keystore)
     record = next((r for r in episodes_of(contents).episodes if r.episode_id == episode_id), None)
     terminal = record.terminal if record is not None else None
     return terminal is not None and len(record.observations) >= terminal.decisions
 
 
-def wait_until_recorded(path: Path | str, episode_id: str, timeout_s: float, poll_s: float = CHUNK_MAX_AGE_S) -> bool:
+def wait_until_recorded(path: Path | str, episode_id: str, timeout_s: float, poll_s: float = CHUNK_MAX_AGE_S,
+                        keystore: Path | str | None = None) -> bool:
     """Poll ``episode_fully_recorded`` until it holds or ``timeout_s`` passes."""
     end = time.monotonic() + timeout_s
     while True:
-        if episode_fully_recorded(path, episode_id):
+        if episode_fully_recorded(path, episode_id, keystore):
             return True
         if time.monotonic() >= end:
             return False
