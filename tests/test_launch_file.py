@@ -89,6 +89,10 @@ def test_launch_file_starts_the_suites_executables_with_its_parameter_files(monk
     from prophec_msgs_py.ros.managed_node import AUTOSTART_DEFAULT
 
     assert arguments["autostart"] == str(AUTOSTART_DEFAULT).lower()  # the nodes' default: the suite passes none
+    from prophec_msgs_py.security.node_security import SecurityConfig
+
+    assert arguments["secure"] == str(SecurityConfig.secure).lower()  # message security off unless asked for
+    assert arguments["keystore"] == SecurityConfig.keystore
 
     started: list[tuple[str, Path | None, str]] = []
 
@@ -104,8 +108,8 @@ def test_launch_file_starts_the_suites_executables_with_its_parameter_files(monk
         assert (kwargs["package"], kwargs["executable"], kwargs["name"]) == (spec.package, spec.executable,
                                                                                spec.node_name)
         assert console_scripts(spec.package)[spec.executable] == module == spec.module
-        parameters, autostart = kwargs["parameters"]
-        assert autostart == {"autostart": LaunchConfiguration("autostart")}
+        parameters, overrides = kwargs["parameters"]
+        assert overrides == {name: LaunchConfiguration(name) for name in ("autostart", "secure", "keystore")}
         shipped = arguments[parameters.args[0]]
         assert shipped == f"{FAKE_SHARE}/{spec.package}/config/{spec.params_file}"
         assert params_file == SRC_ROOT / spec.package / "config" / spec.params_file and params_file.is_file()

@@ -84,6 +84,27 @@ def test_bad_input_is_one_line_and_exit_2(prog: str, module: str, argv: list[str
     assert_one_line(err, prog, words)
 
 
+#: (module of a main, arguments, words the error line must hold): the ``--secure`` options given badly.
+SECURE_CASES: list[tuple[str, list[str], tuple[str, ...]]] = [
+    ("prophec_sim.nodes.search_client", ["--target", "cup", "--keystore", "{tmp}/ks"], ("--keystore", "--secure")),
+    ("prophec_sim.nodes.search_client", ["--target", "cup", "--secure", "--keystore", "{tmp}/nowhere"], ("nowhere",)),
+    ("prophec_sim.nodes.demo", ["--keystore", "{tmp}/ks", "--out-dir", "{tmp}/demo"], ("--keystore needs --secure",)),
+    ("prophec_sim.nodes.demo", ["--secure", "--keystore", "{tmp}", "--out-dir", "{tmp}/demo"], ("exists already",)),
+    ("prophec_sim.bags.cli", ["verify", "{tmp}/no_bag", "--keystore", "{tmp}"], ("no_bag",)),
+]
+
+
+@pytest.mark.parametrize(("module", "argv", "words"), SECURE_CASES, ids=[" ".join(c[1][-2:]) for c in SECURE_CASES])
+def test_bad_secure_options_are_one_line_and_exit_2(module: str, argv: list[str], words: tuple[str, ...],
+                                                    tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    main = import_module(module).main
+    code, err = run_main(main, [a.replace("{tmp}", str(tmp_path)) for a in argv], capsys)
+    assert code == EXIT_BAD_INPUT, err
+    assert len(err.strip().splitlines()) == 1, err
+    for word in words:
+        assert word in err, (word, err)
+
+
 def test_episode_start_room_error_names_the_house_and_its_rooms(capsys: pytest.CaptureFixture[str]) -> None:
     from prophec_sim.episode.cli import main
     from prophec_sim.world.generator import DEFAULT_HOUSE_SEED, generate_house

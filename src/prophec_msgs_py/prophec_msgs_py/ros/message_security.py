@@ -37,7 +37,7 @@ REJECTION_PREFIX = "authentication failed"
 #: The tally at the end of a rejection's report reason.
 TALLY_PATTERN = re.compile(r"\[rejected (?P<rejected>\d+), accepted (?P<accepted>\d+) on this node\]$")
 
-#: Called with (resolved topic, error, received text) for each rejected message.
+#: Called with (topic name as in ``topics``, error, received text) for each rejected message.
 RejectHandler = Callable[[str, AuthenticationError, str], None]
 
 
@@ -122,7 +122,7 @@ class MessageSecurity:
             except AuthenticationError as error:
                 self.rejected[error.reason] += 1
                 if self.on_reject is not None:
-                    self.on_reject(resolved, error, msg.data)
+                    self.on_reject(topic.name, error, msg.data)  # named as the nodes' other reports name it
                 return None
             self.accepted += 1
             plain = String()
