@@ -7,7 +7,9 @@ decisions. Then four kinds of participant each publish a forged goal, map (MapIn
 snapshot and request: one with no certificate, one whose certificate comes from another CA, one with
 a certificate of the keystore but no permission for the topic (the executor's enclave), and one that
 replays recorded genuine messages. Each forged message is sent alone and every node that subscribes
-to its topic must report it, naming the reason; the nodes' tallies show 0 of them accepted.
+to its topic must report it, naming the reason; the nodes' tallies show 0 of them accepted. The map
+is its MapInfo (the signed announcement of a grid's digest) and a forged grid, which the executor
+rejects as announced by no authentic MapInfo.
 """
 
 from __future__ import annotations
@@ -19,11 +21,14 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
 
 from prophec_msgs_py import messages, topics
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.ros.adapter import grid_to_msg
 from prophec_msgs_py.ros.message_security import parse_tally
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 from prophec_msgs_py.security import keystore
@@ -64,6 +69,9 @@ PARTICIPANTS: dict[str, RejectReason] = {
     "no permission for the topic": RejectReason.NOT_PERMITTED,
     "replay of a genuine message": RejectReason.REPLAYED,
 }
+#: The forged floor plan: an empty grid no sim announces (cells, m per cell).
+FORGED_GRID_CELLS = (8, 8)
+FORGED_GRID_RESOLUTION_M = 0.1
 #: The genuine enclave whose certificate is valid but whose role (executor) may publish none of them.
 UNPERMITTED_ENCLAVE = keystore.suite_enclave(topics.EXECUTOR_NODE)
 #: Who signs each topic genuinely (the enclave a foreign CA's look-alike claims to be).
@@ -219,6 +227,13 @@ def test_forged_messages_are_rejected_and_reported_by_every_receiver(secured: Se
                     newest = reports[-1]
                     assert newest.topic == topic.name
                     assert f": {reason.value}: " in newest.reason, (participant, kind, newest.reason)
+        # The floor plan itself is a plain nav_msgs/OccupancyGrid (RViz reads it): a forged grid is
+        # never driven on because no authentic MapInfo announces its digest, and the executor says so.
+        forger.publisher(topics.MAP).publish(grid_to_msg(OccupancyGrid(np.zeros(FORGED_GRID_CELLS, dtype=bool),
+                                                                       FORGED_GRID_RESOLUTION_M)))
+        unclaimed = probe.wait_for_report(topics.EXECUTOR_NODE, lambda r: r.reason.startswith("map rejected"),
+                                          REPORT_TIMEOUT_S)
+        assert any(r.reason.startswith("map rejected") and r.topic == topics.MAP.name for r in unclaimed), unclaimed
     finally:
         forger.close()
     sent = len(PARTICIPANTS)
