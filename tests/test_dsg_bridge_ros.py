@@ -198,12 +198,15 @@ PARAMS_FILE = Path(__file__).resolve().parent.parent / "src/prophec_sim/config/d
 
 def test_parameter_file_matches_the_bridge_config_and_names_no_source() -> None:
     """Keyed ``/**`` like every other parameter file (any node name and namespace), one entry per
-    config field, and neither source set: the user picks one with ``-p``."""
+    config field and message-security parameter, and neither source set: the user picks one with ``-p``."""
     import yaml
 
+    from prophec_msgs_py.security.node_security import SecurityConfig
     from prophec_sim.nodes.dsg_bridge_node import BridgeConfig
 
     params = yaml.safe_load(PARAMS_FILE.read_text(encoding="utf-8"))["/**"]["ros__parameters"]
+    security = {name: params.pop(name) for name in SecurityConfig.__dataclass_fields__}
+    assert SecurityConfig(**security) == SecurityConfig()  # message security off, at its defaults
     assert set(params) == set(BridgeConfig.__dataclass_fields__)
     assert params["dsg_file"] == params["zmq_url"] == ""
     assert BridgeConfig(**{**params, "dsg_file": str(PARAMS_FILE)}).validate() is not None

@@ -57,6 +57,7 @@ PLANNER = "prophec_planner.nodes.planner_node"
 def test_parameter_files_match_the_node_configs() -> None:
     import yaml
 
+    from prophec_msgs_py.security.node_security import SecurityConfig
     from prophec_planner.nodes.config import PlannerNodeConfig
     from prophec_sim.nodes.executor_config import ExecutorConfig
     from prophec_sim.nodes.sim_node import SimConfig
@@ -67,6 +68,8 @@ def test_parameter_files_match_the_node_configs() -> None:
     ):
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
         params = data["/**"]["ros__parameters"]  # applies under any namespace and node name
+        security = {name: params.pop(name) for name in SecurityConfig.__dataclass_fields__}
+        assert SecurityConfig(**security) == SecurityConfig(), key  # message security off, at its defaults
         assert set(params) == set(cls.__dataclass_fields__), key
         assert cls(**params).validate() is not None
 

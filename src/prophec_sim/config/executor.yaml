@@ -9,3 +9,12 @@
     arrival_resend_s: 2.0
     # Seconds a goal waits for the graph version it needs before asking the sim for a snapshot.
     graph_wait_s: 2.0
+    # Message security (prophec_msgs_py.ros.message_security): sign every prophec JSON message published
+    # and accept only verified ones (authentication, not encryption). keystore '' = $ROS_SECURITY_KEYSTORE;
+    # enclave '' = /prophec/<node name> (what prophec_security create-suite makes).
+    secure: false
+    keystore: ''
+    enclave: ''
+    # Oldest a message on a non-latched topic may be when it arrives, s; how far a sender's clock may run ahead, s.
+    max_message_age_s: 30.0
+    max_clock_ahead_s: 5.0

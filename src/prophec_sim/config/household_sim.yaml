@@ -15,3 +15,12 @@
     building: ""
     # Seed of the generated building (used when building is set).
     building_seed: 0
+    # Message security (prophec_msgs_py.ros.message_security): sign every prophec JSON message published
+    # and accept only verified ones (authentication, not encryption). keystore '' = $ROS_SECURITY_KEYSTORE;
+    # enclave '' = /prophec/<node name> (what prophec_security create-suite makes).
+    secure: false
+    keystore: ''
+    enclave: ''
+    # Oldest a message on a non-latched topic may be when it arrives, s; how far a sender's clock may run ahead, s.
+    max_message_age_s: 30.0
+    max_clock_ahead_s: 5.0
