@@ -9,7 +9,8 @@ a certificate of the keystore but no permission for the topic (the executor's en
 replays recorded genuine messages. Each forged message is sent alone and every node that subscribes
 to its topic must report it, naming the reason; the nodes' tallies show 0 of them accepted. The map
 is its MapInfo (the signed announcement of a grid's digest) and a forged grid, which the executor
-rejects as announced by no authentic MapInfo.
+rejects as announced by no authentic MapInfo. Last, ``prophec_search --secure`` runs an episode on
+the same suite.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from __future__ import annotations
 import json
 import secrets
 import signal
+import subprocess
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -27,6 +30,7 @@ import pytest
 from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
 
 from prophec_msgs_py import messages, topics
+from prophec_msgs_py.cli_errors import EXIT_FOUND, EXIT_NOT_FOUND
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros.adapter import grid_to_msg
 from prophec_msgs_py.ros.message_security import parse_tally
@@ -50,6 +54,8 @@ PROBE_NODE = "secure_probe"
 STARTUP_TIMEOUT_S = 30.0
 EPISODE_TIMEOUT_S = 60.0
 REPORT_TIMEOUT_S = 10.0
+#: Bound on the client process: its start, discovery and one episode (s).
+CLIENT_TIMEOUT_S = 120.0
 #: Subscribers of the search request before it is sent: sim, planner, executor, recorder.
 REQUEST_SUBSCRIBERS = 4
 NODE_TOPICS = [t.resolved() for t in topics.ALL_TOPICS if t not in topics.USER_TOPICS]
@@ -247,3 +253,20 @@ def test_forged_messages_are_rejected_and_reported_by_every_receiver(secured: Se
         assert tallies[0].accepted == tallies[-1].accepted, (node, tallies)
     forged_statuses = probe.of(topics.EPISODE_STATUS, messages.EpisodeStatus, "forged-1")
     assert forged_statuses == []  # no forged request started an episode
+
+
+@pytest.mark.ros
+def test_a_signed_prophec_search_client_runs_an_episode_on_the_secured_suite(secured: SecuredRun) -> None:
+    """``prophec_search --secure``: its request is verified by every node, and it follows the signed
+    goals, observations and statuses to the end."""
+    result = subprocess.run(
+        [sys.executable, "-m", "prophec_sim.nodes.search_client", "--target", TARGET, "--start-room", START_ROOM,
+         "--episode-id", "secure-client", "--secure", "--keystore", str(secured.root),
+         "--timeout-s", str(EPISODE_TIMEOUT_S), "--discovery-timeout-s", str(STARTUP_TIMEOUT_S)],
+        capture_output=True, text=True, timeout=CLIENT_TIMEOUT_S)
+    assert result.returncode in (EXIT_FOUND, EXIT_NOT_FOUND), result.stdout + result.stderr
+    status = secured.probe.spin_until(lambda: secured.probe.terminal_status("secure-client"), REPORT_TIMEOUT_S)
+    assert status is not None and status.state in (EpisodeState.FOUND, EpisodeState.EXHAUSTED), result.stdout
+    assert (result.returncode == EXIT_FOUND) == (status.state is EpisodeState.FOUND)
+    assert status.summary() in result.stdout
+    assert "rejected message" not in result.stderr
