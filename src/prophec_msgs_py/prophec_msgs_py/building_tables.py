@@ -163,7 +163,8 @@ def load_building_tables() -> BuildingTables:
 def office_link_model() -> LinkModel:
     """The link model of generated offices (what the planner should know when searching one)."""
     tables = load_building_tables()
-    return with_floors(build_link_model(tables.office, OFFICE_LINK_MODEL_SOURCE), tables.office_floors)
+    model = with_floors(build_link_model(tables.office, OFFICE_LINK_MODEL_SOURCE), tables.office_floors)
+    return with_floor_completion(model, "office")
 
 
 @functools.cache
@@ -173,13 +174,25 @@ def home_link_model() -> LinkModel:
     from prophec_msgs_py.household_tables import default_link_model
 
     model = replace(default_link_model(), source=HOME_LINK_MODEL_SOURCE)
-    return with_floors(model, load_building_tables().home_floors)
+    return with_floor_completion(with_floors(model, load_building_tables().home_floors), "home")
 
 
 def with_floors(model: LinkModel, floors: FloorStatistics) -> LinkModel:
     """``model`` with the optional floor tables of one building kind (validated)."""
     return replace(model, floor_labels=floors.floor_labels, floor_count=dict(floors.floor_count),
                    floor_room_count={k: dict(v) for k, v in floors.floor_room_count.items()}).validate()
+
+
+def with_floor_completion(model: LinkModel, kind: str) -> LinkModel:
+    """``model`` with the fitted per-floor completion tables of building ``kind``
+    (``building_completion``) for its floor labels (what ``fitted_floors`` completes floors with)."""
+    from prophec_msgs_py.building_completion import load_building_completion
+
+    completion = load_building_completion().kinds.get(kind)
+    if completion is None or model.floor_labels is None:
+        return model
+    per_floor = {label: tables for label, tables in completion.per_floor().items() if label in model.floor_labels}
+    return replace(model, floor_completion=per_floor or None).validate()
 
 
 def link_model_for_graph(graph: SceneGraph) -> LinkModel | None:

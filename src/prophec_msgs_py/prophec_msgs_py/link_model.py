@@ -58,6 +58,8 @@ class LinkModel:
 
     - ``completion``: the joint tables of ``completion_model.CompletionTables`` (room-type sets,
       furniture sets per room type, distances), fitted with the rest by ``statistics.fit_link_model``.
+    - ``floor_completion``: per floor label, the ``CompletionTables`` of one floor of a building (the
+      generated buildings' tables, ``building_completion``); labels among ``floor_labels``.
     """
 
     room_count: Mapping[str, float]
@@ -73,6 +75,7 @@ class LinkModel:
     floor_count: Mapping[str, float] | None = None
     floor_room_count: Table | None = None
     completion: CompletionTables | None = None
+    floor_completion: Mapping[str, CompletionTables] | None = None
 
     # -- checks ----------------------------------------------------------------------------------
 
@@ -97,6 +100,10 @@ class LinkModel:
             if not (isinstance(p, (int, float)) and math.isfinite(p) and 0.0 <= p <= 1.0):
                 raise LinkModelError(f"direct_in_room[{obj!r}]: {p!r} is not a probability")
         self._validate_floors()
+        if self.floor_completion is not None:
+            for label in self.floor_completion:
+                if self.floor_labels is None or label not in self.floor_labels:
+                    raise LinkModelError(f"floor_completion: {label!r} is not one of floor_labels")
         return self
 
     def _validate_floors(self) -> None:
@@ -158,6 +165,8 @@ class LinkModel:
             "direct_in_room": dict(self.direct_in_room),
             **self._floors_dict(),
             **({"completion": self.completion.to_dict()} if self.completion is not None else {}),
+            **({"floor_completion": {k: v.to_dict() for k, v in self.floor_completion.items()}}
+               if self.floor_completion is not None else {}),
         }
 
     def _floors_dict(self) -> dict[str, Any]:
@@ -190,6 +199,7 @@ class LinkModel:
                     {k: dict(v) for k, v in data["floor_room_count"].items()} if "floor_room_count" in data else None
                 ),
                 completion=CompletionTables.from_dict(data["completion"]) if "completion" in data else None,
+                floor_completion=_floor_completion(data["floor_completion"]) if "floor_completion" in data else None,
             )
         except KeyError as err:
             raise LinkModelError(f"missing table {err.args[0]!r}") from None
@@ -229,3 +239,14 @@ def _check_row(name: str, row: Mapping[str, float]) -> None:
 def load_resource_json(name: str) -> Any:
     """Read a JSON data file shipped inside this package."""
     return json.loads(resources.files("prophec_msgs_py").joinpath(name).read_text(encoding="utf-8"))
+
+
+def _floor_completion(data: Mapping[str, Any]) -> dict[str, CompletionTables]:
+    """``floor_completion`` from JSON; a fault names the floor label."""
+    out = {}
+    for label, tables in data.items():
+        try:
+            out[str(label)] = CompletionTables.from_dict(tables)
+        except CompletionModelError as err:
+            raise LinkModelError(f"floor_completion[{label!r}]: {err}") from None
+    return out

@@ -96,12 +96,16 @@ class HallucinationModel(str, Enum):
     ``off``: no completion (the observed graph is the only one: the ablation); ``independent``: the
     link model's per-piece tables (``hallucination.hallucinate``: a count, then each type on its own);
     ``fitted``: the joint tables fitted on the data set, conditioned on the known rooms
-    (``fitted_hallucination``; a link model without them falls back to ``independent``).
+    (``fitted_hallucination``; a link model without them falls back to ``independent``; in a
+    building, ``independent``); ``fitted_floors``: ``fitted``, and in a building whose link model has
+    per-floor tables (``LinkModel.floor_completion``) the fitted rules floor by floor
+    (``fitted_floor_hallucination``); on a floor-less graph the same as ``fitted``.
     """
 
     OFF = "off"
     INDEPENDENT = "independent"
     FITTED = "fitted"
+    FITTED_FLOORS = "fitted_floors"
 
 
 #: ``PlannerConfig.hallucination_model`` when not given (absent on the wire: payloads from before

@@ -52,7 +52,7 @@ from prophec_msgs_py.cli_errors import CliParser, bad_input_guard, report_bad_in
 from prophec_msgs_py.completion_model import CompletionTables, quantiles, set_key
 from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel, load_resource_json
-from prophec_msgs_py.scene_graph import NodeClass, Relation
+from prophec_msgs_py.scene_graph import NodeClass, Relation, SceneGraph
 
 LOG = logging.getLogger(__name__)
 
@@ -170,6 +170,45 @@ def _completion_tables(
         furniture_distance_m={room: quantiles(values) for room, values in sorted(furniture_distance.items())},
         room_distance_m=quantiles(room_distance),
     )
+
+
+def fit_completion_tables(groups: Iterable[tuple[SceneGraph, Sequence[str]]]) -> CompletionTables | None:
+    """``CompletionTables`` over groups of rooms, each counted as one house by the ``completion``
+    rules of the module doc: a group is (graph, ids of its rooms), e.g. one floor of a building.
+
+    Only ``adjacent`` edges between two rooms of the group count (stairs and lifts are not doorways,
+    a room on another floor is not a neighbour); furniture are the rooms' furniture children. None
+    when no group holds two adjacent rooms (no distances)."""
+    room_sets: Counter[str] = Counter()
+    unseen_room_count: defaultdict[str, defaultdict[str, float]] = defaultdict(lambda: defaultdict(float))
+    furniture_sets: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    furniture_distance: defaultdict[str, list[float]] = defaultdict(list)
+    room_distance: list[float] = []
+    for graph, room_ids in groups:
+        members = set(room_ids)
+        if not members:
+            continue
+        nodes = graph.nodes
+        room_sets[set_key(nodes[r].label for r in members)] += 1
+        neighbours: defaultdict[str, set[str]] = defaultdict(set)
+        for edge in graph.edges:
+            if (edge.relation is Relation.ADJACENT and edge.source != edge.target
+                    and edge.source in members and edge.target in members):
+                neighbours[edge.source].add(edge.target)
+                neighbours[edge.target].add(edge.source)
+                room_distance.append(math.dist(nodes[edge.source].position, nodes[edge.target].position))
+        for room_id in sorted(members):
+            known = 1 + len(neighbours[room_id])
+            unseen_room_count[str(known)][str(len(members) - known)] += 1.0 / len(members)
+            room = nodes[room_id]
+            pieces: list[str] = []
+            for child in graph.children(room_id):
+                node = nodes[child]
+                if node.node_class is NodeClass.FURNITURE:
+                    pieces.append(node.label)
+                    furniture_distance[room.label].append(math.dist(node.position, room.position))
+            furniture_sets[room.label][set_key(pieces)] += 1
+    return _completion_tables(room_sets, unseen_room_count, furniture_sets, furniture_distance, room_distance)
 
 
 def _normalise(counts: Mapping[str, int], vocabulary: Sequence[str], smoothing: float) -> dict[str, float]:

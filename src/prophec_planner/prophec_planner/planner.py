@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
-from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig
 
 from prophec_planner.decision import (
     Decision,
@@ -57,7 +57,7 @@ from prophec_planner.hallucination import (
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
 from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
-from prophec_planner.sampling import CompletionDraw, KnownRooms, iter_completion_draws
+from prophec_planner.sampling import CompletionDraw, KnownRooms, completion_layout, iter_completion_draws
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -134,8 +134,12 @@ class CompletionBuilder:
         frontier_idx = np.array([i for i, c in enumerate(candidates) if is_frontier_room(graph, c)], dtype=int)
         frontier_rows = np.array([self.tables.row(graph.nodes[candidates[i]].label) for i in frontier_idx], dtype=int)
         frontier_positions = metric.positions[known[frontier_idx]]
-        floors = floor_layout(graph, [candidates[i] for i in frontier_idx], self.tables.link_model,
-                              config.floor_hallucination)
+        frontier_ids = [candidates[i] for i in frontier_idx]
+        floors = floor_layout(graph, frontier_ids, self.tables.link_model, config.floor_hallucination)
+        known_rooms = None
+        if config.hallucination_model is HallucinationModel.FITTED_FLOORS and frontier_idx.size:
+            known_rooms = KnownRooms.of(graph, self.tables, frontier_ids)
+            floors = completion_layout(config, floors, known_rooms)
         vocabulary: VocabularyLogits | FloorVocabulary | None = None
         if frontier_idx.size:
             root = graph.root
@@ -162,7 +166,7 @@ class CompletionBuilder:
         known_level = _floor_codes(graph, (*candidates, state.robot_node), self.tables.link_model)
         draws = iter_completion_draws(
             self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence, floors,
-            KnownRooms.of(graph, self.tables) if frontier_idx.size else None,
+            known_rooms if known_rooms is not None or not frontier_idx.size else KnownRooms.of(graph, self.tables),
         )
         return candidates, sequence, self._views(draws, config, known, known_points, robot_points, metric, frontier_idx,
                                                  known_logits, vocabulary, plain_points, plain_belief, plain_executable,

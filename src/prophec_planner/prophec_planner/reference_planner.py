@@ -28,7 +28,7 @@ from prophec_planner.decision import (
 from prophec_planner.hallucination import HallucinationTables, floor_layout, hallucinated_ids, to_scene_graph
 from prophec_planner.planner import is_frontier_room
 from prophec_planner.rollout import MIN_REMAINING_MASS
-from prophec_planner.sampling import KnownRooms, draw_completions
+from prophec_planner.sampling import KnownRooms, completion_layout, draw_completions
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -128,10 +128,11 @@ class ReferencePlanner:
         frontier_positions = [graph.nodes[c].position for c in frontier]
         known_rooms = sum(1 for node in graph if node.node_class is NodeClass.ROOM)
         sequence = decision_seed_sequence(config, state)
-        floors = floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination)  # None: one house
+        known = KnownRooms.of(graph, self.tables, frontier)
+        floors = completion_layout(config, floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination),
+                                   known)  # None: one house
         draws = draw_completions(
-            self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence, floors,
-            KnownRooms.of(graph, self.tables),
+            self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence, floors, known,
         )
 
         completions = []

@@ -17,30 +17,71 @@ from dataclasses import dataclass
 
 import numpy as np
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
-from prophec_msgs_py.search import HallucinationModel, PlannerConfig
+from prophec_msgs_py.search import FloorHallucination, HallucinationModel, PlannerConfig
 
+from prophec_planner.fitted_floor_hallucination import FloorKnowledge, floor_fitted_tables, hallucinate_fitted_floors
 from prophec_planner.fitted_hallucination import fitted_tables, hallucinate_fitted
-from prophec_planner.hallucination import Completion, FloorLayout, HallucinationTables, hallucinate
+from prophec_planner.hallucination import Completion, FloorLayout, HallucinationTables, floor_layout, hallucinate
 
 LOG = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
+class KnownFloors:
+    """What ``fitted_floors`` conditions on in a building: the graph's ``FloorLayout`` (taken under
+    every ``floor_hallucination`` setting: the known floors are completed per floor under each) and
+    the known rooms per floor."""
+
+    layout: FloorLayout
+    knowledge: FloorKnowledge
+
+
+def _centre(points: list[tuple[float, float]]) -> tuple[float, float] | None:
+    if not points:
+        return None
+    return (sum(p[0] for p in points) / len(points), sum(p[1] for p in points) / len(points))
+
+
+@dataclass(frozen=True)
 class KnownRooms:
     """What the ``fitted`` model conditions on besides the frontier: the table rows of every known
-    room, and the mean position (metres) of the explored rooms (None: none explored)."""
+    room, and the mean position (metres) of the explored rooms (None: none explored); ``floors``:
+    the same per floor for ``fitted_floors`` (None: a floor-less graph, or a link model without
+    per-floor tables)."""
 
     rows: tuple[int, ...]
     seen_centre: tuple[float, float] | None
+    floors: KnownFloors | None = None
 
     @classmethod
-    def of(cls, graph: SceneGraph, tables: HallucinationTables) -> KnownRooms:
+    def of(cls, graph: SceneGraph, tables: HallucinationTables, frontier: Sequence[str] | None = None) -> KnownRooms:
+        """``frontier``: the frontier room ids in slot order (needed for ``floors``)."""
         rooms = graph.of_class(NodeClass.ROOM)
-        explored = [room.position for room in rooms if room.explored]
-        centre = None
-        if explored:
-            centre = (sum(p[0] for p in explored) / len(explored), sum(p[1] for p in explored) / len(explored))
-        return cls(tuple(tables.row(room.label) for room in rooms), centre)
+        centre = _centre([room.position for room in rooms if room.explored])
+        rows = tuple(tables.row(room.label) for room in rooms)
+        floors = None
+        model = tables.link_model
+        if frontier and model.floor_completion is not None and model.floor_labels is not None:
+            layout = floor_layout(graph, frontier, model, FloorHallucination.ALL)
+            if layout is not None:
+                level_of = {floor_id: level for level, floor_id in layout.floor_ids.items()}
+                levels = tuple(level_of[graph.floor_of(room.id) or ""] for room in rooms)
+                explored: dict[int, list[tuple[float, float]]] = {}
+                for room, level in zip(rooms, levels):
+                    if room.explored:
+                        explored.setdefault(level, []).append(room.position)
+                centres = {level: c for level, points in explored.items() if (c := _centre(points)) is not None}
+                floors = KnownFloors(layout, FloorKnowledge(rows, levels, centres, centre))
+        return cls(rows, centre, floors)
+
+
+def completion_layout(config: PlannerConfig, floors: FloorLayout | None, known: KnownRooms | None) -> FloorLayout | None:
+    """The ``FloorLayout`` a decision's completions are drawn (and scored, and drawn as a graph) with:
+    under ``fitted_floors`` with per-floor tables, ``known.floors``' (every setting completes the
+    known floors per floor); else ``floors`` (``floor_layout`` under ``config.floor_hallucination``)."""
+    if config.hallucination_model is HallucinationModel.FITTED_FLOORS and known is not None and known.floors is not None:
+        return known.floors.layout
+    return floors
 
 
 def empty_completion(frontier_rows: np.ndarray) -> Completion:
@@ -66,12 +107,19 @@ def complete(
 ) -> Completion:
     """One completion by the model ``config.hallucination_model`` names (``HallucinationModel``).
 
-    ``fitted`` takes the ``independent`` path in buildings (``floors``), when the link model has no
-    completion tables, or without ``known`` (nothing to condition on)."""
+    ``fitted_floors`` in a building with per-floor tables (``known.floors``) completes floor by floor
+    (``fitted_floor_hallucination``); elsewhere it is ``fitted``. ``fitted`` takes the ``independent``
+    path in buildings (``floors``), when the link model has no completion tables, or without
+    ``known`` (nothing to condition on)."""
     model = config.hallucination_model
     if model is HallucinationModel.OFF:
         return empty_completion(np.asarray(frontier_rows, dtype=int))
-    if model is HallucinationModel.FITTED and floors is None and known is not None:
+    if model is HallucinationModel.FITTED_FLOORS and known is not None and known.floors is not None:
+        per_floor = floor_fitted_tables(tables)
+        if per_floor is not None:
+            return hallucinate_fitted_floors(tables, per_floor, known.floors.layout, frontier_rows, frontier_positions,
+                                             known.floors.knowledge, config, rng)
+    if model in (HallucinationModel.FITTED, HallucinationModel.FITTED_FLOORS) and floors is None and known is not None:
         compiled = fitted_tables(tables)
         if compiled is not None:
             return hallucinate_fitted(compiled, frontier_rows, frontier_positions, known.rows, config, rng,

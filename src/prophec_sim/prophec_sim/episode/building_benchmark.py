@@ -5,6 +5,7 @@ planner's decision time on generated offices.
     building_benchmark --decisions-only --method prophec_plus_domain --method prophec_plus_glove
     building_benchmark --measure 200         # prints the office tables' "measured" section (office36 preset)
     building_benchmark --measure-floors 200  # prints the tables' "floors" section (offices and homes)
+    building_benchmark --fit-completion 200  # prints building_completion_tables.json (fitted per floor group)
     building_benchmark --upper-floor 20      # episodes on upper-floor-only targets, floors hallucinated or not
 
 Speed and size targets are checked here (printed figures), never by timed test assertions.
@@ -39,6 +40,7 @@ from prophec_sim.episode.runner import run_episode
 from prophec_sim.world.building_generator import (
     PRESETS,
     generate_preset,
+    fit_building_completion,
     measure_floor_statistics,
     measure_office_statistics,
 )
@@ -233,7 +235,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--upper-floor", type=int, default=0, metavar="N",
                         help=f"instead, run episodes on {UPPER_FLOOR_PRESET} seeds 0..N-1 whose target lies on upper "
                              "floors only, with and without the floor tables, and print the paired figures")
+    parser.add_argument("--fit-completion", type=int, default=0, metavar="N",
+                        help="instead, print the fitted building completion tables over seeds 0..N-1 of every "
+                             "office and home preset as JSON (building_completion_tables.json)")
     args = parser.parse_args(argv)
+    if args.fit_completion:
+        document = fit_building_completion(range(args.fit_completion))
+        sys.stdout.write(json.dumps(document, indent=1, sort_keys=False) + "\n")
+        return 0
     if args.upper_floor:
         for line in upper_floor_effect(list(range(args.upper_floor)), PlannerConfig()):
             sys.stdout.write(line + "\n")

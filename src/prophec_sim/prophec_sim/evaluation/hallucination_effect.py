@@ -33,6 +33,8 @@ from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig, Sc
 from prophec_sim.evaluation.problems import EvaluationError, HouseSource, sample_problems, target_containers
 
 DEFAULT_METHODS = (Method.PROPHEC_DOMAIN, Method.PROPHEC_MINILM)
+#: Models compared on the data-set houses: ``fitted_floors`` is ``fitted`` on a floor-less house.
+EFFECT_MODELS = (HallucinationModel.OFF, HallucinationModel.INDEPENDENT, HallucinationModel.FITTED)
 
 
 def run(source: HouseSource, problems: int, seed: int, methods: Sequence[Method]) -> str:
@@ -51,7 +53,7 @@ def run(source: HouseSource, problems: int, seed: int, methods: Sequence[Method]
     for method in methods:
         prior = make_prior(prior_for_method(method), link, PlannerConfig().similarity_scale)
         rows: dict[HallucinationModel, list[tuple[bool, float, float | None, str, float, float | None]]] = {
-            m: [] for m in HallucinationModel}
+            m: [] for m in EFFECT_MODELS}
         for spec in specs:
             house = source.load(spec.house_ref)
             world = World(house, Scenario.PARTIALLY_OBSERVED, spec.start_room, spec.target)
@@ -63,7 +65,7 @@ def run(source: HouseSource, problems: int, seed: int, methods: Sequence[Method]
                                if graph.node(c).node_class is NodeClass.FURNITURE]
             target_at_start = spec.start_room in truth_rooms
             state = SearchState(graph, world.robot_node, spec.target, frozenset(world.checked), 0)
-            for model in HallucinationModel:
+            for model in EFFECT_MODELS:
                 config = PlannerConfig(hallucination_model=model, seed=spec.seed)  # the problem's planner seed
                 decision = make_planner(method, config, link, prior).decide(state)
                 mass = sum(decision.belief.get(f, 0.0) for f in frontier)
@@ -71,7 +73,7 @@ def run(source: HouseSource, problems: int, seed: int, methods: Sequence[Method]
                 at_start = sum(decision.belief.get(f, 0.0) for f in start_furniture)
                 rows[model].append((decision.leaf in frontier, mass, on_truth, decision.leaf, at_start,
                                     at_start if target_at_start else None))
-        for model in HallucinationModel:
+        for model in EFFECT_MODELS:
             r = rows[model]
             truth = [x[2] for x in r if x[2] is not None]
             there = [x[5] for x in r if x[5] is not None]

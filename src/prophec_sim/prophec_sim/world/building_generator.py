@@ -510,6 +510,46 @@ def measure_floor_statistics(seeds: Iterable[int], kind: str) -> dict[str, Any]:
     }
 
 
+#: Floor groups of the fitted building completion tables per kind: floor label -> group. Every office
+#: floor is drawn from the office tables; a home's ground floor from the household tables, its upper
+#: floors from the upper-floor rules (``_upper_floor_tables``).
+FLOOR_COMPLETION_GROUPS = {
+    "office": {label: "office_floor" for label in FLOOR_LABELS},
+    "home": {label: "ground_floor" if label == FLOOR_LABELS[0] else "upper_floors" for label in FLOOR_LABELS},
+}
+
+
+def fit_building_completion(seeds: Iterable[int]) -> dict[str, Any]:
+    """The ``building_completion_tables.json`` document (``prophec_msgs_py.building_completion``) over
+    the generated buildings of every kind's presets (``FLOOR_STATISTICS_PRESETS``) and ``seeds``: per
+    floor group, ``statistics.fit_completion_tables`` with each floor counted as one house."""
+    from prophec_msgs_py.building_completion import BUILDING_COMPLETION_FORMAT
+    from prophec_msgs_py.statistics import fit_completion_tables
+
+    seed_list = list(seeds)
+    kinds: dict[str, Any] = {}
+    for kind, presets in FLOOR_STATISTICS_PRESETS.items():
+        groups = FLOOR_COMPLETION_GROUPS[kind]
+        members: dict[str, list[tuple[SceneGraph, list[str]]]] = {}
+        for preset in presets:
+            for seed in seed_list:
+                graph = generate_preset(preset, seed).graph
+                by_floor: dict[str, list[str]] = {}
+                for room in graph.of_class(NodeClass.ROOM):
+                    by_floor.setdefault(graph.floor_of(room.id) or "", []).append(room.id)
+                for floor in graph.of_class(NodeClass.FLOOR):
+                    members.setdefault(groups[floor.label], []).append((graph, by_floor.get(floor.id, [])))
+        fitted: dict[str, Any] = {}
+        for group in sorted(members):
+            tables = fit_completion_tables(members[group])
+            if tables is not None:
+                fitted[group] = {"floors": len(members[group]), "tables": tables.to_dict()}
+        used = {label: group for label, group in groups.items() if group in fitted}
+        kinds[kind] = {"presets": list(presets), "floor_groups": used, "groups": fitted}
+    first, last = (seed_list[0], seed_list[-1]) if seed_list else (0, -1)
+    return {"format": BUILDING_COMPLETION_FORMAT, "seeds": f"{first}..{last}", "kinds": kinds}
+
+
 def link_model_for(house: House) -> LinkModel | None:
     """The link model a planner should use on ``house``: the office one for generated offices, the
     household one with the homes' floor tables for generated homes, else None (the planner's

@@ -1,0 +1,464 @@
+"""The ``fitted_floors`` hallucination of a building: the ``fitted`` rules (``fitted_hallucination``)
+applied floor by floor, with the tables of that floor (``LinkModel.floor_completion``, fitted over
+generated buildings: ``prophec_msgs_py.building_completion``).
+
+Why per floor: a building's rooms are not one data-set house. An office floor holds a corridor band
+and 12-40 rooms of the office tables, a home's upper floor only bedrooms, bathrooms and closets;
+conditioning one whole-building table on the known rooms would mix floors that never go together.
+
+One completion, for a ``FloorLayout`` (the observed floors, their frontier rooms and stairs/lifts):
+
+1. *Known floors.* On every known floor holding frontier rooms, the unseen rooms are a draw of the
+   ``fitted`` step 1 from that floor label's ``room_sets`` conditioned on the floor's known rooms
+   (every known room of that floor, explored or not; ``H(K | C)`` and ``unseen_room_count[|K|]``
+   exactly as for a house). No size cap on the candidate sets (an office floor holds 12-40 rooms):
+   ``PlannerConfig.max_rooms`` caps the rooms *imagined* per floor instead, the first ``max_rooms``
+   of the unseen rooms in a uniformly random order (the independent floor path's
+   min(count - known, ``max_rooms``)). Each hangs off a frontier or earlier unseen room *of its
+   floor* with weight ``room_adjacency[parent type][its type]``, at a ``room_distance_m`` distance
+   (the floor's table) away from the centre of the floor's explored rooms (none explored there: of
+   all explored rooms; none at all: uniform), as in ``fitted_hallucination`` step 2.
+2. *Unseen floors* (``PlannerConfig.floor_hallucination`` ``unseen_floors`` or ``all``; ``off``:
+   none): the floor count, portals and entry rooms exactly as the ``independent`` floor path
+   (``hallucination._floor_slots``: an entry of the portal's type at the portal's x-y, joined by one
+   flight per floor or a lift ride); then the floor's rooms are a draw from its label's
+   ``room_sets`` conditioned on the entry room alone, at most ``unseen_floor_cap`` - 1 of them,
+   placed as in 1. A floor label without tables gets its entry only.
+3. *Furniture.* Every frontier and imagined room gets one furniture multiset of its floor's
+   ``furniture_sets[type]`` (at most ``max_furniture_per_room`` pieces; a type the table lacks:
+   none), each piece at a ``furniture_distance_m`` distance from its room in a uniform direction.
+
+``floor_setting`` does not choose the known floors' rule: the fitted tables are per floor, so every
+known floor is completed by its own table under all three settings; the setting says whether unseen
+floors are imagined. ``hallucinate_fitted_floors`` is the sampler the planner runs;
+``hallucinate_fitted_floors_reference`` its slow twin (explicit loops over the JSON tables), compared
+in distribution by ``test_fitted_floor_hallucination``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from bisect import bisect_right
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from prophec_msgs_py.completion_model import CompletionTables, set_labels
+from prophec_msgs_py.search import FloorHallucination, PlannerConfig
+from prophec_planner.fitted_hallucination import (
+    DIRECTION_SPREAD_RAD,
+    FittedTables,
+    _draw_index,
+    _quantile_loop,
+)
+from prophec_planner.hallucination import (
+    _ADJACENT,
+    _LIFT,
+    _STAIRS,
+    Completion,
+    FloorLayout,
+    HallucinationError,
+    HallucinationTables,
+    building_floor_count,
+    shared_offsets,
+)
+
+#: ``FittedTables.unseen_rooms``' set-size cap on floors: none (``max_rooms`` caps what is imagined).
+UNCAPPED_SET_SIZE = sys.maxsize
+
+
+@dataclass(frozen=True)
+class FloorKnowledge:
+    """What the per-floor model conditions on: the table row and floor level of every known room
+    (parallel tuples) and, per level, the mean position (metres) of its explored rooms."""
+
+    rows: tuple[int, ...]
+    levels: tuple[int, ...]
+    explored_centres: Mapping[int, tuple[float, float]]
+    seen_centre: tuple[float, float] | None
+
+    def rows_on(self, level: int) -> list[int]:
+        return [r for r, lv in zip(self.rows, self.levels) if lv == level]
+
+    def centre_of(self, level: int) -> tuple[float, float] | None:
+        return self.explored_centres.get(level, self.seen_centre)
+
+
+def floor_fitted_tables(tables: HallucinationTables) -> dict[str, FittedTables] | None:
+    """Compiled per-floor-label tables of ``tables``' link model (built once, kept on it), or None
+    when the model has no ``floor_completion``."""
+    floor_completion = tables.link_model.floor_completion
+    if floor_completion is None:
+        return None
+    compiled = getattr(tables, "_fitted_floors", None)
+    if compiled is None or compiled[0] is not floor_completion:
+        shared: dict[int, FittedTables] = {}
+        by_label = {}
+        for label, completion in floor_completion.items():
+            if id(completion) not in shared:
+                shared[id(completion)] = FittedTables(tables, completion)
+            by_label[label] = shared[id(completion)]
+        compiled = (floor_completion, by_label)
+        tables._fitted_floors = compiled  # type: ignore[attr-defined]
+    return compiled[1]
+
+
+def _away(origin: tuple[float, float] | None, through: Sequence[float]) -> float | None:
+    if origin is None:
+        return None
+    dx, dy = through[0] - origin[0], through[1] - origin[1]
+    if dx == 0.0 and dy == 0.0:
+        return None
+    return math.atan2(dy, dx)
+
+
+class _Slots:
+    """The growing slot lists of one completion (frontier slots first)."""
+
+    def __init__(self, frontier_rows: list[int], positions: list[tuple[float, float]], levels: list[int],
+                 origins: list[tuple[float, float] | None]) -> None:
+        k = len(frontier_rows)
+        self.parent = [-1] * k
+        self.row = list(frontier_rows)
+        self.offset = [0.0] * k
+        self.anchor = list(range(k))
+        self.position = list(positions)
+        self.level = list(levels)
+        self.relation = [_ADJACENT] * k
+        self.origin = list(origins)
+
+    def add(self, parent: int, row: int, level: int, relation: int, position: tuple[float, float], length: float,
+            origin: tuple[float, float] | None) -> int:
+        self.parent.append(parent)
+        self.row.append(row)
+        self.offset.append(self.offset[parent] + length)
+        self.anchor.append(self.anchor[parent])
+        self.position.append(position)
+        self.level.append(level)
+        self.relation.append(relation)
+        self.origin.append(origin)
+        return len(self.row) - 1
+
+
+def _grow(slots: _Slots, compiled: FittedTables, members: list[int], known_rows: Sequence[int], cap: int, level: int,
+          rng: np.random.Generator) -> None:
+    """Step 1 on one floor: draw the unseen rooms, keep ``cap`` of them, hang them off ``members``."""
+    distribution = compiled.unseen_rooms(known_rows, UNCAPPED_SET_SIZE)
+    if distribution is None or cap <= 0:
+        return
+    lists, cdf = distribution
+    unseen = lists[bisect_right(cdf, rng.random())]
+    if not unseen:
+        return
+    order = rng.permutation(len(unseen)).tolist()[:cap]
+    adjacency = compiled.adjacency_rows()
+    quantiles = compiled.room_quantile_list
+    for child, (parent_u, distance_u, angle_u) in zip((unseen[i] for i in order), rng.random((len(order), 3)).tolist()):
+        weights = [adjacency[slots.row[m]][child] if child < len(adjacency[slots.row[m]]) else 0.0 for m in members]
+        total = sum(weights)
+        pick = len(members) - 1
+        if total > 0:
+            running, target = 0.0, parent_u * total
+            for i, w in enumerate(weights):
+                running += w
+                if target < running:
+                    pick = i
+                    break
+        else:
+            pick = min(int(parent_u * len(members)), len(members) - 1)
+        parent = members[pick]
+        distance = _quantile_loop(quantiles, distance_u)
+        base = _away(slots.origin[parent], slots.position[parent])
+        angle = 2.0 * math.pi * angle_u if base is None else base + (2.0 * angle_u - 1.0) * DIRECTION_SPREAD_RAD
+        px, py = slots.position[parent]
+        position = (px + distance * math.cos(angle), py + distance * math.sin(angle))
+        members.append(slots.add(parent, child, level, _ADJACENT, position, distance, (px, py)))
+
+
+def hallucinate_fitted_floors(
+    tables: HallucinationTables,
+    per_floor: Mapping[str, FittedTables],
+    layout: FloorLayout,
+    frontier_rows: np.ndarray,
+    frontier_positions: np.ndarray,
+    knowledge: FloorKnowledge,
+    config: PlannerConfig,
+    rng: np.random.Generator,
+) -> Completion:
+    """One per-floor fitted completion (module doc) hanging off the frontier rooms."""
+    frontier_rows = np.asarray(frontier_rows, dtype=int)
+    frontier_positions = np.asarray(frontier_positions, dtype=float).reshape(-1, 2)
+    k = frontier_rows.size
+    if frontier_positions.shape[0] != k or len(layout.frontier_level) != k:
+        raise HallucinationError(f"{k} frontier rows but {frontier_positions.shape[0]} positions and a floor layout "
+                                 f"of {len(layout.frontier_level)} rooms")
+    labels = tables.link_model.floor_labels or ()
+    levels = list(layout.frontier_level)
+    slots = _Slots(frontier_rows.tolist(), [tuple(p) for p in frontier_positions.tolist()], levels,
+                   [knowledge.centre_of(lv) for lv in levels])
+    known_levels = sorted(layout.known_rooms)
+    for level in known_levels:
+        members = [s for s in range(k) if slots.level[s] == level]
+        compiled = per_floor.get(labels[level]) if level < len(labels) else None
+        if members and compiled is not None:
+            _grow(slots, compiled, members, knowledge.rows_on(level), config.max_rooms, level, rng)
+    if config.floor_hallucination is not FloorHallucination.OFF and known_levels:
+        _unseen_floors(tables, per_floor, layout, slots, config, rng, known_levels)
+    return _furnish(per_floor, labels, slots, k, config, rng)
+
+
+def _unseen_floors(tables: HallucinationTables, per_floor: Mapping[str, FittedTables], layout: FloorLayout,
+                   slots: _Slots, config: PlannerConfig, rng: np.random.Generator, known_levels: list[int]) -> None:
+    """Step 2: the independent floor path's floor count, portals and entries; rooms from the tables."""
+    labels = tables.link_model.floor_labels or ()
+    distribution = building_floor_count(tables, known_levels[-1] + 1)
+    total = 0 if distribution is None else distribution[0][bisect_right(distribution[1], rng.random())]
+    unseen = [level for level in range(total) if level not in layout.known_rooms]
+    frontier = len(layout.frontier_level)
+    portals: dict[int, tuple[int, int] | None] = {}
+    entries: dict[int, int] = {}
+
+    def base_of(level: int) -> int:
+        below = [b for b in known_levels if b < level]
+        return below[-1] if below else known_levels[0]
+
+    for level in sorted(unseen, key=lambda lv: (abs(lv - base_of(lv)), lv)):
+        base = base_of(level)
+        if base not in portals:
+            transitions = [s for s in range(frontier) if slots.level[s] == base and layout.frontier_transition[s] >= 0]
+            pool = transitions or [s for s in range(len(slots.row)) if slots.level[s] == base]
+            if pool:
+                chosen = pool[min(int(rng.random() * len(pool)), len(pool) - 1)]
+                portals[base] = (chosen, layout.frontier_transition[chosen] if transitions else _STAIRS)
+            else:
+                portals[base] = None
+        portal = portals[base]
+        if portal is None:
+            continue
+        portal_slot, relation = portal
+        toward_base = level - 1 if level > base else level + 1
+        parent = portal_slot if relation == _LIFT or toward_base == base else entries.get(toward_base)
+        if parent is None:
+            continue
+        position = slots.position[parent]
+        entry = slots.add(parent, slots.row[portal_slot], level, relation, position, tables.relation_m[relation], None)
+        entries[level] = entry
+        compiled = per_floor.get(labels[level]) if level < len(labels) else None
+        if compiled is not None:
+            _grow(slots, compiled, [entry], [slots.row[portal_slot]], config.unseen_floor_cap - 1, level, rng)
+
+
+def _furnish(per_floor: Mapping[str, FittedTables], labels: Sequence[str], slots: _Slots, k: int, config: PlannerConfig,
+             rng: np.random.Generator) -> Completion:
+    """Step 3 and the ``Completion`` arrays (hallucinated rooms first, in slot order, then furniture)."""
+    count = len(slots.row)
+    slot_tables = [per_floor.get(labels[lv]) if lv < len(labels) else None for lv in slots.level]
+    columns: list[int] = []
+    furniture_slot: list[int] = []
+    for s, u in enumerate(rng.random(count).tolist()):
+        compiled = slot_tables[s]
+        found = None if compiled is None else compiled.furniture_sets(slots.row[s], config.max_furniture_per_room)
+        if found is not None:
+            chosen = found[0][bisect_right(found[1], u)].tolist()
+            columns.extend(chosen)
+            furniture_slot.extend([s] * len(chosen))
+    pieces = len(columns)
+    positions = np.array(slots.position, dtype=float).reshape(-1, 2)
+    offsets = np.array(slots.offset)
+    piece_slot = np.array(furniture_slot, dtype=int)
+    if pieces:
+        draws = rng.random((pieces, 2))
+        radius = np.zeros(pieces)
+        for i, s in enumerate(furniture_slot):
+            compiled = slot_tables[s]
+            quantiles = None if compiled is None else compiled.furniture_quantiles(slots.row[s])
+            if quantiles is not None:
+                radius[i] = _quantile_loop(quantiles.tolist(), float(draws[i, 0]))
+        angle = 2.0 * math.pi * draws[:, 1]
+        furniture_pos = positions[piece_slot] + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+        furniture_offset = offsets[piece_slot] + radius
+    else:
+        furniture_pos, furniture_offset = np.zeros((0, 2)), np.zeros(0)
+    rooms = count - k
+    rows = np.array(slots.row, dtype=int)
+    anchors = np.array(slots.anchor, dtype=int)
+    shared = np.zeros((count + 1, count + 1))
+    if rooms:
+        shared[k:count, k:count] = shared_offsets(slots.parent, offsets, k)
+    return Completion(
+        is_room=np.arange(rooms + pieces) < rooms,
+        room_row=np.concatenate([rows[k:], rows[piece_slot]]).astype(int),
+        furniture_col=np.concatenate([np.full(rooms, -1), np.array(columns, dtype=int)]).astype(int),
+        anchor=np.concatenate([anchors[k:], anchors[piece_slot]]).astype(int),
+        offset=np.concatenate([offsets[k:], furniture_offset]),
+        slot=np.concatenate([np.arange(k, count), piece_slot]).astype(int),
+        positions=np.vstack([positions[k:], furniture_pos]).reshape(-1, 2),
+        slot_parent=np.array(slots.parent, dtype=int),
+        slot_row=rows,
+        slot_shared=shared,
+        slot_level=np.array(slots.level, dtype=int),
+        slot_relation=np.array(slots.relation, dtype=int),
+    )
+
+
+# -- the slow twin ----------------------------------------------------------------------------------
+
+
+def _reference_unseen(completion: CompletionTables, known: Sequence[str], rng: np.random.Generator) -> list[str]:
+    """Step 1's draw written plainly: every room set containing ``known``, weight p(C) H(K | C),
+    reweighted by ``unseen_room_count[|K|]`` per unseen count; the unseen rooms of the drawn set."""
+    need = Counter(known)
+    candidates: list[list[str]] = []
+    weights: list[float] = []
+    for key, probability in completion.room_sets.items():
+        house = Counter(set_labels(key))
+        if probability <= 0 or not all(house[name] >= count for name, count in need.items()):
+            continue
+        unseen: list[str] = []
+        for name in sorted(house):
+            unseen.extend([name] * (house[name] - need[name]))
+        ways = 1.0
+        for name, count in need.items():
+            ways *= math.comb(house[name], count)
+        ways /= math.comb(sum(house.values()), len(known))
+        candidates.append(unseen)
+        weights.append(probability * ways)
+    if not candidates:
+        return []
+    row = completion.unseen_room_count.get(str(len(known)), {})
+    given = [row.get(str(len(c)), 0.0) for c in candidates]
+    if sum(given) > 0:
+        mass: dict[int, float] = {}
+        for c, w in zip(candidates, weights):
+            mass[len(c)] = mass.get(len(c), 0.0) + w
+        weights = [g * w / mass[len(c)] for c, g, w in zip(candidates, given, weights)]
+    return list(candidates[_draw_index(weights, float(rng.random()))])
+
+
+def hallucinate_fitted_floors_reference(
+    tables: HallucinationTables,
+    layout: FloorLayout,
+    frontier_labels: Sequence[str],
+    frontier_positions: Sequence[tuple[float, float]],
+    known_labels: Sequence[str],
+    known_levels: Sequence[int],
+    explored_centres: Mapping[int, tuple[float, float]],
+    seen_centre: tuple[float, float] | None,
+    config: PlannerConfig,
+    rng: np.random.Generator,
+) -> dict[str, list]:
+    """The per-floor model written plainly (module doc, steps 1-3): loops over the JSON tables.
+
+    Returns per slot (frontier rooms first, then imagined rooms in the order placed) its ``label``,
+    ``parent`` (-1 for frontier rooms), ``level``, ``relation``, ``position``, ``offset`` and
+    ``furniture`` (a list of (label, offset)). Draws from ``rng`` in its own order."""
+    model = tables.link_model
+    floor_labels = model.floor_labels or ()
+    per_floor = model.floor_completion or {}
+
+    def table_of(level: int) -> CompletionTables | None:
+        return per_floor.get(floor_labels[level]) if level < len(floor_labels) else None
+
+    labels = list(frontier_labels)
+    parents = [-1] * len(labels)
+    levels = list(layout.frontier_level)
+    relations = [_ADJACENT] * len(labels)
+    positions = [tuple(p) for p in frontier_positions]
+    offsets = [0.0] * len(labels)
+    origins = [explored_centres.get(lv, seen_centre) for lv in levels]
+
+    def hang(members: list[int], unseen: list[str], cap: int, level: int, completion: CompletionTables) -> None:
+        remaining = list(unseen)
+        placed = 0
+        while remaining and placed < cap:
+            child = remaining.pop(int(rng.integers(len(remaining))))
+            weights = [model.room_adjacency.get(labels[m], model.room_type).get(child, 0.0) for m in members]
+            if sum(weights) > 0:
+                parent = members[_draw_index(weights, float(rng.random()))]
+            else:
+                parent = members[int(rng.integers(len(members)))]
+            distance = _quantile_loop(completion.room_distance_m, float(rng.random()))
+            origin, through = origins[parent], positions[parent]
+            if origin is None or (origin[0] == through[0] and origin[1] == through[1]):
+                angle = 2.0 * math.pi * float(rng.random())
+            else:
+                base = math.atan2(through[1] - origin[1], through[0] - origin[0])
+                angle = base + (2.0 * float(rng.random()) - 1.0) * DIRECTION_SPREAD_RAD
+            labels.append(child)
+            parents.append(parent)
+            levels.append(level)
+            relations.append(_ADJACENT)
+            offsets.append(offsets[parent] + distance)
+            origins.append(through)
+            positions.append((through[0] + distance * math.cos(angle), through[1] + distance * math.sin(angle)))
+            members.append(len(labels) - 1)
+            placed += 1
+
+    seen_levels = sorted(layout.known_rooms)
+    for level in seen_levels:
+        members = [s for s in range(len(frontier_labels)) if levels[s] == level]
+        completion = table_of(level)
+        if members and completion is not None:
+            known = [name for name, lv in zip(known_labels, known_levels) if lv == level]
+            hang(members, _reference_unseen(completion, known, rng), config.max_rooms, level, completion)
+    if config.floor_hallucination is not FloorHallucination.OFF and seen_levels:
+        counts = {int(f): p for f, p in (model.floor_count or {}).items() if int(f) >= seen_levels[-1] + 1 and p > 0}
+        total = sorted(counts)[_draw_index([counts[f] for f in sorted(counts)], float(rng.random()))] if counts else 0
+        portals: dict[int, tuple[int, int] | None] = {}
+        entries: dict[int, int] = {}
+        for level in sorted((lv for lv in range(total) if lv not in layout.known_rooms),
+                            key=lambda lv: (abs(lv - _below(seen_levels, lv)), lv)):
+            base = _below(seen_levels, level)
+            if base not in portals:
+                transitions = [s for s in range(len(frontier_labels))
+                               if levels[s] == base and layout.frontier_transition[s] >= 0]
+                pool = transitions or [s for s in range(len(labels)) if levels[s] == base]
+                chosen = pool[int(rng.integers(len(pool)))] if pool else -1
+                portals[base] = None if chosen < 0 else (
+                    chosen, layout.frontier_transition[chosen] if transitions else _STAIRS)
+            portal = portals[base]
+            if portal is None:
+                continue
+            portal_slot, relation = portal
+            toward_base = level - 1 if level > base else level + 1
+            parent = portal_slot if relation == _LIFT or toward_base == base else entries.get(toward_base, -1)
+            if parent < 0:
+                continue
+            labels.append(labels[portal_slot])
+            parents.append(parent)
+            levels.append(level)
+            relations.append(relation)
+            offsets.append(offsets[parent] + tables.relation_m[relation])
+            origins.append(None)
+            positions.append(positions[parent])
+            entries[level] = len(labels) - 1
+            completion = table_of(level)
+            if completion is not None:
+                hang([entries[level]], _reference_unseen(completion, [labels[portal_slot]], rng),
+                     config.unseen_floor_cap - 1, level, completion)
+    furniture: list[list[tuple[str, float]]] = []
+    for label, level, offset in zip(labels, levels, offsets):
+        pieces: list[tuple[str, float]] = []
+        completion = table_of(level)
+        row = completion.furniture_sets.get(label) if completion is not None and config.max_furniture_per_room > 0 else None
+        if row:
+            sets = [(key, p) for key, p in row.items() if p > 0 and len(set_labels(key)) <= config.max_furniture_per_room
+                    and all(n in tables.furniture_labels for n in set_labels(key))]
+            if sets:
+                chosen_key = sets[_draw_index([p for _, p in sets], float(rng.random()))][0]
+                quantiles = completion.furniture_distance_m.get(label) if completion is not None else None
+                for name in set_labels(chosen_key):
+                    radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
+                    pieces.append((name, offset + radius))
+        furniture.append(pieces)
+    return {"label": labels, "parent": parents, "level": levels, "relation": relations, "position": positions,
+            "offset": offsets, "furniture": furniture}
+
+
+def _below(known_levels: Sequence[int], level: int) -> int:
+    """The known level an unseen floor is reached from: the nearest known one below, else the lowest."""
+    below = [b for b in known_levels if b < level]
+    return below[-1] if below else known_levels[0]
