@@ -27,7 +27,7 @@ from prophec_msgs_py.cli_errors import CliParser, bad_input_guard, positive_int
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.messages import delta_between, encode, snapshot_of
 from prophec_msgs_py.scene_graph import NodeClass
-from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig, Scenario
 from prophec_planner.decision import SearchPlanner
 from prophec_planner.factory import make_planner
 from prophec_planner.methods import PlannerFamily, method_spec
@@ -119,23 +119,26 @@ def route_times(name: str, routes: int) -> tuple[float, np.ndarray, float]:
     return float(times[0]), times[1:], crossing / routes
 
 
-def decision_times(name: str, scenario: Scenario, method: Method, decisions: int) -> tuple[np.ndarray, np.ndarray]:
-    """Planning time per decision (seconds) and candidate leaves per decision, on one office."""
+def decision_times(name: str, scenario: Scenario, method: Method, decisions: int,
+                   config: PlannerConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Planning time per decision (seconds) and candidate leaves per decision, on one office
+    (``config``: the planner's; None: the defaults)."""
     house = generate_preset(name, BENCHMARK_SEED)
     link_model = office_link_model()
-    timings = episodes(repeat(house), scenario, lambda: make_planner(method, PlannerConfig(), link_model),
+    planner_config = PlannerConfig() if config is None else config
+    timings = episodes(repeat(house), scenario, lambda: make_planner(method, planner_config, link_model),
                        decisions, BENCHMARK_SEED, name)
     return np.asarray(timings.times_s), np.asarray(timings.leaves)
 
 
-def decision_lines(methods: Sequence[Method], decisions: int) -> list[str]:
+def decision_lines(methods: Sequence[Method], decisions: int, config: PlannerConfig | None = None) -> list[str]:
     """One line per (preset, scenario, method): decisions timed, leaves, median and p95 against the
     preset's target (``DECISION_TARGET_MS``)."""
     lines = []
     for method in methods:
         for name in DECISION_PRESETS:
             for scenario in Scenario:
-                times, leaves = decision_times(name, scenario, method, decisions)
+                times, leaves = decision_times(name, scenario, method, decisions, config)
                 if times.size == 0:
                     lines.append(f"decide {name} {scenario.value} {method.value}: no decision timed")
                     continue
@@ -238,7 +241,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--fit-completion", type=int, default=0, metavar="N",
                         help="instead, print the fitted building completion tables over seeds 0..N-1 of every "
                              "office and home preset as JSON (building_completion_tables.json)")
+    parser.add_argument("--hallucination-model", choices=[m.value for m in HallucinationModel], default=None,
+                        help="hallucination model of the timed decisions (PlannerConfig.hallucination_model; "
+                             "default: the PlannerConfig default)")
     args = parser.parse_args(argv)
+    decision_config = (PlannerConfig() if args.hallucination_model is None
+                       else PlannerConfig(hallucination_model=HallucinationModel(args.hallucination_model)))
+    if args.fit_completion < 0:
+        parser.error(f"--fit-completion: {args.fit_completion} must be a number of seeds >= 1 (0: off)")
     if args.fit_completion:
         document = fit_building_completion(range(args.fit_completion))
         sys.stdout.write(json.dumps(document, indent=1, sort_keys=False) + "\n")
@@ -261,7 +271,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     methods = [Method(m) for m in (args.method or DEFAULT_METHODS)]
     if args.decisions_only:
-        for line in decision_lines(methods, args.decisions):
+        for line in decision_lines(methods, args.decisions, decision_config):
             sys.stdout.write(line + "\n")
         return 0
     for name in PRESETS:
@@ -280,7 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write(f"routes {name}: first_ms={first:.1f} (builds the portal graph) routes={times.size} "
                          f"median_ms={np.median(times):.1f} p95_ms={np.percentile(times, 95):.1f} "
                          f"changing_floors={crossing:.0%}\n")
-    for line in decision_lines(methods, args.decisions):
+    for line in decision_lines(methods, args.decisions, decision_config):
         sys.stdout.write(line + "\n")
     current, peak = rss_mb()
     sys.stdout.write(f"memory: this process (generator, world and planner together) rss_mib={current:.0f} "
