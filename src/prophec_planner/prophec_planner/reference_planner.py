@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
-from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig
 
 from prophec_planner.decision import (
     Decision,
@@ -128,7 +128,8 @@ class ReferencePlanner:
         frontier_positions = [graph.nodes[c].position for c in frontier]
         known_rooms = sum(1 for node in graph if node.node_class is NodeClass.ROOM)
         sequence = decision_seed_sequence(config, state)
-        known = KnownRooms.of(graph, self.tables, frontier)
+        per_floor = config.hallucination_model is HallucinationModel.FITTED_FLOORS
+        known = KnownRooms.of(graph, self.tables, frontier if per_floor else None)
         floors = completion_layout(config, floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination),
                                    known)  # None: one house
         draws = draw_completions(

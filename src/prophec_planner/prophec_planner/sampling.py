@@ -62,6 +62,9 @@ class KnownRooms:
         floors = None
         model = tables.link_model
         if frontier and model.floor_completion is not None and model.floor_labels is not None:
+            # Compiled first: they give every room type of their sets a table row, which the scorer's
+            # vocabulary (built from the table rows before the completions are drawn) must cover.
+            floor_fitted_tables(tables)
             layout = floor_layout(graph, frontier, model, FloorHallucination.ALL)
             if layout is not None:
                 level_of = {floor_id: level for level, floor_id in layout.floor_ids.items()}

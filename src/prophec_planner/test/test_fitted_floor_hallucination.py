@@ -12,6 +12,7 @@ import pytest
 from prophec_msgs_py.building_tables import load_building_tables, with_floor_completion, with_floors
 from prophec_msgs_py.completion_model import set_key, set_labels
 from prophec_msgs_py.statistics import dataset_link_model
+from prophec_msgs_py.scene_graph import Relation
 from prophec_msgs_py.search import FloorHallucination, HallucinationModel, Method, PlannerConfig, Scenario
 from prophec_planner.fitted_floor_hallucination import (
     floor_fitted_tables,
@@ -200,3 +201,24 @@ def test_floorless_houses_plan_under_fitted_floors_as_under_fitted(house_seed: i
         if world.found:
             break
         world.check(a.leaf)
+
+
+@pytest.mark.parametrize("house_seed", [1, 2, 4])
+def test_planner_scores_imagined_types_the_link_model_lacks(house_seed: int) -> None:
+    """A home's floor tables hold structural rooms (hallway, stair hall) the household link model has
+    no row for; imagined from a start away from them, they must be scored like any other room."""
+    house = generate_preset("home", house_seed)
+    graph = house.graph
+    structural = {"hallway", "stair_hall"}
+    def near_structure(room: str) -> bool:
+        ends = [(e.source, e.target) for e in graph.edges if e.relation is Relation.ADJACENT]
+        others = [b if a == room else a for a, b in ends if room in (a, b)]
+        return any(graph.nodes[o].label in structural for o in others)
+
+    start = next(r for r in house.rooms() if graph.nodes[r].label not in structural and not near_structure(r))
+    world = World(house, Scenario.PARTIALLY_OBSERVED, start, "book")
+    model = link_model_for(house)
+    config = PlannerConfig(seed=house_seed, trajectories=12, hallucination_model=FITTED_FLOORS)
+    planner = make_planner(Method.PROPHEC_DOMAIN, config, model)
+    decision = planner.decide(SearchState(world.observed, world.robot_node, "book", frozenset(), 0))
+    assert decision.leaf in world.observed.nodes
