@@ -29,7 +29,8 @@ kitchen or a second kitchen, which the data never holds. Here one completion is 
    ``furniture_distance_m[room type]`` from its room's position, in a uniform direction: inside the
    room's extent as the data's furniture fills it.
 
-Buildings (a ``FloorLayout``) keep the ``independent`` floor path: the fitted tables are per house.
+Buildings (a ``FloorLayout``) keep the ``independent`` floor path: the fitted tables are per house
+(``fitted_floors`` completes them floor by floor instead: ``fitted_floor_hallucination``).
 A link model without completion tables (hand-written models) also falls back to ``independent``.
 
 ``hallucinate_fitted`` is the sampler the planner runs (compiled tables, cached per known-room
