@@ -1,5 +1,6 @@
 """The link model's optional floor tables: backwards compatible, validated, and the building kinds'
-models carry them (``building_tables.office_link_model`` / ``home_link_model``)."""
+models carry them (``building_tables.office_link_model`` / ``home_link_model``), with their per-floor
+completion tables."""
 
 from __future__ import annotations
 
@@ -32,13 +33,13 @@ def test_dataset_link_model_loads_and_writes_as_before() -> None:
 def test_building_models_round_trip_with_floors(model: LinkModel) -> None:
     assert model.has_floors
     data = model.to_dict()
-    assert set(data) == PRE_FLOOR_KEYS | {"floor_labels", "floor_count", "floor_room_count"}
+    assert set(data) == PRE_FLOOR_KEYS | {"floor_labels", "floor_count", "floor_room_count", "floor_completion"}
     assert LinkModel.from_dict(json.loads(json.dumps(data))) == model
 
 
 def test_home_model_is_the_household_model_plus_floors() -> None:
     home, household = home_link_model(), default_link_model()
-    assert dataclasses.replace(home, floor_labels=None, floor_count=None, floor_room_count=None,
+    assert dataclasses.replace(home, floor_labels=None, floor_count=None, floor_room_count=None, floor_completion=None,
                                source=household.source) == household
 
 
