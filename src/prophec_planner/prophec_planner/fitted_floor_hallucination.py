@@ -62,6 +62,7 @@ from prophec_planner.hallucination import (
     FloorLayout,
     HallucinationError,
     HallucinationTables,
+    _cdf,
     building_floor_count,
     shared_offsets,
 )
@@ -87,6 +88,54 @@ class FloorKnowledge:
         return self.explored_centres.get(level, self.seen_centre)
 
 
+class _UnseenLists(Sequence[list[int]]):
+    """The unseen-room row lists of the candidate sets, built only for the set drawn."""
+
+    def __init__(self, rest: np.ndarray) -> None:
+        self._rest = rest
+        self._rows = np.arange(rest.shape[1])
+
+    def __len__(self) -> int:
+        return int(self._rest.shape[0])
+
+    def __getitem__(self, index):  # type: ignore[override]
+        return np.repeat(self._rows, self._rest[index]).tolist()
+
+
+class FloorFittedTables(FittedTables):
+    """``FittedTables`` of one floor group. Step 1's candidate weights are array operations and the
+    unseen-room lists are built for the drawn set only: an office floor table holds 1,000+ sets of
+    12-40 rooms, where the house tables' per-set loop would dominate a decision."""
+
+    def __init__(self, tables: HallucinationTables, completion: CompletionTables) -> None:
+        super().__init__(tables, completion)
+        largest = int(self.room_set_sizes.max(initial=0)) + 1
+        #: binomial[n, k] = C(n, k) as floats, n, k up to the largest set.
+        self._binomial = np.array([[math.comb(n, k) for k in range(largest)] for n in range(largest)], dtype=float)
+
+    def _unseen(self, known: tuple[int, ...], max_rooms: int):  # type: ignore[override]
+        if any(r >= self._set_rows for r in known):
+            return None
+        need = np.bincount(np.array(known, dtype=int), minlength=self._set_rows)
+        fits = (self.room_set_counts >= need).all(axis=1) & (self.room_set_sizes <= max_rooms)
+        chosen = np.flatnonzero(fits & (self.room_set_p > 0))
+        if chosen.size == 0:
+            return None
+        counts = self.room_set_counts[chosen]
+        rest = counts - need
+        present = np.flatnonzero(need)
+        ways = (np.prod(self._binomial[counts[:, present], need[present]], axis=1)
+                / self._binomial[self.room_set_sizes[chosen], len(known)])
+        p = self.room_set_p[chosen] * ways
+        unseen = rest.sum(axis=1)
+        row = self.completion.unseen_room_count.get(str(len(known)), {})
+        given = np.array([row.get(str(u), 0.0) for u in unseen.tolist()])
+        if given.sum() > 0:
+            mass = np.bincount(unseen, weights=p)
+            p = given * p / mass[unseen]
+        return _UnseenLists(rest), _cdf(p).tolist()
+
+
 def floor_fitted_tables(tables: HallucinationTables) -> dict[str, FittedTables] | None:
     """Compiled per-floor-label tables of ``tables``' link model (built once, kept on it), or None
     when the model has no ``floor_completion``."""
@@ -99,7 +148,7 @@ def floor_fitted_tables(tables: HallucinationTables) -> dict[str, FittedTables] 
         by_label = {}
         for label, completion in floor_completion.items():
             if id(completion) not in shared:
-                shared[id(completion)] = FittedTables(tables, completion)
+                shared[id(completion)] = FloorFittedTables(tables, completion)
             by_label[label] = shared[id(completion)]
         compiled = (floor_completion, by_label)
         tables._fitted_floors = compiled  # type: ignore[attr-defined]

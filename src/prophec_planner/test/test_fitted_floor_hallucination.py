@@ -15,11 +15,13 @@ from prophec_msgs_py.statistics import dataset_link_model
 from prophec_msgs_py.scene_graph import Relation
 from prophec_msgs_py.search import FloorHallucination, HallucinationModel, Method, PlannerConfig, Scenario
 from prophec_planner.fitted_floor_hallucination import (
+    FloorFittedTables,
     floor_fitted_tables,
     hallucinate_fitted_floors,
     hallucinate_fitted_floors_reference,
 )
 from prophec_planner.decision import SearchState
+from prophec_planner.fitted_hallucination import FittedTables
 from prophec_planner.factory import make_planner
 from prophec_planner.hallucination import HallucinationTables
 from prophec_planner.planner import ProphecPlanner
@@ -222,3 +224,24 @@ def test_planner_scores_imagined_types_the_link_model_lacks(house_seed: int) -> 
     planner = make_planner(Method.PROPHEC_DOMAIN, config, model)
     decision = planner.decide(SearchState(world.observed, world.robot_node, "book", frozenset(), 0))
     assert decision.leaf in world.observed.nodes
+
+
+@pytest.mark.parametrize("preset", ["office36", "home"])
+def test_floor_tables_draw_step_one_as_the_house_tables_do(preset: str) -> None:
+    """``FloorFittedTables``' array weights and lazy lists against ``FittedTables``' per-set loop."""
+    model = link_model_for(generate_preset(preset, 0))
+    tables = HallucinationTables(model)
+    rng = np.random.default_rng(5)
+    for label, completion in model.floor_completion.items():
+        fast = FloorFittedTables(tables, completion)
+        plain = FittedTables(tables, completion)
+        keys = list(completion.room_sets)
+        for key in [keys[i] for i in rng.integers(len(keys), size=4)]:
+            names = list(set_labels(key))
+            known = [tables.row(n) for n in rng.choice(names, size=min(3, len(names)), replace=False)]
+            a, b = fast.unseen_rooms(known, 10_000), plain.unseen_rooms(known, 10_000)
+            assert (a is None) == (b is None)
+            if a is None:
+                continue
+            assert len(a[0]) == len(b[0]) and [a[0][i] for i in range(len(a[0]))] == b[0], label
+            np.testing.assert_allclose(a[1], b[1], rtol=1e-12, atol=1e-12)
