@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.scene_graph import LeafRule, NodeClass, SceneGraph
-from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig
 
 from prophec_planner.decision import (
     Decision,
@@ -28,7 +28,7 @@ from prophec_planner.decision import (
 from prophec_planner.hallucination import HallucinationTables, floor_layout, hallucinated_ids, to_scene_graph
 from prophec_planner.planner import is_frontier_room
 from prophec_planner.rollout import MIN_REMAINING_MASS
-from prophec_planner.sampling import KnownRooms, draw_completions
+from prophec_planner.sampling import KnownRooms, completion_layout, draw_completions
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -128,10 +128,12 @@ class ReferencePlanner:
         frontier_positions = [graph.nodes[c].position for c in frontier]
         known_rooms = sum(1 for node in graph if node.node_class is NodeClass.ROOM)
         sequence = decision_seed_sequence(config, state)
-        floors = floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination)  # None: one house
+        per_floor = config.hallucination_model is HallucinationModel.FITTED_FLOORS
+        known = KnownRooms.of(graph, self.tables, frontier if per_floor else None)
+        floors = completion_layout(config, floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination),
+                                   known)  # None: one house
         draws = draw_completions(
-            self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence, floors,
-            KnownRooms.of(graph, self.tables),
+            self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence, floors, known,
         )
 
         completions = []
