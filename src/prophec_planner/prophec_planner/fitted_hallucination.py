@@ -49,9 +49,19 @@ import numpy as np
 from prophec_msgs_py.completion_model import CompletionTables, set_labels
 from prophec_msgs_py.search import PlannerConfig
 from prophec_planner.hallucination import Completion, HallucinationError, HallucinationTables, _cdf, shared_offsets
+from prophec_planner.unseen_space import FrontierSpace, Region, UnseenSpace
 
 #: Half-width (radians) of the spread of an unseen room's direction around "away from the seen part".
 DIRECTION_SPREAD_RAD = math.pi / 2
+#: On a map: quantile of ``room_distance_m`` below which no imagined room sits from its parent (or
+#: from an earlier imagined room): 95 % of the data's adjacent rooms lie at least that far apart, so
+#: nearer cells are still the parent's own floor (in the fitted tables: 4.3 m).
+BEHIND_DOORWAY_QUANTILE = 0.05
+#: On a map: an imagined room takes a cell whose geodesic distance is within this many metres of the
+#: drawn one (one merged cell, ``unseen_space.UNSEEN_CELL_M``); the nearest distance if none is.
+RING_HALF_WIDTH_M = 0.2
+#: On a map: furniture walks from its room's cell in steps of this many metres (half a merged cell).
+RAY_STEP_M = 0.1
 
 
 def completion_tables(tables: HallucinationTables) -> CompletionTables | None:
@@ -191,11 +201,14 @@ def hallucinate_fitted(
     config: PlannerConfig,
     rng: np.random.Generator,
     seen_centre: tuple[float, float] | None = None,
+    space: FrontierSpace | None = None,
 ) -> Completion:
     """One fitted completion (module doc) hanging off the frontier rooms.
 
     ``known_room_rows``: table rows of every room in the observed graph; ``seen_centre``: mean
-    position of the explored rooms (None: nothing explored, directions uniform)."""
+    position of the explored rooms (None: nothing explored, directions uniform); ``space``: the
+    map's unseen space (None: no grid, positions as the module doc's steps 2-3 say; else as its
+    *On a map* section says)."""
     tables = compiled.tables
     frontier_rows = np.asarray(frontier_rows, dtype=int)
     frontier_positions = np.asarray(frontier_positions, dtype=float).reshape(-1, 2)
@@ -217,7 +230,12 @@ def hallucinate_fitted(
                 adjacency = compiled.adjacency_rows()
                 quantiles = compiled.room_quantile_list
                 draws = rng.random((len(unseen), 3)).tolist()
-                for child, (parent_u, distance_u, angle_u) in zip((unseen[i] for i in order), draws):
+                children = [unseen[i] for i in order]
+                if space is not None:
+                    _place_on_map(compiled, space, children, draws, slot_parent, slot_row, slot_offset, slot_anchor,
+                                  slot_position)
+                    children = []
+                for child, (parent_u, distance_u, angle_u) in zip(children, draws):
                     weights = [adjacency[r][child] if child < len(adjacency[r]) else 0.0 for r in slot_row]
                     total = sum(weights)
                     if total > 0:
@@ -260,13 +278,131 @@ def hallucinate_fitted(
         lower, upper = table.ravel()[flat], table.ravel()[flat + 1]
         radius = lower + (upper - lower) * (scaled - low)
         angle = (2.0 * math.pi) * draws[:, 1]
-        furniture_pos = positions[furniture_slot] + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+        if space is None:
+            furniture_pos = positions[furniture_slot] + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+        else:
+            furniture_pos, radius = _furniture_on_map(space, k, slot_anchor, positions, furniture_slot, radius, angle)
         furniture_offset = offsets[furniture_slot] + radius
         columns = np.concatenate(columns_per_slot)
     else:
         furniture_pos, furniture_offset, columns = np.zeros((0, 2)), np.zeros(0), _EMPTY_INT
     return _assemble(k, slot_parent, slot_row, offsets, slot_anchor, positions, furniture_slot, columns,
                      furniture_pos, furniture_offset)
+
+
+def _gap_m(compiled: FittedTables) -> float:
+    """Nearest an imagined room sits to its parent or another imagined room on a map (metres)."""
+    return _quantile_loop(compiled.room_quantile_list, BEHIND_DOORWAY_QUANTILE)
+
+
+def _slot_region(space: FrontierSpace, slot_anchor: list[int], slot: int) -> int:
+    """Room index (in ``space.space.rooms``) whose region holds ``slot``'s imagined nodes."""
+    return space.frontier_rooms[slot_anchor[slot]]
+
+
+def _place_on_map(compiled: FittedTables, space: FrontierSpace, children: list[int], draws: list[list[float]],
+                  slot_parent: list[int], slot_row: list[int], slot_offset: list[float], slot_anchor: list[int],
+                  slot_position: list[tuple[float, float]]) -> None:
+    """Step 2 on a map (module doc, *On a map*): appends the placed unseen rooms to the slot lists."""
+    unseen_space = space.space
+    adjacency = compiled.adjacency_rows()
+    quantiles = compiled.room_quantile_list
+    gap = _gap_m(compiled)
+    claimed: list[tuple[float, float]] = []
+    for child, (parent_u, distance_u, cell_u) in zip(children, draws):
+        regions = [unseen_space.region(_slot_region(space, slot_anchor, s)) if unseen_space.seed_cells[
+            _slot_region(space, slot_anchor, s)] is not None else None for s in range(len(slot_row))]
+        open_slot = [r is not None and r.farthest_m >= slot_offset[s] + gap for s, r in enumerate(regions)]
+        if not any(open_slot):
+            continue  # no unseen free space behind any slot: the map holds no room more
+        weights = [adjacency[r][child] if child < len(adjacency[r]) and ok else 0.0
+                   for r, ok in zip(slot_row, open_slot)]
+        total = sum(weights)
+        if total > 0:
+            running, target = 0.0, parent_u * total
+            parent = max(i for i, w in enumerate(weights) if w > 0)  # the last open one if rounding runs past
+            for i, w in enumerate(weights):
+                running += w
+                if w > 0 and target < running:
+                    parent = i
+                    break
+        else:
+            allowed = [s for s, ok in enumerate(open_slot) if ok]
+            parent = allowed[min(int(parent_u * len(allowed)), len(allowed) - 1)]
+        region = regions[parent]
+        assert region is not None
+        distance = _quantile_loop(quantiles, distance_u)
+        cell = _pick_cell(region, slot_offset[parent] + gap, slot_offset[parent] + distance, claimed, gap, cell_u)
+        if cell is None:
+            continue  # every cell behind that parent is taken by an earlier imagined room
+        position = (float(region.x_m[cell]), float(region.y_m[cell]))
+        claimed.append(position)
+        slot_parent.append(parent)
+        slot_row.append(child)
+        slot_offset.append(float(region.distance_m[cell]))
+        slot_anchor.append(slot_anchor[parent])
+        slot_position.append(position)
+
+
+def _pick_cell(region: Region, nearest_m: float, wanted_m: float, claimed: list[tuple[float, float]], gap: float,
+               u: float) -> int | None:
+    """Index (in ``region``) of the cell an imagined room takes: among the cells at least
+    ``nearest_m`` away and ``gap`` from every ``claimed`` position, one drawn uniformly (``u``) of
+    those within ``RING_HALF_WIDTH_M`` of ``wanted_m``, else the one nearest that distance."""
+    start = int(np.searchsorted(region.distance_m, nearest_m, side="left"))
+    if start >= region.distance_m.size:
+        return None
+    distance = region.distance_m[start:]
+    available = np.ones(distance.size, dtype=bool)
+    for x, y in claimed:
+        available &= (region.x_m[start:] - x) ** 2 + (region.y_m[start:] - y) ** 2 >= gap * gap
+    if not available.any():
+        return None
+    ring = np.flatnonzero(available & (np.abs(distance - wanted_m) <= RING_HALF_WIDTH_M))
+    if ring.size:
+        return start + int(ring[min(int(u * ring.size), ring.size - 1)])
+    misses = np.where(available, np.abs(distance - wanted_m), math.inf)
+    return start + int(np.argmin(misses))  # ties: the nearer cell
+
+
+def _furniture_on_map(space: FrontierSpace, k: int, slot_anchor: list[int], positions: np.ndarray,
+                      furniture_slot: np.ndarray, radius: np.ndarray, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Step 3 on a map: (positions, straight metres from the room) of the pieces. Each walks from
+    its room's cell (a frontier room's: its stand point's) toward the drawn direction and radius in
+    ``RAY_STEP_M`` steps, and stops on the last point still on free floor of the room's region."""
+    unseen_space = space.space
+    width = unseen_space.shape[1]
+    res = unseen_space.resolution_m
+    slots = positions.shape[0]
+    start = positions.copy()
+    region = np.array([_slot_region(space, slot_anchor, s) for s in range(slots)], dtype=int)
+    on_map = np.ones(slots, dtype=bool)
+    for s in range(k):
+        seed = unseen_space.seed_cells[region[s]]
+        if seed is None:
+            on_map[s] = False  # a frontier room off the map: the map-less placement
+        else:
+            start[s] = (unseen_space.origin[0] + (seed % width + 0.5) * res,
+                        unseen_space.origin[1] + (seed // width + 0.5) * res)
+    steps = int(math.ceil(float(radius.max()) / RAY_STEP_M)) if radius.size else 0
+    along = np.minimum(np.arange(steps + 1)[None, :] * RAY_STEP_M, radius[:, None])  # (pieces, steps + 1)
+    origin = start[furniture_slot]
+    xs = origin[:, :1] + along * np.cos(angle)[:, None]
+    ys = origin[:, 1:] + along * np.sin(angle)[:, None]
+    cols = np.floor((xs - unseen_space.origin[0]) / res).astype(int)
+    rows = np.floor((ys - unseen_space.origin[1]) / res).astype(int)
+    height = unseen_space.shape[0]
+    inside = (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
+    owner = np.where(inside, unseen_space.owner.ravel()[np.where(inside, rows * width + cols, 0)], -1)
+    keep = np.cumprod(owner == region[furniture_slot][:, None], axis=1).astype(bool)
+    last = np.maximum(keep.sum(axis=1) - 1, 0)
+    picked = np.arange(radius.size)
+    walked = along[picked, last]
+    walked = np.where(on_map[furniture_slot], walked, radius)
+    out = np.column_stack([xs[picked, last], ys[picked, last]])
+    free_walk = origin + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+    out = np.where(on_map[furniture_slot][:, None], out, free_walk)
+    return out, walked
 
 
 def _check_inputs(k: int, frontier_positions: np.ndarray, known_room_rows: Sequence[int]) -> None:
@@ -337,8 +473,10 @@ def hallucinate_fitted_reference(
     config: PlannerConfig,
     rng: np.random.Generator,
     seen_centre: tuple[float, float] | None = None,
+    space: FrontierSpace | None = None,
 ) -> dict[str, list]:
-    """The fitted model written plainly (module doc, steps 1-3): loops over the JSON tables.
+    """The fitted model written plainly (module doc, steps 1-3 and *On a map* with ``space``):
+    loops over the JSON tables and over the map's cells.
 
     Returns per slot (frontier rooms first, then unseen rooms in the order placed) its ``label``,
     ``parent`` (-1 for frontier rooms), ``position``, ``offset`` and ``furniture`` (a list of
@@ -348,6 +486,7 @@ def hallucinate_fitted_reference(
     positions = [tuple(p) for p in frontier_positions]
     offsets = [0.0] * len(labels)
     origins: list[tuple[float, float] | None] = [seen_centre] * len(labels)
+    anchors = list(range(len(labels)))
     if labels:
         known = Counter(known_room_labels)
         candidates: list[list[str]] = []
@@ -380,8 +519,13 @@ def hallucinate_fitted_reference(
                 weights = reweighted
             unseen = candidates[_draw_index(weights, float(rng.random()))]
             remaining = list(unseen)
+            claimed: list[tuple[float, float]] = []
             while remaining:
                 child = remaining.pop(int(rng.integers(len(remaining))))
+                if space is not None:
+                    _place_on_map_reference(tables, completion, space, child, labels, parents, positions, offsets,
+                                            anchors, claimed, rng)
+                    continue
                 parent_weights = [tables.link_model.room_adjacency.get(label, tables.link_model.room_type).get(child, 0.0)
                                   for label in labels]
                 if sum(parent_weights) > 0:
@@ -397,11 +541,12 @@ def hallucinate_fitted_reference(
                     angle = base + (2.0 * float(rng.random()) - 1.0) * DIRECTION_SPREAD_RAD
                 labels.append(child)
                 parents.append(parent)
+                anchors.append(anchors[parent])
                 offsets.append(offsets[parent] + distance)
                 origins.append(through)
                 positions.append((through[0] + distance * math.cos(angle), through[1] + distance * math.sin(angle)))
     furniture: list[list[tuple[str, tuple[float, float], float]]] = []
-    for label, position, offset in zip(labels, positions, offsets):
+    for slot, (label, position, offset) in enumerate(zip(labels, positions, offsets)):
         pieces: list[tuple[str, tuple[float, float], float]] = []
         table = completion.furniture_sets.get(label) if config.max_furniture_per_room > 0 else None
         if table:
@@ -414,7 +559,92 @@ def hallucinate_fitted_reference(
                 for name in set_labels(chosen):
                     radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
                     angle = 2.0 * math.pi * float(rng.random())
-                    pieces.append((name, (position[0] + radius * math.cos(angle), position[1] + radius * math.sin(angle)),
+                    start = position
+                    if space is not None:
+                        room = space.frontier_rooms[anchors[slot]]
+                        seed = space.space.seed_cells[room]
+                        if seed is not None:
+                            if slot < len(frontier_labels):
+                                start = _cell_centre(space.space, seed)
+                            start, radius = _walk_reference(space.space, room, start, radius, angle)
+                            pieces.append((name, start, offset + radius))
+                            continue
+                    pieces.append((name, (start[0] + radius * math.cos(angle), start[1] + radius * math.sin(angle)),
                                    offset + radius))
         furniture.append(pieces)
     return {"label": labels, "parent": parents, "position": positions, "offset": offsets, "furniture": furniture}
+
+
+def _cell_centre(space: UnseenSpace, flat: int) -> tuple[float, float]:
+    row, col = divmod(flat, space.shape[1])
+    return (space.origin[0] + (col + 0.5) * space.resolution_m, space.origin[1] + (row + 0.5) * space.resolution_m)
+
+
+def _region_reference(space: UnseenSpace, room: int) -> list[tuple[float, int]]:
+    """(geodesic metres, flat cell) of every cell of ``room``'s region, nearest first."""
+    cells = []
+    for flat in range(space.owner.size):
+        if int(space.owner.flat[flat]) == room:
+            cells.append((float(space.distance_m.flat[flat]), flat))
+    return sorted(cells)
+
+
+def _place_on_map_reference(tables: HallucinationTables, completion: CompletionTables, space: FrontierSpace, child: str,
+                            labels: list[str], parents: list[int], positions: list, offsets: list[float],
+                            anchors: list[int], claimed: list[tuple[float, float]], rng: np.random.Generator) -> None:
+    """One unseen room placed on the map, written plainly (module doc, *On a map*)."""
+    gap = _quantile_loop(completion.room_distance_m, BEHIND_DOORWAY_QUANTILE)
+    open_slots = []
+    for slot in range(len(labels)):
+        room = space.frontier_rooms[anchors[slot]]
+        if space.space.seed_cells[room] is None:
+            continue
+        region = _region_reference(space.space, room)
+        if region and region[-1][0] >= offsets[slot] + gap:
+            open_slots.append(slot)
+    parent_u, distance_u, cell_u = float(rng.random()), float(rng.random()), float(rng.random())
+    if not open_slots:
+        return
+    weights = [tables.link_model.room_adjacency.get(labels[s], tables.link_model.room_type).get(child, 0.0)
+               for s in open_slots]
+    if sum(weights) > 0:
+        parent = open_slots[_draw_index(weights, parent_u)]
+    else:
+        parent = open_slots[min(int(parent_u * len(open_slots)), len(open_slots) - 1)]
+    wanted = offsets[parent] + _quantile_loop(completion.room_distance_m, distance_u)
+    available = []
+    for distance, flat in _region_reference(space.space, space.frontier_rooms[anchors[parent]]):
+        if distance < offsets[parent] + gap:
+            continue
+        x, y = _cell_centre(space.space, flat)
+        if all(math.hypot(x - cx, y - cy) >= gap for cx, cy in claimed):
+            available.append((distance, (x, y)))
+    if not available:
+        return
+    ring = [cell for cell in available if abs(cell[0] - wanted) <= RING_HALF_WIDTH_M]
+    if ring:
+        distance, position = ring[min(int(cell_u * len(ring)), len(ring) - 1)]
+    else:
+        distance, position = min(available, key=lambda cell: abs(cell[0] - wanted))
+    claimed.append(position)
+    labels.append(child)
+    parents.append(parent)
+    anchors.append(anchors[parent])
+    offsets.append(distance)
+    positions.append(position)
+
+
+def _walk_reference(space: UnseenSpace, room: int, start: tuple[float, float], radius: float,
+                    angle: float) -> tuple[tuple[float, float], float]:
+    """(position, metres walked) of a piece walking from ``start``: ``RAY_STEP_M`` steps toward
+    ``angle``, up to ``radius``, stopping before the first point off ``room``'s free region."""
+    here, walked = start, 0.0
+    step = 0
+    while walked < radius:
+        step += 1
+        along = min(step * RAY_STEP_M, radius)
+        point = (start[0] + along * math.cos(angle), start[1] + along * math.sin(angle))
+        if space.owner_of(point) != room:
+            break
+        here, walked = point, along
+    return here, walked

@@ -57,7 +57,7 @@ from prophec_planner.hallucination import (
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
 from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
-from prophec_planner.sampling import CompletionDraw, KnownRooms, iter_completion_draws
+from prophec_planner.sampling import CompletionDraw, KnownRooms, decision_grid, iter_completion_draws
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -162,7 +162,8 @@ class CompletionBuilder:
         known_level = _floor_codes(graph, (*candidates, state.robot_node), self.tables.link_model)
         draws = iter_completion_draws(
             self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence, floors,
-            KnownRooms.of(graph, self.tables) if frontier_idx.size else None,
+            KnownRooms.of(graph, self.tables, decision_grid(state.maps, graph, state.robot_node, config, floors),
+                          [candidates[i] for i in frontier_idx]) if frontier_idx.size else None,
         )
         return candidates, sequence, self._views(draws, config, known, known_points, robot_points, metric, frontier_idx,
                                                  known_logits, vocabulary, plain_points, plain_belief, plain_executable,

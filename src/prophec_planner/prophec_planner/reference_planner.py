@@ -28,7 +28,7 @@ from prophec_planner.decision import (
 from prophec_planner.hallucination import HallucinationTables, floor_layout, hallucinated_ids, to_scene_graph
 from prophec_planner.planner import is_frontier_room
 from prophec_planner.rollout import MIN_REMAINING_MASS
-from prophec_planner.sampling import KnownRooms, draw_completions
+from prophec_planner.sampling import KnownRooms, decision_grid, draw_completions
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -131,7 +131,7 @@ class ReferencePlanner:
         floors = floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination)  # None: one house
         draws = draw_completions(
             self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence, floors,
-            KnownRooms.of(graph, self.tables),
+            KnownRooms.of(graph, self.tables, decision_grid(state.maps, graph, state.robot_node, config, floors), frontier),
         )
 
         completions = []

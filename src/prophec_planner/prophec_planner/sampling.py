@@ -16,11 +16,14 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 from prophec_msgs_py.search import HallucinationModel, PlannerConfig
 
 from prophec_planner.fitted_hallucination import fitted_tables, hallucinate_fitted
 from prophec_planner.hallucination import Completion, FloorLayout, HallucinationTables, hallucinate
+from prophec_planner.planner_maps import PlannerMaps
+from prophec_planner.unseen_space import FrontierSpace, frontier_space
 
 LOG = logging.getLogger(__name__)
 
@@ -28,19 +31,35 @@ LOG = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class KnownRooms:
     """What the ``fitted`` model conditions on besides the frontier: the table rows of every known
-    room, and the mean position (metres) of the explored rooms (None: none explored)."""
+    room, the mean position (metres) of the explored rooms (None: none explored) and the map's unseen
+    space behind the frontier rooms (None: no grid; ``unseen_space``)."""
 
     rows: tuple[int, ...]
     seen_centre: tuple[float, float] | None
+    space: FrontierSpace | None = None
 
     @classmethod
-    def of(cls, graph: SceneGraph, tables: HallucinationTables) -> KnownRooms:
+    def of(cls, graph: SceneGraph, tables: HallucinationTables, grid: OccupancyGrid | None = None,
+           frontier: Sequence[str] = ()) -> KnownRooms:
+        """``grid``: the occupancy grid of the robot's floor, ``frontier``: the frontier room ids in
+        the order the sampler gets their rows (both needed for ``space``)."""
         rooms = graph.of_class(NodeClass.ROOM)
         explored = [room.position for room in rooms if room.explored]
         centre = None
         if explored:
             centre = (sum(p[0] for p in explored) / len(explored), sum(p[1] for p in explored) / len(explored))
-        return cls(tuple(tables.row(room.label) for room in rooms), centre)
+        space = frontier_space(grid, graph, frontier) if grid is not None and frontier else None
+        return cls(tuple(tables.row(room.label) for room in rooms), centre, space)
+
+
+def decision_grid(maps: PlannerMaps | None, graph: SceneGraph, robot_node: str, config: PlannerConfig,
+                  floors: FloorLayout | None) -> OccupancyGrid | None:
+    """The grid the ``fitted`` model places on: the robot's floor's in ``maps``; None without maps or
+    a grid for that floor, and wherever ``complete`` does not take the fitted path on a house (another
+    model, a building's ``floors``), so that no unseen space is computed for nothing."""
+    if maps is None or floors is not None or config.hallucination_model is not HallucinationModel.FITTED:
+        return None
+    return maps.grid(graph.floor_of(robot_node))
 
 
 def empty_completion(frontier_rows: np.ndarray) -> Completion:
@@ -67,7 +86,8 @@ def complete(
     """One completion by the model ``config.hallucination_model`` names (``HallucinationModel``).
 
     ``fitted`` takes the ``independent`` path in buildings (``floors``), when the link model has no
-    completion tables, or without ``known`` (nothing to condition on)."""
+    completion tables, or without ``known`` (nothing to condition on); it places its rooms and
+    furniture on the map when ``known.space`` is set."""
     model = config.hallucination_model
     if model is HallucinationModel.OFF:
         return empty_completion(np.asarray(frontier_rows, dtype=int))
@@ -75,7 +95,7 @@ def complete(
         compiled = fitted_tables(tables)
         if compiled is not None:
             return hallucinate_fitted(compiled, frontier_rows, frontier_positions, known.rows, config, rng,
-                                      known.seen_centre)
+                                      known.seen_centre, known.space)
         LOG.debug("link model %s has no completion tables: independent hallucination", tables.link_model.source)
     return hallucinate(tables, frontier_rows, frontier_positions, known_rooms, config, rng, floors)
 

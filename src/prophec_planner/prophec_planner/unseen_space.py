@@ -1,0 +1,290 @@
+"""The map space a partially observed house has not shown yet, and which frontier room leads to it.
+
+Why: the ``fitted`` completion (``fitted_hallucination``) must put an imagined room behind the
+doorway that leads to it, in free space nobody has seen, not inside a wall, outside the house or on
+top of an explored room. The occupancy grid says where free space is; the observed graph says which
+rooms are known. Every free cell is given to the known room it is geodesically nearest to (a
+geodesic Voronoi partition from the rooms' stand points, 8-connected moves without corner cutting,
+as ``grid_distances``): a cell of an explored (or otherwise furnished) room's region is *seen*, a
+cell of a frontier room's region is *unseen* and reached through that frontier room. The distance
+of a cell is its geodesic metres from its room's stand point: the path through the doorway.
+
+The grid is first merged to cells of about ``UNSEEN_CELL_M`` (``grid_distances.coarsen``: a merged
+cell is free only if all its cells are, so a position on a free merged cell is on free floor). The
+partition is computed once per (grid digest, known rooms with their stand points and seen flags) and
+cached (``unseen_space``): a decision that sees the same rooms on the same map costs a look-up.
+``unseen_space_reference`` is the slow twin (a plain heapq Dijkstra per room, explicit loops) that
+``test_unseen_space`` compares with it. Pure Python, no rclpy.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import weakref
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.scene_graph import NodeClass, Point, SceneGraph
+from prophec_msgs_py.sim_identity import grid_digest
+
+from prophec_planner.grid_distances import SNAP_RADIUS_M, coarsen, grid_edges
+
+#: Size (metres) of the merged cells imagined rooms and furniture are placed on: fine enough for a
+#: 1 m doorway (several cells wide), coarse enough that a 14 m house has a few thousand cells.
+UNSEEN_CELL_M = 0.2
+#: Slack on the cell-size ratio so that 0.2 / 0.02 merges 10 cells, not 11 (rounding).
+_RATIO_TOLERANCE = 1e-9
+#: How many partitions (distinct known-room sets) and merged grids are kept.
+MAX_CACHED_SPACES = 256
+MAX_CACHED_GRIDS = 8
+_SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class KnownRoom:
+    """A known room as the partition needs it: its stand point and whether its region is seen."""
+
+    stand_point: Point
+    seen: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Region:
+    """The free cells of one room's region, sorted by distance (ties: flat cell index)."""
+
+    cells: np.ndarray  # flat indices in the merged grid
+    x_m: np.ndarray  # cell centres, map frame
+    y_m: np.ndarray
+    distance_m: np.ndarray  # geodesic metres from the room's stand point, ascending
+
+    @property
+    def farthest_m(self) -> float:
+        return float(self.distance_m[-1]) if self.distance_m.size else -math.inf
+
+
+@dataclass(frozen=True, eq=False)
+class UnseenSpace:
+    """The partition of one grid's free space among the known rooms (module doc).
+
+    ``owner[row, col]``: index (in ``rooms``) of the room whose region holds the merged cell, -1
+    for an occupied cell or free space no known room reaches; ``distance_m``: geodesic metres from
+    that room's stand point (inf where ``owner`` is -1)."""
+
+    rooms: tuple[KnownRoom, ...]
+    resolution_m: float
+    origin: Point
+    free: np.ndarray
+    owner: np.ndarray
+    distance_m: np.ndarray
+    seed_cells: tuple[int | None, ...]  # flat merged cell of each room's stand point (None: none)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_regions", {})
+        for array in (self.free, self.owner, self.distance_m):
+            array.setflags(write=False)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.free.shape[0]), int(self.free.shape[1]))
+
+    @property
+    def unseen(self) -> np.ndarray:
+        """(rows, cols) True on the free cells of a not-seen room's region."""
+        seen = np.array([room.seen for room in self.rooms] + [True], dtype=bool)
+        return ~seen[self.owner]  # owner -1 indexes the trailing True: not unseen
+
+    def cell_of(self, point: Point) -> tuple[int, int] | None:
+        """The merged (row, col) holding ``point``, None outside the grid."""
+        col = math.floor((point[0] - self.origin[0]) / self.resolution_m)
+        row = math.floor((point[1] - self.origin[1]) / self.resolution_m)
+        height, width = self.shape
+        if 0 <= row < height and 0 <= col < width:
+            return (row, col)
+        return None
+
+    def owner_of(self, point: Point) -> int:
+        """The room index whose region holds ``point`` (-1: a wall, outside, or unreached)."""
+        cell = self.cell_of(point)
+        return -1 if cell is None else int(self.owner[cell])
+
+    def region(self, room: int) -> Region:
+        """The region of ``rooms[room]`` (computed once)."""
+        regions: dict[int, Region] = self._regions  # type: ignore[attr-defined]
+        found = regions.get(room)
+        if found is None:
+            flat = np.flatnonzero(self.owner.ravel() == room)
+            distance = self.distance_m.ravel()[flat]
+            order = np.lexsort((flat, distance))
+            flat, distance = flat[order], distance[order]
+            width = self.shape[1]
+            x_m = self.origin[0] + (flat % width + 0.5) * self.resolution_m
+            y_m = self.origin[1] + (flat // width + 0.5) * self.resolution_m
+            found = regions[room] = Region(flat, x_m, y_m, distance)
+        return found
+
+
+@dataclass(frozen=True, eq=False)
+class _MergedGrid:
+    free: np.ndarray
+    resolution_m: float
+    origin: Point
+    adjacency: object  # scipy CSR matrix of cell moves (metres), both directions
+    free_rows: np.ndarray
+    free_cols: np.ndarray
+
+
+def merge_factor(grid: OccupancyGrid) -> int:
+    """Cells merged per side so that a merged cell is about ``UNSEEN_CELL_M`` (at least 1)."""
+    return max(1, round(UNSEEN_CELL_M / grid.resolution_m + _RATIO_TOLERANCE))
+
+
+def merged_free(grid: OccupancyGrid) -> tuple[np.ndarray, float]:
+    """(free merged cells, merged cell size in metres) of ``grid``."""
+    factor = merge_factor(grid)
+    return ~coarsen(grid.occupied, factor), grid.resolution_m * factor
+
+
+def snap_cell(free: np.ndarray, resolution_m: float, origin: Point, point: Point) -> int | None:
+    """The flat free merged cell of ``point``: its own, else the nearest free cell centre within
+    ``SNAP_RADIUS_M`` (ties: lowest flat index); None if there is none (off the map)."""
+    height, width = free.shape
+    col = math.floor((point[0] - origin[0]) / resolution_m)
+    row = math.floor((point[1] - origin[1]) / resolution_m)
+    if 0 <= row < height and 0 <= col < width and free[row, col]:
+        return row * width + col
+    reach = int(math.ceil(SNAP_RADIUS_M / resolution_m)) + 1
+    best: tuple[float, int] | None = None
+    for r in range(max(0, row - reach), min(height, row + reach + 1)):
+        for c in range(max(0, col - reach), min(width, col + reach + 1)):
+            if free[r, c]:
+                gap = math.hypot(origin[0] + (c + 0.5) * resolution_m - point[0],
+                                 origin[1] + (r + 0.5) * resolution_m - point[1])
+                if gap <= SNAP_RADIUS_M and (best is None or (gap, r * width + c) < best):
+                    best = (gap, r * width + c)
+    return None if best is None else best[1]
+
+
+_GRIDS: OrderedDict[str, _MergedGrid] = OrderedDict()
+_SPACES: OrderedDict[tuple[str, tuple[KnownRoom, ...]], UnseenSpace] = OrderedDict()
+_DIGESTS: weakref.WeakKeyDictionary[OccupancyGrid, str] = weakref.WeakKeyDictionary()
+
+
+def _digest(grid: OccupancyGrid) -> str:
+    found = _DIGESTS.get(grid)
+    if found is None:
+        found = _DIGESTS[grid] = grid_digest(grid)
+    return found
+
+
+def _merged(grid: OccupancyGrid, digest: str) -> _MergedGrid:
+    found = _GRIDS.get(digest)
+    if found is not None:
+        _GRIDS.move_to_end(digest)
+        return found
+    from scipy.sparse import coo_matrix
+
+    free, resolution_m = merged_free(grid)
+    rows, cols, costs = grid_edges(free)
+    one_way = coo_matrix((costs * resolution_m, (rows, cols)), shape=(free.size, free.size)).tocsr()
+    adjacency = (one_way + one_way.T).tocsr()  # both directions once: a directed search skips symmetrising
+    free_rows, free_cols = np.nonzero(free)
+    found = _GRIDS[digest] = _MergedGrid(free, resolution_m, grid.origin, adjacency, free_rows, free_cols)
+    while len(_GRIDS) > MAX_CACHED_GRIDS:
+        _GRIDS.popitem(last=False)
+    return found
+
+
+def unseen_space(grid: OccupancyGrid, rooms: Sequence[KnownRoom]) -> UnseenSpace:
+    """The partition of ``grid`` among ``rooms`` (module doc), cached per (digest, rooms)."""
+    digest = _digest(grid)
+    key = (digest, tuple(rooms))
+    found = _SPACES.get(key)
+    if found is not None:
+        _SPACES.move_to_end(key)
+        return found
+    from scipy.sparse.csgraph import dijkstra
+
+    merged = _merged(grid, digest)
+    free = merged.free
+    seeds = tuple(snap_cell(free, merged.resolution_m, merged.origin, room.stand_point) for room in rooms)
+    placed = [i for i, s in enumerate(seeds) if s is not None]
+    owner = np.full(free.size, -1, dtype=int)
+    distance = np.full(free.size, math.inf)
+    if placed:
+        fields = np.atleast_2d(dijkstra(merged.adjacency, directed=True, indices=[seeds[i] for i in placed]))
+        nearest = np.argmin(fields, axis=0)  # ties: the room listed first
+        best = fields[nearest, np.arange(free.size)]
+        reached = np.isfinite(best)
+        owner[reached] = np.array(placed)[nearest[reached]]
+        distance[reached] = best[reached]
+    found = UnseenSpace(tuple(rooms), merged.resolution_m, merged.origin, free, owner.reshape(free.shape),
+                        distance.reshape(free.shape), seeds)
+    _SPACES[key] = found
+    while len(_SPACES) > MAX_CACHED_SPACES:
+        _SPACES.popitem(last=False)
+    return found
+
+
+def unseen_space_reference(grid: OccupancyGrid, rooms: Sequence[KnownRoom]) -> UnseenSpace:
+    """The slow twin of ``unseen_space``: one heapq Dijkstra per room over the merged cells, then
+    each cell to the nearest room (ties: the room listed first), all in explicit loops."""
+    free, resolution_m = merged_free(grid)
+    height, width = free.shape
+    moves = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
+    seeds = tuple(snap_cell(free, resolution_m, grid.origin, room.stand_point) for room in rooms)
+    fields: list[dict[int, float]] = []
+    for seed in seeds:
+        field: dict[int, float] = {}
+        if seed is not None:
+            queue = [(0.0, seed)]
+            while queue:
+                d, cell = heapq.heappop(queue)
+                if cell in field:
+                    continue
+                field[cell] = d
+                row, col = divmod(cell, width)
+                for dr, dc in moves:
+                    r, c = row + dr, col + dc
+                    if not (0 <= r < height and 0 <= c < width and free[r, c]):
+                        continue
+                    if dr and dc and not (free[row + dr, col] and free[row, col + dc]):
+                        continue  # no corner cutting
+                    step = resolution_m * (_SQRT2 if dr and dc else 1.0)
+                    if r * width + c not in field:
+                        heapq.heappush(queue, (d + step, r * width + c))
+        fields.append(field)
+    owner = np.full((height, width), -1, dtype=int)
+    distance = np.full((height, width), math.inf)
+    for cell in range(height * width):
+        for i, field in enumerate(fields):
+            if cell in field and field[cell] < distance.flat[cell]:
+                distance.flat[cell] = field[cell]
+                owner.flat[cell] = i
+    return UnseenSpace(tuple(rooms), resolution_m, grid.origin, free, owner, distance, seeds)
+
+
+@dataclass(frozen=True, eq=False)
+class FrontierSpace:
+    """What the ``fitted`` sampler needs of one decision's map: the partition and, per frontier slot
+    (the frontier rooms in the order the sampler gets them), its room index in ``space.rooms``."""
+
+    space: UnseenSpace
+    frontier_rooms: tuple[int, ...]
+
+
+def known_rooms(graph: SceneGraph) -> tuple[tuple[str, ...], tuple[KnownRoom, ...]]:
+    """(ids, ``KnownRoom``s) of the rooms of ``graph``: seen unless a frontier room."""
+    rooms = graph.of_class(NodeClass.ROOM)
+    return (tuple(room.id for room in rooms),
+            tuple(KnownRoom(room.stand_point, not graph.is_frontier_room(room.id)) for room in rooms))
+
+
+def frontier_space(grid: OccupancyGrid, graph: SceneGraph, frontier: Sequence[str]) -> FrontierSpace:
+    """The ``FrontierSpace`` of ``graph`` on ``grid`` for the frontier rooms ``frontier`` (ids)."""
+    ids, rooms = known_rooms(graph)
+    index = {room_id: i for i, room_id in enumerate(ids)}
+    return FrontierSpace(unseen_space(grid, rooms), tuple(index[room_id] for room_id in frontier))
