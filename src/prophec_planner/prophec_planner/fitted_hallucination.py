@@ -40,7 +40,8 @@ which ``test_fitted_hallucination`` compares with it in distribution.
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
+import weakref
+from bisect import bisect_left, bisect_right
 from collections import Counter
 from collections.abc import Sequence
 
@@ -580,13 +581,21 @@ def _cell_centre(space: UnseenSpace, flat: int) -> tuple[float, float]:
     return (space.origin[0] + (col + 0.5) * space.resolution_m, space.origin[1] + (row + 0.5) * space.resolution_m)
 
 
+_REFERENCE_REGIONS: weakref.WeakKeyDictionary[UnseenSpace, dict[int, list[tuple[float, int]]]] = (
+    weakref.WeakKeyDictionary())
+
+
 def _region_reference(space: UnseenSpace, room: int) -> list[tuple[float, int]]:
-    """(geodesic metres, flat cell) of every cell of ``room``'s region, nearest first."""
-    cells = []
-    for flat in range(space.owner.size):
-        if int(space.owner.flat[flat]) == room:
-            cells.append((float(space.distance_m.flat[flat]), flat))
-    return sorted(cells)
+    """(geodesic metres, flat cell) of every cell of ``room``'s region, nearest first (listed once
+    per space: the slow twin is slow in its loops, not in repeating them)."""
+    regions = _REFERENCE_REGIONS.setdefault(space, {})
+    if room not in regions:
+        cells = []
+        for flat in range(space.owner.size):
+            if int(space.owner.flat[flat]) == room:
+                cells.append((float(space.distance_m.flat[flat]), flat))
+        regions[room] = sorted(cells)
+    return regions[room]
 
 
 def _place_on_map_reference(tables: HallucinationTables, completion: CompletionTables, space: FrontierSpace, child: str,
@@ -613,9 +622,9 @@ def _place_on_map_reference(tables: HallucinationTables, completion: CompletionT
         parent = open_slots[min(int(parent_u * len(open_slots)), len(open_slots) - 1)]
     wanted = offsets[parent] + _quantile_loop(completion.room_distance_m, distance_u)
     available = []
-    for distance, flat in _region_reference(space.space, space.frontier_rooms[anchors[parent]]):
-        if distance < offsets[parent] + gap:
-            continue
+    region = _region_reference(space.space, space.frontier_rooms[anchors[parent]])
+    nearest = bisect_left(region, (offsets[parent] + gap, -1))  # the cells nearer are the parent's own floor
+    for distance, flat in region[nearest:]:
         x, y = _cell_centre(space.space, flat)
         if all(math.hypot(x - cx, y - cy) >= gap for cx, cy in claimed):
             available.append((distance, (x, y)))

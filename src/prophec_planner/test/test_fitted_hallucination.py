@@ -21,11 +21,15 @@ from prophec_planner.fitted_hallucination import (
 )
 from prophec_planner.hallucination import HallucinationTables, hallucinate
 from prophec_planner.sampling import KnownRooms, complete
+from prophec_planner.unseen_space import FrontierSpace, KnownRoom, unseen_space
+from test_unseen_space import two_rooms_and_a_closet
 
 #: Draws per sampler in the distributional comparison, and the p-value below which it fails. With
 #: 4,000 draws a shift of a few percentage points in any cell is far below this p-value.
 DRAWS = 4_000
 P_FAIL = 1e-3
+#: Draws per sampler on a map (the slow twin walks the map's cells in Python).
+DRAWS_ON_MAP = 1_500
 
 FRONTIER = ("bedroom", "dining_room")
 KNOWN = ("living_room", "bedroom", "dining_room")
@@ -79,7 +83,8 @@ def link_model(completion: CompletionTables | None = None) -> LinkModel:
     ).validate()
 
 
-def fast_summary(tables: HallucinationTables, config: PlannerConfig, seed: int, draws: int = DRAWS) -> list[dict]:
+def fast_summary(tables: HallucinationTables, config: PlannerConfig, seed: int, draws: int = DRAWS,
+                 space: FrontierSpace | None = None) -> list[dict]:
     compiled = fitted_tables(tables)
     assert compiled is not None
     rows = np.array([tables.row(r) for r in FRONTIER])
@@ -87,29 +92,31 @@ def fast_summary(tables: HallucinationTables, config: PlannerConfig, seed: int, 
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(draws):
-        c = hallucinate_fitted(compiled, rows, POSITIONS, known, config, rng, SEEN_CENTRE)
+        c = hallucinate_fitted(compiled, rows, POSITIONS, known, config, rng, SEEN_CENTRE, space)
         labels = [tables.room_labels[r] for r in c.slot_row.tolist()]
         furniture = [[] for _ in labels]
         radius = [[] for _ in labels]
-        for is_room, slot, col, pos in zip(c.is_room.tolist(), c.slot.tolist(), c.furniture_col.tolist(), c.positions):
+        slot_offsets = [0.0] * len(FRONTIER) + c.offset[c.is_room].tolist()
+        for is_room, slot, col, offset in zip(c.is_room.tolist(), c.slot.tolist(), c.furniture_col.tolist(),
+                                              c.offset.tolist()):
             if not is_room:
                 furniture[slot].append(tables.furniture_labels[col])
+                radius[slot].append(offset - slot_offsets[slot])  # the straight metres from the room
         slot_positions = np.vstack([POSITIONS, c.positions[c.is_room]])
-        for i in np.flatnonzero(~c.is_room).tolist():
-            radius[c.slot[i]].append(float(np.linalg.norm(c.positions[i] - slot_positions[c.slot[i]])))
         out.append(_summary(labels, c.slot_parent.tolist(), slot_positions.tolist(), c.offset[c.is_room].tolist(),
                             furniture, radius))
     return out
 
 
-def reference_summary(tables: HallucinationTables, config: PlannerConfig, seed: int, draws: int = DRAWS) -> list[dict]:
+def reference_summary(tables: HallucinationTables, config: PlannerConfig, seed: int, draws: int = DRAWS,
+                      space: FrontierSpace | None = None) -> list[dict]:
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(draws):
         r = hallucinate_fitted_reference(tables, tables.link_model.completion, FRONTIER, POSITIONS.tolist(), KNOWN,
-                                         config, rng, SEEN_CENTRE)
+                                         config, rng, SEEN_CENTRE, space)
         furniture = [[name for name, _, _ in pieces] for pieces in r["furniture"]]
-        radius = [[math.dist(p, r["position"][s]) for _, p, _ in pieces] for s, pieces in enumerate(r["furniture"])]
+        radius = [[offset - r["offset"][s] for _, _, offset in pieces] for s, pieces in enumerate(r["furniture"])]
         out.append(_summary(r["label"], r["parent"], [list(p) for p in r["position"]], r["offset"][len(FRONTIER):],
                             furniture, radius))
     return out
@@ -127,7 +134,8 @@ def _summary(labels: list[str], parents: list[int], positions: list[list[float]]
     angles = [math.atan2(positions[s][1] - positions[p][1], positions[s][0] - positions[p][0])
               for s, p in enumerate(parents) if p == 0]
     return {"unseen": unseen, "edges": edges, "sets": sets, "steps": steps, "radius": [x for r in radius for x in r],
-            "angles": angles, "offsets": room_offsets}
+            "angles": angles, "offsets": room_offsets, "room x": [p[0] for p in positions[k:]],
+            "room y": [p[1] for p in positions[k:]]}
 
 
 def chi_square_p(a: list, b: list) -> float:
@@ -147,7 +155,7 @@ def compare(fast: list[dict], slow: list[dict]) -> dict[str, float]:
     }
     for slot in range(len(FRONTIER)):
         p[f"furniture of frontier {slot}"] = chi_square_p([f["sets"][slot] for f in fast], [s["sets"][slot] for s in slow])
-    for key in ("steps", "radius", "angles"):
+    for key in ("steps", "radius", "angles", "offsets", "room x", "room y"):
         a = [x for f in fast for x in f[key]]
         b = [x for s in slow for x in s[key]]
         p[key] = float(ks_2samp(a, b).pvalue)
@@ -159,6 +167,90 @@ def test_fast_sampler_matches_its_slow_twin_in_distribution() -> None:
     config = PlannerConfig(hallucination_model=HallucinationModel.FITTED)
     p = compare(fast_summary(tables, config, seed=11), reference_summary(tables, config, seed=12))
     assert min(p.values()) > P_FAIL, p
+
+
+def map_space() -> FrontierSpace:
+    """The frontier of ``FRONTIER`` on ``two_rooms_and_a_closet``: the living room (0, 0) explored,
+    the bedroom (6, 0) open to the rest of the floor, the dining room (0, -6) a closed box."""
+    rooms = (KnownRoom((0.0, 0.0), True), KnownRoom(tuple(POSITIONS[0]), False), KnownRoom(tuple(POSITIONS[1]), False))
+    return FrontierSpace(unseen_space(two_rooms_and_a_closet(), rooms), (1, 2))
+
+
+def test_fast_sampler_matches_its_slow_twin_on_a_map() -> None:
+    tables = HallucinationTables(link_model())
+    config = PlannerConfig(hallucination_model=HallucinationModel.FITTED)
+    space = map_space()
+    p = compare(fast_summary(tables, config, seed=21, draws=DRAWS_ON_MAP, space=space),
+                reference_summary(tables, config, seed=22, draws=DRAWS_ON_MAP, space=space))
+    assert min(p.values()) > P_FAIL, p
+
+
+def test_the_map_comparison_rejects_the_map_less_twin() -> None:
+    """The same comparison tells the map's placement from the map-less one (positions, distances)."""
+    tables = HallucinationTables(link_model())
+    config = PlannerConfig(hallucination_model=HallucinationModel.FITTED)
+    p = compare(fast_summary(tables, config, seed=21, draws=1000, space=map_space()),
+                reference_summary(tables, config, seed=22, draws=1000))
+    assert min(p["room y"], p["steps"], p["offsets"]) < P_FAIL, p
+
+
+def test_on_a_map_imagined_nodes_stay_on_unseen_floor_of_their_region() -> None:
+    tables = HallucinationTables(link_model())
+    compiled = fitted_tables(tables)
+    config = PlannerConfig(hallucination_model=HallucinationModel.FITTED)
+    space = map_space()
+    unseen = space.space
+    rows = np.array([tables.row(r) for r in FRONTIER])
+    known = [tables.row(r) for r in KNOWN]
+    rng = np.random.default_rng(4)
+    rooms = 0
+    for _ in range(400):
+        c = hallucinate_fitted(compiled, rows, POSITIONS, known, config, rng, SEEN_CENTRE, space)
+        slot_anchor = np.concatenate([np.arange(len(FRONTIER)), c.anchor[c.is_room]])
+        for is_room, slot, anchor, position, offset in zip(c.is_room.tolist(), c.slot.tolist(), c.anchor.tolist(),
+                                                           c.positions.tolist(), c.offset.tolist()):
+            cell = unseen.cell_of(tuple(position))
+            assert cell is not None and unseen.free[cell] and unseen.unseen[cell], (is_room, position)
+            assert unseen.owner[cell] == space.frontier_rooms[anchor]  # in its room's region
+            assert slot_anchor[slot] == anchor
+            if is_room:
+                rooms += 1
+                assert anchor == 0, "the dining room is a closed box: nothing hangs off it"
+                assert offset == pytest.approx(float(unseen.distance_m[cell]))  # geodesic, through the doorway
+                assert offset >= math.dist(position, POSITIONS[0]) - 0.2
+    assert rooms > 100
+
+
+@pytest.mark.dataset
+def test_on_dataset_houses_nothing_imagined_lands_on_a_wall_or_a_seen_room(dataset_dir) -> None:
+    from prophec_msgs_py.dataset import load_dataset_house
+    from prophec_msgs_py.scene_graph import NodeClass
+    from prophec_msgs_py.search import Scenario
+    from prophec_msgs_py.statistics import dataset_link_model
+    from prophec_sim.world.household import World
+
+    tables = HallucinationTables(dataset_link_model())
+    config = PlannerConfig(hallucination_model=HallucinationModel.FITTED)
+    placed = 0
+    for number in range(0, 500, 25):  # tuning-split houses
+        house = load_dataset_house(dataset_dir, number)
+        world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop")
+        graph = world.observed
+        frontier = [r.id for r in graph.of_class(NodeClass.ROOM) if graph.is_frontier_room(r.id)]
+        if not frontier:
+            continue
+        known = KnownRooms.of(graph, tables, house.grid, frontier)
+        assert known.space is not None
+        rows = np.array([tables.row(graph.node(f).label) for f in frontier])
+        positions = np.array([graph.node(f).position for f in frontier])
+        seen = [i for i, room in enumerate(known.space.space.rooms) if room.seen]
+        for seed in range(10):
+            c = complete(tables, rows, positions, len(known.rows), config, np.random.default_rng(seed), None, known)
+            for position in c.positions.tolist():
+                assert house.grid.is_free(house.grid.cell_of(tuple(position))), (house.id, position)
+                assert known.space.space.owner_of(tuple(position)) not in seen, (house.id, position)
+                placed += 1
+    assert placed > 1000
 
 
 def test_the_comparison_rejects_a_sampler_that_differs() -> None:
