@@ -4,8 +4,10 @@ For each problem of the evaluation (``problems.sample_problems``: same seed, sam
 ``prophec_evaluate``), the partially observed scenario's start (``World``) hides the rest of the
 house; each model draws ``--completions`` completions of what is hidden and is compared with the
 hidden truth. Models, side by side: ``independent`` (``hallucination.hallucinate``), ``fitted``
-(``fitted_hallucination``) and ``uniform`` (the independent sampler on tables where every row is
-uniform over its vocabulary: a floor any model must beat). Figures:
+(``fitted_hallucination`` without a map), ``uniform`` (the independent sampler on tables where every
+row is uniform over its vocabulary: a floor any model must beat) and ``fitted_map`` (the fitted
+sampler given the house's occupancy grid, as a decision with ``SearchState.maps`` gets it: unseen
+rooms and furniture in the unseen free space behind the frontier rooms, ``unseen_space``). Figures:
 
 - *duplicate rate*: share of hidden rooms (frontier rooms and unseen rooms) holding two furniture
   pieces of one type;
@@ -15,11 +17,16 @@ uniform over its vocabulary: a floor any model must beat). Figures:
 - *target distance*: straight-line metres from the start room's position to the nearest container
   of the target, true (anywhere hidden) against imagined (the nearest hallucinated furniture whose
   type holds the target with probability >= ``CONTAINER_MIN_P`` under the link model): mean true,
-  mean imagined, mean absolute error over (problem, completion) pairs that imagine one;
+  mean imagined, mean absolute error over (problem, completion) pairs that imagine one; and the same
+  in grid metres (geodesic on the house's occupancy grid from the start room's stand point, merged
+  cells of ``unseen_space.UNSEEN_CELL_M``; a true container at its stand point), with the share of
+  imagined containers off the free floor (no free cell within ``grid_distances.SNAP_RADIUS_M``, or
+  none reached from the start: a wall, outside the house);
 - *log-likelihood* of the true hidden structure (the unseen room-type multiset given the known rooms,
   plus every hidden room's furniture multiset given its type), exactly under each model's sampling
   rule; each factor is floored at ``PROBABILITY_FLOOR`` so a zero does not hide the rest (the count
-  of floored factors is shown).
+  of floored factors is shown); ``fitted_map`` draws the fitted structure but can leave a room out
+  where the map has no unseen space for it, so no exact likelihood is given for it.
 
 Truth figures carry a 95 % percentile-bootstrap interval over problems (resampling problems).
 Positions are not in the likelihood (a model of positions is compared through the target distance).
@@ -42,6 +49,7 @@ import numpy as np
 from prophec_msgs_py.cli_errors import CliParser, report_bad_input
 from prophec_msgs_py.completion_model import set_key, set_labels
 from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 from prophec_msgs_py.search import HallucinationModel, PlannerConfig, Scenario
 
@@ -58,7 +66,9 @@ PROBABILITY_FLOOR = 1e-6
 DEFAULT_COMPLETIONS = 10
 DEFAULT_PROBLEMS = 250
 BOOTSTRAP_RESAMPLES = 2000
-MODELS = ("independent", "fitted", "uniform")
+MODELS = ("independent", "fitted", "uniform", "fitted_map")
+#: Models whose exact likelihood the check computes (``fitted_map``'s placements can drop rooms).
+LIKELIHOOD_MODELS = ("independent", "fitted", "uniform")
 DEFAULT_OUT = Path("docs/evaluation/hallucination_check.md")
 #: How to read the table (written under it).
 READING = """## Reading the table
@@ -67,18 +77,22 @@ Each problem is one of `prophec_evaluate`'s (same seed, same houses, start rooms
 partially observed start knows the start room (explored), its furniture and its neighbours
 (unexplored); the *hidden part* is everything else: the furniture of the neighbours (the frontier
 rooms) and the rooms not yet known with their furniture. *truth* is that hidden part, with a 95 %
-percentile-bootstrap interval over problems; each model drew 10 completions per problem.
+percentile-bootstrap interval over problems; each model drew the given completions per problem.
 
 - `independent`: the link model's per-piece tables (a piece count, then each type on its own; room
   types off the parent's adjacency row). `fitted`: the joint tables fitted on houses 0..499
-  (`prophec_planner/fitted_hallucination.py`). `uniform`: the independent sampler on tables uniform
-  over the same vocabulary (a floor every model must beat).
+  (`prophec_planner/fitted_hallucination.py`), without a map. `uniform`: the independent sampler on
+  tables uniform over the same vocabulary (a floor every model must beat). `fitted_map`: the fitted
+  sampler given the house's occupancy grid (unseen rooms and furniture in the unseen free space
+  behind the frontier rooms); no exact likelihood (the map can leave a room out).
 - *log-likelihood*: exact probability of the hidden structure (unseen room-type multiset given the
   known rooms, and every hidden room's furniture multiset given its type) under each model's own
   sampling rule, each factor floored at 1e-6; positions are not part of it. A floored `fitted`
   factor is a room set or furniture set that houses 0..499 never hold.
 - *target*: straight-line metres from the start room's position; an imagined container is a
-  hallucinated furniture piece whose type holds the target with probability >= 0.01.
+  hallucinated furniture piece whose type holds the target with probability >= 0.01. *grid m*: the
+  geodesic metres on the occupancy grid from the start room's stand point (a true container at its
+  stand point; an imagined one off the free floor is counted in its own row, not in the mean).
 
 Module doc: `prophec_sim/evaluation/hallucination_check.py`.
 """
@@ -120,10 +134,14 @@ class Hidden:
     robot: tuple[float, float]
     target: str
     true_container_m: float
+    frontier_ids: tuple[str, ...] = ()
+    true_container_grid_m: float = math.nan  # grid metres from the start room's stand point
 
 
-def hidden_truth(house_graph: SceneGraph, observed: SceneGraph, start_room: str, target: str) -> Hidden:
-    """What the partially observed start hides of ``house_graph`` (module doc)."""
+def hidden_truth(house_graph: SceneGraph, observed: SceneGraph, start_room: str, target: str,
+                 from_start: GridDistance | None = None) -> Hidden:
+    """What the partially observed start hides of ``house_graph`` (module doc); ``from_start``: grid
+    metres from the start room (None: no grid)."""
     known = [n for n in observed.of_class(NodeClass.ROOM)]
     frontier = [n for n in known if observed.is_frontier_room(n.id)]
     known_ids = {n.id for n in known}
@@ -137,12 +155,18 @@ def hidden_truth(house_graph: SceneGraph, observed: SceneGraph, start_room: str,
     centre = (float(np.mean([p[0] for p in explored])), float(np.mean([p[1] for p in explored]))) if explored else None
     robot = house_graph.node(start_room).position
     containers = []
+    stands = []
     for node in house_graph.of_class(NodeClass.OBJECT):
         if node.label == target:
             parent = house_graph.parent(node.id)
             if parent is not None:
                 containers.append(house_graph.node(parent).position)
+                stands.append(house_graph.node(parent).stand_point)
     true_m = min((math.dist(robot, p) for p in containers), default=math.nan)
+    grid_m = math.nan
+    if from_start is not None:
+        reached = [d for d in (from_start(p) for p in stands) if math.isfinite(d)]
+        grid_m = min(reached, default=math.nan)
     return Hidden(
         known_labels=[n.label for n in known],
         frontier_labels=[n.label for n in frontier],
@@ -154,7 +178,28 @@ def hidden_truth(house_graph: SceneGraph, observed: SceneGraph, start_room: str,
         robot=robot,
         target=target,
         true_container_m=true_m,
+        frontier_ids=tuple(n.id for n in frontier),
+        true_container_grid_m=grid_m,
     )
+
+
+class GridDistance:
+    """Grid metres from one point to others on an occupancy grid (``unseen_space``'s merged cells):
+    a point snaps to a free cell within ``SNAP_RADIUS_M``; nan off the free floor or unreached."""
+
+    def __init__(self, grid: OccupancyGrid, start: tuple[float, float]) -> None:
+        from prophec_planner.unseen_space import KnownRoom, snap_cell, unseen_space
+
+        self._space = unseen_space(grid, [KnownRoom(start, True)])
+        self._snap = snap_cell
+
+    def __call__(self, point: tuple[float, float]) -> float:
+        space = self._space
+        flat = self._snap(space.free, space.resolution_m, space.origin, point)
+        if flat is None:
+            return math.nan
+        distance = float(space.distance_m.flat[flat])
+        return distance if math.isfinite(distance) else math.nan
 
 
 # -- exact likelihoods --------------------------------------------------------------------------------
@@ -322,41 +367,55 @@ class CheckResult:
     floored: dict[str, int]
     target: dict[str, list[float]]  # model -> [sum |imagined - true|, sum imagined, pairs, draws]
     true_target_m: list[float]
+    #: model -> [sum |imagined - true| grid m, sum imagined grid m, pairs, imagined containers, off the floor]
+    grid_target: dict[str, list[float]] = field(default_factory=dict)
+    true_target_grid_m: list[float] = field(default_factory=list)
 
 
 def run_check(source: HouseSource, problems: int, completions: int, seed: int, config: PlannerConfig) -> CheckResult:
     """Draw and tally (module doc)."""
     from prophec_planner.fitted_hallucination import fitted_tables, hallucinate_fitted
     from prophec_planner.hallucination import HallucinationTables, hallucinate
+    from prophec_planner.unseen_space import frontier_space
 
     from prophec_sim.world.household import World
 
     link = source.link_model()
     if link.completion is None:
         raise EvaluationError(f"link model {link.source!r} has no completion tables: refit it (prophec_fit_link_model)")
+    fitted_on_map = HallucinationTables(link)
     tables = {"independent": HallucinationTables(link), "fitted": HallucinationTables(link),
-              "uniform": HallucinationTables(uniform_link_model(link))}
+              "uniform": HallucinationTables(uniform_link_model(link)), "fitted_map": fitted_on_map}
     compiled = fitted_tables(tables["fitted"])
+    compiled_on_map = fitted_tables(fitted_on_map)
     specs = sample_problems(source, problems, seed)
     room_types = sorted(link.room_type)
     tallies = {name: Tally() for name in ("truth", *MODELS)}
-    likelihood: dict[str, list[float]] = {name: [] for name in MODELS}
-    floored = dict.fromkeys(MODELS, 0)
+    likelihood: dict[str, list[float]] = {name: [] for name in LIKELIHOOD_MODELS}
+    floored = dict.fromkeys(LIKELIHOOD_MODELS, 0)
     target = {name: [0.0, 0.0, 0.0, 0.0] for name in MODELS}
+    grid_target = {name: [0.0, 0.0, 0.0, 0.0, 0.0] for name in MODELS}
     true_target: list[float] = []
+    true_grid: list[float] = []
     for index, spec in enumerate(specs):
         house = source.load(spec.house_ref)
         world = World(house, Scenario.PARTIALLY_OBSERVED, spec.start_room, spec.target)
-        hidden = hidden_truth(house.graph, world.observed, spec.start_room, spec.target)
+        grid = house.grid
+        from_start = GridDistance(grid, house.graph.node(spec.start_room).stand_point) if grid is not None else None
+        hidden = hidden_truth(house.graph, world.observed, spec.start_room, spec.target, from_start)
         true_target.append(hidden.true_container_m)
+        true_grid.append(hidden.true_container_grid_m)
+        space = (frontier_space(grid, world.observed, hidden.frontier_ids)
+                 if grid is not None and hidden.frontier_ids else None)
         truth_rooms = list(zip(hidden.frontier_labels, hidden.frontier_furniture)) + list(zip(hidden.unseen_labels, hidden.unseen_furniture))
         tallies["truth"].add(1, truth_rooms, hidden.unseen_labels, hidden.known_labels)
         holders = {f for f, row in link.object_given_furniture.items() if row.get(spec.target, 0.0) >= CONTAINER_MIN_P}
         for name in MODELS:
             t = tables[name]
-            ll, low = log_likelihood(name, t, hidden, config)
-            likelihood[name].append(ll)
-            floored[name] += low
+            if name in LIKELIHOOD_MODELS:
+                ll, low = log_likelihood(name, t, hidden, config)
+                likelihood[name].append(ll)
+                floored[name] += low
             rng = np.random.default_rng([seed, index, MODELS.index(name)])
             rows = np.array([t.row(label) for label in hidden.frontier_labels], dtype=int)
             positions = np.array(hidden.frontier_positions, dtype=float).reshape(-1, 2)
@@ -367,11 +426,15 @@ def run_check(source: HouseSource, problems: int, completions: int, seed: int, c
             for _ in range(completions):
                 if name == "fitted":
                     c = hallucinate_fitted(compiled, rows, positions, known_rows, config, rng, hidden.seen_centre)
+                elif name == "fitted_map":
+                    c = hallucinate_fitted(compiled_on_map, rows, positions, known_rows, config, rng,
+                                           hidden.seen_centre, space)
                 else:
                     c = hallucinate(t, rows, positions, len(known_rows), config, rng)
                 slot_labels = [t.room_labels[r] for r in c.slot_row.tolist()]
                 pieces: list[list[str]] = [[] for _ in slot_labels]
                 best = math.inf
+                best_grid = math.inf
                 for is_room, slot, col, pos in zip(c.is_room.tolist(), c.slot.tolist(), c.furniture_col.tolist(),
                                                    c.positions.tolist()):
                     if not is_room:
@@ -379,6 +442,13 @@ def run_check(source: HouseSource, problems: int, completions: int, seed: int, c
                         pieces[slot].append(label)
                         if label in holders:
                             best = min(best, math.dist(hidden.robot, pos))
+                            if from_start is not None:
+                                metres = from_start(tuple(pos))
+                                grid_target[name][3] += 1
+                                if math.isfinite(metres):
+                                    best_grid = min(best_grid, metres)
+                                else:
+                                    grid_target[name][4] += 1
                 unseen = slot_labels[len(hidden.frontier_labels):]
                 all_rooms += list(zip(slot_labels, pieces))
                 all_unseen += unseen
@@ -388,11 +458,16 @@ def run_check(source: HouseSource, problems: int, completions: int, seed: int, c
                     target[name][0] += abs(best - hidden.true_container_m)
                     target[name][1] += best
                     target[name][2] += 1
+                if math.isfinite(best_grid) and math.isfinite(hidden.true_container_grid_m):
+                    grid_target[name][0] += abs(best_grid - hidden.true_container_grid_m)
+                    grid_target[name][1] += best_grid
+                    grid_target[name][2] += 1
             tallies[name].add(completions, all_rooms, all_unseen, hidden.known_labels)
             tallies[name].add_repeated(repeated)
         if (index + 1) % 50 == 0:
             LOG.info("%d / %d problems", index + 1, len(specs))
-    return CheckResult(len(specs), completions, room_types, tallies, likelihood, floored, target, true_target)
+    return CheckResult(len(specs), completions, room_types, tallies, likelihood, floored, target, true_target,
+                       grid_target, true_grid)
 
 
 def markdown(result: CheckResult, seed: int, command: str) -> str:
@@ -430,10 +505,22 @@ def markdown(result: CheckResult, seed: int, command: str) -> str:
                  + " | ".join(f"{v[0] / v[2]:.2f}" if v[2] else "n/a" for v in (result.target[m] for m in MODELS)) + " |")
     lines.append("| target: completions imagining a container | | "
                  + " | ".join(f"{v[2] / v[3]:.3f}" if v[3] else "n/a" for v in (result.target[m] for m in MODELS)) + " |")
+    true_grid = np.array(result.true_target_grid_m, dtype=float)
+    if result.grid_target and np.isfinite(true_grid).any():
+        grid = [result.grid_target[m] for m in MODELS]
+        lines.append(f"| target: grid m to the nearest true container (mean) | {np.nanmean(true_grid):.2f} | "
+                     + " | ".join("" for _ in MODELS) + " |")
+        lines.append("| target: grid m to the nearest imagined container on the floor (mean) | | "
+                     + " | ".join(f"{v[1] / v[2]:.2f}" if v[2] else "n/a" for v in grid) + " |")
+        lines.append("| target: mean abs. error imagined - true (grid m) | | "
+                     + " | ".join(f"{v[0] / v[2]:.2f}" if v[2] else "n/a" for v in grid) + " |")
+        lines.append("| target: imagined containers off the free floor (share) | | "
+                     + " | ".join(f"{v[4] / v[3]:.3f}" if v[3] else "n/a" for v in grid) + " |")
     lines.append("| log-likelihood of the hidden structure, nats per problem (mean [95% CI]) | | "
-                 + " | ".join(_mean_ci(result.likelihood[m], rng) for m in MODELS) + " |")
+                 + " | ".join(_mean_ci(result.likelihood[m], rng) if m in result.likelihood else "n/a"
+                              for m in MODELS) + " |")
     lines.append(f"| likelihood factors floored at {PROBABILITY_FLOOR:g} | | "
-                 + " | ".join(str(result.floored[m]) for m in MODELS) + " |")
+                 + " | ".join(str(result.floored[m]) if m in result.floored else "n/a" for m in MODELS) + " |")
     return "\n".join(lines) + "\n"
 
 
