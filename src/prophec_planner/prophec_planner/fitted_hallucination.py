@@ -29,12 +29,39 @@ kitchen or a second kitchen, which the data never holds. Here one completion is 
    ``furniture_distance_m[room type]`` from its room's position, in a uniform direction: inside the
    room's extent as the data's furniture fills it.
 
+*On a map* (the decision's ``SearchState.maps`` has a grid for the robot's floor: a
+``unseen_space.FrontierSpace``). Without a map the positions above come from the data's distance
+statistics alone and land inside walls, outside the house or on explored rooms; with one they use
+the map's free space not yet seen, split among the known rooms geodesically (``unseen_space``):
+
+2'. An unseen room can only hang off a slot whose region (a frontier room's, or for an unseen room
+    its anchor's) holds cells at least ``offset + gap`` geodesic metres away, ``gap`` the
+    ``BEHIND_DOORWAY_QUANTILE`` quantile of ``room_distance_m`` (nearer cells are still the parent's
+    own floor); the parent is drawn among those slots as above. A frontier room with no such cells
+    is closed (no doorway to unseen space): no unseen room hangs there, which is map knowledge, not
+    a sampling gap; with no open slot at all the room is left out. The room takes a cell of that
+    region, at least ``gap`` from every earlier imagined room of the completion, drawn uniformly
+    among those whose geodesic distance is within ``RING_HALF_WIDTH_M`` of the parent's offset plus
+    the distance drawn from ``room_distance_m`` (the nearest such distance if none is; every cell
+    taken: the room is left out). Its offset is that cell's geodesic metres from the frontier
+    room's stand point: the path through the doorway, not a straight line.
+3'. Each piece walks from its room's cell (a frontier room's: its stand point's cell) in the drawn
+    direction, up to the radius drawn from ``furniture_distance_m``, in ``RAY_STEP_M`` steps, and
+    stops on the last point still on free floor of the room's region: never on a wall, never in a
+    seen room's region. Its offset grows by the metres walked. A frontier room whose stand point is
+    off the map keeps the map-less furniture rule.
+
+The draws are the map-less ones (same counts from the same ``rng``), so a grid changes where things
+are, not the stream. Without a grid nothing above applies: the completion is the map-less one, bit
+for bit.
+
 Buildings (a ``FloorLayout``) keep the ``independent`` floor path: the fitted tables are per house.
 A link model without completion tables (hand-written models) also falls back to ``independent``.
 
 ``hallucinate_fitted`` is the sampler the planner runs (compiled tables, cached per known-room
-multiset); ``hallucinate_fitted_reference`` is its slow twin, explicit loops over the JSON tables,
-which ``test_fitted_hallucination`` compares with it in distribution.
+multiset); ``hallucinate_fitted_reference`` is its slow twin, explicit loops over the JSON tables
+(and over the map's cells), which ``test_fitted_hallucination`` compares with it in distribution,
+with and without a map.
 """
 
 from __future__ import annotations
@@ -59,10 +86,11 @@ DIRECTION_SPREAD_RAD = math.pi / 2
 #: nearer cells are still the parent's own floor (in the fitted tables: 4.3 m).
 BEHIND_DOORWAY_QUANTILE = 0.05
 #: On a map: an imagined room takes a cell whose geodesic distance is within this many metres of the
-#: drawn one (one merged cell, ``unseen_space.UNSEEN_CELL_M``); the nearest distance if none is.
+#: drawn one (two merged cells, ``unseen_space.UNSEEN_CELL_M``); the nearest distance if none is.
 RING_HALF_WIDTH_M = 0.2
-#: On a map: furniture walks from its room's cell in steps of this many metres (half a merged cell).
-RAY_STEP_M = 0.1
+#: On a map: furniture walks from its room's cell in steps of this many metres (half a merged cell,
+#: so a step never jumps over a wall one cell thick).
+RAY_STEP_M = 0.05
 
 
 def completion_tables(tables: HallucinationTables) -> CompletionTables | None:

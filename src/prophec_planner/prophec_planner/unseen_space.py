@@ -33,10 +33,11 @@ from prophec_msgs_py.sim_identity import grid_digest
 
 from prophec_planner.grid_distances import SNAP_RADIUS_M, coarsen, grid_edges
 
-#: Size (metres) of the merged cells imagined rooms and furniture are placed on: fine enough for a
-#: 1 m doorway (several cells wide), coarse enough that a 14 m house has a few thousand cells.
-UNSEEN_CELL_M = 0.2
-#: Slack on the cell-size ratio so that 0.2 / 0.02 merges 10 cells, not 11 (rounding).
+#: Size (metres) of the merged cells imagined rooms and furniture are placed on: fine enough that
+#: every doorway of the data set stays open (the thin wall slivers beside some doorways close a few
+#: at 0.2 m: 1 room in 100 tuning houses cut off), coarse enough that a 16 m plan has 160 x 160 cells.
+UNSEEN_CELL_M = 0.1
+#: Slack on the cell-size ratio so that 0.1 / 0.02 merges 5 cells, not 6 (rounding).
 _RATIO_TOLERANCE = 1e-9
 #: How many partitions (distinct known-room sets) and merged grids are kept.
 MAX_CACHED_SPACES = 256

@@ -176,6 +176,7 @@ def map_space() -> FrontierSpace:
     return FrontierSpace(unseen_space(two_rooms_and_a_closet(), rooms), (1, 2))
 
 
+@pytest.mark.slow
 def test_fast_sampler_matches_its_slow_twin_on_a_map() -> None:
     tables = HallucinationTables(link_model())
     config = PlannerConfig(hallucination_model=HallucinationModel.FITTED)

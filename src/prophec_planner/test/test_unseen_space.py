@@ -14,7 +14,7 @@ from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import NodeClass
 from prophec_planner.unseen_space import KnownRoom, frontier_space, known_rooms, unseen_space, unseen_space_reference
 
-#: Map metres per fine cell of the synthetic plans (4 cells merge into one 0.2 m cell).
+#: Map metres per fine cell of the synthetic plans (2 x 2 merge into one 0.1 m cell).
 RESOLUTION_M = 0.05
 
 

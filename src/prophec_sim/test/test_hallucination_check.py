@@ -102,6 +102,12 @@ def test_the_check_prints_the_table_and_writes_it(dataset_dir: Path, tmp_path: P
     duplicates = next(line for line in printed.splitlines() if line.startswith("| hidden rooms holding two"))
     cells = [c.strip() for c in duplicates.split("|")[1:-1]]
     assert cells[3] == "0.000"  # fitted: the data's furniture sets never repeat a type
+    header = next(line for line in printed.splitlines() if line.startswith("| figure"))
+    assert [c.strip() for c in header.split("|")[1:-1]][-1] == "`fitted_map`"
+    off = next(line for line in printed.splitlines() if line.startswith("| target: imagined containers off the free"))
+    off_cells = [c.strip() for c in off.split("|")[1:-1]]
+    assert off_cells[-1] == "0.000"  # on the map every imagined container stands on free floor
+    assert float(off_cells[3]) > 0.0  # without it some land on walls or outside the house
 
 
 @pytest.mark.parametrize("argv, fragment", [

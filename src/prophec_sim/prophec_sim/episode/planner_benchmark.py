@@ -36,6 +36,7 @@ from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig, Sc
 from prophec_msgs_py.statistics import dataset_link_model
 from prophec_msgs_py.dataset import default_dataset_dir
 from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
+from prophec_planner.planner_maps import PlannerMaps
 from prophec_planner.methods import PlannerFamily, methods_with_prior
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.priors import Prior, PriorKind, make_prior
@@ -140,9 +141,10 @@ def synthetic_building(rooms: int, furniture: int, link_model: LinkModel, seed: 
 
 def episodes(
     houses: Iterator[House], scenario: Scenario, planner_factory, decisions: int, seed: int, name: str,
-    max_per_episode: int | None = None,
+    max_per_episode: int | None = None, with_maps: bool = False,
 ) -> Timings:
-    """Run episodes until ``decisions`` decisions were timed (the first of each planner is a warm-up)."""
+    """Run episodes until ``decisions`` decisions were timed (the first of each planner is a warm-up).
+    ``with_maps``: each state carries the house's floor plans (``SearchState.maps``)."""
     from prophec_sim.world.household import World
 
     timings = Timings(name, [], [])
@@ -156,11 +158,12 @@ def episodes(
         target = objects[int(rng.integers(len(objects)))]
         world = World(house, scenario, start, target)
         planner = planner_factory()
+        maps = PlannerMaps.from_house(house) if with_maps else None
         tried: set[str] = set()
         warm = True
         index = 0
         while not world.found and (max_per_episode is None or index < max_per_episode):
-            state = SearchState(world.observed, world.robot_node, target, frozenset(tried), index)
+            state = SearchState(world.observed, world.robot_node, target, frozenset(tried), index, maps)
             try:
                 decision = planner.decide(state)
             except NoCandidateLeaves:
@@ -231,6 +234,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="PlannerConfig.hallucination_model (fitted: uses --link-model dataset's completion tables)")
     parser.add_argument("--link-model", choices=("household", "dataset"), default="household",
                         help="household: the hand-written tables (default); dataset: the model fitted on the tuning split")
+    parser.add_argument("--maps", action="store_true",
+                        help="give every decision the house's occupancy grid (SearchState.maps)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
@@ -254,7 +259,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     title = "PROPHE-C" if args.rule == "prophec" else "PROPHE-C+"
     print(f"{title} planning time, prior={args.prior}{f' (context {context.value})' if context else ''}, "
           f"g={config.hallucinations} m={config.trajectories} n={config.horizon} eta={config.eta_per_m}/m, "
-          f"hallucination {config.hallucination_model.value}, link model {args.link_model}")
+          f"hallucination {config.hallucination_model.value}, link model {args.link_model}"
+          f"{', maps' if args.maps else ''}")
     print(f"prior {args.prior}: loaded in {load_s:.2f} s, resident memory +{rss_after - rss_before:.0f} MiB "
           f"({rss_before:.0f} -> {rss_after:.0f} MiB)", flush=True)
     started = time.perf_counter()
@@ -262,7 +268,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if (args.dataset / "house_0000.json").is_file():
         for scenario in Scenario:
             houses = dataset_houses(args.dataset, args.houses)
-            results.append(episodes(houses, scenario, factory, args.decisions, args.seed, f"data set, {scenario.value}"))
+            results.append(episodes(houses, scenario, factory, args.decisions, args.seed, f"data set, {scenario.value}",
+                                    with_maps=args.maps))
             print(results[-1].row(), flush=True)
     else:
         print(f"no data set at {args.dataset}: skipping data-set houses")
