@@ -41,15 +41,19 @@ the map's free space not yet seen, split among the known rooms geodesically (``u
     is closed (no doorway to unseen space): no unseen room hangs there, which is map knowledge, not
     a sampling gap; with no open slot at all the room is left out. The room takes a cell of that
     region, at least ``gap`` from every earlier imagined room of the completion, drawn uniformly
-    among those whose geodesic distance is within ``RING_HALF_WIDTH_M`` of the parent's offset plus
-    the distance drawn from ``room_distance_m`` (the nearest such distance if none is; every cell
-    taken: the room is left out). Its offset is that cell's geodesic metres from the frontier
-    room's stand point: the path through the doorway, not a straight line.
+    among those whose geodesic distance (from the anchor's stand point, through the doorways) is
+    within ``RING_HALF_WIDTH_M`` of the parent's geodesic distance plus the distance drawn from
+    ``room_distance_m`` (the nearest such distance if none is; every cell taken: the room is left
+    out). So the geodesic decides where the room lies; its offset stays the straight line from its
+    parent's position, the length ``to_scene_graph``'s edge gives it, so that the planner, the
+    reference planner and the completed scene graph measure one completion alike (an edge of the
+    scene-graph contract carries no length of its own).
 3'. Each piece walks from its room's cell (a frontier room's: its stand point's cell) in the drawn
     direction, up to the radius drawn from ``furniture_distance_m``, in ``RAY_STEP_M`` steps, and
     stops on the last point still on free floor of the room's region: never on a wall, never in a
-    seen room's region. Its offset grows by the metres walked. A frontier room whose stand point is
-    off the map keeps the map-less furniture rule.
+    seen room's region. Its offset grows by its straight distance from the room's position (the
+    completed graph's edge). A frontier room whose stand point is off the map keeps the map-less
+    furniture rule.
 
 The draws are the map-less ones (same counts from the same ``rng``), so a grid changes where things
 are, not the stream. Without a grid nothing above applies: the completion is the map-less one, bit
@@ -338,10 +342,11 @@ def _place_on_map(compiled: FittedTables, space: FrontierSpace, children: list[i
     quantiles = compiled.room_quantile_list
     gap = _gap_m(compiled)
     claimed: list[tuple[float, float]] = []
+    geodesic = [0.0] * len(slot_row)  # metres from the anchor's stand point through the doorways
     for child, (parent_u, distance_u, cell_u) in zip(children, draws):
         regions = [unseen_space.region(_slot_region(space, slot_anchor, s)) if unseen_space.seed_cells[
             _slot_region(space, slot_anchor, s)] is not None else None for s in range(len(slot_row))]
-        open_slot = [r is not None and r.farthest_m >= slot_offset[s] + gap for s, r in enumerate(regions)]
+        open_slot = [r is not None and r.farthest_m >= geodesic[s] + gap for s, r in enumerate(regions)]
         if not any(open_slot):
             continue  # no unseen free space behind any slot: the map holds no room more
         weights = [adjacency[r][child] if child < len(adjacency[r]) and ok else 0.0
@@ -361,14 +366,16 @@ def _place_on_map(compiled: FittedTables, space: FrontierSpace, children: list[i
         region = regions[parent]
         assert region is not None
         distance = _quantile_loop(quantiles, distance_u)
-        cell = _pick_cell(region, slot_offset[parent] + gap, slot_offset[parent] + distance, claimed, gap, cell_u)
+        cell = _pick_cell(region, geodesic[parent] + gap, geodesic[parent] + distance, claimed, gap, cell_u)
         if cell is None:
             continue  # every cell behind that parent is taken by an earlier imagined room
         position = (float(region.x_m[cell]), float(region.y_m[cell]))
         claimed.append(position)
+        geodesic.append(float(region.distance_m[cell]))
+        px, py = slot_position[parent]
         slot_parent.append(parent)
         slot_row.append(child)
-        slot_offset.append(float(region.distance_m[cell]))
+        slot_offset.append(slot_offset[parent] + math.hypot(position[0] - px, position[1] - py))
         slot_anchor.append(slot_anchor[parent])
         slot_position.append(position)
 
@@ -396,7 +403,7 @@ def _pick_cell(region: Region, nearest_m: float, wanted_m: float, claimed: list[
 
 def _furniture_on_map(space: FrontierSpace, k: int, slot_anchor: list[int], positions: np.ndarray,
                       furniture_slot: np.ndarray, radius: np.ndarray, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Step 3 on a map: (positions, straight metres from the room) of the pieces. Each walks from
+    """Step 3 on a map: (positions, straight metres from the room's position) of the pieces. Each walks from
     its room's cell (a frontier room's: its stand point's) toward the drawn direction and radius in
     ``RAY_STEP_M`` steps, and stops on the last point still on free floor of the room's region."""
     unseen_space = space.space
@@ -426,12 +433,11 @@ def _furniture_on_map(space: FrontierSpace, k: int, slot_anchor: list[int], posi
     keep = np.cumprod(owner == region[furniture_slot][:, None], axis=1).astype(bool)
     last = np.maximum(keep.sum(axis=1) - 1, 0)
     picked = np.arange(radius.size)
-    walked = along[picked, last]
-    walked = np.where(on_map[furniture_slot], walked, radius)
     out = np.column_stack([xs[picked, last], ys[picked, last]])
     free_walk = origin + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
     out = np.where(on_map[furniture_slot][:, None], out, free_walk)
-    return out, walked
+    rooms = positions[furniture_slot]
+    return out, np.hypot(out[:, 0] - rooms[:, 0], out[:, 1] - rooms[:, 1])
 
 
 def _check_inputs(k: int, frontier_positions: np.ndarray, known_room_rows: Sequence[int]) -> None:
@@ -549,11 +555,12 @@ def hallucinate_fitted_reference(
             unseen = candidates[_draw_index(weights, float(rng.random()))]
             remaining = list(unseen)
             claimed: list[tuple[float, float]] = []
+            geodesic = [0.0] * len(labels)
             while remaining:
                 child = remaining.pop(int(rng.integers(len(remaining))))
                 if space is not None:
                     _place_on_map_reference(tables, completion, space, child, labels, parents, positions, offsets,
-                                            anchors, claimed, rng)
+                                            anchors, claimed, geodesic, rng)
                     continue
                 parent_weights = [tables.link_model.room_adjacency.get(label, tables.link_model.room_type).get(child, 0.0)
                                   for label in labels]
@@ -595,8 +602,8 @@ def hallucinate_fitted_reference(
                         if seed is not None:
                             if slot < len(frontier_labels):
                                 start = _cell_centre(space.space, seed)
-                            start, radius = _walk_reference(space.space, room, start, radius, angle)
-                            pieces.append((name, start, offset + radius))
+                            start, _ = _walk_reference(space.space, room, start, radius, angle)
+                            pieces.append((name, start, offset + math.dist(start, position)))
                             continue
                     pieces.append((name, (start[0] + radius * math.cos(angle), start[1] + radius * math.sin(angle)),
                                    offset + radius))
@@ -628,7 +635,8 @@ def _region_reference(space: UnseenSpace, room: int) -> list[tuple[float, int]]:
 
 def _place_on_map_reference(tables: HallucinationTables, completion: CompletionTables, space: FrontierSpace, child: str,
                             labels: list[str], parents: list[int], positions: list, offsets: list[float],
-                            anchors: list[int], claimed: list[tuple[float, float]], rng: np.random.Generator) -> None:
+                            anchors: list[int], claimed: list[tuple[float, float]], geodesic: list[float],
+                            rng: np.random.Generator) -> None:
     """One unseen room placed on the map, written plainly (module doc, *On a map*)."""
     gap = _quantile_loop(completion.room_distance_m, BEHIND_DOORWAY_QUANTILE)
     open_slots = []
@@ -637,7 +645,7 @@ def _place_on_map_reference(tables: HallucinationTables, completion: CompletionT
         if space.space.seed_cells[room] is None:
             continue
         region = _region_reference(space.space, room)
-        if region and region[-1][0] >= offsets[slot] + gap:
+        if region and region[-1][0] >= geodesic[slot] + gap:
             open_slots.append(slot)
     parent_u, distance_u, cell_u = float(rng.random()), float(rng.random()), float(rng.random())
     if not open_slots:
@@ -648,10 +656,10 @@ def _place_on_map_reference(tables: HallucinationTables, completion: CompletionT
         parent = open_slots[_draw_index(weights, parent_u)]
     else:
         parent = open_slots[min(int(parent_u * len(open_slots)), len(open_slots) - 1)]
-    wanted = offsets[parent] + _quantile_loop(completion.room_distance_m, distance_u)
+    wanted = geodesic[parent] + _quantile_loop(completion.room_distance_m, distance_u)
     available = []
     region = _region_reference(space.space, space.frontier_rooms[anchors[parent]])
-    nearest = bisect_left(region, (offsets[parent] + gap, -1))  # the cells nearer are the parent's own floor
+    nearest = bisect_left(region, (geodesic[parent] + gap, -1))  # the cells nearer are the parent's own floor
     for distance, flat in region[nearest:]:
         x, y = _cell_centre(space.space, flat)
         if all(math.hypot(x - cx, y - cy) >= gap for cx, cy in claimed):
@@ -664,10 +672,11 @@ def _place_on_map_reference(tables: HallucinationTables, completion: CompletionT
     else:
         distance, position = min(available, key=lambda cell: abs(cell[0] - wanted))
     claimed.append(position)
+    geodesic.append(distance)
     labels.append(child)
     parents.append(parent)
     anchors.append(anchors[parent])
-    offsets.append(distance)
+    offsets.append(offsets[parent] + math.dist(position, positions[parent]))
     positions.append(position)
 
 

@@ -12,7 +12,10 @@ of a cell is its geodesic metres from its room's stand point: the path through t
 The grid is first merged to cells of about ``UNSEEN_CELL_M`` (``grid_distances.coarsen``: a merged
 cell is free only if all its cells are, so a position on a free merged cell is on free floor). The
 partition is computed once per (grid digest, known rooms with their stand points and seen flags) and
-cached (``unseen_space``): a decision that sees the same rooms on the same map costs a look-up.
+cached (``unseen_space``): a decision that sees the same rooms on the same map costs a look-up. The
+partition itself depends only on the stand points (the seen flags only say which regions are
+unseen), and the distance field of each stand point is kept, so exploring a room reuses the
+partition and learning a room costs one Dijkstra over the merged cells.
 ``unseen_space_reference`` is the slow twin (a plain heapq Dijkstra per room, explicit loops) that
 ``test_unseen_space`` compares with it. Pure Python, no rclpy.
 """
@@ -24,7 +27,7 @@ import math
 import weakref
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
@@ -39,8 +42,10 @@ from prophec_planner.grid_distances import SNAP_RADIUS_M, coarsen, grid_edges
 UNSEEN_CELL_M = 0.1
 #: Slack on the cell-size ratio so that 0.1 / 0.02 merges 5 cells, not 6 (rounding).
 _RATIO_TOLERANCE = 1e-9
-#: How many partitions (distinct known-room sets) and merged grids are kept.
-MAX_CACHED_SPACES = 256
+#: How many partitions (distinct known-room sets), distance fields (one per stand point's cell,
+#: 0.2 MB each on a data-set plan) and merged grids are kept.
+MAX_CACHED_SPACES = 64
+MAX_CACHED_FIELDS = 64
 MAX_CACHED_GRIDS = 8
 _SQRT2 = math.sqrt(2.0)
 
@@ -82,9 +87,10 @@ class UnseenSpace:
     owner: np.ndarray
     distance_m: np.ndarray
     seed_cells: tuple[int | None, ...]  # flat merged cell of each room's stand point (None: none)
+    #: Regions computed so far, shared by every space of the same partition (same stand points).
+    regions: dict[int, Region] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_regions", {})
         for array in (self.free, self.owner, self.distance_m):
             array.setflags(write=False)
 
@@ -114,7 +120,7 @@ class UnseenSpace:
 
     def region(self, room: int) -> Region:
         """The region of ``rooms[room]`` (computed once)."""
-        regions: dict[int, Region] = self._regions  # type: ignore[attr-defined]
+        regions = self.regions
         found = regions.get(room)
         if found is None:
             flat = np.flatnonzero(self.owner.ravel() == room)
@@ -199,6 +205,62 @@ def _merged(grid: OccupancyGrid, digest: str) -> _MergedGrid:
     return found
 
 
+_FIELDS: OrderedDict[tuple[str, int], np.ndarray] = OrderedDict()
+
+
+def _field(merged: _MergedGrid, digest: str, seed: int) -> np.ndarray:
+    """Geodesic metres from merged cell ``seed`` to every merged cell (cached per map and cell)."""
+    key = (digest, seed)
+    found = _FIELDS.get(key)
+    if found is not None:
+        _FIELDS.move_to_end(key)
+        return found
+    from scipy.sparse.csgraph import dijkstra
+
+    found = _FIELDS[key] = dijkstra(merged.adjacency, directed=True, indices=seed)
+    found.setflags(write=False)
+    while len(_FIELDS) > MAX_CACHED_FIELDS:
+        _FIELDS.popitem(last=False)
+    return found
+
+
+@dataclass(frozen=True, eq=False)
+class _Partition:
+    owner: np.ndarray
+    distance_m: np.ndarray
+    seeds: tuple[int | None, ...]
+    regions: dict[int, Region]
+
+
+_PARTITIONS: OrderedDict[tuple[str, tuple[Point, ...]], _Partition] = OrderedDict()
+
+
+def _partition(merged: _MergedGrid, digest: str, stand_points: tuple[Point, ...]) -> _Partition:
+    """Owner and distance of every merged cell among ``stand_points`` (cached: the seen flags of
+    the rooms do not change it, so exploring a room reuses it)."""
+    key = (digest, stand_points)
+    found = _PARTITIONS.get(key)
+    if found is not None:
+        _PARTITIONS.move_to_end(key)
+        return found
+    free = merged.free
+    seeds = tuple(snap_cell(free, merged.resolution_m, merged.origin, point) for point in stand_points)
+    owner = np.full(free.size, -1, dtype=np.int32)
+    distance = np.full(free.size, math.inf)
+    for i, seed in enumerate(seeds):
+        if seed is None:
+            continue
+        nearer = _field(merged, digest, seed) < distance  # strict: ties stay with the room listed first
+        owner[nearer] = i
+        distance[nearer] = _field(merged, digest, seed)[nearer]
+    found = _PARTITIONS[key] = _Partition(owner.reshape(free.shape), distance.reshape(free.shape), seeds, {})
+    found.owner.setflags(write=False)
+    found.distance_m.setflags(write=False)
+    while len(_PARTITIONS) > MAX_CACHED_SPACES:
+        _PARTITIONS.popitem(last=False)
+    return found
+
+
 def unseen_space(grid: OccupancyGrid, rooms: Sequence[KnownRoom]) -> UnseenSpace:
     """The partition of ``grid`` among ``rooms`` (module doc), cached per (digest, rooms)."""
     digest = _digest(grid)
@@ -207,23 +269,10 @@ def unseen_space(grid: OccupancyGrid, rooms: Sequence[KnownRoom]) -> UnseenSpace
     if found is not None:
         _SPACES.move_to_end(key)
         return found
-    from scipy.sparse.csgraph import dijkstra
-
     merged = _merged(grid, digest)
-    free = merged.free
-    seeds = tuple(snap_cell(free, merged.resolution_m, merged.origin, room.stand_point) for room in rooms)
-    placed = [i for i, s in enumerate(seeds) if s is not None]
-    owner = np.full(free.size, -1, dtype=int)
-    distance = np.full(free.size, math.inf)
-    if placed:
-        fields = np.atleast_2d(dijkstra(merged.adjacency, directed=True, indices=[seeds[i] for i in placed]))
-        nearest = np.argmin(fields, axis=0)  # ties: the room listed first
-        best = fields[nearest, np.arange(free.size)]
-        reached = np.isfinite(best)
-        owner[reached] = np.array(placed)[nearest[reached]]
-        distance[reached] = best[reached]
-    found = UnseenSpace(tuple(rooms), merged.resolution_m, merged.origin, free, owner.reshape(free.shape),
-                        distance.reshape(free.shape), seeds)
+    part = _partition(merged, digest, tuple(room.stand_point for room in rooms))
+    found = UnseenSpace(tuple(rooms), merged.resolution_m, merged.origin, merged.free, part.owner, part.distance_m,
+                        part.seeds, part.regions)
     _SPACES[key] = found
     while len(_SPACES) > MAX_CACHED_SPACES:
         _SPACES.popitem(last=False)
@@ -237,16 +286,16 @@ def unseen_space_reference(grid: OccupancyGrid, rooms: Sequence[KnownRoom]) -> U
     height, width = free.shape
     moves = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
     seeds = tuple(snap_cell(free, resolution_m, grid.origin, room.stand_point) for room in rooms)
-    fields: list[dict[int, float]] = []
+    per_room: list[dict[int, float]] = []
     for seed in seeds:
-        field: dict[int, float] = {}
+        metres: dict[int, float] = {}
         if seed is not None:
             queue = [(0.0, seed)]
             while queue:
                 d, cell = heapq.heappop(queue)
-                if cell in field:
+                if cell in metres:
                     continue
-                field[cell] = d
+                metres[cell] = d
                 row, col = divmod(cell, width)
                 for dr, dc in moves:
                     r, c = row + dr, col + dc
@@ -255,15 +304,15 @@ def unseen_space_reference(grid: OccupancyGrid, rooms: Sequence[KnownRoom]) -> U
                     if dr and dc and not (free[row + dr, col] and free[row, col + dc]):
                         continue  # no corner cutting
                     step = resolution_m * (_SQRT2 if dr and dc else 1.0)
-                    if r * width + c not in field:
+                    if r * width + c not in metres:
                         heapq.heappush(queue, (d + step, r * width + c))
-        fields.append(field)
+        per_room.append(metres)
     owner = np.full((height, width), -1, dtype=int)
     distance = np.full((height, width), math.inf)
     for cell in range(height * width):
-        for i, field in enumerate(fields):
-            if cell in field and field[cell] < distance.flat[cell]:
-                distance.flat[cell] = field[cell]
+        for i, metres in enumerate(per_room):
+            if cell in metres and metres[cell] < distance.flat[cell]:
+                distance.flat[cell] = metres[cell]
                 owner.flat[cell] = i
     return UnseenSpace(tuple(rooms), resolution_m, grid.origin, free, owner, distance, seeds)
 

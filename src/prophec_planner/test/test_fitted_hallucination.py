@@ -28,6 +28,8 @@ from test_unseen_space import two_rooms_and_a_closet
 #: 4,000 draws a shift of a few percentage points in any cell is far below this p-value.
 DRAWS = 4_000
 P_FAIL = 1e-3
+#: Nearest an imagined room lies to its parent on a map: the 5 % quantile of the room distances below.
+GAP_M = 4.0 + 0.2 * 19 * 0.05
 #: Draws per sampler on a map (the slow twin walks the map's cells in Python).
 DRAWS_ON_MAP = 1_500
 
@@ -217,8 +219,9 @@ def test_on_a_map_imagined_nodes_stay_on_unseen_floor_of_their_region() -> None:
             if is_room:
                 rooms += 1
                 assert anchor == 0, "the dining room is a closed box: nothing hangs off it"
-                assert offset == pytest.approx(float(unseen.distance_m[cell]))  # geodesic, through the doorway
-                assert offset >= math.dist(position, POSITIONS[0]) - 0.2
+                # behind the doorway: the cell's geodesic distance from the bedroom clears the gap
+                assert float(unseen.distance_m[cell]) >= GAP_M - 1e-9
+                assert offset >= math.dist(position, POSITIONS[0]) - 1e-9  # the straight tree length
     assert rooms > 100
 
 

@@ -26,6 +26,7 @@ from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig, Sc
 from prophec_msgs_py.statistics import dataset_link_model
 from prophec_planner.decision import SearchState
 from prophec_planner.planner import DecisionTrace, ProphecPlanner
+from prophec_planner.planner_maps import PlannerMaps
 from prophec_planner.priors import PriorKind, make_prior
 from prophec_planner.reference_planner import ReferencePlanner, ReferenceTrace
 from prophec_planner.rollout import MIN_REMAINING_MASS
@@ -228,3 +229,46 @@ def test_unknown_frontier_room_types_at_max_rooms(dataset_dir: Path) -> None:
     state = SearchState(renamed, world.robot_node, "laptop")
     fast, slow = _planners(PriorKind.DOMAIN, config)
     assert_same(fast.plan(state), slow.plan(state))
+
+
+@pytest.mark.dataset
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=cases)
+def test_fast_planner_equals_reference_on_the_house_map(dataset_dir: Path, case: Case) -> None:
+    """With ``SearchState.maps`` both planners draw the same map-placed fitted completions."""
+    case = replace(case, config=replace(case.config, hallucination_model=HallucinationModel.FITTED))
+    state = _state(case, dataset_dir)
+    if state is None:
+        return
+    state = replace(state, maps=PlannerMaps.from_house(_house(case.house, dataset_dir)))
+    fast, slow = _planners(PriorKind.DOMAIN, case.config, dataset_link_model())
+    assert_same(fast.plan(state), slow.plan(state))
+
+
+@pytest.mark.dataset
+def test_a_decision_with_the_map_imagines_only_on_unseen_free_floor(dataset_dir: Path) -> None:
+    from prophec_planner.unseen_space import frontier_space
+
+    config = PlannerConfig(seed=3, hallucination_model=HallucinationModel.FITTED)
+    checked = 0
+    for number in (0, 7, 42, 123, 321):  # tuning-split houses
+        house = load_dataset_house(dataset_dir, number)
+        world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop")
+        state = SearchState(world.observed, world.robot_node, "laptop", frozenset(), 0, PlannerMaps.from_house(house))
+        _, slow = _planners(PriorKind.DOMAIN, config, dataset_link_model())
+        graph = world.observed
+        frontier = [r.id for r in graph.of_class(NodeClass.ROOM) if graph.is_frontier_room(r.id)]
+        space = frontier_space(house.grid, graph, frontier).space
+        without = slow.plan(replace(state, maps=None))
+        trace = slow.plan(state)
+        moved = False
+        for completion, plain in zip(trace.completions, without.completions):
+            for node in completion.graph:
+                if node.id.startswith("hallucinated/"):
+                    assert house.grid.is_free(house.grid.cell_of(node.position)), (house.id, node.id)
+                    assert space.unseen[space.cell_of(node.position)], (house.id, node.id)
+                    checked += 1
+                    if node.id in plain.graph.nodes and plain.graph.nodes[node.id].position != node.position:
+                        moved = True
+        assert moved, house.id  # the map moved the imagined nodes
+    assert checked > 100
