@@ -43,10 +43,10 @@ UNSEEN_CELL_M = 0.1
 #: Slack on the cell-size ratio so that 0.1 / 0.02 merges 5 cells, not 6 (rounding).
 _RATIO_TOLERANCE = 1e-9
 #: How many partitions (distinct known-room sets), distance fields (one per stand point's cell,
-#: 0.2 MB each on a data-set plan) and merged grids are kept.
+#: 0.2 MB each on a data-set plan) and merged grids (a few MB each: a planner uses one map at a time) are kept.
 MAX_CACHED_SPACES = 64
 MAX_CACHED_FIELDS = 64
-MAX_CACHED_GRIDS = 8
+MAX_CACHED_GRIDS = 2
 _SQRT2 = math.sqrt(2.0)
 
 
