@@ -19,3 +19,13 @@ def test_benchmark_prints_load_and_decision_times(prior: str, tmp_path: Path, ca
     out = capsys.readouterr().out
     assert re.search(rf"prior {prior}: loaded in \d+\.\d\d s, resident memory \+-?\d+ MiB", out)
     assert len(re.findall(r"n=3 +median +\d+\.\d+ ms", out)) == 2  # both scenarios of the 36-room building
+
+
+@pytest.mark.dataset
+def test_benchmark_gives_decisions_the_house_map(private_dataset: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--decisions", "3", "--skip-large", "--dataset", str(private_dataset), "--hallucination-model", "fitted",
+            "--link-model", "dataset", "--maps"]
+    assert planner_benchmark.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "hallucination fitted, link model dataset, maps" in out
+    assert re.search(r"data set, partially_observed +n=\d+ +median +\d+\.\d+ ms", out)
