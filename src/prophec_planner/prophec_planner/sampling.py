@@ -54,10 +54,13 @@ class KnownRooms:
 
 def decision_grid(maps: PlannerMaps | None, graph: SceneGraph, robot_node: str, config: PlannerConfig,
                   floors: FloorLayout | None) -> OccupancyGrid | None:
-    """The grid the ``fitted`` model places on: the robot's floor's in ``maps``; None without maps or
-    a grid for that floor, and wherever ``complete`` does not take the fitted path on a house (another
-    model, a building's ``floors``), so that no unseen space is computed for nothing."""
+    """The grid the ``fitted`` model places on: the house's one plan in ``maps``. None without maps,
+    wherever ``complete`` does not take the fitted path on a house (another model, a building's
+    ``floors``: no unseen space is computed for nothing), and in a graph with floor nodes (a
+    building drawn as one house: its frontier rooms lie on several plans, one grid cannot hold them)."""
     if maps is None or floors is not None or config.hallucination_model is not HallucinationModel.FITTED:
+        return None
+    if graph.of_class(NodeClass.FLOOR):
         return None
     return maps.grid(graph.floor_of(robot_node))
 

@@ -44,8 +44,8 @@ UNSEEN_CELL_M = 0.1
 _RATIO_TOLERANCE = 1e-9
 #: How many partitions (distinct known-room sets), distance fields (one per stand point's cell,
 #: 0.2 MB each on a data-set plan) and merged grids (a few MB each: a planner uses one map at a time) are kept.
-MAX_CACHED_SPACES = 64
-MAX_CACHED_FIELDS = 64
+MAX_CACHED_SPACES = 16
+MAX_CACHED_FIELDS = 32
 MAX_CACHED_GRIDS = 2
 _SQRT2 = math.sqrt(2.0)
 

@@ -372,3 +372,19 @@ def test_malformed_completion_tables_are_named(broken: str) -> None:
         match = "room_distance_m: 2 quantiles"
     with pytest.raises(LinkModelError, match=match):
         LinkModel.from_dict(data)
+
+
+@pytest.mark.dataset
+def test_the_decision_grid_is_the_house_plan_only_for_the_fitted_model(dataset_dir) -> None:
+    from prophec_msgs_py.dataset import load_dataset_house
+    from prophec_planner.planner_maps import PlannerMaps
+    from prophec_planner.sampling import decision_grid
+
+    house = load_dataset_house(dataset_dir, 0)
+    maps = PlannerMaps.from_house(house)
+    robot = house.rooms()[0]
+    fitted = PlannerConfig(hallucination_model=HallucinationModel.FITTED)
+    assert decision_grid(maps, house.graph, robot, fitted, None) is house.grid
+    assert decision_grid(None, house.graph, robot, fitted, None) is None
+    independent = PlannerConfig(hallucination_model=HallucinationModel.INDEPENDENT)
+    assert decision_grid(maps, house.graph, robot, independent, None) is None
