@@ -57,7 +57,7 @@ from prophec_planner.hallucination import (
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache, VocabularyLogits
 from prophec_planner.priors import softmax_belief
 from prophec_planner.rollout import GraphMetric, PointSet, rollout_values, top_k_trajectories
-from prophec_planner.sampling import CompletionDraw, KnownRooms, completion_layout, iter_completion_draws
+from prophec_planner.sampling import CompletionDraw, KnownRooms, completion_layout, decision_grid, iter_completion_draws
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -136,9 +136,10 @@ class CompletionBuilder:
         frontier_positions = metric.positions[known[frontier_idx]]
         frontier_ids = [candidates[i] for i in frontier_idx]
         floors = floor_layout(graph, frontier_ids, self.tables.link_model, config.floor_hallucination)
+        grid = decision_grid(state.maps, graph, state.robot_node, config, floors)
         known_rooms = None
         if config.hallucination_model is HallucinationModel.FITTED_FLOORS and frontier_idx.size:
-            known_rooms = KnownRooms.of(graph, self.tables, frontier_ids)
+            known_rooms = KnownRooms.of(graph, self.tables, frontier_ids, grid, per_floor=True)
             floors = completion_layout(config, floors, known_rooms)
         vocabulary: VocabularyLogits | FloorVocabulary | None = None
         if frontier_idx.size:
@@ -166,7 +167,8 @@ class CompletionBuilder:
         known_level = _floor_codes(graph, (*candidates, state.robot_node), self.tables.link_model)
         draws = iter_completion_draws(
             self.tables, frontier_rows, frontier_positions, structure.room_count, count, config, sequence, floors,
-            known_rooms if known_rooms is not None or not frontier_idx.size else KnownRooms.of(graph, self.tables),
+            known_rooms if known_rooms is not None or not frontier_idx.size
+            else KnownRooms.of(graph, self.tables, frontier_ids, grid),
         )
         return candidates, sequence, self._views(draws, config, known, known_points, robot_points, metric, frontier_idx,
                                                  known_logits, vocabulary, plain_points, plain_belief, plain_executable,

@@ -28,7 +28,7 @@ from prophec_planner.decision import (
 from prophec_planner.hallucination import HallucinationTables, floor_layout, hallucinated_ids, to_scene_graph
 from prophec_planner.planner import is_frontier_room
 from prophec_planner.rollout import MIN_REMAINING_MASS
-from prophec_planner.sampling import KnownRooms, completion_layout, draw_completions
+from prophec_planner.sampling import KnownRooms, completion_layout, decision_grid, draw_completions
 
 if TYPE_CHECKING:
     from prophec_planner.priors import Prior
@@ -129,9 +129,10 @@ class ReferencePlanner:
         known_rooms = sum(1 for node in graph if node.node_class is NodeClass.ROOM)
         sequence = decision_seed_sequence(config, state)
         per_floor = config.hallucination_model is HallucinationModel.FITTED_FLOORS
-        known = KnownRooms.of(graph, self.tables, frontier if per_floor else None)
-        floors = completion_layout(config, floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination),
-                                   known)  # None: one house
+        layout = floor_layout(graph, frontier, self.tables.link_model, config.floor_hallucination)
+        grid = decision_grid(state.maps, graph, state.robot_node, config, layout)
+        known = KnownRooms.of(graph, self.tables, frontier, grid, per_floor=per_floor)
+        floors = completion_layout(config, layout, known)  # None: one house
         draws = draw_completions(
             self.tables, frontier_rows, frontier_positions, known_rooms, len(candidates), config, sequence, floors, known,
         )

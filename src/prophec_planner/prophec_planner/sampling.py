@@ -16,12 +16,15 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 from prophec_msgs_py.search import FloorHallucination, HallucinationModel, PlannerConfig
 
 from prophec_planner.fitted_floor_hallucination import FloorKnowledge, floor_fitted_tables, hallucinate_fitted_floors
 from prophec_planner.fitted_hallucination import fitted_tables, hallucinate_fitted
 from prophec_planner.hallucination import Completion, FloorLayout, HallucinationTables, floor_layout, hallucinate
+from prophec_planner.planner_maps import PlannerMaps
+from prophec_planner.unseen_space import FrontierSpace, frontier_space
 
 LOG = logging.getLogger(__name__)
 
@@ -45,23 +48,29 @@ def _centre(points: list[tuple[float, float]]) -> tuple[float, float] | None:
 @dataclass(frozen=True)
 class KnownRooms:
     """What the ``fitted`` model conditions on besides the frontier: the table rows of every known
-    room, and the mean position (metres) of the explored rooms (None: none explored); ``floors``:
-    the same per floor for ``fitted_floors`` (None: a floor-less graph, or a link model without
-    per-floor tables)."""
+    room, the mean position (metres) of the explored rooms (None: none explored), the map's unseen
+    space behind the frontier rooms (``space``; None: no grid, ``unseen_space``) and, for
+    ``fitted_floors``, the same per floor (``floors``; None: a floor-less graph, a link model without
+    per-floor tables, or not asked for)."""
 
     rows: tuple[int, ...]
     seen_centre: tuple[float, float] | None
     floors: KnownFloors | None = None
+    space: FrontierSpace | None = None
 
     @classmethod
-    def of(cls, graph: SceneGraph, tables: HallucinationTables, frontier: Sequence[str] | None = None) -> KnownRooms:
-        """``frontier``: the frontier room ids in slot order (needed for ``floors``)."""
+    def of(cls, graph: SceneGraph, tables: HallucinationTables, frontier: Sequence[str] | None = None,
+           grid: OccupancyGrid | None = None, per_floor: bool = False) -> KnownRooms:
+        """``frontier``: the frontier room ids in the order the sampler gets their rows; ``grid``: the
+        occupancy grid of the robot's floor (with ``frontier``, gives ``space``); ``per_floor``: also
+        the per-floor knowledge of ``fitted_floors`` (compiling the per-floor tables adds table rows,
+        so it is done only when asked)."""
         rooms = graph.of_class(NodeClass.ROOM)
         centre = _centre([room.position for room in rooms if room.explored])
         rows = tuple(tables.row(room.label) for room in rooms)
         floors = None
         model = tables.link_model
-        if frontier and model.floor_completion is not None and model.floor_labels is not None:
+        if per_floor and frontier and model.floor_completion is not None and model.floor_labels is not None:
             # Compiled first: they give every room type of their sets a table row, which the scorer's
             # vocabulary (built from the table rows before the completions are drawn) must cover.
             floor_fitted_tables(tables)
@@ -75,7 +84,8 @@ class KnownRooms:
                         explored.setdefault(level, []).append(room.position)
                 centres = {level: c for level, points in explored.items() if (c := _centre(points)) is not None}
                 floors = KnownFloors(layout, FloorKnowledge(rows, levels, centres, centre))
-        return cls(rows, centre, floors)
+        space = frontier_space(grid, graph, frontier) if grid is not None and frontier else None
+        return cls(rows, centre, floors, space)
 
 
 def completion_layout(config: PlannerConfig, floors: FloorLayout | None, known: KnownRooms | None) -> FloorLayout | None:
@@ -85,6 +95,23 @@ def completion_layout(config: PlannerConfig, floors: FloorLayout | None, known: 
     if config.hallucination_model is HallucinationModel.FITTED_FLOORS and known is not None and known.floors is not None:
         return known.floors.layout
     return floors
+
+
+#: The models that place their completion on the map where there is one (``decision_grid``).
+_MAP_PLACED = (HallucinationModel.FITTED, HallucinationModel.FITTED_FLOORS)
+
+
+def decision_grid(maps: PlannerMaps | None, graph: SceneGraph, robot_node: str, config: PlannerConfig,
+                  floors: FloorLayout | None) -> OccupancyGrid | None:
+    """The grid the ``fitted`` model (and ``fitted_floors`` on a floor-less graph) places on: the
+    house's one plan in ``maps``. None without maps, wherever ``complete`` does not take the fitted path on a house (another model, a building's
+    ``floors``: no unseen space is computed for nothing), and in a graph with floor nodes (a
+    building drawn as one house: its frontier rooms lie on several plans, one grid cannot hold them)."""
+    if maps is None or floors is not None or config.hallucination_model not in _MAP_PLACED:
+        return None
+    if graph.of_class(NodeClass.FLOOR):
+        return None
+    return maps.grid(graph.floor_of(robot_node))
 
 
 def empty_completion(frontier_rows: np.ndarray) -> Completion:
@@ -113,7 +140,8 @@ def complete(
     ``fitted_floors`` in a building with per-floor tables (``known.floors``) completes floor by floor
     (``fitted_floor_hallucination``); elsewhere it is ``fitted``. ``fitted`` takes the ``independent``
     path in buildings (``floors``), when the link model has no completion tables, or without
-    ``known`` (nothing to condition on)."""
+    ``known`` (nothing to condition on); it places its rooms and furniture on the map when
+    ``known.space`` is set."""
     model = config.hallucination_model
     if model is HallucinationModel.OFF:
         return empty_completion(np.asarray(frontier_rows, dtype=int))
@@ -126,7 +154,7 @@ def complete(
         compiled = fitted_tables(tables)
         if compiled is not None:
             return hallucinate_fitted(compiled, frontier_rows, frontier_positions, known.rows, config, rng,
-                                      known.seen_centre)
+                                      known.seen_centre, known.space)
         LOG.debug("link model %s has no completion tables: independent hallucination", tables.link_model.source)
     return hallucinate(tables, frontier_rows, frontier_positions, known_rooms, config, rng, floors)
 

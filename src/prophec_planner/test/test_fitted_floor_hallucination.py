@@ -49,7 +49,7 @@ def _setup(preset: str, steps: int, setting: FloorHallucination):
     graph = world.observed
     frontier = [c for c in graph.candidate_leaves() if c not in world.checked and graph.is_frontier_room(c)]
     tables = HallucinationTables(model)
-    known = KnownRooms.of(graph, tables, frontier)
+    known = KnownRooms.of(graph, tables, frontier, per_floor=True)
     assert known.floors is not None
     config = PlannerConfig(max_rooms=4, max_furniture_per_room=6, floor_hallucination=setting, unseen_floor_rooms=3,
                            hallucination_model=FITTED_FLOORS)
