@@ -67,9 +67,9 @@ def run_cli(*argv: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, str, s
 
 
 def record_episode(base: Path, episode_id: str, speed_mps: float, kill_after_goal: int | None = None,
-                   namespace: str = topics.ROOT_NAMESPACE) -> Recorded:
-    """Recorder first, then the three nodes (all in ``namespace``); the request goes out once the
-    recorder hears every node."""
+                   namespace: str = topics.ROOT_NAMESPACE, planner_params: dict[str, object] | None = None) -> Recorded:
+    """Recorder first, then the three nodes (all in ``namespace``; the planner with ``planner_params``);
+    the request goes out once the recorder hears every node."""
     from prophec_sim.bags.readiness import wait_recorder
     from prophec_sim.bags.ros_nodes import start_recorder
 
@@ -81,7 +81,7 @@ def record_episode(base: Path, episode_id: str, speed_mps: float, kill_after_goa
         recorder = start_recorder(group, bag, namespace=namespace)
         group.start(SIM, "sim", params={"house_seed": HOUSE_SEED}, namespace=namespace)
         group.start(EXECUTOR, "executor", params={"speed_mps": speed_mps}, namespace=namespace)
-        group.start(PLANNER, "planner", namespace=namespace)
+        group.start(PLANNER, "planner", params=planner_params or {}, namespace=namespace)
         wait_recorder(recorder, [storage.in_namespace(name, namespace) for name in NODE_TOPICS])
         assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, REQUEST_SUBSCRIBERS, STARTUP_TIMEOUT_S), group.logs()
         request = messages.SearchRequest(
@@ -188,6 +188,46 @@ def test_verify_passes_on_the_recorded_episode(recorded: Recorded, capsys: pytes
     (result,) = json.loads(out)["results"]
     assert result["ok"] and result["decisions"] == len(recorded.goals) and result["outcome_matched"]
     assert result["max_belief_diff"] < 1e-9
+
+
+# -- (1a) a decision the planning budget cut short ---------------------------------------------------
+
+#: A planning budget every PROPHE-C decision overruns after its first completion (s).
+TINY_BUDGET_S = 1e-9
+
+
+@pytest.fixture(scope="module")
+def recorded_on_a_tiny_budget(tmp_path_factory: pytest.TempPathFactory) -> Recorded:
+    return record_episode(tmp_path_factory.mktemp("budget_bags"), "budget-1", speed_mps=0.0,
+                          planner_params={"max_planning_s": TINY_BUDGET_S, "preload_priors": ""})
+
+
+@pytest.mark.ros
+def test_a_budget_cut_episode_verifies_with_the_completions_it_used(
+        recorded_on_a_tiny_budget: Recorded, capsys: pytest.CaptureFixture[str]) -> None:
+    """Each goal records one first action per completion it used (1 here, of the request's
+    ``hallucinations``); verify replays with that count and finds no divergence, where a replay with
+    every completion (what the request alone says) decides on other evidence."""
+    from prophec_planner.decision import SearchState
+    from prophec_planner.factory import make_planner
+    from prophec_planner.link_model_choice import choose_link_model
+
+    run = recorded_on_a_tiny_budget
+    hallucinations = run.request.planner.hallucinations
+    assert run.status.state is EpisodeState.FOUND, run.status.summary()
+    assert run.goals and all(len(goal.first_actions) == 1 < hallucinations for goal in run.goals.values())
+    code, out, err = run_cli("verify", run.bag, capsys=capsys)
+    assert code == 0, out + err
+    assert f"{len(run.goals)} decisions match the bag; outcome found matches" in out
+    # The full decision 0 (every completion) is another decision: a replay that ignored the recorded
+    # count would report a DIVERGENCE here.
+    (record,) = episodes.episodes_of(storage.read_bag(run.bag)).episodes
+    graph = record.updates[0].to_graph()
+    planner = make_planner(run.request.method, run.request.planner,
+                           choose_link_model(graph, record.updates[0].house_id))
+    full = planner.decide(SearchState(graph, START_ROOM, TARGET, frozenset(), 0))
+    assert len(full.first_actions) == hallucinations
+    assert tuple(full.first_actions) != tuple(run.goals[0].first_actions)
 
 
 # -- (1b) a suite in a namespace ------------------------------------------------------------------------

@@ -8,6 +8,9 @@
     link_model_file: ""
     # With link_model_file '': search data-set houses with the hand-written household tables instead.
     household_tables: false
+    # Prior kinds whose language model loads and self-checks when the node configures (comma-separated;
+    # '' = none); a request of another prior loads it before its first decision's planning clock starts.
+    preload_priors: "minilm"
     # Seconds to wait for the graph update an observation names before asking the sim for a snapshot.
     graph_wait_s: 5.0
     # Seconds the current goal may stay unanswered by an observation before it is re-sent (lossy links).

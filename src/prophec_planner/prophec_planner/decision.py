@@ -43,13 +43,28 @@ class SearchState:
 @dataclass(frozen=True)
 class PlanningBudget:
     """Anytime limits of one decision (POUCT-style budgets in, statistics out): stop sampling
-    completions after ``max_s`` seconds of planning, or as soon as ``should_stop()`` says the decision
-    is no longer wanted (its episode was cancelled or preempted). At least one completion is used."""
+    completions after ``max_s`` seconds of planning, after ``max_completions`` completions (None: no
+    count limit), or as soon as ``should_stop()`` says the decision is no longer wanted (its episode
+    was cancelled or preempted). At least one completion is used.
+
+    Why a count: a decision the clock cut after k completions is replayed (bag verification) with
+    ``max_completions = k``, the count its record holds (``Decision.completions``), independent of
+    how fast the replaying host is."""
 
     max_s: float
     should_stop: Callable[[], bool] | None = None
+    max_completions: int | None = None
 
-    def spent(self, elapsed_s: float) -> bool:
+    def __post_init__(self) -> None:
+        if self.max_completions is not None and (isinstance(self.max_completions, bool)
+                                                 or not isinstance(self.max_completions, int)
+                                                 or self.max_completions < 1):
+            raise ValueError(f"max_completions: {self.max_completions!r} must be a whole number >= 1 or None")
+
+    def spent(self, elapsed_s: float, completions: int = 0) -> bool:
+        """Whether to stop after ``completions`` completions and ``elapsed_s`` seconds of planning."""
+        if self.max_completions is not None and completions >= self.max_completions:
+            return True
         return elapsed_s >= self.max_s or (self.should_stop is not None and self.should_stop())
 
 
@@ -64,6 +79,13 @@ class Decision:
     best_values: tuple[float, ...] = ()
     planning_time_s: float = 0.0
     seed: int = 0
+
+    @property
+    def completions(self) -> int:
+        """Completions the decision rests on: one first action each (PROPHE-C, PROPHE-C+); 0 for
+        the planners that sample none (greedy, random). Fewer than ``hallucinations`` when a
+        ``PlanningBudget`` cut the decision short."""
+        return len(self.first_actions)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types (``decision_record``)."""
@@ -83,11 +105,13 @@ def decision_record(
     best_values: Sequence[float], planning_time_s: float, seed: int,
 ) -> dict[str, Any]:
     """A decision as plain JSON types (episode records, the demo's rebuilt records); non-finite values
-    (an unreachable best trajectory: -inf) become None."""
+    (an unreachable best trajectory: -inf) become None. ``completions``: how many completions the
+    decision rests on (one first action each; ``Decision.completions``)."""
     return {
         "leaf": leaf,
         "method": method.value,
         "belief": {k: float(v) for k, v in belief.items()},
+        "completions": len(first_actions),
         "first_actions": list(first_actions),
         "best_values": [float(v) if math.isfinite(v) else None for v in best_values],
         "planning_time_s": float(planning_time_s),

@@ -46,3 +46,15 @@ def make_planner(
         assert link_model is not None
         return ProphecPlusPlanner(method, config, prior, link_model, geometry=geometry)
     return baselines.GreedyPlanner(method, config, prior)
+
+
+def load_planner_models(planner: SearchPlanner) -> float:
+    """Load and self-check the language model behind ``planner``'s prior, if any, and return the
+    seconds it took (about 0 once loaded; the random planner has no prior).
+
+    Why: a decision's planning time and PROPHE-C's anytime budget (``PlanningBudget``) start in
+    ``decide``; callers load first, so a budget is spent on completions, never on a model load
+    that takes longer the busier the host is (the planner node's worker and the episode runner do).
+    """
+    prior = getattr(planner, "prior", None)
+    return priors.load_prior(prior) if isinstance(prior, priors.Prior) else 0.0

@@ -47,6 +47,11 @@ METHODS: Mapping[Method, MethodSpec] = {
     Method.PROPHEC_PLUS_DOMAIN: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.DOMAIN),
 }
 
+#: The method of a default request (the demo, the search client, the episode CLI): PROPHE-C on
+#: MiniLM, the genuine model that did best on the tuning split (docs/planner.md, Language priors).
+#: The planner node preloads its prior by default (``preload_priors``).
+DEFAULT_METHOD = Method.PROPHEC_MINILM
+
 
 def method_spec(method: Method | str) -> MethodSpec:
     """The planner family and prior of a method; a clear error for an unknown one."""

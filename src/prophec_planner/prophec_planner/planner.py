@@ -272,7 +272,7 @@ class ProphecPlanner:
             best = int(np.argmax(values))
             traces.append(CompletionTrace(view.belief, view.executable, trajectories, values, best))
             used.append(view)
-            if budget is not None and budget.spent(time.perf_counter() - started):
+            if budget is not None and budget.spent(time.perf_counter() - started, len(used)):
                 LOG.info("planning budget spent after %d of %d completions", len(used), config.hallucinations)
                 break
         inputs = DecisionInputs(candidates, sequence, tuple(used))

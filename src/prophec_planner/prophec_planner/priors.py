@@ -50,15 +50,17 @@ the belief the planners sample from is ``softmax_belief(logits, temperature)``. 
 
 - **Uniform** (``uniform``): all zeros (the random baseline).
 
-Nothing heavy happens at import time: a language model is imported, loaded and self-checked on the
-first call of a language prior, once per process; embeddings and cosines are cached per
-``(model, label)``. Which prior a search method uses is the table in ``prophec_planner.methods``.
+Nothing heavy happens at import time: a language model is imported, loaded and self-checked once
+per process, by ``load_language_model`` (the planner node calls it when it configures, the planners'
+callers through ``factory.load_planner_models`` before a decision's clock starts), else on the
+first call of a language prior; embeddings and cosines are cached per ``(model, label)``. Which prior a search method uses is the table in ``prophec_planner.methods``.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Sequence
 from enum import Enum
 from typing import Protocol, runtime_checkable
@@ -89,6 +91,8 @@ __all__ = [
     "PriorUnavailable",
     "UniformPrior",
     "domain_probabilities",
+    "load_language_model",
+    "load_prior",
     "geometric_mean_similarity",
     "make_prior",
     "phrase_similarities",
@@ -341,6 +345,11 @@ class LanguagePrior:
             f"context={self.context.value})"
         )
 
+    def load(self) -> None:
+        """Load and self-check the model now (``EmbeddingModel.ensure_checked``). Why: a planner that
+        loads before its decision clock starts spends its planning budget on planning, not loading."""
+        self.embeddings.ensure_checked()
+
     def logits(self, graph: SceneGraph, leaves: Sequence[str], target: str) -> np.ndarray:
         _check_call(graph, leaves, target, check_leaves=False)
         if not self.embeddings.has_vector(target):
@@ -418,6 +427,32 @@ class DomainPrior:
             return np.zeros(len(leaves))
         p = domain_probabilities(graph, leaves, target, self.link_model)
         return np.log(np.maximum(p, self.probability_floor))
+
+
+# -- loading ---------------------------------------------------------------------------------------
+
+
+def load_prior(prior: Prior) -> float:
+    """Load and self-check what ``prior`` needs (a language prior's model; nothing for the domain and
+    uniform priors) and return the seconds it took (about 0 once loaded). Raises what loading raises
+    (``PriorUnavailable``, ``ModelCheckFailed``)."""
+    started = time.perf_counter()
+    if isinstance(prior, LanguagePrior):
+        prior.load()
+    return time.perf_counter() - started
+
+
+def load_language_model(kind: PriorKind | str) -> float:
+    """Load and self-check the process-wide model of prior ``kind`` (nothing for the domain and uniform
+    priors); the seconds it took. Raises ``PriorInputError`` for an unknown kind and what loading raises."""
+    try:
+        kind = PriorKind(kind)
+    except ValueError:
+        raise PriorInputError(f"unknown prior kind {kind!r}; known: {[k.value for k in PriorKind]}") from None
+    started = time.perf_counter()
+    if kind not in (PriorKind.DOMAIN, PriorKind.UNIFORM):
+        embedding_model(kind.value).ensure_checked()
+    return time.perf_counter() - started
 
 
 # -- factories ------------------------------------------------------------------------------------

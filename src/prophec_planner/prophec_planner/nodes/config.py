@@ -13,6 +13,9 @@ from pathlib import Path
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.ros.adapter import NodeConfigError
 
+from prophec_planner.methods import DEFAULT_METHOD, prior_for_method
+from prophec_planner.priors import PriorKind
+
 #: Period of the planner's decision loop (s).
 TICK_PERIOD_S = 0.05
 #: Default seconds a goal may stay unanswered by an observation before it is re-sent.
@@ -32,6 +35,24 @@ WAITING_REPORT_S = 2.0
 #: the planner fails it as never requested: discovery of a just-started publisher takes 0.3-4 s on
 #: a loaded host, latched samples arrive in no particular order.
 DEFAULT_REQUEST_WAIT_S = 15.0
+#: Priors whose language model the planner loads and self-checks when it configures: the default
+#: request's (``methods.DEFAULT_METHOD``), so no decision of a default request waits for a load.
+DEFAULT_PRELOAD_PRIORS = prior_for_method(DEFAULT_METHOD).value
+#: A model load before a decision longer than this (s) is logged (a preloaded model loads in about 0).
+MODEL_LOAD_REPORT_S = 0.01
+#: Separator of the prior kinds in ``preload_priors``.
+PRELOAD_SEPARATOR = ","
+
+
+def preload_kinds(text: str) -> tuple[PriorKind, ...]:
+    """The prior kinds ``preload_priors`` names ('' = none), in order, without repeats; a ValueError
+    naming an unknown one."""
+    names = [part.strip() for part in text.split(PRELOAD_SEPARATOR) if part.strip()]
+    known = [k.value for k in PriorKind]
+    unknown = [name for name in names if name not in known]
+    if unknown:
+        raise ValueError(f"preload_priors: {unknown} not prior kinds (known: {', '.join(known)})")
+    return tuple(dict.fromkeys(PriorKind(name) for name in names))
 
 
 @dataclass(frozen=True)
@@ -48,6 +69,15 @@ class PlannerNodeConfig:
         default=False, metadata={"description": "with link_model_file '': search data-set houses with the "
                                                 "hand-written household tables instead of the model fitted on the "
                                                 "data set's tuning split"}
+    )
+    # Read-only: models load once, when the node configures.
+    preload_priors: str = field(
+        default=DEFAULT_PRELOAD_PRIORS,
+        metadata={"description": "comma-separated prior kinds (spacy_sm, glove, minilm; domain and uniform load "
+                                 "nothing) whose language model is loaded and self-checked when the node "
+                                 "configures (in its decision thread, ahead of every decision); '' = none. A "
+                                 "request of another prior loads it before its first decision's planning clock "
+                                 "starts: never inside max_planning_s"}
     )
     graph_wait_s: float = field(
         default=5.0,
@@ -97,6 +127,7 @@ class PlannerNodeConfig:
                 raise ValueError(f"{name}: {value} must be a finite number > 0")
         if self.link_model_file and not Path(self.link_model_file).is_file():
             raise ValueError(f"link_model_file: {self.link_model_file!r} is not a readable file")
+        preload_kinds(self.preload_priors)
         if self.link_model_file and self.household_tables:
             raise ValueError("link_model_file and household_tables are exclusive: set one")
         return self

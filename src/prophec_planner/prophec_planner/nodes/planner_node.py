@@ -32,6 +32,10 @@ did not within ``request_wait_s``).
 Budget: decisions run in a worker thread within ``max_planning_s`` (PROPHE-C samples completions
 anytime, ``prophec_planner.decision.PlanningBudget``), so requests, cancels and timeouts are served
 while one runs; a decision of a cancelled or preempted episode stops after its current completion.
+Language models never load inside the budget: the ``preload_priors`` ones (default: the default
+request's) when the node configures, any other before its first decision's planning clock starts.
+Each goal's ``first_actions`` hold one entry per completion used (``Decision.completions``), the count
+``prophec_bag verify`` replays a budget-cut decision with.
 
 Silence: a request is acknowledged at once (REQUESTED); after ``WAITING_REPORT_S`` without the first
 scene graph, or with a goal no executor node subscribes to, a status says what the planner waits for;
@@ -77,7 +81,14 @@ from prophec_planner.link_model_choice import choose_link_model
 from prophec_planner.nodes.markers import belief_markers, scene_graph_markers
 from prophec_planner.methods import PlannerFamily, method_spec
 from prophec_planner.nodes.admission import RequestAdmission
-from prophec_planner.nodes.config import TICK_PERIOD_S, WAITING_REPORT_S, PlannerNodeConfig, load_link_model
+from prophec_planner.nodes.config import (
+    MODEL_LOAD_REPORT_S,
+    TICK_PERIOD_S,
+    WAITING_REPORT_S,
+    PlannerNodeConfig,
+    load_link_model,
+    preload_kinds,
+)
 from prophec_planner.nodes.decision_worker import DecisionWorker, describe_exception
 from prophec_planner.nodes.reporting import EpisodeReporting
 
@@ -124,6 +135,9 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self._foreign_reported: set[str] = set()
         #: One worker thread decides; the executor thread keeps serving requests, cancels and timers.
         self.worker = DecisionWorker()
+        #: The ``preload_priors`` models load in the worker first (decisions queue behind them), so
+        #: the node is discoverable at once and no decision's planning clock runs during a load.
+        self.preloaded = self.worker.preload(preload_kinds(self.config.preload_priors), self.get_logger())
         self._closing = False
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
@@ -294,7 +308,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         if future is None:
             return  # deciding in the worker; requests, cancels and timeouts are handled meanwhile
         try:
-            decision = future.result()
+            decided = future.result()
+            decision = decided.decision
             position = graph.node(decision.leaf).stand_point
             goal = messages.LeafGoal.from_decision(
                 decision, episode_id=request.episode_id, decision_index=k, position=position
@@ -311,7 +326,10 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
             self.errors.report(topics.OBSERVATION.name, f"decision {k} impossible: {describe_exception(exc)}")
             self._status(EpisodeState.FAILED, f"decision {k}: {describe_exception(exc)}")
             return
-        used = len(decision.first_actions)
+        if decided.load_s >= MODEL_LOAD_REPORT_S:
+            self.get_logger().info(f"decision {k}: language model of {request.method.value} loaded and checked in "
+                                   f"{decided.load_s:.2f} s before its planning clock started")
+        used = decision.completions
         if self._hallucinates(request) and used < request.planner.hallucinations:
             self.get_logger().warning(
                 f"decision {k}: planning budget of {self.config.max_planning_s:g} s (max_planning_s) spent after "

@@ -2,11 +2,18 @@
 request with its seed and parameters, scene-graph updates, observations) exactly as the planner
 node does, and compares every decision with the recorded ``LeafGoal``: the regression test for
 planner changes.
+
+A PROPHE-C decision the node's planning budget (``max_planning_s``) cut short rests on the first k
+of its ``hallucinations`` completions, and its goal records them (one first action per completion,
+``Decision.completions``). The replay uses exactly that count (``PlanningBudget.max_completions``),
+so a budget-cut decision verifies on any host, however fast, instead of being compared with the
+full decision the node never made.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -19,6 +26,9 @@ from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig
 from prophec_msgs_py import messages, topics
 from prophec_sim.bags.episodes import EpisodeRecord, episodes_of
 from prophec_sim.bags.storage import BagContents, BagError, MissingTopics
+
+if typing.TYPE_CHECKING:
+    from prophec_planner.decision import PlanningBudget
 
 log = logging.getLogger(__name__)
 
@@ -180,6 +190,7 @@ def verify_episode(record: EpisodeRecord, link_model: LinkModel | None = None,
     )
     from prophec_planner.factory import make_planner
     from prophec_planner.link_model_choice import choose_link_model
+    from prophec_planner.planner import ProphecPlanner
 
     request = record.request
     try:
@@ -239,11 +250,15 @@ def verify_episode(record: EpisodeRecord, link_model: LinkModel | None = None,
         tried = frozenset(observations[i].node_reached for i in range(k))
         reached = [observations[i].node_reached for i in range(k) if observations[i].reached]
         robot_node = reached[-1] if reached else start_room_of(request, graph)
+        goal = goals.get(k)
+        state = SearchState(graph, robot_node, request.target, tried, k)
         try:
-            decision = planner.decide(SearchState(graph, robot_node, request.target, tried, k))
+            if isinstance(planner, ProphecPlanner):
+                decision = planner.decide(state, replay_budget(goal, config))
+            else:
+                decision = planner.decide(state)
         except NoCandidateLeaves:
             return ended(k, EpisodeState.EXHAUSTED, "no untried leaf remains")
-        goal = goals.get(k)
         if goal is None:
             if terminal is None:
                 return result("unfinished", note=f"the bag ends before goal {k}")
@@ -257,6 +272,20 @@ def verify_episode(record: EpisodeRecord, link_model: LinkModel | None = None,
             max_diff = max(max_diff, abs(goal.belief.get(key, 0.0) - float(decision.belief.get(key, 0.0))))
         matched += 1
         k += 1
+
+
+def replay_budget(goal: messages.LeafGoal | None, config: PlannerConfig) -> PlanningBudget | None:
+    """The budget a PROPHE-C decision is replayed with: the completion count its goal records when
+    that is fewer than ``config.hallucinations`` (the node's clock cut it), else none (the full
+    decision; a goal claiming more completions than the request allows then diverges, as it should)."""
+    from prophec_planner.decision import PlanningBudget
+
+    if goal is None:
+        return None
+    used = len(goal.first_actions)
+    if 0 < used < config.hallucinations:
+        return PlanningBudget(math.inf, max_completions=used)
+    return None
 
 
 def verify_bag(contents: BagContents, link_model: LinkModel | None = None, overrides: Mapping[str, Any] | None = None,

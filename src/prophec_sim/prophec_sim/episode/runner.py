@@ -25,7 +25,8 @@ from prophec_planner.decision import (
     SearchState,
     observed_target_container,
 )
-from prophec_planner.factory import make_planner
+from prophec_planner import methods
+from prophec_planner.factory import load_planner_models, make_planner
 
 from prophec_sim.episode.record import EpisodeResult, Problem, Step, StepCallback
 from prophec_sim.world.household import World
@@ -37,9 +38,9 @@ log = logging.getLogger(__name__)
 
 #: Default target word of the demo and CLI.
 DEFAULT_TARGET = "laptop"
-#: Default method of the demo and CLI: PROPHE-C on MiniLM, the genuine model that did best on the
-#: tuning split (docs/planner.md, Language priors).
-DEFAULT_METHOD = Method.PROPHEC_MINILM
+#: Default method of the demo and CLI (``prophec_planner.methods.DEFAULT_METHOD``, which the planner
+#: node preloads the prior of).
+DEFAULT_METHOD = methods.DEFAULT_METHOD
 
 
 def oracle_distances(
@@ -80,6 +81,10 @@ def run_episode(
     robot_node = problem.start_room
     outcome, reason = EpisodeState.FAILED, f"step limit of {config.max_decisions} decisions reached"
     visible_at = observed_target_container(world.observed, problem.target)
+    if not visible_at:
+        # The model loads before the first decision's clock starts, as in the planner node: every
+        # step's planning_time_s is planning, comparable with the node's.
+        load_planner_models(planner)
     for index in range(0 if visible_at else config.max_decisions):
         state = SearchState(world.observed, robot_node, problem.target, frozenset(tried), index)
         try:

@@ -39,6 +39,9 @@ log = logging.getLogger(__name__)
 HOUSE_SEED = 7
 #: Methods fast enough for long runs (no language model to load).
 FAST_METHODS = (Method.GREEDY_DOMAIN, Method.PROPHEC_DOMAIN, Method.RANDOM)
+#: The planner's ``preload_priors`` in hardening runs: the fast methods need no language model, so
+#: none is loaded (memory figures are those of the nodes these runs exercise).
+FAST_PRELOAD_PRIORS = ""
 #: Object types that do not occur in the generated houses: episodes that end EXHAUSTED.
 ABSENT_TARGETS = ("laptop", "toaster")
 #: Share of episodes that look for an absent target (they visit every leaf: the longest episodes).
@@ -194,7 +197,8 @@ class SuiteSession:
             params = {"speed_mps": 0.0, **self.executor_params}
             self.processes[topics.EXECUTOR_NODE] = self.group.start(EXECUTOR_MODULE, "executor", params=params)
         if "planner" in which:
-            self.processes[topics.PLANNER_NODE] = self.group.start(PLANNER_MODULE, "planner", params=dict(self.planner_params))
+            params = {"preload_priors": FAST_PRELOAD_PRIORS, **self.planner_params}
+            self.processes[topics.PLANNER_NODE] = self.group.start(PLANNER_MODULE, "planner", params=params)
 
     def wait_ready(self, subscribers: int = 3, timeout_s: float = STARTUP_TIMEOUT_S) -> bool:
         """True once ``subscribers`` nodes listen to the search request topic."""
