@@ -1,9 +1,12 @@
 """Memory: per-type payload limits that fit the largest real messages, reader depths that bound what a
-flood can pin, and a flood of the largest valid messages into live nodes.
+flood can make a node hold, and a flood of the largest valid messages into live nodes, after which
+every node is back under ``SETTLED_RSS_LIMIT_MIB``.
 
 Why: with one 8 MB limit for every type and deep readers, fifty valid 8 MB snapshots would pin
-about 400 MiB in each of the planner and the executor for good and delay the next episode by tens
-of seconds.
+about 400 MiB in each of the planner and the executor and delay the next episode by tens of
+seconds; with readers that keep every buffer they grew (the rmw's default memory policy) and
+glibc's dynamic mmap threshold, fifty 4 MiB snapshots leave the planner at about 235 MiB and the
+executor at about 210 MiB for good.
 """
 
 from __future__ import annotations
@@ -15,11 +18,14 @@ from prophec_msgs_py import messages, topics
 from prophec_msgs_py.messages import limits
 from prophec_msgs_py.search import EpisodeState, Method
 
-#: Resident memory a node may hold after the flood (MiB).
+#: Resident memory a node may reach while samples wait in its readers (MiB).
 RSS_LIMIT_MIB = 300.0
-#: Share of that limit the nodes' JSON readers may pin at their depth x payload limit (the rest: the
-#: process itself, about 80-105 MiB measured, and transient decoding).
+#: Share of that limit the nodes' JSON readers may hold at their depth x payload limit while samples
+#: wait (the rest: the process itself, about 80-105 MiB measured, and transient decoding).
 READER_SHARE = 0.5
+#: Resident memory every node is back under once it has digested the flood and run an episode (MiB):
+#: readers free a taken sample's buffer (``prophec_msgs_py.ros.process_memory``).
+SETTLED_RSS_LIMIT_MIB = 150.0
 #: What each node subscribes to (the node docs in docs/nodes.md).
 SUBSCRIBED = {
     topics.PLANNER_NODE: (topics.SEARCH_REQUEST, topics.SCENE_GRAPH, topics.OBSERVATION),
@@ -113,17 +119,21 @@ SESSION_MONITOR = "prophec_flood_test"
 
 @pytest.mark.ros
 def test_a_flood_of_the_largest_valid_messages_leaves_every_node_small_and_correct(session) -> None:
-    from prophec_sim.hardening.flood import flood
+    from prophec_sim.hardening.flood import SUBSCRIBERS, flood
     from prophec_sim.hardening.long_run import EPISODE_TIMEOUT_S, mib
 
-    # The episode after the flood gets the suite's hang guard only: its speed is a figure the flood
-    # script prints (0.7-3 s here; longer while the nodes still decode a queued flood), not a timed
-    # assertion. What keeps it quick is asserted structurally above: what a
-    # node's readers can pin (depth x payload limit) is bounded.
+    # The episode after the flood starts once every node reported the sentinel sent after the flood
+    # on each topic it subscribes to (an event: the node took every sample queued before it), so a
+    # busy machine makes the digest slower, never the episode fail. Its speed (first goal 0.1-2 s
+    # here) is a figure the flood script prints, not a timed assertion.
     report = flood(session, FLOOD_COUNT, episode_timeout_s=EPISODE_TIMEOUT_S)
     print("\n" + "\n".join(report.lines()))
     assert set(report.after) == set(SUBSCRIBED), session.logs()  # every node still runs
+    assert report.digested, (report.lines(), session.logs()[-3000:])
+    assert {(n, t) for t, nodes in SUBSCRIBERS.items() for n in nodes} == {
+        (node, topic.name) for node, subscribed in SUBSCRIBED.items() for topic in subscribed
+        if topic.name in SUBSCRIBERS}  # the sentinels reach every subscriber of a flooded topic
     for name, sample in report.after.items():
-        assert mib(sample.rss_bytes) < RSS_LIMIT_MIB, (name, report.lines())
+        assert mib(sample.rss_bytes) < SETTLED_RSS_LIMIT_MIB, (name, report.lines())
     assert report.episode_before.correct, report.lines()
     assert report.episode_after.correct, (report.lines(), session.logs()[-3000:])  # same decisions as the runner

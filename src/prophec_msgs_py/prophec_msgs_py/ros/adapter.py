@@ -40,6 +40,7 @@ from visualization_msgs.msg import MarkerArray
 from prophec_msgs_py import messages
 from prophec_msgs_py.episode_ids import RequestLedger, RequestOrder, Verdict
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.ros import process_memory
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.sim_identity import grid_digest
 from prophec_msgs_py.topics import (
@@ -490,7 +491,9 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
     A ``NodeConfigError`` raised while the node is built (bad parameters) is logged and gives
     ``EXIT_BAD_CONFIG``; a normal stop (Ctrl-C, SIGTERM -> ``ExternalShutdownException``) gives 0.
     """
+    memory = process_memory.configure_process()  # before rclpy starts: the rmw reads it at init
     rclpy.init(args=list(args) if args is not None else None)
+    rclpy.logging.get_logger("prophec").debug("process memory: " + "; ".join(memory))
     node: Node | None = None
     code = 0
     try:

@@ -39,7 +39,11 @@ Each goal's ``first_actions`` hold one entry per completion used (``Decision.com
 
 Silence: a request is acknowledged at once (REQUESTED); after ``WAITING_REPORT_S`` without the first
 scene graph, or with a goal no executor node subscribes to, a status says what the planner waits for;
-without a first graph for ``first_graph_timeout_s`` the episode is FAILED (is a sim running?).
+after ``first_graph_timeout_s`` of silence on the scene-graph topic without the episode's first graph
+the episode is FAILED (is a sim running?). Silence counts from the request or from the last scene-graph
+message the node took, whichever is later: a planner still digesting a backlog of other episodes'
+snapshots (its episode's graph queued behind them) is not waiting for a sim (``decision_timeout_s``
+still bounds the wait).
 
 Lossy links: the current goal is re-sent on evidence of loss: no executor acknowledgement within
 ``goal_resend_s``, or no observation within the acknowledged drive time plus ``goal_resend_s`` (the
@@ -131,6 +135,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.progress_s: float = clock_s(self)  # when the episode last moved on (node clock s)
         self.resent = 0
         self.requested_s: float = clock_s(self)  # when the current request arrived (node clock s)
+        #: When the node last took a scene-graph message of any episode (node clock s; 0 = never).
+        self.graph_traffic_s: float = 0.0
         self.waiting_said: set[str] = set()  # what this episode's statuses already said it waits for
         self._foreign_reported: set[str] = set()
         #: One worker thread decides; the executor thread keeps serving requests, cancels and timers.
@@ -186,6 +192,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
 
     def _on_graph(self, msg: String) -> None:
         changed = self.tracker.on_message(msg)
+        self.graph_traffic_s = clock_s(self)  # after the decode: time spent digesting is no silence
         self._note_traffic(topics.SCENE_GRAPH.name, self.tracker.last_update_episode)
         if changed and self.tracker.graph is not None:
             self.graph_markers_pub.publish(scene_graph_markers(self.tracker.graph, self.get_clock().now().to_msg()))

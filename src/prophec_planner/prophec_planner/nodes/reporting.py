@@ -88,14 +88,15 @@ class EpisodeReporting:
 
     def _first_graph_overdue(self) -> bool:
         """Before the first graph: say what is missing after ``WAITING_REPORT_S``, fail the episode after
-        ``first_graph_timeout_s``. True when the episode failed."""
+        ``first_graph_timeout_s`` of silence on the scene-graph topic (counted from the request or the
+        last scene-graph message taken, whichever is later). True when the episode failed."""
         assert self.request is not None
-        waited = clock_s(self) - self.requested_s  # type: ignore[arg-type]
+        waited = clock_s(self) - max(self.requested_s, self.graph_traffic_s)  # type: ignore[arg-type]
         timeout = self.config.first_graph_timeout_s
         if waited > timeout:
             self._status(EpisodeState.FAILED, f"no scene graph of episode {self.request.episode_id} within "
-                                              f"{timeout:g} s (first_graph_timeout_s): is a household_sim running on "
-                                              "this ROS domain?")
+                                              f"{timeout:g} s (first_graph_timeout_s) of silence on the scene-graph "
+                                              "topic: is a household_sim running on this ROS domain?")
             return True
         if waited > WAITING_REPORT_S:
             self._say_waiting("graph", EpisodeState.REQUESTED,

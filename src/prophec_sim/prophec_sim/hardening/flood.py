@@ -13,7 +13,13 @@ acted on): scene-graph snapshots, observations, leaf goals, arrivals, snapshot r
 flooded: search requests (each one starts an episode: a request flood is a request flood, not a
 memory test; depth 1) and the map (a valid map replaces the executor's floor plan).
 
-Run: ``python -m prophec_sim.hardening.flood --count 50`` (prints RSS per node before and after).
+Digested: after the flood one malformed *sentinel* goes out on every flooded topic; each node that
+subscribes to the topic reports it on /prophec/errors once it has taken every sample queued before it
+(a reader delivers in order). All sentinel reports in = the nodes finished digesting the flood: the
+episode after starts then, and its first-goal latency is the node's usual speed, not its backlog.
+
+Run: ``python -m prophec_sim.hardening.flood --count 50`` (prints RSS per node before and after, the
+time the nodes took to digest the flood and the next episode's first-goal latency).
 """
 
 from __future__ import annotations
@@ -37,16 +43,19 @@ from prophec_sim.hardening.long_run import EPISODE_TIMEOUT_S, EpisodeOutcome, Pr
 
 #: Messages per flooded topic (more than the 16 samples a node's scene-graph reader keeps).
 DEFAULT_COUNT = 50
-#: Resident memory a node may hold after the flood (MiB).
-RSS_LIMIT_MIB = 300.0
+#: Resident memory a node may hold after the flood and the episode after it (MiB): about 85-110 MiB
+#: before the flood, plus what a flood may leave (``prophec_msgs_py.ros.process_memory``).
+RSS_LIMIT_MIB = 150.0
 #: Episode id of every flooded message: not the running episode, so nothing acts on it.
 FLOOD_EPISODE = "flood-not-running"
 #: Bytes a filled message stays under its limit (JSON framing varies by a few bytes per field).
 FILL_MARGIN_BYTES = 64
 #: Characters of the long ids and labels the flood messages are built from (the contract's maximum).
 LONG_TEXT = "x" * limits.MAX_ID_LENGTH
-#: Seconds the nodes get to drain the flood before memory is sampled (spinning the monitor).
-DRAIN_S = 3.0
+#: Hang guard of the wait for every sentinel report (s): digesting takes 5-40 s here, by load.
+DIGEST_TIMEOUT_S = 600.0
+#: Text of the malformed sentinel sent on each flooded topic after the flood (not JSON).
+SENTINEL_PREFIX = "flood sentinel (not a JSON payload) on "
 #: The episode run before and after the flood (a found target on the hardening house).
 EPISODE_TARGET = "book"
 
@@ -93,6 +102,16 @@ BUILDERS: dict[str, Callable[[int], messages.Message]] = {
     topics.ARRIVAL.name: _arrival,
     topics.SNAPSHOT_REQUEST.name: _snapshot_request,
 }
+#: How ``wait_digested`` names the monitor itself among the nodes.
+MONITOR = "monitor"
+#: The nodes subscribing to each flooded topic: who reports its sentinel (docs/nodes.md).
+SUBSCRIBERS: dict[str, tuple[str, ...]] = {
+    topics.SCENE_GRAPH.name: (topics.PLANNER_NODE, topics.EXECUTOR_NODE),
+    topics.OBSERVATION.name: (topics.PLANNER_NODE, topics.EXECUTOR_NODE),
+    topics.LEAF_GOAL.name: (topics.EXECUTOR_NODE,),
+    topics.ARRIVAL.name: (topics.SIM_NODE,),
+    topics.SNAPSHOT_REQUEST.name: (topics.SIM_NODE,),
+}
 #: Largest size knob tried (beyond it the count limits, not the byte limit, bind).
 MAX_KNOB = limits.MAX_ITEMS
 
@@ -133,11 +152,23 @@ class FloodReport:
     after: Mapping[str, ProcessSample]
     episode_before: EpisodeOutcome
     episode_after: EpisodeOutcome
+    #: Seconds from the end of the flood until every sentinel was reported (None: not within the guard).
+    digest_s: float | None = None
+    #: (node, topic) pairs whose sentinel report never came.
+    undigested: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def digested(self) -> bool:
+        return self.digest_s is not None
 
     def lines(self) -> list[str]:
         out = [f"flooded {self.count} x each of: "
                + ", ".join(f"{name} {size / 1024:.1f} KiB" for name, size in self.sizes.items())
                + f" in {self.flood_s:.1f} s"]
+        out.append(f"nodes digested the flood {self.digest_s:.1f} s after it (every sentinel reported)"
+                   if self.digest_s is not None else
+                   f"nodes did NOT digest the flood within {DIGEST_TIMEOUT_S:g} s: no sentinel report from "
+                   + ", ".join(f"{node} on {topic}" for node, topic in self.undigested))
         for name in self.after:
             before, after = self.before.get(name), self.after[name]
             flag = "OK" if mib(after.rss_bytes) < RSS_LIMIT_MIB else "OVER LIMIT"
@@ -145,8 +176,9 @@ class FloodReport:
                        f"{mib(after.rss_bytes):.1f} MiB after the flood (limit {RSS_LIMIT_MIB:.0f} MiB: {flag}), "
                        f"peak {mib(after.hwm_bytes):.1f} MiB")
         for when, outcome in (("before", self.episode_before), ("after", self.episode_after)):
+            first = f"{outcome.first_goal_s:.2f} s" if outcome.first_goal_s is not None else "none"
             out.append(f"episode {when} the flood: {outcome.state.value if outcome.state else 'TIMEOUT'}, "
-                       f"{outcome.decisions} decisions, {outcome.elapsed_s:.2f} s, "
+                       f"{outcome.decisions} decisions, first goal after {first}, {outcome.elapsed_s:.2f} s, "
                        f"{'identical to the runner' if outcome.correct else 'MISMATCH ' + '; '.join(outcome.mismatches)}")
         return out
 
@@ -171,13 +203,42 @@ def flood(session: SuiteSession, count: int = DEFAULT_COUNT, flooded: Sequence[s
         for topic, text in payloads.items():
             session.monitor.publish_text(specs[topic], text)
     flood_s = time.monotonic() - started
-    session.monitor.spin_for(DRAIN_S)
+    digest_s, undigested = wait_digested(session, specs)
     session.forget()
     episode_after = session.run_episode(_request("flood-after"), episode_timeout_s)
     after = session.samples()
     session.forget()
     return FloodReport({t: len(p.encode()) for t, p in payloads.items()}, count, flood_s, before, after,
-                       episode_before, episode_after)
+                       episode_before, episode_after, digest_s, undigested)
+
+
+def sentinel(topic: str) -> str:
+    """The malformed payload sent on ``topic`` after the flood (its report names the topic)."""
+    return SENTINEL_PREFIX + topic
+
+
+def wait_digested(session: SuiteSession, specs: Mapping[str, topics.TopicSpec],
+                  timeout_s: float = DIGEST_TIMEOUT_S) -> tuple[float | None, tuple[tuple[str, str], ...]]:
+    """Send a sentinel on every flooded topic and wait until each subscribing node reported it:
+    (seconds it took, or None; the (node, topic) pairs still missing)."""
+    monitor = session.monitor
+    started = time.monotonic()
+    for topic, spec in specs.items():
+        monitor.publish_text(spec, sentinel(topic))
+    expected = {(node, topic) for topic in specs for node in SUBSCRIBERS.get(topic, ())}
+    expected |= {(MONITOR, topic) for topic in specs if topic in monitor.received}
+
+    def missing() -> set[tuple[str, str]]:
+        seen = {(r.node, r.topic) for r in monitor.of(topics.ERRORS, messages.ErrorReport)
+                if r.excerpt.startswith(SENTINEL_PREFIX)}
+        # The monitor hears its own flood too: digested once its own sentinel came back (the only
+        # malformed sample it collected since the flood began).
+        seen |= {(MONITOR, topic) for topic in specs
+                 if any(isinstance(item, messages.MessageError) for item in monitor.received.get(topic, ()))}
+        return expected - seen
+
+    done = monitor.spin_until(lambda: not missing(), timeout_s)
+    return (time.monotonic() - started if done else None), tuple(sorted(missing()))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -201,7 +262,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = flood(session, args.count)
         for line in report.lines():
             print(line)
-        ok = all(mib(s.rss_bytes) < RSS_LIMIT_MIB for s in report.after.values()) and report.episode_after.correct
+        ok = (all(mib(s.rss_bytes) < RSS_LIMIT_MIB for s in report.after.values()) and report.episode_after.correct
+              and report.digested)
         return 0 if ok else 1
     finally:
         session.close()

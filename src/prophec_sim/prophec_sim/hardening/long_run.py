@@ -117,6 +117,8 @@ class EpisodeOutcome:
     decisions: int
     elapsed_s: float
     mismatches: tuple[str, ...]
+    #: Seconds from the request to the planner's status on its first goal (None: no goal came).
+    first_goal_s: float | None = None
 
     @property
     def correct(self) -> bool:
@@ -229,8 +231,18 @@ class SuiteSession:
         monitor = self.monitor
         episode = request.episode_id
         started = time.monotonic()
+        first_goal: list[float] = []
+
+        def ended() -> Any:
+            # The planner's status after goal 0 (SEARCHING, one decision) marks the first goal: statuses
+            # are served before goals by this monitor, so the goal itself may still be queued here.
+            if not first_goal and any(s.decisions >= 1 or s.state is EpisodeState.SEARCHING
+                                      for s in monitor.of(topics.EPISODE_STATUS, messages.EpisodeStatus, episode)):
+                first_goal.append(time.monotonic() - started)
+            return monitor.terminal_status(episode)
+
         monitor.publish(topics.SEARCH_REQUEST, request)
-        status = monitor.spin_until(lambda: monitor.terminal_status(episode), timeout_s)
+        status = monitor.spin_until(ended, timeout_s)
         elapsed = time.monotonic() - started
 
         def observations() -> dict[int, messages.Observation]:
@@ -241,7 +253,8 @@ class SuiteSession:
         goals = distinct_by_index(monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode))
         mismatches = compare_with_runner(runner_result(self.house, request), status, goals, observations())
         return EpisodeOutcome(episode, request, status.state if status else None,
-                              status.decisions if status else -1, elapsed, tuple(mismatches))
+                              status.decisions if status else -1, elapsed, tuple(mismatches),
+                              first_goal[0] if first_goal else None)
 
     def forget(self) -> None:
         """Drop what the monitor collected (a long run would otherwise keep every message)."""
