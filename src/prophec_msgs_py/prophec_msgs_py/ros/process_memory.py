@@ -18,9 +18,9 @@ about 100 MiB. Three holders, measured with ``/proc/<pid>/smaps`` after the floo
 3. **Per-thread malloc arenas** (the executor thread, the decision worker, Fast DDS's receive
    threads), each keeping its own free memory: capped at ``MALLOC_ARENAS``.
 
-``release_free_memory`` (``malloc_trim``) hands the free pages of every arena back; the graph tracker
-calls it after a burst of large messages. Without glibc (another C library) the allocator settings
-are skipped and said so; the DDS profile applies everywhere.
+Measured after the flood with both (``python -m prophec_sim.hardening.flood``): planner about
+137 MiB, executor about 119 MiB. Without glibc (another C library) the allocator settings are skipped
+and said so; the DDS profile applies everywhere.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ M_ARENA_MAX = -8
 
 @functools.cache
 def _glibc() -> ctypes.CDLL | None:
-    """The C library when it is glibc (it has ``mallopt`` and ``malloc_trim``), else None."""
+    """The C library when it is glibc (it has ``mallopt``), else None."""
     name = ctypes.util.find_library("c")
     if name is None:
         return None
@@ -57,7 +57,7 @@ def _glibc() -> ctypes.CDLL | None:
         libc = ctypes.CDLL(name)
     except OSError:
         return None
-    if not all(hasattr(libc, symbol) for symbol in ("gnu_get_libc_version", "mallopt", "malloc_trim")):
+    if not all(hasattr(libc, symbol) for symbol in ("gnu_get_libc_version", "mallopt")):
         return None
     return libc
 
@@ -78,13 +78,6 @@ def tune_allocator() -> bool:
     if libc is None:
         return False
     return bool(libc.mallopt(M_MMAP_THRESHOLD, LARGE_BLOCK_BYTES)) and bool(libc.mallopt(M_ARENA_MAX, MALLOC_ARENAS))
-
-
-def release_free_memory() -> bool:
-    """Return the free pages of every malloc arena to the system (glibc ``malloc_trim(0)``); True
-    when memory was released, False when there was none or the C library is not glibc."""
-    libc = _glibc()
-    return bool(libc.malloc_trim(0)) if libc is not None else False
 
 
 def configure_process(environ: MutableMapping[str, str] = os.environ) -> list[str]:

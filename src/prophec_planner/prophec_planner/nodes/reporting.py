@@ -31,6 +31,7 @@ class EpisodeReporting:
     errors: Any
     config: Any
     requested_s: float
+    graph_traffic_s: float
 
     def goals_made(self) -> list[int]:
         raise NotImplementedError
