@@ -43,7 +43,8 @@ class SearchState:
 @dataclass(frozen=True)
 class PlanningBudget:
     """Anytime limits of one decision (POUCT-style budgets in, statistics out): stop sampling
-    completions after ``max_s`` seconds of planning, after ``max_completions`` completions (None: no
+    completions after ``max_s`` seconds of sampling them (``ProphecPlanner.plan`` starts this clock
+    after the decision's setup, which every decision does in full), after ``max_completions`` completions (None: no
     count limit), or as soon as ``should_stop()`` says the decision is no longer wanted (its episode
     was cancelled or preempted). At least one completion is used.
 

@@ -257,13 +257,19 @@ class ProphecPlanner:
         """The decision with what it was computed from, per completion (see ``CompletionTrace``).
 
         ``budget`` (anytime): completions are processed one at a time and the loop stops once the
-        budget is spent (at least one is used); the decision then rests on the first k of g
-        completions, exactly what ``hallucinations = k`` would give. Without a budget, or when it is
+        budget is spent (at least one is used; its clock starts after the decision's setup, which
+        every decision does in full); the decision then rests on the first k of g completions,
+        exactly what ``hallucinations = k`` would give. Without a budget, or when it is
         not hit, the decision is the plain one. Used: ``len(decision.first_actions)``.
         """
         started = time.perf_counter()
         config = self.config
         candidates, sequence, views = self.completions.build_lazily(state, config)
+        # The budget cuts the sampling of completions, so it counts from here: the setup above (the
+        # candidates' and the hallucination vocabulary's logits, whose phrase embeddings a language
+        # model computes on first use) is done in full by every decision and must not decide, by
+        # how long it took on a busy host, how many completions are left.
+        sampling = time.perf_counter()
         used: list[CompletionView] = []
         traces: list[CompletionTrace] = []
         for view in views:
@@ -272,7 +278,7 @@ class ProphecPlanner:
             best = int(np.argmax(values))
             traces.append(CompletionTrace(view.belief, view.executable, trajectories, values, best))
             used.append(view)
-            if budget is not None and budget.spent(time.perf_counter() - started, len(used)):
+            if budget is not None and budget.spent(time.perf_counter() - sampling, len(used)):
                 LOG.info("planning budget spent after %d of %d completions", len(used), config.hallucinations)
                 break
         inputs = DecisionInputs(candidates, sequence, tuple(used))

@@ -3,8 +3,9 @@
 decision under ``max_planning_s`` spends its budget on completions however slow the load is.
 
 The load is made slow with a fake clock, not with waiting: the fake model's first embedding moves
-the planner's clock ``SLOW_LOAD_S`` forward, more than the budget. Loaded inside the budget, the
-decision would stop after one completion; loaded before, it uses all of them.
+the planner's clock ``SLOW_LOAD_S`` forward, more than the budget. Loaded before the decision, the
+load is measured apart (``Decided.load_s``) and the decision's planning time excludes it; loaded
+inside, it falls in the decision's setup, before the budget's clock starts.
 """
 
 from __future__ import annotations
@@ -95,12 +96,30 @@ def _slow_planner(clock: FakeClock) -> tuple[object, SlowModel]:
     return make_planner(Method.PROPHEC_GLOVE, config, link_model(), prior=prior), model
 
 
-def test_a_model_loaded_inside_the_budget_would_spend_it(clock: FakeClock) -> None:
-    """What the worker prevents: without loading first, the load eats the budget (1 completion)."""
+def test_a_model_loaded_inside_decide_shows_in_its_planning_time_but_spends_no_budget(clock: FakeClock) -> None:
+    """Without loading first, the load falls in the decision's setup: its planning time says so, and
+    the budget, whose clock starts after the setup, still goes to completions."""
     planner, model = _slow_planner(clock)
     decision = planner.decide(state(partially_observed(), robot="k"), PlanningBudget(BUDGET_S))
     assert model.loads == 1
-    assert decision.completions == 1 and decision.planning_time_s >= SLOW_LOAD_S
+    assert decision.planning_time_s >= SLOW_LOAD_S
+    assert decision.completions == HALLUCINATIONS
+
+
+def test_the_budget_still_cuts_slow_sampling(clock: FakeClock, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The budget's clock runs while completions are sampled: a completion that takes longer than the
+    budget ends the decision after it (what the check above could otherwise hide)."""
+    planner, _ = _slow_planner(clock)
+    load_planner_models(planner)
+    rollout_values = planner_module.rollout_values
+
+    def slow_rollouts(*args, **kwargs):  # type: ignore[no-untyped-def]
+        clock.offset_s += 2 * BUDGET_S
+        return rollout_values(*args, **kwargs)
+
+    monkeypatch.setattr(planner_module, "rollout_values", slow_rollouts)
+    decision = planner.decide(state(partially_observed(), robot="k"), PlanningBudget(BUDGET_S))
+    assert decision.completions == 1
 
 
 def test_the_worker_loads_before_the_decision_clock_starts(clock: FakeClock) -> None:
