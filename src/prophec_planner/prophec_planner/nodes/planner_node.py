@@ -32,10 +32,18 @@ did not within ``request_wait_s``).
 Budget: decisions run in a worker thread within ``max_planning_s`` (PROPHE-C samples completions
 anytime, ``prophec_planner.decision.PlanningBudget``), so requests, cancels and timeouts are served
 while one runs; a decision of a cancelled or preempted episode stops after its current completion.
+Language models never load inside the budget: the ``preload_priors`` ones (default: the default
+request's) when the node configures, any other before its first decision's planning clock starts.
+Each goal's ``first_actions`` hold one entry per completion used (``Decision.completions``), the count
+``prophec_bag verify`` replays a budget-cut decision with.
 
 Silence: a request is acknowledged at once (REQUESTED); after ``WAITING_REPORT_S`` without the first
 scene graph, or with a goal no executor node subscribes to, a status says what the planner waits for;
-without a first graph for ``first_graph_timeout_s`` the episode is FAILED (is a sim running?).
+after ``first_graph_timeout_s`` of silence on the scene-graph topic without the episode's first graph
+the episode is FAILED (is a sim running?). Silence counts from the request or from the last scene-graph
+message the node took, whichever is later: a planner still digesting a backlog of other episodes'
+snapshots (its episode's graph queued behind them) is not waiting for a sim (``decision_timeout_s``
+still bounds the wait).
 
 Lossy links: the current goal is re-sent on evidence of loss: no executor acknowledgement within
 ``goal_resend_s``, or no observation within the acknowledged drive time plus ``goal_resend_s`` (the
@@ -77,7 +85,14 @@ from prophec_planner.link_model_choice import choose_link_model
 from prophec_planner.nodes.markers import belief_markers, scene_graph_markers
 from prophec_planner.methods import PlannerFamily, method_spec
 from prophec_planner.nodes.admission import RequestAdmission
-from prophec_planner.nodes.config import TICK_PERIOD_S, WAITING_REPORT_S, PlannerNodeConfig, load_link_model
+from prophec_planner.nodes.config import (
+    MODEL_LOAD_REPORT_S,
+    TICK_PERIOD_S,
+    WAITING_REPORT_S,
+    PlannerNodeConfig,
+    load_link_model,
+    preload_kinds,
+)
 from prophec_planner.nodes.decision_worker import DecisionWorker, describe_exception
 from prophec_planner.nodes.reporting import EpisodeReporting
 
@@ -120,10 +135,15 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.progress_s: float = clock_s(self)  # when the episode last moved on (node clock s)
         self.resent = 0
         self.requested_s: float = clock_s(self)  # when the current request arrived (node clock s)
+        #: When the node last took a scene-graph message of any episode (node clock s; 0 = never).
+        self.graph_traffic_s: float = 0.0
         self.waiting_said: set[str] = set()  # what this episode's statuses already said it waits for
         self._foreign_reported: set[str] = set()
         #: One worker thread decides; the executor thread keeps serving requests, cancels and timers.
         self.worker = DecisionWorker()
+        #: The ``preload_priors`` models load in the worker first (decisions queue behind them), so
+        #: the node is discoverable at once and no decision's planning clock runs during a load.
+        self.preloaded = self.worker.preload(preload_kinds(self.config.preload_priors), self.get_logger())
         self._closing = False
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
@@ -172,6 +192,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
 
     def _on_graph(self, msg: String) -> None:
         changed = self.tracker.on_message(msg)
+        self.graph_traffic_s = clock_s(self)  # after the decode: time spent digesting is no silence
         self._note_traffic(topics.SCENE_GRAPH.name, self.tracker.last_update_episode)
         if changed and self.tracker.graph is not None:
             self.graph_markers_pub.publish(scene_graph_markers(self.tracker.graph, self.get_clock().now().to_msg()))
@@ -294,7 +315,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         if future is None:
             return  # deciding in the worker; requests, cancels and timeouts are handled meanwhile
         try:
-            decision = future.result()
+            decided = future.result()
+            decision = decided.decision
             position = graph.node(decision.leaf).stand_point
             goal = messages.LeafGoal.from_decision(
                 decision, episode_id=request.episode_id, decision_index=k, position=position
@@ -311,7 +333,10 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
             self.errors.report(topics.OBSERVATION.name, f"decision {k} impossible: {describe_exception(exc)}")
             self._status(EpisodeState.FAILED, f"decision {k}: {describe_exception(exc)}")
             return
-        used = len(decision.first_actions)
+        if decided.load_s >= MODEL_LOAD_REPORT_S:
+            self.get_logger().info(f"decision {k}: language model of {request.method.value} loaded and checked in "
+                                   f"{decided.load_s:.2f} s before its planning clock started")
+        used = decision.completions
         if self._hallucinates(request) and used < request.planner.hallucinations:
             self.get_logger().warning(
                 f"decision {k}: planning budget of {self.config.max_planning_s:g} s (max_planning_s) spent after "

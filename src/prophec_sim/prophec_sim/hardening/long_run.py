@@ -39,6 +39,9 @@ log = logging.getLogger(__name__)
 HOUSE_SEED = 7
 #: Methods fast enough for long runs (no language model to load).
 FAST_METHODS = (Method.GREEDY_DOMAIN, Method.PROPHEC_DOMAIN, Method.RANDOM)
+#: The planner's ``preload_priors`` in hardening runs: the fast methods need no language model, so
+#: none is loaded (memory figures are those of the nodes these runs exercise).
+FAST_PRELOAD_PRIORS = ""
 #: Object types that do not occur in the generated houses: episodes that end EXHAUSTED.
 ABSENT_TARGETS = ("laptop", "toaster")
 #: Share of episodes that look for an absent target (they visit every leaf: the longest episodes).
@@ -114,6 +117,8 @@ class EpisodeOutcome:
     decisions: int
     elapsed_s: float
     mismatches: tuple[str, ...]
+    #: Seconds from the request to the planner's status on its first goal (None: no goal came).
+    first_goal_s: float | None = None
 
     @property
     def correct(self) -> bool:
@@ -194,7 +199,8 @@ class SuiteSession:
             params = {"speed_mps": 0.0, **self.executor_params}
             self.processes[topics.EXECUTOR_NODE] = self.group.start(EXECUTOR_MODULE, "executor", params=params)
         if "planner" in which:
-            self.processes[topics.PLANNER_NODE] = self.group.start(PLANNER_MODULE, "planner", params=dict(self.planner_params))
+            params = {"preload_priors": FAST_PRELOAD_PRIORS, **self.planner_params}
+            self.processes[topics.PLANNER_NODE] = self.group.start(PLANNER_MODULE, "planner", params=params)
 
     def wait_ready(self, subscribers: int = 3, timeout_s: float = STARTUP_TIMEOUT_S) -> bool:
         """True once ``subscribers`` nodes listen to the search request topic."""
@@ -225,8 +231,18 @@ class SuiteSession:
         monitor = self.monitor
         episode = request.episode_id
         started = time.monotonic()
+        first_goal: list[float] = []
+
+        def ended() -> Any:
+            # The planner's status after goal 0 (SEARCHING, one decision) marks the first goal: statuses
+            # are served before goals by this monitor, so the goal itself may still be queued here.
+            if not first_goal and any(s.decisions >= 1 or s.state is EpisodeState.SEARCHING
+                                      for s in monitor.of(topics.EPISODE_STATUS, messages.EpisodeStatus, episode)):
+                first_goal.append(time.monotonic() - started)
+            return monitor.terminal_status(episode)
+
         monitor.publish(topics.SEARCH_REQUEST, request)
-        status = monitor.spin_until(lambda: monitor.terminal_status(episode), timeout_s)
+        status = monitor.spin_until(ended, timeout_s)
         elapsed = time.monotonic() - started
 
         def observations() -> dict[int, messages.Observation]:
@@ -237,7 +253,8 @@ class SuiteSession:
         goals = distinct_by_index(monitor.of(topics.LEAF_GOAL, messages.LeafGoal, episode))
         mismatches = compare_with_runner(runner_result(self.house, request), status, goals, observations())
         return EpisodeOutcome(episode, request, status.state if status else None,
-                              status.decisions if status else -1, elapsed, tuple(mismatches))
+                              status.decisions if status else -1, elapsed, tuple(mismatches),
+                              first_goal[0] if first_goal else None)
 
     def forget(self) -> None:
         """Drop what the monitor collected (a long run would otherwise keep every message)."""
