@@ -10,12 +10,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from prophec_msgs_py.scene_graph import Point
 
 Cell = tuple[int, int]  # (row, col)
+
+#: Cells at or above this occupancy (or unknown, -1) are obstacles when a map message is read.
+GRID_OCCUPIED_THRESHOLD = 50
+#: Significant digits kept when reading nav_msgs' float32 resolution back: float32 holds ~7.2 decimal
+#: digits, so a resolution written as a short decimal (0.05, 0.02) is recovered exactly and A* on the
+#: received map matches A* on the original grid cell for cell.
+FLOAT32_DIGITS = 7
 
 
 class GridError(ValueError):
@@ -74,3 +82,22 @@ class OccupancyGrid:
     def is_free(self, cell: Cell) -> bool:
         row, col = cell
         return 0 <= row < self.height and 0 <= col < self.width and not bool(self.occupied[row, col])
+
+
+def grid_of_map_message(msg: Any) -> OccupancyGrid:
+    """A ``nav_msgs/OccupancyGrid`` (rclpy's, or a bag reader's decoded message: the same fields) ->
+    our grid; unknown (-1) and >= ``GRID_OCCUPIED_THRESHOLD`` are obstacles.
+
+    Why here and not in the ROS layer: bag verification rebuilds the planner's maps from recorded
+    map messages without rclpy, and must read them exactly as the nodes do. Raises ``ValueError``
+    when the data length does not match width x height.
+    """
+    width, height = int(msg.info.width), int(msg.info.height)
+    data = np.frombuffer(bytes(np.asarray(msg.data, dtype=np.int8).tobytes()), dtype=np.int8)
+    if data.size != width * height or width == 0 or height == 0:
+        raise ValueError(f"map data has {data.size} cells, expected {width} x {height}")
+    cells = data.reshape(height, width)
+    occupied = (cells < 0) | (cells >= GRID_OCCUPIED_THRESHOLD)
+    origin = (float(msg.info.origin.position.x), float(msg.info.origin.position.y))
+    resolution_m = float(f"{float(msg.info.resolution):.{FLOAT32_DIGITS}g}")
+    return OccupancyGrid(np.ascontiguousarray(occupied), resolution_m, origin)

@@ -127,7 +127,7 @@ GOLDEN: dict[str, Message] = {
         episode_id="ep-0007-laptop", decision_index=1, node_id="bedroom0", position=(9.0, 4.0),
         method=Method.PROPHEC_MINILM, belief={"bedroom0": 0.625, "fridge0": 0.375},
         first_actions=("bedroom0", "bedroom0", "fridge0"), best_values=(0.5, 0.4375, 0.25),
-        planning_time_s=0.125, seed=1234567890123,
+        planning_time_s=0.125, seed=1234567890123, map_digest="5e" * 32,
     ),
     "observation": Observation(
         episode_id="ep-0007-laptop", decision_index=1, node_reached="bedroom0", found=False,
@@ -351,6 +351,7 @@ def leaf_goals(draw: st.DrawFn) -> LeafGoal:
         first_actions=tuple(draw(st.lists(st.sampled_from(leaves), min_size=hallucinations, max_size=hallucinations))),
         best_values=tuple(draw(st.lists(finite, min_size=hallucinations, max_size=hallucinations))),
         planning_time_s=draw(st.floats(0, 1e4)), seed=draw(st.integers(0, 2**63 - 1)),
+        map_digest=draw(st.none() | st.text("0123456789abcdef", min_size=64, max_size=64)),
     )
 
 
@@ -875,6 +876,7 @@ def test_leaf_goal_from_decision() -> None:
         best_values = (0.5, 0.4375, 0.25)
         planning_time_s = 0.125
         seed = 1234567890123
+        map_digest = "5e" * 32
 
     goal = LeafGoal.from_decision(FakeDecision(), episode_id="ep-0007-laptop", decision_index=1, position=(9, 4))
     assert goal == GOLDEN["leaf_goal"]
@@ -997,3 +999,16 @@ def test_library_uses_no_eval_or_pickle() -> None:
 
 if __name__ == "__main__":
     regenerate_golden_files()
+
+
+def test_a_leaf_goal_names_its_map_digest_or_none() -> None:
+    """A goal without ``map_digest`` (a map-less decision, an older recording) decodes as None; a
+    digest that is not lower-case hex SHA-256 is refused, naming the field."""
+    wire = json.loads(golden_text("leaf_goal"))
+    assert decode(text_of(wire)).map_digest == "5e" * 32
+    del wire["map_digest"]
+    assert decode(text_of(wire)).map_digest is None
+    wire["map_digest"] = "5E" * 32
+    rejects(text_of(wire), "leaf_goal.map_digest", "lower-case hex SHA-256")
+    wire["map_digest"] = "5e" * 8
+    rejects(text_of(wire), "leaf_goal.map_digest", "")

@@ -23,3 +23,6 @@
     # Seconds the scene graph of an episode may precede its request before the planner ends that
     # episode FAILED as never requested (its publisher left before the planner discovered it).
     request_wait_s: 15.0
+    # Seconds a decision waits for the grids its episode's sim announced on map_info before the episode
+    # is FAILED naming the missing floor plans (a sim that announces no map: map-less decisions at once).
+    map_wait_s: 10.0

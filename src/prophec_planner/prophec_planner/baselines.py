@@ -18,6 +18,7 @@ from prophec_planner.decision import (
     SearchState,
     decision_seed_sequence,
     derived_seed,
+    map_digest_of,
     untried_candidates,
 )
 from prophec_planner.leaf_scoring import ContextScorer, StructureCache
@@ -48,6 +49,7 @@ class RandomPlanner:
             belief={c: share for c in candidates},
             planning_time_s=time.perf_counter() - started,
             seed=derived_seed(sequence),
+            map_digest=map_digest_of(state),
         )
 
 
@@ -80,4 +82,5 @@ class GreedyPlanner:
             belief=dict(zip(candidates, belief.tolist())),
             planning_time_s=time.perf_counter() - started,
             seed=derived_seed(sequence),
+            map_digest=map_digest_of(state),
         )

@@ -64,11 +64,14 @@ class Decision:
     best_values: tuple[float, ...] = ()
     planning_time_s: float = 0.0
     seed: int = 0
+    #: ``PlannerMaps.digest`` of the floor plans the decision was made with (None: no map), so bags,
+    #: the nodes and the runner can check that they decided on the same maps.
+    map_digest: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types (``decision_record``)."""
         return decision_record(self.leaf, self.method, self.belief, self.first_actions, self.best_values,
-                               self.planning_time_s, self.seed)
+                               self.planning_time_s, self.seed, self.map_digest)
 
     def same_choice(self, other: Decision) -> bool:
         """Equal in everything but the planning time (determinism checks, replay verification)."""
@@ -80,7 +83,7 @@ class Decision:
 
 def decision_record(
     leaf: str, method: Method, belief: Mapping[str, float], first_actions: Sequence[str],
-    best_values: Sequence[float], planning_time_s: float, seed: int,
+    best_values: Sequence[float], planning_time_s: float, seed: int, map_digest: str | None = None,
 ) -> dict[str, Any]:
     """A decision as plain JSON types (episode records, the demo's rebuilt records); non-finite values
     (an unreachable best trajectory: -inf) become None."""
@@ -92,7 +95,13 @@ def decision_record(
         "best_values": [float(v) if math.isfinite(v) else None for v in best_values],
         "planning_time_s": float(planning_time_s),
         "seed": int(seed),
+        "map_digest": map_digest,
     }
+
+
+def map_digest_of(state: SearchState) -> str | None:
+    """The digest a decision on ``state`` records (``Decision.map_digest``): its maps', None without."""
+    return None if state.maps is None else state.maps.digest
 
 
 class SearchPlanner(Protocol):

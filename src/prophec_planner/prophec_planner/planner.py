@@ -46,6 +46,7 @@ from prophec_planner.decision import (
     SearchState,
     decision_seed_sequence,
     derived_seed,
+    map_digest_of,
     untried_candidates,
 )
 from prophec_planner.hallucination import (
@@ -288,6 +289,7 @@ class ProphecPlanner:
             best_values=tuple(best_values),
             planning_time_s=time.perf_counter() - started,
             seed=derived_seed(inputs.sequence),
+            map_digest=map_digest_of(state),
         )
         return DecisionTrace(decision, candidates, tuple(traces))
 

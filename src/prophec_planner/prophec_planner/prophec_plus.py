@@ -56,7 +56,7 @@ from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig
 
-from prophec_planner.decision import Decision, SearchState, derived_seed
+from prophec_planner.decision import Decision, SearchState, derived_seed, map_digest_of
 from prophec_planner.grid_distances import GridGeodesics, geodesics_for
 from prophec_planner.hallucination import HallucinationGeometry
 from prophec_planner.planner import CompletionBuilder, CompletionView, mean_belief, mode_of_first_actions
@@ -454,4 +454,5 @@ class ProphecPlusPlanner:
             best_values=tuple(values),
             planning_time_s=time.perf_counter() - started,
             seed=derived_seed(inputs.sequence),
+            map_digest=map_digest_of(state),
         )

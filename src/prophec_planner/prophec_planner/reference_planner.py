@@ -23,6 +23,7 @@ from prophec_planner.decision import (
     SearchState,
     decision_seed_sequence,
     derived_seed,
+    map_digest_of,
     untried_candidates,
 )
 from prophec_planner.hallucination import HallucinationTables, floor_layout, hallucinated_ids, to_scene_graph
@@ -177,5 +178,6 @@ class ReferencePlanner:
             best_values=tuple(best_values),
             planning_time_s=time.perf_counter() - started,
             seed=derived_seed(sequence),
+            map_digest=map_digest_of(state),
         )
         return ReferenceTrace(decision, candidates, tuple(completions))

@@ -149,3 +149,23 @@ def test_target_visible_at_the_start_is_found_without_a_step(dataset_dir) -> Non
     result = run_episode(house, Problem("utility_closet0", "broom"), Method.RANDOM)
     assert result.outcome is EpisodeState.FOUND and result.leaf_steps == 0
     assert "visible at the start" in result.reason
+
+
+def test_every_decision_records_the_digest_of_the_maps_it_got() -> None:
+    """The runner gives each decision the house's floor plans (``PlannerMaps.from_house``) and the
+    record names their digest; a house without a grid gives map-less decisions (None)."""
+    import dataclasses
+
+    from prophec_planner.planner_maps import PlannerMaps
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.generator import generate_house
+
+    house = generate_house(3)
+    problem = Problem(house.rooms()[0], "laptop", Scenario.PARTIALLY_OBSERVED)
+    result = run_episode(house, problem, Method.GREEDY_DOMAIN, PlannerConfig(seed=2))
+    expected = PlannerMaps.from_house(house)
+    assert expected is not None and result.steps
+    assert {s.decision["map_digest"] for s in result.steps} == {expected.digest}
+    mapless = run_episode(dataclasses.replace(house, grid=None), problem, Method.GREEDY_DOMAIN, PlannerConfig(seed=2))
+    assert mapless.steps and {s.decision["map_digest"] for s in mapless.steps} == {None}

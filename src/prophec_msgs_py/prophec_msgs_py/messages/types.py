@@ -161,6 +161,7 @@ class DecisionLike(Protocol):
     best_values: tuple[float, ...]
     planning_time_s: float
     seed: int
+    map_digest: str | None
 
 
 @_register("leaf_goal")
@@ -182,8 +183,12 @@ class LeafGoal(Message):
     best_values: tuple[float, ...] = ()
     planning_time_s: Seconds = 0.0
     seed: Seed = 0
+    #: ``PlannerMaps.digest`` of the floor plans the decision used (None, or omitted on the wire: no map).
+    map_digest: Annotated[str, Length(DIGEST_HEX_CHARS, DIGEST_HEX_CHARS, "DIGEST_HEX_CHARS")] | None = None
 
     def _check(self) -> None:
+        if self.map_digest is not None and any(c not in "0123456789abcdef" for c in self.map_digest):
+            raise _Fault("must be a lower-case hex SHA-256 digest", ".map_digest")
         if self.belief:
             total = math.fsum(self.belief.values())
             if abs(total - 1.0) > BELIEF_SUM_TOLERANCE:
@@ -212,6 +217,7 @@ class LeafGoal(Message):
             best_values=tuple(float(v) for v in decision.best_values),
             planning_time_s=float(decision.planning_time_s),
             seed=int(decision.seed),
+            map_digest=decision.map_digest,
         )
 
     def summary(self) -> str:

@@ -39,7 +39,7 @@ from visualization_msgs.msg import MarkerArray
 
 from prophec_msgs_py import messages
 from prophec_msgs_py.episode_ids import RequestLedger, RequestOrder, Verdict
-from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.occupancy_grid import FLOAT32_DIGITS, GRID_OCCUPIED_THRESHOLD, OccupancyGrid, grid_of_map_message
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.sim_identity import grid_digest
 from prophec_msgs_py.topics import (
@@ -62,12 +62,6 @@ EXIT_BAD_CONFIG = 2
 #: nav_msgs/OccupancyGrid cell values written for free and occupied cells (percent occupancy).
 GRID_FREE_VALUE = 0
 GRID_OCCUPIED_VALUE = 100
-#: Cells at or above this occupancy (or unknown, -1) are obstacles when a map message is read.
-GRID_OCCUPIED_THRESHOLD = 50
-#: Significant digits kept when reading nav_msgs' float32 resolution back: float32 holds ~7.2 decimal
-#: digits, so a resolution written as a short decimal (0.05, 0.02) is recovered exactly and A* on the
-#: received map matches A* on the original grid cell for cell.
-FLOAT32_DIGITS = 7
 #: Longest excerpt of a rejected payload copied into an ErrorReport (characters).
 ERROR_EXCERPT_CHARS = 200
 #: Default seconds a receiver waits for a scene-graph version it knows it needs before asking the
@@ -429,19 +423,9 @@ def grid_to_msg(grid: OccupancyGrid, stamp: Any = None) -> GridMsg:
 
 
 def grid_from_msg(msg: GridMsg) -> OccupancyGrid:
-    """nav_msgs/OccupancyGrid -> our grid; unknown (-1) and >= ``GRID_OCCUPIED_THRESHOLD`` are obstacles.
-
-    Raises ``ValueError`` when the data length does not match width x height.
-    """
-    width, height = int(msg.info.width), int(msg.info.height)
-    data = np.frombuffer(bytes(np.asarray(msg.data, dtype=np.int8).tobytes()), dtype=np.int8)
-    if data.size != width * height or width == 0 or height == 0:
-        raise ValueError(f"map data has {data.size} cells, expected {width} x {height}")
-    cells = data.reshape(height, width)
-    occupied = (cells < 0) | (cells >= GRID_OCCUPIED_THRESHOLD)
-    origin = (float(msg.info.origin.position.x), float(msg.info.origin.position.y))
-    resolution_m = float(f"{float(msg.info.resolution):.{FLOAT32_DIGITS}g}")
-    return OccupancyGrid(np.ascontiguousarray(occupied), resolution_m, origin)
+    """nav_msgs/OccupancyGrid -> our grid (``occupancy_grid.grid_of_map_message``, which bag readers
+    use on the recorded messages too); raises ``ValueError`` for a malformed one."""
+    return grid_of_map_message(msg)
 
 
 def map_info_of(msg: GridMsg, sim_instance: str, house_id: str) -> messages.MapInfo:

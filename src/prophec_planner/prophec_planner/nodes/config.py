@@ -32,6 +32,11 @@ WAITING_REPORT_S = 2.0
 #: the planner fails it as never requested: discovery of a just-started publisher takes 0.3-4 s on
 #: a loaded host, latched samples arrive in no particular order.
 DEFAULT_REQUEST_WAIT_S = 15.0
+#: Default seconds a decision waits for the floor plans its episode's sim announced (MapInfo) but whose
+#: grids have not arrived: a grid is latched beside its MapInfo, so it normally follows at once.
+DEFAULT_MAP_WAIT_S = 10.0
+#: Most floor map topics the planner subscribes to (announced floors of every sim it heard).
+MAX_FLOOR_SUBSCRIPTIONS = 64
 
 
 @dataclass(frozen=True)
@@ -88,10 +93,17 @@ class PlannerNodeConfig:
                                  "the planner discovered it)",
                   "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
+    map_wait_s: float = field(
+        default=DEFAULT_MAP_WAIT_S,
+        metadata={"description": "seconds a decision waits for the grids its episode's sim announced on map_info "
+                                 "before the episode is FAILED naming the missing floor plans (a sim that "
+                                 "announces no map: the decisions are map-less at once)",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
+    )
 
     def validate(self) -> PlannerNodeConfig:
         for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s", "first_graph_timeout_s",
-                     "max_planning_s", "request_wait_s"):
+                     "max_planning_s", "request_wait_s", "map_wait_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: {value} must be a finite number > 0")

@@ -13,7 +13,8 @@ publishes statuses, ``nodes.config`` holds the parameters.
 Per decision ``k`` (mirrors ``prophec_sim.episode.runner.run_episode``):
   tried = goal nodes of observations 0..k-1 (reached or not), robot_node = last reached goal (the
   start room at first); once the graph contains the update named by observation k-1's
-  ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;
+  ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k, maps))``
+  with the floor plans the episode's sim announced (``nodes.map_intake``; None when it announced none);
   publish ``LeafGoal`` + ``goal_pose`` + belief markers and status SEARCHING.
 
 Link model: ``link_model_file`` when set (it always wins); else per episode the one rule
@@ -79,10 +80,12 @@ from prophec_planner.methods import PlannerFamily, method_spec
 from prophec_planner.nodes.admission import RequestAdmission
 from prophec_planner.nodes.config import TICK_PERIOD_S, WAITING_REPORT_S, PlannerNodeConfig, load_link_model
 from prophec_planner.nodes.decision_worker import DecisionWorker, describe_exception
+from prophec_planner.nodes.map_intake import MapIntake
+from prophec_planner.nodes.table_worker import TableWorker
 from prophec_planner.nodes.reporting import EpisodeReporting
 
 
-class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
+class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
     """``context``: the rclpy context to live in (None = the process default; in-process tests and
     composition pass their own)."""
 
@@ -94,7 +97,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, self._apply_config)
         self.link_model: LinkModel | None = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)
-        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
+        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s, self._on_map_info)
+        self._start_map_intake()
         self.goal_pub = make_publisher(self, topics.LEAF_GOAL)
         self.goal_pose_pub = make_publisher(self, topics.GOAL_POSE)
         self.status_pub = make_publisher(self, topics.EPISODE_STATUS)
@@ -121,9 +125,12 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.resent = 0
         self.requested_s: float = clock_s(self)  # when the current request arrived (node clock s)
         self.waiting_said: set[str] = set()  # what this episode's statuses already said it waits for
+        self.map_wait_since: float | None = None  # when the current decision began waiting for grids (s)
         self._foreign_reported: set[str] = set()
         #: One worker thread decides; the executor thread keeps serving requests, cancels and timers.
         self.worker = DecisionWorker()
+        #: Another computes grid geodesics when maps and reveals arrive (planners that measure on them).
+        self.tables = TableWorker()
         self._closing = False
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
@@ -151,6 +158,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.observations, self.goals, self.final, self.acks = {}, {}, None, {}
         self.progress_s = self.requested_s = clock_s(self)
         self.waiting_said = set()
+        self.map_wait_since = None
 
     def _choose_link_model(self, request: messages.SearchRequest, graph: SceneGraph) -> None:
         """Once per episode, at its first decision (the first graph is here): the model of the rule
@@ -175,6 +183,17 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self._note_traffic(topics.SCENE_GRAPH.name, self.tracker.last_update_episode)
         if changed and self.tracker.graph is not None:
             self.graph_markers_pub.publish(scene_graph_markers(self.tracker.graph, self.get_clock().now().to_msg()))
+            self._prepare_tables(self.tracker.graph, None)
+
+    def _prepare_tables(self, graph: SceneGraph, robot_node: str | None) -> None:
+        """Hand the episode's maps and ``graph``'s stand points to the table worker, when the current
+        request's planner measures on grid geodesics (``uses_geodesics``)."""
+        request, planner = self.request, self.planner
+        if request is None or planner is None or not getattr(planner, "uses_geodesics", False):
+            return
+        ready, maps, _ = self.episode_maps()
+        if ready and maps is not None:
+            self.tables.prepare(maps, graph, robot_node, request.planner.leaf_rule)
 
     def goals_made(self) -> list[int]:
         return sorted(set(self.goals) | set(self.observations))
@@ -186,6 +205,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
     def destroy_node(self) -> None:
         self._closing = True
         self.worker.shutdown()
+        self.tables.shutdown()
         super().destroy_node()
 
     # -- goals ----------------------------------------------------------------------------------------
@@ -282,6 +302,18 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         except ValueError as exc:
             self._status(EpisodeState.FAILED, str(exc))
             return
+        ready, maps, missing = self.episode_maps()
+        if not ready:
+            now = clock_s(self)
+            if self.map_wait_since is None:
+                self.map_wait_since = now
+            if now - self.map_wait_since > self.config.map_wait_s:
+                self._status(EpisodeState.FAILED, f"decision {k}: no floor plan within map_wait_s = "
+                                                  f"{self.config.map_wait_s:g} s: {missing}")
+            elif now - self.map_wait_since > WAITING_REPORT_S:
+                self._say_waiting(f"maps {k}", EpisodeState.SEARCHING, f"decision {k}: waiting for {missing}")
+            return
+        self.map_wait_since = None
         self._choose_link_model(request, graph)
         planner = self.planner
         assert planner is not None
@@ -289,7 +321,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         def unwanted() -> bool:
             return self._closing or self.request is not request or self.final is not None
 
-        state = SearchState(graph, robot_node, request.target, tried, k)
+        state = SearchState(graph, robot_node, request.target, tried, k, maps)
+        self._prepare_tables(graph, robot_node)
         future = self.worker.decision(request.episode_id, k, planner, state, self.config.max_planning_s, unwanted)
         if future is None:
             return  # deciding in the worker; requests, cancels and timeouts are handled meanwhile

@@ -17,7 +17,10 @@ from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig
 
 from prophec_msgs_py import messages, topics
+from prophec_planner.planner_maps import PlannerMaps
+
 from prophec_sim.bags.episodes import EpisodeRecord, episodes_of
+from prophec_sim.bags.maps import episode_maps, recorded_map_book
 from prophec_sim.bags.storage import BagContents, BagError, MissingTopics
 
 log = logging.getLogger(__name__)
@@ -163,7 +166,8 @@ class _GraphCursor:
 
 
 def verify_episode(record: EpisodeRecord, link_model: LinkModel | None = None,
-                   overrides: Mapping[str, Any] | None = None, method: Method | None = None) -> VerifyResult:
+                   overrides: Mapping[str, Any] | None = None, method: Method | None = None,
+                   maps: PlannerMaps | None = None) -> VerifyResult:
     """Re-decide every recorded decision of ``record`` with the planner library; stop at the first divergence.
 
     ``link_model`` None: the one the planner node picks for the episode's graph and house
@@ -172,6 +176,8 @@ def verify_episode(record: EpisodeRecord, link_model: LinkModel | None = None,
     named by observation k-1's ``graph_seq``, with tried = goals of observations 0..k-1 and the robot
     at the last reached goal (the start room at first). Raises ``BagError`` when the bag is
     inconsistent (an observation at another node than its goal) or lacks a decision's inputs.
+    ``maps``: the floor plans the planner node had (``bags.maps.episode_maps``); a recorded goal that
+    names another map digest than theirs is a divergence (the decision was made on other maps).
     """
     from prophec_planner.decision import (
         NoCandidateLeaves,
@@ -240,7 +246,7 @@ def verify_episode(record: EpisodeRecord, link_model: LinkModel | None = None,
         reached = [observations[i].node_reached for i in range(k) if observations[i].reached]
         robot_node = reached[-1] if reached else start_room_of(request, graph)
         try:
-            decision = planner.decide(SearchState(graph, robot_node, request.target, tried, k))
+            decision = planner.decide(SearchState(graph, robot_node, request.target, tried, k, maps))
         except NoCandidateLeaves:
             return ended(k, EpisodeState.EXHAUSTED, "no untried leaf remains")
         goal = goals.get(k)
@@ -249,6 +255,10 @@ def verify_episode(record: EpisodeRecord, link_model: LinkModel | None = None,
                 return result("unfinished", note=f"the bag ends before goal {k}")
             return result("diverged", Divergence(k, f"<{terminal.state.value}: {terminal.reason}>", decision.leaf, (),
                                                  tuple(decision.first_actions), {}, dict(decision.belief)))
+        if goal.map_digest is not None and goal.map_digest != decision.map_digest:
+            return result("diverged", Divergence(k, f"<map {goal.map_digest[:12]}>",
+                                                 f"<map {(decision.map_digest or 'none')[:12]}>"),
+                          note="the recorded decision used other floor plans than the bag's map messages give")
         if goal.node_id != decision.leaf or tuple(goal.first_actions) != tuple(decision.first_actions):
             return result("diverged", Divergence(k, goal.node_id, decision.leaf, tuple(goal.first_actions),
                                                  tuple(decision.first_actions), dict(goal.belief),
@@ -269,10 +279,14 @@ def verify_bag(contents: BagContents, link_model: LinkModel | None = None, overr
         known = ", ".join(r.episode_id for r in grouped.episodes) or "none"
         raise MissingTopics(f"{contents.path}: no episode {episode_id!r} in the bag (episodes: {known})"
                             if episode_id else f"{contents.path}: no decodable search request in the bag")
+    book, announced = recorded_map_book(contents)
     results = []
     for record in chosen:
         if not record.goals and record.terminal is None:
             raise MissingTopics(f"{contents.path}: episode {record.episode_id} has no recorded goals and no "
                                 "terminal status: nothing to compare")
-        results.append(verify_episode(record, link_model, overrides, method))
+        maps, missing = episode_maps(book, announced, record)
+        if missing:
+            log.warning("episode %s: %s in the bag; replaying without maps", record.episode_id, missing)
+        results.append(verify_episode(record, link_model, overrides, method, maps))
     return results

@@ -143,6 +143,7 @@ def episodes(
     max_per_episode: int | None = None,
 ) -> Timings:
     """Run episodes until ``decisions`` decisions were timed (the first of each planner is a warm-up)."""
+    from prophec_sim.episode.runner import planner_maps
     from prophec_sim.world.household import World
 
     timings = Timings(name, [], [])
@@ -159,8 +160,9 @@ def episodes(
         tried: set[str] = set()
         warm = True
         index = 0
+        maps = planner_maps(house)
         while not world.found and (max_per_episode is None or index < max_per_episode):
-            state = SearchState(world.observed, world.robot_node, target, frozenset(tried), index)
+            state = SearchState(world.observed, world.robot_node, target, frozenset(tried), index, maps)
             try:
                 decision = planner.decide(state)
             except NoCandidateLeaves:

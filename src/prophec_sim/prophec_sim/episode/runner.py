@@ -7,6 +7,11 @@ A* distances are measured on the occupancy grid between stand points (in a multi
 per floor plus the stairs/lift costs, ``world.building_navigation``); graph distances over the
 ground-truth scene graph. A house without a grid (imported from Spark-DSG) has no A*: its "A*"
 figures are the scene-graph shortest-path distances.
+
+Maps: every decision gets the floor plans the sim publishes for the house (``SearchState.maps``,
+``PlannerMaps.from_house``: the grid, or one grid per floor of a building), the maps the planner node
+assembles from the map topics; a house without a grid gets none, and the planners measure on the
+scene graph (said once per house in the log).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from prophec_planner.decision import (
     observed_target_container,
 )
 from prophec_planner.factory import make_planner
+from prophec_planner.planner_maps import PlannerMaps
 
 from prophec_sim.episode.record import EpisodeResult, Problem, Step, StepCallback
 from prophec_sim.world.household import World
@@ -33,6 +39,19 @@ from prophec_sim.world.building_navigation import plan_route, route_costs_from
 from prophec_sim.world.navigation import PathMemo
 
 log = logging.getLogger(__name__)
+
+#: Houses whose missing occupancy grid was already logged (one line per house, not per episode).
+_MAPLESS_SAID: set[str] = set()
+
+
+def planner_maps(house: House) -> PlannerMaps | None:
+    """The maps a decision on ``house`` gets (``PlannerMaps.from_house``); a house without a grid
+    (a Hydra graph without occupancy) gets None, said once per house."""
+    maps = PlannerMaps.from_house(house)
+    if maps is None and house.id not in _MAPLESS_SAID:
+        _MAPLESS_SAID.add(house.id)
+        log.info("house %s has no occupancy grid: the planners measure on the scene graph", house.id)
+    return maps
 
 
 #: Default target word of the demo and CLI.
@@ -80,8 +99,9 @@ def run_episode(
     robot_node = problem.start_room
     outcome, reason = EpisodeState.FAILED, f"step limit of {config.max_decisions} decisions reached"
     visible_at = observed_target_container(world.observed, problem.target)
+    maps = planner_maps(house)
     for index in range(0 if visible_at else config.max_decisions):
-        state = SearchState(world.observed, robot_node, problem.target, frozenset(tried), index)
+        state = SearchState(world.observed, robot_node, problem.target, frozenset(tried), index, maps)
         try:
             decision = planner.decide(state)
         except NoCandidateLeaves:

@@ -41,6 +41,7 @@ def run(source: HouseSource, problems: int, seed: int, methods: Sequence[Method]
     from prophec_planner.methods import prior_for_method
     from prophec_planner.priors import make_prior
 
+    from prophec_sim.episode.runner import planner_maps
     from prophec_sim.world.household import World
 
     link = source.link_model()
@@ -62,7 +63,7 @@ def run(source: HouseSource, problems: int, seed: int, methods: Sequence[Method]
             start_furniture = [c for c in graph.children(spec.start_room)
                                if graph.node(c).node_class is NodeClass.FURNITURE]
             target_at_start = spec.start_room in truth_rooms
-            state = SearchState(graph, world.robot_node, spec.target, frozenset(world.checked), 0)
+            state = SearchState(graph, world.robot_node, spec.target, frozenset(world.checked), 0, planner_maps(house))
             for model in HallucinationModel:
                 config = PlannerConfig(hallucination_model=model, seed=spec.seed)  # the problem's planner seed
                 decision = make_planner(method, config, link, prior).decide(state)

@@ -63,7 +63,7 @@ RECORDER_WAIT_TOPICS = tuple(t.resolved() for t in topics.ALL_TOPICS if t not in
 def decision_of_goal(goal: messages.LeafGoal) -> dict[str, Any]:
     """The decision entry of a step, as the runner writes it (``Decision.to_dict``), from the goal."""
     return decision_record(goal.node_id, goal.method, goal.belief, goal.first_actions, goal.best_values,
-                           goal.planning_time_s, goal.seed)
+                           goal.planning_time_s, goal.seed, goal.map_digest)
 
 
 def _steps_from_messages(goals: dict[int, messages.LeafGoal], observations: dict[int, messages.Observation],

@@ -1,0 +1,167 @@
+"""Geodesic tables against the plain twin: one heapq Dijkstra over every cell of every floor plus
+the portal links; incremental fields; the cache by map digest."""
+
+from __future__ import annotations
+
+import heapq
+import math
+import threading
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_planner.geodesic_tables import GeodesicTable, stand_points, tables_for
+from prophec_planner.planner_maps import SINGLE_FLOOR, PlannerMaps, Portal
+
+RES_M = 0.5  # coarse enough not to be merged (>= MIN_CELL_M)
+SNAP_M = 0.5
+
+Node = tuple[str | None, int, int]
+
+
+def plain_cell(free: np.ndarray, point: tuple[float, float]) -> tuple[int, int] | None:
+    """The free cell whose centre is nearest ``point`` (its own cell if free), within SNAP_M."""
+    row, col = math.floor(point[1] / RES_M), math.floor(point[0] / RES_M)
+    if 0 <= row < free.shape[0] and 0 <= col < free.shape[1] and free[row, col]:
+        return (row, col)
+    found = [(math.hypot((c + 0.5) * RES_M - point[0], (r + 0.5) * RES_M - point[1]), r, c)
+             for r in range(free.shape[0]) for c in range(free.shape[1]) if free[r, c]]
+    if not found or min(found)[0] > SNAP_M:
+        return None
+    return min(found)[1:]
+
+
+def plain_distances(frees: dict[str | None, np.ndarray], links: list[tuple[Node, Node, float]],
+                    start: Node) -> dict[Node, float]:
+    """Octile metres from ``start`` to every reachable (floor, row, col): 8 moves on each floor, a
+    diagonal only with both orthogonal neighbours free, plus the portal links (both ways)."""
+    jumps: dict[Node, list[tuple[Node, float]]] = {}
+    for a, b, cost in links:
+        jumps.setdefault(a, []).append((b, cost))
+        jumps.setdefault(b, []).append((a, cost))
+    best = {start: 0.0}
+    queue = [(0.0, start)]
+    while queue:
+        d, here = heapq.heappop(queue)
+        if d > best[here]:
+            continue
+        floor, r, c = here
+        free = frees[floor]
+        steps = []
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                nr, nc = r + dr, c + dc
+                if (dr, dc) == (0, 0) or not (0 <= nr < free.shape[0] and 0 <= nc < free.shape[1]):
+                    continue
+                if not free[nr, nc] or (dr and dc and not (free[r + dr, c] and free[r, c + dc])):
+                    continue
+                steps.append(((floor, nr, nc), (math.sqrt(2.0) if dr and dc else 1.0) * RES_M))
+        for there, cost in steps + jumps.get(here, []):
+            if d + cost < best.get(there, math.inf):
+                best[there] = d + cost
+                heapq.heappush(queue, (d + cost, there))
+    return best
+
+
+def plain_matrix(frees: dict[str | None, np.ndarray], portals: list[Portal],
+                 points: list[tuple[str | None, tuple[float, float]]]) -> np.ndarray:
+    links = []
+    for p in portals:
+        a, b = plain_cell(frees[p.floor_a], p.point_a), plain_cell(frees[p.floor_b], p.point_b)
+        if a is not None and b is not None:
+            links.append(((p.floor_a, *a), (p.floor_b, *b), p.cost_m))
+    cells = [plain_cell(frees[f], pt) if f in frees else None for f, pt in points]
+    out = np.full((len(points), len(points)), math.nan)
+    for i, ci in enumerate(cells):
+        if ci is None:
+            continue
+        reach = plain_distances(frees, links, (points[i][0], *ci))
+        for j, cj in enumerate(cells):
+            if cj is not None:
+                out[i, j] = reach.get((points[j][0], *cj), math.inf)
+    return out
+
+
+def random_point(rng: np.random.Generator, free: np.ndarray) -> tuple[float, float]:
+    height, width = free.shape
+    return (float(rng.uniform(-0.3, width * RES_M + 0.3)), float(rng.uniform(-0.3, height * RES_M + 0.3)))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), floors=st.integers(1, 3), height=st.integers(2, 8),
+       width=st.integers(2, 8), wall_share=st.floats(0.0, 0.5), portal_count=st.integers(0, 3))
+def test_tables_equal_a_plain_dijkstra_over_every_floor(seed: int, floors: int, height: int, width: int,
+                                                        wall_share: float, portal_count: int) -> None:
+    rng = np.random.default_rng(seed)
+    ids: list[str | None] = [SINGLE_FLOOR] if floors == 1 and portal_count == 0 else [f"f{k}" for k in range(floors)]
+    occupied = {f: rng.random((height, width)) < wall_share for f in ids}
+    portals = []
+    for _ in range(portal_count if len(ids) > 1 or ids[0] is not None else 0):
+        fa, fb = rng.choice(len(ids), 2, replace=len(ids) == 1)
+        portals.append(Portal(ids[fa], random_point(rng, occupied[ids[fa]]), ids[fb],
+                              random_point(rng, occupied[ids[fb]]), float(rng.uniform(0.0, 6.0))))
+    maps = PlannerMaps({f: OccupancyGrid(o, RES_M) for f, o in occupied.items()}, tuple(portals))
+    table = GeodesicTable(maps)
+    points = [(ids[int(rng.integers(len(ids)))], random_point(rng, occupied[ids[0]])) for _ in range(5)]
+    first, later = points[:3], points  # incremental: a second call adds two points to three known
+    frees = {f: ~o for f, o in occupied.items()}
+    assert table.matrix(first) == pytest.approx(plain_matrix(frees, portals, first), nan_ok=True)
+    assert table.matrix(later) == pytest.approx(plain_matrix(frees, portals, later), nan_ok=True)
+
+
+def two_floors() -> tuple[PlannerMaps, dict[str, np.ndarray]]:
+    """Two 6 m x 3 m floors at 0.5 m; floor f0 split by a full wall at x = 3 m; stairs from the left
+    half of f0 to f1 and a lift from f1 to the right half of f0: the only way across f0 is upstairs."""
+    f0 = np.zeros((6, 12), dtype=bool)
+    f0[:, 6] = True
+    f1 = np.zeros((6, 12), dtype=bool)
+    portals = (Portal("f0", (0.75, 0.75), "f1", (0.75, 0.75), 4.0), Portal("f1", (5.25, 0.75), "f0", (5.25, 0.75), 2.0))
+    return PlannerMaps({"f0": OccupancyGrid(f0, RES_M), "f1": OccupancyGrid(f1, RES_M)}, portals), {"f0": ~f0, "f1": ~f1}
+
+
+def test_across_a_wall_the_way_runs_over_the_other_floor() -> None:
+    maps, frees = two_floors()
+    points = [("f0", (1.25, 2.25)), ("f0", (4.75, 2.25)), ("f1", (3.0, 2.25))]
+    got = GeodesicTable(maps).matrix(points)
+    assert got == pytest.approx(plain_matrix(frees, list(maps.portals), points))
+    assert got[0, 1] > 4.0 + 2.0 + 4.5  # both transitions and the drive upstairs: no way through the wall
+
+
+def test_a_point_is_one_field_ever_and_the_cache_is_by_digest() -> None:
+    maps, _ = two_floors()
+    table = tables_for(maps)
+    again, _ = two_floors()  # another PlannerMaps of the same grids and portals: the same digest
+    assert tables_for(again) is table
+    portal_fields = table.fields_computed
+    assert portal_fields == 4  # every portal end once
+    a, b, c = ("f0", (1.25, 2.25)), ("f0", (2.25, 0.25)), ("f1", (3.0, 2.25))
+    table.matrix([a, b])
+    assert table.fields_computed == portal_fields + 2
+    table.matrix([a, b, c])
+    table.matrix([c, a])
+    assert table.fields_computed == portal_fields + 3
+
+
+def test_fields_added_from_a_worker_thread_are_the_ones_a_decision_reads() -> None:
+    maps, frees = two_floors()
+    table = GeodesicTable(maps)
+    points = [("f0", (0.25 + 0.5 * k, 2.75)) for k in range(6)] + [("f1", (0.25 + 0.5 * k, 0.25)) for k in range(6)]
+    worker = threading.Thread(target=table.add_points, args=(points[::2],))
+    worker.start()
+    got = table.matrix(points)  # computes what the worker has not yet added
+    worker.join()
+    assert got == pytest.approx(plain_matrix(frees, list(maps.portals), points))
+    assert table.matrix(points) == pytest.approx(got)
+
+
+def test_stand_points_are_the_leaves_doorways_and_robot_on_their_floors() -> None:
+    from prophec_msgs_py.scene_graph import Edge, Node as GraphNode, NodeClass, Relation, SceneGraph
+
+    graph = SceneGraph(
+        [GraphNode("b", NodeClass.BUILDING, "building", (0.0, 0.0)), GraphNode("f0", NodeClass.FLOOR, "floor", (0.0, 0.0)),
+         GraphNode("r", NodeClass.ROOM, "kitchen", (1.0, 1.0), doorways=((2.0, 1.0),)),
+         GraphNode("t", NodeClass.FURNITURE, "table", (1.5, 1.5), approach=(1.5, 1.0))],
+        [Edge("b", "f0", Relation.CONTAINS), Edge("f0", "r", Relation.CONTAINS), Edge("r", "t", Relation.CONTAINS)])
+    assert stand_points(graph, "r", ["t"]) == [("f0", (1.5, 1.0)), ("f0", (2.0, 1.0)), ("f0", (1.0, 1.0))]
