@@ -62,6 +62,9 @@ def test_a_building_episode_through_the_nodes_equals_the_runner(group: ProcessGr
         goals = distinct_by_index(probe.of(topics.LEAF_GOAL, messages.LeafGoal, request.episode_id))
         observations = distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, request.episode_id))
         assert [goals[i].node_id for i in sorted(goals)] == list(expected.leaves_visited)
+        # every floor's plan and the stairs/lifts: the node's maps have the runner's digest
+        assert [goals[i].map_digest for i in sorted(goals)] == [s.decision["map_digest"] for s in expected.steps]
+        assert expected.steps[0].decision["map_digest"] is not None
         assert sorted(observations) == [s.index for s in expected.steps]
         for step in expected.steps:
             got = observations[step.index]

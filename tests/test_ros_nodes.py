@@ -163,6 +163,9 @@ def assert_same_as_runner(
     goals = suite.goals(request.episode_id)
     observations = suite.observations(request.episode_id)
     assert [goals[i].node_id for i in sorted(goals)] == list(result.leaves_visited)
+    # the same floor plans: every goal names the map digest the runner's decision used (the house's grid)
+    assert [goals[i].map_digest for i in sorted(goals)] == [s.decision["map_digest"] for s in result.steps]
+    assert all(s.decision["map_digest"] is not None for s in result.steps)
     assert status.state is result.outcome, status.summary()
     assert status.decisions == result.leaf_steps
     for step in result.steps:

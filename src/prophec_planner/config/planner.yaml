@@ -26,3 +26,6 @@
     # Seconds a decision waits for the grids its episode's sim announced on map_info before the episode
     # is FAILED naming the missing floor plans (a sim that announces no map: map-less decisions at once).
     map_wait_s: 10.0
+    # Seconds a decision waits for a MapInfo of its episode's sim before it plans without a map (the
+    # scene-graph metric: a Hydra graph without occupancy).
+    map_announce_wait_s: 2.0

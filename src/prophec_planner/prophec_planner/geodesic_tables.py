@@ -78,9 +78,17 @@ class GeodesicTable:
 
     # -- cells -----------------------------------------------------------------------------------
 
+    def floor_key(self, floor: str | None) -> str | None:
+        """The table floor of a scene-graph floor id: a floor-less plan (``SINGLE_FLOOR``) serves every
+        floor id of a one-floor house (as ``PlannerMaps.grid``)."""
+        if floor not in self.floors and len(self.floors) == 1 and None in self.floors:
+            return None
+        return floor
+
     def cell(self, floor: str | None, point: Point) -> int | None:
         """The flat free cell of ``point`` on ``floor`` (snapped as ``GridGeodesics.cell``); None if
         the floor has no grid or the point no free cell near it."""
+        floor = self.floor_key(floor)
         key = (floor, (float(point[0]), float(point[1])))
         if key in self._cells:
             return self._cells[key]
@@ -130,7 +138,7 @@ class GeodesicTable:
         for floor, point in points:
             flat = self.cell(floor, point)
             if flat is not None:
-                by_floor.setdefault(floor, []).append(flat)
+                by_floor.setdefault(self.floor_key(floor), []).append(flat)
         added = 0
         for floor, cells in by_floor.items():
             step = len(cells) if batch is None else max(1, batch)
@@ -184,6 +192,7 @@ class GeodesicTable:
         """(n, n) geodesic metres between ``points``: nan where a point has no cell (no grid for its
         floor, off the free space), inf where no path joins two. Fields still missing are computed
         here (a decision that comes before the worker)."""
+        points = [(self.floor_key(f), p) for f, p in points]
         self.add_points(points)
         count = len(points)
         cells = [self.cell(f, p) for f, p in points]

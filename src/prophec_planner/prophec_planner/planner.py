@@ -49,6 +49,7 @@ from prophec_planner.decision import (
     map_digest_of,
     untried_candidates,
 )
+from prophec_planner.grid_metric import anchored_grid_distance, candidate_anchors
 from prophec_planner.hallucination import (
     Completion,
     HallucinationGeometry,
@@ -235,13 +236,18 @@ class ProphecPlanner:
         prior: Prior,
         link_model: LinkModel,
         geometry: HallucinationGeometry | None = None,
+        grid_metric: bool = False,
     ) -> None:
         """``geometry``: where hallucinated nodes go (default: the tuned distances; ``prophec_tune``
-        sweeps them)."""
+        sweeps them). ``grid_metric``: measure between points on the decision's maps
+        (``grid_metric.anchored_grid_distance``: the geodesic table's metres between anchors, the
+        scene-graph metric where the grid gives none or without maps) instead of the scene graph."""
         self.method = Method(method)
         self.config = config
         self.prior = prior
         self.completions = CompletionBuilder(prior, link_model, geometry)
+        #: Whether decisions read grid geodesics (the planner node then fills them ahead, ``TableWorker``).
+        self.uses_geodesics = grid_metric
 
     @property
     def tables(self) -> HallucinationTables:
@@ -267,9 +273,15 @@ class ProphecPlanner:
         candidates, sequence, views = self.completions.build_lazily(state, config)
         used: list[CompletionView] = []
         traces: list[CompletionTrace] = []
+        anchors = None
+        if self.uses_geodesics and state.maps is not None:
+            anchors = candidate_anchors(state.maps, state.graph, candidates, state.robot_node)
         for view in views:
             trajectories = top_k_trajectories(view.belief, view.noise, config.horizon)
-            values = rollout_values(trajectories, view.belief, view.robot, view.points.pair_distance, config.eta_per_m)
+            distance = view.points.pair_distance
+            if anchors is not None:
+                distance = anchored_grid_distance(view, anchors, distance)
+            values = rollout_values(trajectories, view.belief, view.robot, distance, config.eta_per_m)
             best = int(np.argmax(values))
             traces.append(CompletionTrace(view.belief, view.executable, trajectories, values, best))
             used.append(view)

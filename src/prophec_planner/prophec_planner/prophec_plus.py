@@ -58,6 +58,7 @@ from prophec_msgs_py.search import Method, PlannerConfig
 
 from prophec_planner.decision import Decision, SearchState, derived_seed, map_digest_of
 from prophec_planner.grid_distances import GridGeodesics, geodesics_for
+from prophec_planner.grid_metric import anchored_grid_distance, candidate_anchors
 from prophec_planner.hallucination import HallucinationGeometry
 from prophec_planner.planner import CompletionBuilder, CompletionView, mean_belief, mode_of_first_actions
 from prophec_planner.rollout import DistanceFn, rollout_values, step_distances, top_k_trajectories
@@ -138,21 +139,7 @@ def grid_metric(view: CompletionView, anchors: np.ndarray) -> DistanceFn:
     point to its anchor, the grid metres between the anchors' stand points (``anchor_geodesics``),
     straight line to the other point. Where the grid gives no finite length (no free cell, no
     path): the straight line; inf where the scene graph has no path (as ``Metric.STRAIGHT``)."""
-    positions = view.points.positions
-    count = anchors.shape[0] - 1
-    anchor = np.concatenate([view.executable, [count]])  # (L + 1,) rows of ``anchors``
-    # known leaves are points 0..C-1 in candidate order, the robot is point L
-    anchor_point = np.concatenate([view.executable, [view.robot]])
-    offset = np.hypot(*(positions - positions[anchor_point]).T)  # 0 for known leaves and the robot
-    straight = _metric(view, Metric.STRAIGHT)
-
-    def geodesic(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        line = straight(u, v)
-        grid = offset[u] + anchors[anchor[u], anchor[v]] + offset[v]
-        usable = np.isfinite(grid) & np.isfinite(line) & (anchor[u] != anchor[v])
-        return np.where(usable, grid, line)
-
-    return geodesic
+    return anchored_grid_distance(view, anchors, _metric(view, Metric.STRAIGHT))
 
 
 class Tail(str, Enum):
@@ -383,18 +370,33 @@ class ProphecPlusPlanner:
         geometry: HallucinationGeometry | None = None,
         grid: OccupancyGrid | None = None,
     ) -> None:
-        """``grid``: the map ``Metric.GRID`` measures on (one floor; without it, straight lines)."""
+        """``Metric.GRID`` measures on the decision's maps (``SearchState.maps``: the geodesic table of
+        their digest, every floor); ``grid`` (one floor) serves states without maps; with neither,
+        straight lines (said once)."""
         self.method = Method(method)
         self.config = config
         self.prior = prior
         self.rule = rule
         self.completions = CompletionBuilder(prior, link_model, geometry)
         self.geodesics: GridGeodesics | None = None
-        if rule.metric is Metric.GRID:
-            if grid is None:
-                LOG.info("%s: metric 'grid' without an occupancy grid: straight lines instead", self.method.value)
-            else:
-                self.geodesics = geodesics_for(grid)
+        #: Whether decisions read grid geodesics (the planner node then fills them ahead, ``TableWorker``).
+        self.uses_geodesics = rule.metric is Metric.GRID
+        self._mapless_said = False
+        if rule.metric is Metric.GRID and grid is not None:
+            self.geodesics = geodesics_for(grid)
+
+    def _anchors(self, state: SearchState, candidates: tuple[str, ...]) -> np.ndarray | None:
+        """The grid metres between the candidates and the robot of ``Metric.GRID`` (None: no map)."""
+        if not self.uses_geodesics:
+            return None
+        if state.maps is not None:
+            return candidate_anchors(state.maps, state.graph, candidates, state.robot_node)
+        if self.geodesics is not None:
+            return anchor_geodesics(self.geodesics, state.graph, candidates, state.robot_node)
+        if not self._mapless_said:
+            self._mapless_said = True
+            LOG.info("%s: metric 'grid' without an occupancy grid: straight lines instead", self.method.value)
+        return None
 
     def _costs(self, view: CompletionView, count: int, anchors: np.ndarray | None) -> CompletionCosts:
         config, rule = self.config, self.rule
@@ -426,9 +428,7 @@ class ProphecPlusPlanner:
         inputs = self.completions.build(state, self.config)
         candidates = inputs.candidates
         count = len(candidates)
-        anchors = None
-        if self.geodesics is not None:
-            anchors = anchor_geodesics(self.geodesics, state.graph, candidates, state.robot_node)
+        anchors = self._anchors(state, candidates)
         results: list[CompletionCosts] = []
         plain: CompletionCosts | None = None
         for view in inputs.views:

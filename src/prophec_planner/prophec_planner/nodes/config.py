@@ -35,6 +35,9 @@ DEFAULT_REQUEST_WAIT_S = 15.0
 #: Default seconds a decision waits for the floor plans its episode's sim announced (MapInfo) but whose
 #: grids have not arrived: a grid is latched beside its MapInfo, so it normally follows at once.
 DEFAULT_MAP_WAIT_S = 10.0
+#: Default seconds a decision waits for a MapInfo of its episode's sim before it plans without a map
+#: (the graph and the latched MapInfo arrive on separately matched topics, in no fixed order).
+DEFAULT_MAP_ANNOUNCE_WAIT_S = 2.0
 #: Most floor map topics the planner subscribes to (announced floors of every sim it heard).
 MAX_FLOOR_SUBSCRIPTIONS = 64
 
@@ -101,9 +104,17 @@ class PlannerNodeConfig:
                   "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
 
+    map_announce_wait_s: float = field(
+        default=DEFAULT_MAP_ANNOUNCE_WAIT_S,
+        metadata={"description": "seconds a decision waits for a MapInfo of its episode's sim instance before it "
+                                 "plans without a map (a Hydra graph without occupancy; the scene-graph metric)",
+                  "range": (0.0, MAX_WAIT_S), "runtime": True},
+    )
+
     def validate(self) -> PlannerNodeConfig:
         for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s", "first_graph_timeout_s",
-                     "max_planning_s", "request_wait_s", "map_wait_s"):
+                     "max_planning_s", "request_wait_s", "map_wait_s",
+                     "map_announce_wait_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: {value} must be a finite number > 0")

@@ -9,8 +9,11 @@ announced and received. The result is what the episode runner gives from the ``H
 on maps of the same digest.
 
 A sim that announced no MapInfo (a Hydra graph without occupancy) gives map-less decisions, said
-once per sim instance; a sim that announced a map whose grids are missing makes the decision wait
-(``map_wait_s``, then the episode fails naming what is missing). A mixin of ``PlannerNode``.
+once per sim instance, once ``map_announce_wait_s`` passed since the decision first looked for one:
+the scene graph and the latched MapInfo come on different topics, whose publishers are matched one
+by one, so a graph can arrive a moment before its sim's MapInfo. A sim that announced a map whose
+grids are missing makes the decision wait (``map_wait_s``, then the episode fails naming what is
+missing). A mixin of ``PlannerNode``.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ class MapIntake:
         self.floor_subs = {}
         self._maps: PlannerMaps | None = None
         self._mapless_said: set[str] = set()
+        self._unannounced_since: dict[str, float] = {}  # instance -> when a decision first found no MapInfo (s)
         make_subscription(self, topics.MAP, self._on_map)
 
     def _on_map(self, msg: object, topic: str = topics.MAP.name) -> None:
@@ -77,6 +81,12 @@ class MapIntake:
         book = self.map_book
         if instance is None or (instance not in self.tracker.presence.infos and not book.is_building(instance)):
             said = instance or "(unnamed)"
+            now = clock_s(self)
+            since = self._unannounced_since.setdefault(said, now)
+            if len(self._unannounced_since) > MAX_FLOOR_SUBSCRIPTIONS:  # bounded: forget the oldest instance
+                self._unannounced_since.pop(next(iter(self._unannounced_since)))
+            if now - since < self.config.map_announce_wait_s:  # type: ignore[attr-defined]
+                return False, None, f"a MapInfo of sim instance {said} (none within map_announce_wait_s yet)"
             if said not in self._mapless_said:
                 self._mapless_said.add(said)
                 self.get_logger().info(  # type: ignore[attr-defined]

@@ -310,7 +310,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
             if now - self.map_wait_since > self.config.map_wait_s:
                 self._status(EpisodeState.FAILED, f"decision {k}: no floor plan within map_wait_s = "
                                                   f"{self.config.map_wait_s:g} s: {missing}")
-            elif now - self.map_wait_since > WAITING_REPORT_S:
+            elif now - self.map_wait_since > max(WAITING_REPORT_S, self.config.map_announce_wait_s):
                 self._say_waiting(f"maps {k}", EpisodeState.SEARCHING, f"decision {k}: waiting for {missing}")
             return
         self.map_wait_since = None
