@@ -301,6 +301,28 @@ def test_verify_detects_a_doctored_goal(recorded: Recorded, tmp_path: Path, caps
     assert divergence["got_belief"] == pytest.approx(dict(real.belief))
 
 
+@pytest.mark.ros
+def test_verify_rebuilds_the_maps_from_the_recorded_grids_and_detects_other_maps(
+        recorded: Recorded, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Every recorded goal names the digest of the maps its decision used; verify rebuilds them from the
+    recorded map messages (same digest: the bag verifies), and a goal naming other maps diverges."""
+    digests = {g.map_digest for g in recorded.goals.values()}
+    assert len(digests) == 1 and None not in digests
+    contents = storage.read_bag(recorded.bag)
+    real = recorded.goals[1]
+    fake = replace(real, map_digest="0" * 64)
+
+    def doctor(item: storage.BagMessage) -> storage.BagMessage:
+        if item.topic == topics.LEAF_GOAL.resolved() and messages.decode(item.text()) == real:
+            return item.with_text(messages.encode(fake))
+        return item
+
+    doctored = storage.write_bag(tmp_path / "other_maps", [doctor(m) for m in contents.messages])
+    code, out, _ = run_cli("verify", doctored, capsys=capsys)
+    assert code == 1, out
+    assert "DIVERGENCE at decision 1" in out and "<map 000000000000>" in out and f"<map {real.map_digest[:12]}>" in out
+
+
 # -- (3) play into a live planner ----------------------------------------------------------------------
 
 

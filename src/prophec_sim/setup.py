@@ -41,6 +41,7 @@ setup(
             "prophec_context_choice = prophec_sim.evaluation.context_choice:main",
             "prophec_tune = prophec_sim.evaluation.tune:main",
             "planner_benchmark = prophec_sim.episode.planner_benchmark:main",
+            "geodesics_benchmark = prophec_sim.episode.geodesics_benchmark:main",
             "prophec_bag = prophec_sim.bags.cli:main",
             "prophec_search = prophec_sim.nodes.search_client:main",
             "lossy_relay = prophec_sim.hardening.lossy_relay:main",

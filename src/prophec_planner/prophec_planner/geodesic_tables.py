@@ -32,7 +32,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from prophec_msgs_py.scene_graph import NodeClass, Point, SceneGraph
 
-from prophec_planner.grid_distances import GridGeodesics
+from prophec_planner.grid_distances import MIN_CELL_M, GridGeodesics
 from prophec_planner.planner_maps import PlannerMaps
 
 LOG = logging.getLogger(__name__)
@@ -64,9 +64,12 @@ class _FloorTable:
 class GeodesicTable:
     """Geodesic metres between stand points of one ``PlannerMaps`` (see the module doc)."""
 
-    def __init__(self, maps: PlannerMaps) -> None:
+    def __init__(self, maps: PlannerMaps, min_cell_m: float = MIN_CELL_M) -> None:
+        """``min_cell_m``: the merged cell the fields are computed on (``GridGeodesics``; the
+        benchmark measures coarser cells)."""
         self.digest = maps.digest
-        self.floors: dict[str | None, _FloorTable] = {f: _FloorTable(GridGeodesics(g)) for f, g in maps.grids.items()}
+        self.floors: dict[str | None, _FloorTable] = {
+            f: _FloorTable(GridGeodesics(g, min_cell_m)) for f, g in maps.grids.items()}
         self._lock = threading.Lock()
         self._cells: dict[FloorPoint, int | None] = {}
         #: Dijkstra fields computed so far (one per distinct stand cell; the benchmark reports it).
@@ -254,6 +257,19 @@ def stand_points(graph: SceneGraph, robot_node: str | None, leaves: Iterable[str
 
 _TABLES: OrderedDict[str, GeodesicTable] = OrderedDict()
 _TABLES_LOCK = threading.Lock()
+#: The merged cell (metres) tables are built on (``GridGeodesics``); ``configure_tables`` changes it.
+_table_cell_m = MIN_CELL_M
+
+
+def configure_tables(min_cell_m: float = MIN_CELL_M) -> None:
+    """Build later tables on merged cells of ``min_cell_m`` and forget the built ones (benchmarks
+    compare cell sizes; a process that never saw a map starts like this)."""
+    global _table_cell_m
+    if not (math.isfinite(min_cell_m) and min_cell_m > 0):
+        raise ValueError(f"min_cell_m: {min_cell_m} must be a finite number of metres > 0")
+    with _TABLES_LOCK:
+        _table_cell_m = min_cell_m
+        _TABLES.clear()
 
 
 def tables_for(maps: PlannerMaps) -> GeodesicTable:
@@ -263,7 +279,7 @@ def tables_for(maps: PlannerMaps) -> GeodesicTable:
         if table is not None:
             _TABLES.move_to_end(maps.digest)
             return table
-    built = GeodesicTable(maps)  # outside the lock: a building's portals take a while
+    built = GeodesicTable(maps, _table_cell_m)  # outside the lock: a building's portals take a while
     with _TABLES_LOCK:
         table = _TABLES.setdefault(maps.digest, built)
         _TABLES.move_to_end(maps.digest)

@@ -69,11 +69,12 @@ class GridGeodesics:
     Grids finer than ``MIN_CELL_M`` are first merged (``coarsen``) to cells of at least that size:
     a field on a data-set plan (800 x 800 cells of 0.02 m) takes 85 ms, on the merged one a quarter."""
 
-    def __init__(self, grid: OccupancyGrid) -> None:
+    def __init__(self, grid: OccupancyGrid, min_cell_m: float = MIN_CELL_M) -> None:
+        """``min_cell_m``: the smallest merged cell (metres); coarser is faster and less exact."""
         from scipy.sparse import coo_matrix
 
         self.grid = grid
-        factor = max(1, math.ceil(MIN_CELL_M / grid.resolution_m - _RATIO_TOLERANCE))
+        factor = max(1, math.ceil(min_cell_m / grid.resolution_m - _RATIO_TOLERANCE))
         self.factor = factor
         self.resolution_m = grid.resolution_m * factor
         free = ~coarsen(grid.occupied, factor)

@@ -165,3 +165,128 @@ def test_stand_points_are_the_leaves_doorways_and_robot_on_their_floors() -> Non
          GraphNode("t", NodeClass.FURNITURE, "table", (1.5, 1.5), approach=(1.5, 1.0))],
         [Edge("b", "f0", Relation.CONTAINS), Edge("f0", "r", Relation.CONTAINS), Edge("r", "t", Relation.CONTAINS)])
     assert stand_points(graph, "r", ["t"]) == [("f0", (1.5, 1.0)), ("f0", (2.0, 1.0)), ("f0", (1.0, 1.0))]
+
+
+def test_plus_grid_metric_on_the_maps_equals_the_one_grid_path_and_names_the_digest() -> None:
+    """PROPHE-C+ with ``Metric.GRID`` on ``SearchState.maps`` (the table) decides as with the one grid
+    it was given (``grid_distances``): the same cells, the same fields."""
+    from prophec_msgs_py.household_tables import default_link_model
+    from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+    from prophec_planner.decision import SearchState
+    from prophec_planner.priors import PriorKind, make_prior
+    from prophec_planner.prophec_plus import Metric, PlusRule, ProphecPlusPlanner
+    from prophec_sim.world.generator import generate_house
+    from prophec_sim.world.household import World
+
+    house = generate_house(4)
+    maps = PlannerMaps.from_house(house)
+    assert maps is not None
+    link_model = default_link_model()
+    config = PlannerConfig(seed=3)
+    prior = make_prior(PriorKind.DOMAIN, link_model, config.similarity_scale)
+    rule = PlusRule(metric=Metric.GRID)
+    world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop")
+    state = SearchState(world.observed, world.robot_node, "laptop", frozenset(), 0)
+    with_maps = ProphecPlusPlanner(Method.PROPHEC_PLUS_DOMAIN, config, prior, link_model, rule).decide(
+        SearchState(state.graph, state.robot_node, state.target, maps=maps))
+    with_grid = ProphecPlusPlanner(Method.PROPHEC_PLUS_DOMAIN, config, prior, link_model, rule,
+                                   grid=house.grid).decide(state)
+    assert with_maps.map_digest == maps.digest and with_grid.map_digest is None
+    assert with_maps.to_dict() | {"map_digest": None, "planning_time_s": 0} == with_grid.to_dict() | {
+        "planning_time_s": 0}
+
+
+def test_the_paper_rule_on_the_grid_equals_the_plain_formula_and_falls_back_to_the_graph() -> None:
+    """PROPHE-C with ``grid_metric``: between points of different anchors, offsets + the table's
+    metres (checked against the plain Dijkstra); the same anchor, or no finite grid length: the
+    scene-graph metric. Without maps it is PROPHE-C on the scene graph."""
+    from prophec_msgs_py.household_tables import default_link_model
+    from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+    from prophec_planner.decision import SearchState
+    from prophec_planner.grid_distances import coarsen
+    from prophec_planner.grid_metric import anchored_grid_distance, candidate_anchors
+    from prophec_planner.planner import CompletionBuilder, ProphecPlanner
+    from prophec_planner.priors import PriorKind, make_prior
+    from prophec_sim.world.generator import generate_house
+    from prophec_sim.world.household import World
+
+    house = generate_house(4)
+    maps = PlannerMaps.from_house(house)
+    assert maps is not None
+    world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop")
+    state = SearchState(world.observed, world.robot_node, "laptop", maps=maps)
+    link_model = default_link_model()
+    config = PlannerConfig(seed=3)
+    prior = make_prior(PriorKind.DOMAIN, link_model, config.similarity_scale)
+    inputs = CompletionBuilder(prior, link_model).build(state, config)
+    view = next(v for v in inputs.views if not v.plain)
+    anchors = candidate_anchors(maps, state.graph, inputs.candidates, state.robot_node)
+    distance = anchored_grid_distance(view, anchors, view.points.pair_distance)
+    table = tables_for(maps)
+    geodesics = table.floors[None].geodesics
+    free, res = ~coarsen(house.grid.occupied, geodesics.factor), geodesics.resolution_m
+    nodes = state.graph.nodes
+    stand = [nodes[c].stand_point for c in inputs.candidates] + [nodes[state.robot_node].stand_point]
+    anchor_of = list(view.executable) + [len(inputs.candidates)]
+    positions = view.points.positions
+    robot = view.robot
+    from_robot = None
+    checked = 0
+    for u, v in [(robot, p) for p in range(robot)][:40]:
+        graph_metres = float(view.points.pair_distance(np.array([u]), np.array([v]))[0])
+        expected = graph_metres
+        a, b = anchor_of[u], anchor_of[v]
+        if a != b and math.isfinite(graph_metres):
+            if from_robot is None:
+                from_robot = plain_grid_field(free, plain_grid_cell(free, stand[a], res, house.grid.origin), res)
+            cb = plain_grid_cell(free, stand[b], res, house.grid.origin)
+            g = from_robot.get(cb, math.inf) if cb is not None else math.nan
+            if math.isfinite(g):
+                expected = g + math.dist(positions[v], positions[view.executable[v]])
+                checked += 1
+        assert float(distance(np.array([u]), np.array([v]))[0]) == pytest.approx(expected), (u, v)
+    assert checked >= 5
+    plain = ProphecPlanner(Method.PROPHEC_DOMAIN, config, prior, link_model).decide(state)
+    mapless = ProphecPlanner(Method.PROPHEC_DOMAIN, config, prior, link_model, grid_metric=True).decide(
+        SearchState(state.graph, state.robot_node, state.target))
+    assert mapless.to_dict() | {"planning_time_s": 0} == plain.to_dict() | {"planning_time_s": 0, "map_digest": None}
+    on_grid = ProphecPlanner(Method.PROPHEC_DOMAIN, config, prior, link_model, grid_metric=True).decide(state)
+    assert on_grid.map_digest == maps.digest
+    assert on_grid.best_values != plain.best_values  # the metres changed the rollouts' values
+
+
+def plain_grid_cell(free: np.ndarray, point: tuple[float, float], res: float,
+                    origin: tuple[float, float]) -> tuple[int, int] | None:
+    """``plain_cell`` on a grid of any resolution and origin (snap radius SNAP_M)."""
+    row, col = math.floor((point[1] - origin[1]) / res), math.floor((point[0] - origin[0]) / res)
+    if 0 <= row < free.shape[0] and 0 <= col < free.shape[1] and free[row, col]:
+        return (row, col)
+    rows, cols = np.nonzero(free)
+    gap = np.hypot(origin[0] + (cols + 0.5) * res - point[0], origin[1] + (rows + 0.5) * res - point[1])
+    best = int(np.argmin(gap))
+    return None if gap[best] > SNAP_M else (int(rows[best]), int(cols[best]))
+
+
+def plain_grid_field(free: np.ndarray, start: tuple[int, int] | None, res: float) -> dict[tuple[int, int], float]:
+    """Octile metres from ``start`` over one floor (``plain_distances`` without portals, any resolution)."""
+    if start is None:
+        return {}
+    best = {start: 0.0}
+    queue = [(0.0, start)]
+    height, width = free.shape
+    while queue:
+        d, (r, c) = heapq.heappop(queue)
+        if d > best[(r, c)]:
+            continue
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                nr, nc = r + dr, c + dc
+                if (dr, dc) == (0, 0) or not (0 <= nr < height and 0 <= nc < width) or not free[nr, nc]:
+                    continue
+                if dr and dc and not (free[r + dr, c] and free[r, c + dc]):
+                    continue
+                nd = d + (math.sqrt(2.0) if dr and dc else 1.0) * res
+                if nd < best.get((nr, nc), math.inf):
+                    best[(nr, nc)] = nd
+                    heapq.heappush(queue, (nd, (nr, nc)))
+    return best

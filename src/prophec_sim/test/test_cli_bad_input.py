@@ -30,6 +30,7 @@ CASES: list[tuple[str, str, list[str], tuple[str, ...]]] = [
      ["--dataset", "{tmp}", "--also", "nosuch"], ("nosuch",)),
     ("prophec_tune", "prophec_sim.evaluation.tune", ["--dataset", "{tmp}", "--methods", ","], ("method",)),
     ("planner_benchmark", "prophec_sim.episode.planner_benchmark", ["--decisions", "0"], ("--decisions",)),
+    ("geodesics_benchmark", "prophec_sim.episode.geodesics_benchmark", ["--min-cell-m", "0"], ("--min-cell-m",)),
     ("prophec_bag", "prophec_sim.bags.cli", ["info", "{tmp}/no_bag"], ("no_bag",)),
     ("prophec_search", "prophec_sim.nodes.search_client", ["--target", "cup", "--timeout-s", "0"], ("--timeout-s",)),
     ("prophec_kill_soak", "prophec_sim.hardening.kill_soak", ["--kill-points", "0"], ("--kill-points",)),

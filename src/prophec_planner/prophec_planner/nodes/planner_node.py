@@ -185,12 +185,14 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
             self.graph_markers_pub.publish(scene_graph_markers(self.tracker.graph, self.get_clock().now().to_msg()))
             self._prepare_tables(self.tracker.graph, None)
 
-    def _prepare_tables(self, graph: SceneGraph, robot_node: str | None) -> None:
+    def _prepare_tables(self, graph: SceneGraph | None, robot_node: str | None) -> None:
         """Hand the episode's maps and ``graph``'s stand points to the table worker, when the current
         request's planner measures on grid geodesics (``uses_geodesics``)."""
         request, planner = self.request, self.planner
         if request is None or planner is None or not getattr(planner, "uses_geodesics", False):
             return
+        if self.tracker.source is None:
+            return  # the episode's sim instance is not known yet: no maps to prepare
         ready, maps, _ = self.episode_maps()
         if ready and maps is not None:
             self.tables.prepare(maps, graph, robot_node, request.planner.leaf_rule)
@@ -242,6 +244,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
         request, planner = self.request, self.planner
         if request is None or planner is None or self.final is not None:
             return
+        self._prepare_tables(self.tracker.graph, None)  # the table of maps that arrived (once per map and graph)
         k = len(self.observations)
         cancel = self.cancels.cancelled(request.episode_id)
         if cancel is not None:

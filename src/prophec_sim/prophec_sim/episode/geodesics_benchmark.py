@@ -1,0 +1,189 @@
+"""Grid-metric benchmark: milliseconds per decision on the geodesic tables, and the table build time.
+
+Episodes on data-set houses (the tuning split's first houses, both scenarios) with a planner that
+measures on the grid (PROPHE-C+ ``Metric.GRID``, or the paper's rule with ``grid_metric``), each
+house's maps new to the process (the table cache emptied), so every episode's first decision is
+"right after the map arrived". Two timings of that first decision:
+
+- *cold*: nothing computed ahead; the decision computes every field it needs itself (the runner's
+  case, and the planner node's when the decision comes before its table worker finished);
+- *warm*: the planner node's case once its worker had the time: the table was built and filled with
+  the observed graph's stand points (``TableWorker``) before the decision; that build is timed apart
+  ("worker", off the decision path).
+
+Decisions after the first read the table and add the revealed leaves' fields. Then the table of a
+200-room, 5-floor office (``world.building_generator`` preset ``office200``): per-floor fields from
+its stairs and lifts (portals) and from every stand point of the fully known building.
+
+Run: ``python -m prophec_sim.episode.geodesics_benchmark [--houses 10] [--rule plus] [--min-cell-m 0.04]``.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from prophec_msgs_py.cli_errors import CliParser, bad_input_guard, positive_int
+from prophec_msgs_py.dataset import default_dataset_dir, load_dataset_house
+from prophec_msgs_py.house import House
+from prophec_msgs_py.household_tables import default_link_model
+from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
+from prophec_planner.geodesic_tables import GeodesicTable, configure_tables, stand_points, tables_for
+from prophec_planner.grid_distances import MIN_CELL_M
+from prophec_planner.planner import ProphecPlanner
+from prophec_planner.planner_maps import PlannerMaps
+from prophec_planner.priors import PriorKind, make_prior
+from prophec_planner.prophec_plus import Metric, PlusRule, ProphecPlusPlanner
+
+#: Decisions per episode at most (an episode ends earlier when the target is found).
+DEFAULT_DECISIONS_PER_EPISODE = 12
+#: Building preset whose table build is timed.
+OFFICE_PRESET = "office200"
+PERCENTILE_95 = 95
+MS_PER_S = 1e3
+
+
+def _stats(times_s: Sequence[float]) -> str:
+    if not times_s:
+        return "n=0"
+    ms = np.asarray(times_s) * MS_PER_S
+    return f"n={ms.size:4d} median {np.median(ms):7.1f} ms, p95 {np.percentile(ms, PERCENTILE_95):7.1f} ms, max {ms.max():7.1f} ms"
+
+
+def _planner(rule: str, config: PlannerConfig, grid: bool = True) -> SearchPlanner:
+    """The planner of ``rule`` on the grid metric (``grid`` False: its default metric, the reference)."""
+    link_model = default_link_model()
+    prior = make_prior(PriorKind.DOMAIN, link_model, config.similarity_scale)
+    if rule == "plus":
+        plus = PlusRule(metric=Metric.GRID) if grid else PlusRule()
+        return ProphecPlusPlanner(Method.PROPHEC_PLUS_DOMAIN, config, prior, link_model, plus)
+    return ProphecPlanner(Method.PROPHEC_DOMAIN, config, prior, link_model, grid_metric=grid)
+
+
+def _warm_up(planner: SearchPlanner, seed: int) -> None:
+    """One untimed decision on a generated house: the prior's caches, scipy's import (what every
+    process pays once, not per map)."""
+    from prophec_sim.world.generator import generate_house
+    from prophec_sim.world.household import World
+
+    house = generate_house(seed)
+    world = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], house.object_types()[0])
+    planner.decide(SearchState(world.observed, world.robot_node, world.target, maps=PlannerMaps.from_house(house)))
+
+
+def run_house(house: House, scenario: Scenario, planner: SearchPlanner, warm: bool, decisions: int,
+              min_cell_m: float, seed: int) -> tuple[float, list[float], float]:
+    """One episode: (first decision s, later decisions s, worker build s; 0 when cold)."""
+    from prophec_sim.world.household import World
+
+    rng = np.random.default_rng(seed)
+    rooms, objects = house.rooms(), house.object_types()
+    world = World(house, scenario, rooms[int(rng.integers(len(rooms)))], objects[int(rng.integers(len(objects)))])
+    maps = PlannerMaps.from_house(house)
+    assert maps is not None
+    configure_tables(min_cell_m)  # the map is new to the process
+    worker_s = 0.0
+    if warm:
+        started = time.perf_counter()
+        tables_for(maps).add_points(stand_points(world.observed, world.robot_node,
+                                                 world.observed.candidate_leaves(planner.config.leaf_rule)))  # type: ignore[attr-defined]
+        worker_s = time.perf_counter() - started
+    first, later = 0.0, []
+    tried: set[str] = set()
+    for index in range(decisions):
+        if world.found:
+            break
+        state = SearchState(world.observed, world.robot_node, world.target, frozenset(tried), index, maps)
+        try:
+            decision = planner.decide(state)
+        except NoCandidateLeaves:
+            break
+        if index == 0:
+            first = decision.planning_time_s
+        else:
+            later.append(decision.planning_time_s)
+        world.check(decision.leaf)
+        tried.add(decision.leaf)
+    return first, later, worker_s
+
+
+def office_build(min_cell_m: float, seed: int) -> str:
+    """The table of ``OFFICE_PRESET``: portals at construction, then every stand point of the building."""
+    from prophec_msgs_py.scene_graph import LeafRule
+
+    from prophec_sim.world.building_generator import generate_preset
+
+    house = generate_preset(OFFICE_PRESET, seed)
+    maps = PlannerMaps.from_house(house)
+    assert maps is not None
+    started = time.perf_counter()
+    table = GeodesicTable(maps, min_cell_m)
+    portals_s = time.perf_counter() - started
+    points = stand_points(house.graph, None, house.graph.candidate_leaves(LeafRule.PAPER))
+    table.add_points(points)
+    total_s = time.perf_counter() - started
+    cells = sum(int(t.geodesics._free.sum()) for t in table.floors.values())
+    return (f"{OFFICE_PRESET} seed {seed}: {len(maps.grids)} floors, {len(maps.portals)} portals, {cells} free cells; "
+            f"table with portals {portals_s:.2f} s, with all {len(points)} stand points "
+            f"({table.fields_computed} fields) {total_s:.2f} s")
+
+
+@bad_input_guard("geodesics_benchmark")
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = CliParser(prog="geodesics_benchmark", description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", type=Path, default=default_dataset_dir(), help="data-set folder (house_*.json)")
+    parser.add_argument("--houses", type=positive_int, default=10, help="tuning-split houses 0..N-1")
+    parser.add_argument("--decisions", type=positive_int, default=DEFAULT_DECISIONS_PER_EPISODE,
+                        help="decisions per episode at most")
+    parser.add_argument("--rule", choices=("plus", "paper"), default="plus",
+                        help="PROPHE-C+ Metric.GRID, or the paper's rule with grid_metric")
+    parser.add_argument("--min-cell-m", type=float, default=MIN_CELL_M,
+                        help="merged cell the fields are computed on (m; default grid_distances.MIN_CELL_M)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--skip-office", action="store_true", help=f"skip the {OFFICE_PRESET} table build")
+    args = parser.parse_args(argv)
+    if not args.min_cell_m > 0:
+        parser.error(f"--min-cell-m: {args.min_cell_m} must be > 0")
+    if args.houses > 500:
+        parser.error(f"--houses: {args.houses} reaches past the tuning split (houses 0..499)")
+    logging.basicConfig(level=logging.WARNING)
+    config = PlannerConfig(seed=args.seed)
+    planner = _planner(args.rule, config)
+    reference = _planner(args.rule, config, grid=False)
+    _warm_up(planner, args.seed)
+    _warm_up(reference, args.seed)
+    houses = [load_dataset_house(args.dataset, i) for i in range(args.houses)]
+    print(f"grid metric ({args.rule}), {args.houses} data-set houses, merged cells of {args.min_cell_m:g} m, "
+          f"up to {args.decisions} decisions per episode", flush=True)
+    for scenario in Scenario:
+        plain: list[float] = []
+        for k, house in enumerate(houses):
+            first, later, _ = run_house(house, scenario, reference, False, args.decisions, args.min_cell_m, args.seed + k)
+            plain.extend([first, *later])
+        print(f"{scenario.value:20s} {'reference (no grid)':25s} all decisions   {_stats(plain)}", flush=True)
+        for warm in (False, True):
+            firsts, laters, workers = [], [], []
+            for k, house in enumerate(houses):
+                first, later, worker_s = run_house(house, scenario, planner, warm, args.decisions, args.min_cell_m,
+                                                   args.seed + k)
+                firsts.append(first)
+                laters.extend(later)
+                workers.append(worker_s)
+            mode = "warm (worker ahead)" if warm else "cold (decision computes)"
+            print(f"{scenario.value:20s} {mode:25s} first decision {_stats(firsts)}", flush=True)
+            print(f"{'':20s} {'':25s} later decisions {_stats(laters)}", flush=True)
+            print(f"{'':20s} {'':25s} all decisions   {_stats(firsts + laters)}", flush=True)
+            if warm:
+                print(f"{'':20s} {'':25s} worker build    {_stats(workers)}", flush=True)
+    if not args.skip_office:
+        print(office_build(args.min_cell_m, args.seed), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
