@@ -72,6 +72,8 @@ class GeodesicTable:
             f: _FloorTable(GridGeodesics(g, min_cell_m)) for f, g in maps.grids.items()}
         self._lock = threading.Lock()
         self._cells: dict[FloorPoint, int | None] = {}
+        #: (floor, cell) -> set once the thread computing its field has stored it.
+        self._inflight: dict[tuple[str | None, int], threading.Event] = {}
         #: Dijkstra fields computed so far (one per distinct stand cell; the benchmark reports it).
         self.fields_computed = 0
         self._portal_ends: list[tuple[str, int]] = []  # (floor, cell) of every placed portal end
@@ -105,32 +107,44 @@ class GeodesicTable:
 
     def _fill(self, floor: str | None, cells: Sequence[int]) -> int:
         """Give every cell of ``cells`` a row of metres to every known cell of ``floor`` (one
-        multi-source Dijkstra for the cells without one, computed outside the lock); returns how
-        many fields were computed."""
+        multi-source Dijkstra for the cells nobody computes yet, outside the lock; a cell another
+        thread is computing is waited for, not computed twice); returns how many fields this call
+        computed."""
         from scipy.sparse.csgraph import dijkstra
 
         table = self.floors[floor]
         with self._lock:
-            missing = sorted({c for c in cells if c not in table.slot})
-        if not missing:
-            return 0
-        fields = np.atleast_2d(dijkstra(table.geodesics._adjacency, directed=False, indices=missing))
+            wanted = {c for c in cells if c not in table.slot}
+            theirs = [self._inflight[(floor, c)] for c in wanted if (floor, c) in self._inflight]
+            mine = sorted(c for c in wanted if (floor, c) not in self._inflight)
+            done = threading.Event()
+            for c in mine:
+                self._inflight[(floor, c)] = done
         added = 0
-        with self._lock:
-            fresh = [(c, f) for c, f in zip(missing, fields) if c not in table.slot]  # another thread may have won
-            table.grow(len(fresh))
-            for cell, _ in fresh:
-                table.slot[cell] = len(table.cells)
-                table.cells.append(cell)
-            known = np.array(table.cells)
-            count = len(table.cells)
-            for cell, values in fresh:
-                row = values[known]
-                slot = table.slot[cell]
-                table.metres[slot, :count] = row
-                table.metres[:count, slot] = row
-                added += 1
-            self.fields_computed += added
+        try:
+            if mine:
+                fields = np.atleast_2d(dijkstra(table.geodesics._adjacency, directed=False, indices=mine))
+                with self._lock:
+                    table.grow(len(mine))
+                    for cell in mine:
+                        table.slot[cell] = len(table.cells)
+                        table.cells.append(cell)
+                    known = np.array(table.cells)
+                    count = len(table.cells)
+                    for cell, values in zip(mine, fields):
+                        row = values[known]
+                        slot = table.slot[cell]
+                        table.metres[slot, :count] = row
+                        table.metres[:count, slot] = row
+                    added = len(mine)
+                    self.fields_computed += added
+        finally:
+            with self._lock:
+                for c in mine:
+                    self._inflight.pop((floor, c), None)
+            done.set()
+        for event in theirs:
+            event.wait()
         return added
 
     def add_points(self, points: Iterable[FloorPoint], batch: int | None = None) -> int:
@@ -172,20 +186,25 @@ class GeodesicTable:
         for floor in sorted({f for f, _ in self._portal_ends}):
             self._fill(floor, [c for f, c in self._portal_ends if f == floor])
         size = len(self._portal_ends)
-        rows, cols, costs = [], [], []
+        edges: dict[tuple[int, int], float] = {}  # the cheapest edge per pair (a sparse matrix sums duplicates)
+
+        def edge(i: int, j: int, metres: float) -> None:
+            key = (min(i, j), max(i, j))
+            edges[key] = min(edges.get(key, math.inf), max(metres, _TINY_M))
+
         for i, (fi, ci) in enumerate(self._portal_ends):
             for j, (fj, cj) in enumerate(self._portal_ends):
                 if i < j and fi == fj:
                     table = self.floors[fi]
                     d = float(table.metres[table.slot[ci], table.slot[cj]])
                     if math.isfinite(d):
-                        rows.append(i)
-                        cols.append(j)
-                        costs.append(max(d, _TINY_M))
+                        edge(i, j, d)
         for i, j, cost in links:
-            rows.append(i)
-            cols.append(j)
-            costs.append(max(cost, _TINY_M))
+            if i != j:
+                edge(i, j, cost)
+        rows = [i for i, _ in edges]
+        cols = [j for _, j in edges]
+        costs = list(edges.values())
         graph = coo_matrix((costs, (rows, cols)), shape=(size, size)).tocsr()
         self._portal_metres = np.atleast_2d(dijkstra(graph, directed=False)) if size else np.zeros((0, 0))
 

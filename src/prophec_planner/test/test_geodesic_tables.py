@@ -89,7 +89,7 @@ def random_point(rng: np.random.Generator, free: np.ndarray) -> tuple[float, flo
     return (float(rng.uniform(-0.3, width * RES_M + 0.3)), float(rng.uniform(-0.3, height * RES_M + 0.3)))
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(seed=st.integers(0, 10_000), floors=st.integers(1, 3), height=st.integers(2, 8),
        width=st.integers(2, 8), wall_share=st.floats(0.0, 0.5), portal_count=st.integers(0, 3))
 def test_tables_equal_a_plain_dijkstra_over_every_floor(seed: int, floors: int, height: int, width: int,

@@ -112,11 +112,18 @@ def run_house(house: House, scenario: Scenario, planner: SearchPlanner, warm: bo
     return first, later, worker_s
 
 
+#: Stand points of the office whose fields are timed (the rate extrapolates to all of them).
+OFFICE_SAMPLE_POINTS = 20
+
+
 def office_build(min_cell_m: float, seed: int) -> str:
-    """The table of ``OFFICE_PRESET``: portals at construction, then every stand point of the building."""
+    """The table of ``OFFICE_PRESET``: its portals (stairs and lifts: built when the maps arrive), the
+    fields of a partially observed episode's first graph, and the rate of fields over a sample of
+    the building's stand points (with what all of them would take at that rate)."""
     from prophec_msgs_py.scene_graph import LeafRule
 
     from prophec_sim.world.building_generator import generate_preset
+    from prophec_sim.world.household import World
 
     house = generate_preset(OFFICE_PRESET, seed)
     maps = PlannerMaps.from_house(house)
@@ -124,13 +131,25 @@ def office_build(min_cell_m: float, seed: int) -> str:
     started = time.perf_counter()
     table = GeodesicTable(maps, min_cell_m)
     portals_s = time.perf_counter() - started
-    points = stand_points(house.graph, None, house.graph.candidate_leaves(LeafRule.PAPER))
-    table.add_points(points)
-    total_s = time.perf_counter() - started
+    portal_fields = table.fields_computed
+    start_room = house.rooms()[0]
+    world = World(house, Scenario.PARTIALLY_OBSERVED, start_room, house.object_types()[0])
+    started = time.perf_counter()
+    first = table.add_points(stand_points(world.observed, world.robot_node,
+                                          world.observed.candidate_leaves(LeafRule.PAPER)))
+    first_s = time.perf_counter() - started
+    everything = stand_points(house.graph, None, house.graph.candidate_leaves(LeafRule.PAPER))
+    sample = everything[:: max(1, len(everything) // OFFICE_SAMPLE_POINTS)][:OFFICE_SAMPLE_POINTS]
+    started = time.perf_counter()
+    sampled = table.add_points(sample)
+    sample_s = time.perf_counter() - started
+    per_field_s = sample_s / max(1, sampled)
     cells = sum(int(t.geodesics._free.sum()) for t in table.floors.values())
-    return (f"{OFFICE_PRESET} seed {seed}: {len(maps.grids)} floors, {len(maps.portals)} portals, {cells} free cells; "
-            f"table with portals {portals_s:.2f} s, with all {len(points)} stand points "
-            f"({table.fields_computed} fields) {total_s:.2f} s")
+    return (f"{OFFICE_PRESET} seed {seed}: {len(maps.grids)} floors, {len(maps.portals)} portals, {cells} free cells "
+            f"(merged {min_cell_m:g} m); portal table ({portal_fields} fields) {portals_s:.2f} s; first graph of a "
+            f"partially observed episode: {first} fields {first_s:.2f} s; {per_field_s * MS_PER_S:.0f} ms per field "
+            f"({sampled} sampled): all {len(everything)} stand points would take about "
+            f"{per_field_s * len(everything):.0f} s")
 
 
 @bad_input_guard("geodesics_benchmark")
