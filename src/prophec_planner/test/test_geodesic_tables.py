@@ -290,3 +290,29 @@ def plain_grid_field(free: np.ndarray, start: tuple[int, int] | None, res: float
                     best[(nr, nc)] = nd
                     heapq.heappush(queue, (nd, (nr, nc)))
     return best
+
+
+def test_the_table_worker_fills_the_table_of_the_maps_once_per_graph() -> None:
+    """What the planner node's worker computes ahead is what a decision then reads: every stand
+    point's field is in the table of the maps' digest, and the same graph is not submitted twice."""
+    from prophec_msgs_py.scene_graph import LeafRule
+    from prophec_planner.nodes.table_worker import TableWorker
+    from prophec_sim.world.generator import generate_house
+
+    house = generate_house(5)
+    maps = PlannerMaps.from_house(house)
+    assert maps is not None
+    graph = house.graph
+    worker = TableWorker()
+    try:
+        worker.prepare(maps, graph, house.rooms()[0], LeafRule.PAPER)
+        worker.wait()
+        table = tables_for(maps)
+        points = stand_points(graph, house.rooms()[0], graph.candidate_leaves(LeafRule.PAPER))
+        computed = table.fields_computed
+        assert computed == len({table.cell(f, p) for f, p in points} - {None})
+        worker.prepare(maps, graph, house.rooms()[0], LeafRule.PAPER)  # the same maps and graph: nothing new
+        worker.wait()
+        assert table.add_points(points) == 0 and table.fields_computed == computed
+    finally:
+        worker.shutdown()

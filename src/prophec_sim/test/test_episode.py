@@ -151,10 +151,11 @@ def test_target_visible_at_the_start_is_found_without_a_step(dataset_dir) -> Non
     assert "visible at the start" in result.reason
 
 
-def test_every_decision_records_the_digest_of_the_maps_it_got() -> None:
+def test_every_decision_records_the_digest_of_the_maps_it_got(caplog: pytest.LogCaptureFixture) -> None:
     """The runner gives each decision the house's floor plans (``PlannerMaps.from_house``) and the
-    record names their digest; a house without a grid gives map-less decisions (None)."""
+    record names their digest; a house without a grid gives map-less decisions (None), said once."""
     import dataclasses
+    import logging
 
     from prophec_planner.planner_maps import PlannerMaps
     from prophec_sim.episode.record import Problem
@@ -167,5 +168,10 @@ def test_every_decision_records_the_digest_of_the_maps_it_got() -> None:
     expected = PlannerMaps.from_house(house)
     assert expected is not None and result.steps
     assert {s.decision["map_digest"] for s in result.steps} == {expected.digest}
-    mapless = run_episode(dataclasses.replace(house, grid=None), problem, Method.GREEDY_DOMAIN, PlannerConfig(seed=2))
+    gridless = dataclasses.replace(house, id="gridless-test-house", grid=None)
+    with caplog.at_level(logging.INFO, logger="prophec_sim.episode.runner"):
+        mapless = run_episode(gridless, problem, Method.GREEDY_DOMAIN, PlannerConfig(seed=2))
+        run_episode(gridless, problem, Method.GREEDY_DOMAIN, PlannerConfig(seed=2))
     assert mapless.steps and {s.decision["map_digest"] for s in mapless.steps} == {None}
+    said = [r.getMessage() for r in caplog.records if "gridless-test-house" in r.getMessage()]
+    assert said == ["house gridless-test-house has no occupancy grid: the planners measure on the scene graph"]
