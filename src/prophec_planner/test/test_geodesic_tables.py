@@ -311,7 +311,7 @@ def test_the_table_worker_fills_the_table_of_the_maps_once_per_graph() -> None:
         points = stand_points(graph, house.rooms()[0], graph.candidate_leaves(LeafRule.PAPER))
         computed = table.fields_computed
         assert computed == len({table.cell(f, p) for f, p in points} - {None})
-        worker.prepare(maps, graph, house.rooms()[0], LeafRule.PAPER)  # the same maps and graph: nothing new
+        worker.prepare(maps, graph, house.rooms()[0], LeafRule.PAPER)  # the same maps and graph: nothing to add
         worker.wait()
         assert table.add_points(points) == 0 and table.fields_computed == computed
     finally:

@@ -56,3 +56,67 @@ def test_the_digest_covers_the_portals() -> None:
     assert maps is not None
     without = PlannerMaps(dict(maps.grids))
     assert without.digest != maps.digest
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.s = 100.0
+
+    def now(self) -> object:
+        from types import SimpleNamespace
+
+        return SimpleNamespace(nanoseconds=int(self.s * 1e9))
+
+
+def _intake_host(instance: str):  # noqa: ANN202 (a MapIntake without a node: its decisions only)
+    from types import SimpleNamespace
+
+    from prophec_msgs_py.sim_identity import Source
+    from prophec_planner.nodes.map_intake import MapIntake
+
+    clock = _Clock()
+    said: list[str] = []
+
+    class Host(MapIntake):
+        def get_clock(self) -> _Clock:
+            return clock
+
+        def get_logger(self) -> object:
+            return SimpleNamespace(info=said.append)
+
+    host = Host()
+    host.map_book, host.floor_subs, host._maps = MapBook(), {}, None
+    host._mapless_said, host._unannounced_since = set(), {}
+    host.tracker = SimpleNamespace(source=Source(instance, "h"), presence=SimpleNamespace(infos={}))
+    host.config = SimpleNamespace(map_announce_wait_s=2.0)
+    host.errors = SimpleNamespace(report=lambda topic, text: said.append(text))
+    return host, clock, said
+
+
+def test_the_node_waits_for_a_mapinfo_then_plans_map_less_and_says_so_once() -> None:
+    host, clock, said = _intake_host("sim-x")
+    ready, maps, missing = host.episode_maps()
+    assert (ready, maps) == (False, None) and "MapInfo of sim instance sim-x" in missing
+    clock.s += 2.5
+    assert host.episode_maps() == (True, None, "")
+    assert host.episode_maps() == (True, None, "")
+    assert said == ["sim instance sim-x announces no floor plan on prophec/map_info: decisions measure on the scene graph"]
+
+
+def test_the_node_waits_for_an_announced_grid_and_then_decides_on_it() -> None:
+    from types import SimpleNamespace
+
+    from prophec_sim.world.generator import generate_house
+
+    house = generate_house(2)
+    host, clock, _ = _intake_host("sim-y")
+    digest = grid_digest(house.grid)
+    host.tracker.presence.infos["sim-y"] = SimpleNamespace(digest=digest)
+    host.map_book.add_info("sim-y", house.id, digest)
+    ready, maps, missing = host.episode_maps()
+    assert not ready and "sim-y" in missing and "not been received" in missing
+    host.map_book.add_grid(house.grid, 0.0)
+    ready, maps, missing = host.episode_maps()
+    expected = PlannerMaps.from_house(house)
+    assert ready and maps is not None and expected is not None and maps.digest == expected.digest
+    assert host.episode_maps()[1] is maps

@@ -2,7 +2,7 @@
 
 Episodes on data-set houses (the tuning split's first houses, both scenarios) with a planner that
 measures on the grid (PROPHE-C+ ``Metric.GRID``, or the paper's rule with ``grid_metric``), each
-house's maps new to the process (the table cache emptied), so every episode's first decision is
+house's maps unseen by the process (the table cache emptied), so every episode's first decision is
 "right after the map arrived". Two timings of that first decision:
 
 - *cold*: nothing computed ahead; the decision computes every field it needs itself (the runner's
@@ -86,7 +86,7 @@ def run_house(house: House, scenario: Scenario, planner: SearchPlanner, warm: bo
     world = World(house, scenario, rooms[int(rng.integers(len(rooms)))], objects[int(rng.integers(len(objects)))])
     maps = PlannerMaps.from_house(house)
     assert maps is not None
-    configure_tables(min_cell_m)  # the map is new to the process
+    configure_tables(min_cell_m)  # a process that never saw the map
     worker_s = 0.0
     if warm:
         started = time.perf_counter()
