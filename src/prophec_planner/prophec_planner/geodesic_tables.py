@@ -40,6 +40,10 @@ LOG = logging.getLogger(__name__)
 #: Tables kept (one per map digest; oldest forgotten first): the maps of the episodes in flight.
 MAX_TABLES = 4
 
+#: Sources per Dijkstra call at most: each returns a dense row of metres per cell (8 bytes a cell), so
+#: 16 sources on a 400 x 400 data-set plan hold 20 MB at once, not hundreds.
+MAX_BATCH_SOURCES = 16
+
 #: A point a table measures from: (floor id, or ``SINGLE_FLOOR`` None; map-frame metres).
 FloorPoint = tuple[str | None, Point]
 
@@ -148,9 +152,9 @@ class GeodesicTable:
         return added
 
     def add_points(self, points: Iterable[FloorPoint], batch: int | None = None) -> int:
-        """Compute the fields of ``points`` not known yet (one Dijkstra call per floor, or per
-        ``batch`` sources: a worker thread passes 1 so that no call holds the interpreter long);
-        returns how many fields were computed. Safe from any thread."""
+        """Compute the fields of ``points`` not known yet (one Dijkstra call per ``batch`` sources of a
+        floor, at most ``MAX_BATCH_SOURCES``: a worker thread passes 1 so that no call holds the
+        interpreter long); returns how many fields were computed. Safe from any thread."""
         by_floor: dict[str | None, list[int]] = {}
         for floor, point in points:
             flat = self.cell(floor, point)
@@ -158,7 +162,7 @@ class GeodesicTable:
                 by_floor.setdefault(self.floor_key(floor), []).append(flat)
         added = 0
         for floor, cells in by_floor.items():
-            step = len(cells) if batch is None else max(1, batch)
+            step = max(1, min(MAX_BATCH_SOURCES, len(cells) if batch is None else batch))
             for start in range(0, len(cells), step):
                 added += self._fill(floor, cells[start:start + step])
         return added
