@@ -191,7 +191,7 @@ SNAPSHOT_REQUEST = TopicSpec(
     "receiver with a gap (or waiting for a version) -> sim: answer with a snapshot at the current seq",
 )
 MAP = TopicSpec(_topic("map"), "nav_msgs/msg/OccupancyGrid", LATCHED_LAST, "",
-                "sim -> executor: floor plan (a building's ground floor; every floor on floor_map_topic)")
+                "sim -> executor, planner: floor plan (a building's ground floor; every floor on floor_map_topic)")
 #: Where one floor's plan of a multi-floor building goes: ``map/<floor_id>``.
 FLOOR_MAP_PREFIX = "map/"
 
@@ -206,7 +206,7 @@ def floor_map_topic(floor_id: str) -> TopicSpec:
     receiver has them all, the floors' ``MapInfo`` say (``MapFloor.index`` of ``count``).
     """
     return TopicSpec(_topic(f"{FLOOR_MAP_PREFIX}{floor_id}"), MAP.ros_type, LATCHED_LAST, "",
-                     f"sim -> executor: floor plan of floor {floor_id}")
+                     f"sim -> executor, planner: floor plan of floor {floor_id}")
 
 
 #: Liveliness lease of a sim's MapInfo writer (s): how soon the others learn that a sim is gone, which
@@ -219,7 +219,7 @@ MAP_INFO_DEPTH = 16
 MAP_INFO = TopicSpec(
     _topic("map_info"), STRING, QosSpec(MAP_INFO_DEPTH, Reliability.RELIABLE, Durability.TRANSIENT_LOCAL,
                                         SIM_LIVELINESS_LEASE_S), "MapInfo",
-    "sim -> executor: whose floor plan the map is (sim instance, house, grid digest)",
+    "sim -> executor, planner: whose floor plan the map is (sim instance, house, grid digest)",
 )
 SEARCH_REQUEST = TopicSpec(
     _topic("search_request"), STRING, LATCHED_LAST, "SearchRequest", "user -> all: starts an episode",
