@@ -316,3 +316,29 @@ def test_the_table_worker_fills_the_table_of_the_maps_once_per_graph() -> None:
         assert table.add_points(points) == 0 and table.fields_computed == computed
     finally:
         worker.shutdown()
+
+
+def test_across_floors_the_table_equals_the_simulator_s_routes() -> None:
+    """On a 3-floor office (0.05 m plans: fields on the plan's own cells) the table's metres between
+    leaves on different floors, and on one floor, equal what the simulator drives and charges
+    (``building_navigation.plan_route``: tcod A* per floor plus the stairs/lift costs)."""
+    from prophec_msgs_py.scene_graph import LeafRule
+    from prophec_sim.world.building_generator import generate_preset
+    from prophec_sim.world.building_navigation import plan_route
+
+    house = generate_preset("office36", 0)
+    maps = PlannerMaps.from_house(house)
+    assert maps is not None and len(maps.grids) == 3 and maps.portals
+    graph = house.graph
+    by_floor: dict[str | None, list[str]] = {}
+    for leaf in graph.candidate_leaves(LeafRule.PAPER):
+        by_floor.setdefault(graph.floor_of(leaf), []).append(leaf)
+    low, high = by_floor[min(by_floor)], by_floor[max(by_floor)]
+    pairs = [(low[0], high[-1]), (low[3], low[-2]), (high[1], low[5])]
+    points = [(graph.floor_of(n), graph.node(n).stand_point) for pair in pairs for n in pair]
+    metres = GeodesicTable(maps).matrix(points)
+    for k, (a, b) in enumerate(pairs):
+        route = plan_route(house, a, b)
+        assert route.ok
+        assert metres[2 * k, 2 * k + 1] == pytest.approx(route.cost_m, rel=1e-6), (a, b)
+    assert graph.floor_of(pairs[0][0]) != graph.floor_of(pairs[0][1])
