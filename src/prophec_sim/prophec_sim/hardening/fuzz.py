@@ -61,7 +61,7 @@ SUBSCRIBERS: Mapping[str, tuple[str, ...]] = {
     topics.SEARCH_REQUEST.name: (topics.SIM_NODE, topics.EXECUTOR_NODE, topics.PLANNER_NODE),
     topics.ARRIVAL.name: (topics.SIM_NODE,),
     topics.SNAPSHOT_REQUEST.name: (topics.SIM_NODE,),
-    topics.MAP.name: (topics.EXECUTOR_NODE,),
+    topics.MAP.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),  # both match grids to MapInfos (MapBook)
     topics.MAP_INFO.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),  # both through GraphTracker's SimPresence
     topics.GOAL_ACK.name: (topics.PLANNER_NODE,),
     topics.SCENE_GRAPH.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),
