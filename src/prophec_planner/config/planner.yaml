@@ -35,3 +35,9 @@
     # Oldest a message on a non-latched topic may be when it arrives, s; how far a sender's clock may run ahead, s.
     max_message_age_s: 30.0
     max_clock_ahead_s: 5.0
+    # Seconds a decision waits for the grids its episode's sim announced on map_info before the episode
+    # is FAILED naming the missing floor plans (a sim that announces no map: map-less decisions at once).
+    map_wait_s: 10.0
+    # Seconds a decision waits for a MapInfo of its episode's sim before it plans without a map (the
+    # scene-graph metric: a Hydra graph without occupancy).
+    map_announce_wait_s: 2.0

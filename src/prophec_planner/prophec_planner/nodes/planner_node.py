@@ -13,7 +13,8 @@ publishes statuses, ``nodes.config`` holds the parameters.
 Per decision ``k`` (mirrors ``prophec_sim.episode.runner.run_episode``):
   tried = goal nodes of observations 0..k-1 (reached or not), robot_node = last reached goal (the
   start room at first); once the graph contains the update named by observation k-1's
-  ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k))``;
+  ``graph_seq``, ``make_planner(...).decide(SearchState(graph, robot_node, target, tried, k, maps))``
+  with the floor plans the episode's sim announced (``nodes.map_intake``; None when it announced none);
   publish ``LeafGoal`` + ``goal_pose`` + belief markers and status SEARCHING.
 
 Link model: ``link_model_file`` when set (it always wins); else per episode the one rule
@@ -94,10 +95,12 @@ from prophec_planner.nodes.config import (
     preload_kinds,
 )
 from prophec_planner.nodes.decision_worker import DecisionWorker, describe_exception
+from prophec_planner.nodes.map_intake import MapIntake
+from prophec_planner.nodes.table_worker import TableWorker
 from prophec_planner.nodes.reporting import EpisodeReporting
 
 
-class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
+class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
     """``context``: the rclpy context to live in (None = the process default; in-process tests and
     composition pass their own)."""
 
@@ -109,7 +112,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, self._apply_config)
         self.link_model: LinkModel | None = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)
-        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
+        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s, self._on_map_info)
+        self._start_map_intake()
         self.goal_pub = make_publisher(self, topics.LEAF_GOAL)
         self.goal_pose_pub = make_publisher(self, topics.GOAL_POSE)
         self.status_pub = make_publisher(self, topics.EPISODE_STATUS)
@@ -138,12 +142,15 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         #: When the node last took a scene-graph message of any episode (node clock s; 0 = never).
         self.graph_traffic_s: float = 0.0
         self.waiting_said: set[str] = set()  # what this episode's statuses already said it waits for
+        self.map_wait_since: float | None = None  # when the current decision began waiting for grids (s)
         self._foreign_reported: set[str] = set()
         #: One worker thread decides; the executor thread keeps serving requests, cancels and timers.
         self.worker = DecisionWorker()
         #: The ``preload_priors`` models load in the worker first (decisions queue behind them), so
         #: the node is discoverable at once and no decision's planning clock runs during a load.
         self.preloaded = self.worker.preload(preload_kinds(self.config.preload_priors), self.get_logger())
+        #: Another computes grid geodesics when maps and reveals arrive (planners that measure on them).
+        self.tables = TableWorker()
         self._closing = False
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
@@ -171,6 +178,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.observations, self.goals, self.final, self.acks = {}, {}, None, {}
         self.progress_s = self.requested_s = clock_s(self)
         self.waiting_said = set()
+        self.map_wait_since = None
 
     def _choose_link_model(self, request: messages.SearchRequest, graph: SceneGraph) -> None:
         """Once per episode, at its first decision (the first graph is here): the model of the rule
@@ -196,6 +204,19 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self._note_traffic(topics.SCENE_GRAPH.name, self.tracker.last_update_episode)
         if changed and self.tracker.graph is not None:
             self.graph_markers_pub.publish(scene_graph_markers(self.tracker.graph, self.get_clock().now().to_msg()))
+            self._prepare_tables(self.tracker.graph, None)
+
+    def _prepare_tables(self, graph: SceneGraph | None, robot_node: str | None) -> None:
+        """Hand the episode's maps and ``graph``'s stand points to the table worker, when the current
+        request's planner measures on grid geodesics (``uses_geodesics``)."""
+        request, planner = self.request, self.planner
+        if request is None or planner is None or not getattr(planner, "uses_geodesics", False):
+            return
+        if self.tracker.source is None:
+            return  # the episode's sim instance is not known yet: no maps to prepare
+        ready, maps, _ = self.episode_maps()
+        if ready and maps is not None:
+            self.tables.prepare(maps, graph, robot_node, request.planner.leaf_rule)
 
     def goals_made(self) -> list[int]:
         return sorted(set(self.goals) | set(self.observations))
@@ -207,6 +228,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
     def destroy_node(self) -> None:
         self._closing = True
         self.worker.shutdown()
+        self.tables.shutdown()
         super().destroy_node()
 
     # -- goals ----------------------------------------------------------------------------------------
@@ -243,6 +265,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         request, planner = self.request, self.planner
         if request is None or planner is None or self.final is not None:
             return
+        self._prepare_tables(self.tracker.graph, None)  # the table of maps that arrived (once per map and graph)
         k = len(self.observations)
         cancel = self.cancels.cancelled(request.episode_id)
         if cancel is not None:
@@ -303,6 +326,18 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         except ValueError as exc:
             self._status(EpisodeState.FAILED, str(exc))
             return
+        ready, maps, missing = self.episode_maps()
+        if not ready:
+            now = clock_s(self)
+            if self.map_wait_since is None:
+                self.map_wait_since = now
+            if now - self.map_wait_since > self.config.map_wait_s:
+                self._status(EpisodeState.FAILED, f"decision {k}: no floor plan within map_wait_s = "
+                                                  f"{self.config.map_wait_s:g} s: {missing}")
+            elif now - self.map_wait_since > max(WAITING_REPORT_S, self.config.map_announce_wait_s):
+                self._say_waiting(f"maps {k}", EpisodeState.SEARCHING, f"decision {k}: waiting for {missing}")
+            return
+        self.map_wait_since = None
         self._choose_link_model(request, graph)
         planner = self.planner
         assert planner is not None
@@ -310,7 +345,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         def unwanted() -> bool:
             return self._closing or self.request is not request or self.final is not None
 
-        state = SearchState(graph, robot_node, request.target, tried, k)
+        state = SearchState(graph, robot_node, request.target, tried, k, maps)
+        self._prepare_tables(graph, robot_node)
         future = self.worker.decision(request.episode_id, k, planner, state, self.config.max_planning_s, unwanted)
         if future is None:
             return  # deciding in the worker; requests, cancels and timeouts are handled meanwhile

@@ -36,7 +36,6 @@ from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig, Sc
 from prophec_msgs_py.statistics import dataset_link_model
 from prophec_msgs_py.dataset import default_dataset_dir
 from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
-from prophec_planner.planner_maps import PlannerMaps
 from prophec_planner.methods import PlannerFamily, methods_with_prior
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.priors import Prior, PriorKind, make_prior
@@ -145,6 +144,7 @@ def episodes(
 ) -> Timings:
     """Run episodes until ``decisions`` decisions were timed (the first of each planner is a warm-up).
     ``with_maps``: each state carries the house's floor plans (``SearchState.maps``)."""
+    from prophec_sim.episode.runner import planner_maps
     from prophec_sim.world.household import World
 
     timings = Timings(name, [], [])
@@ -158,7 +158,7 @@ def episodes(
         target = objects[int(rng.integers(len(objects)))]
         world = World(house, scenario, start, target)
         planner = planner_factory()
-        maps = PlannerMaps.from_house(house) if with_maps else None
+        maps = planner_maps(house) if with_maps else None
         tried: set[str] = set()
         warm = True
         index = 0
