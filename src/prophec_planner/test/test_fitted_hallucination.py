@@ -14,11 +14,8 @@ from scipy.stats import chi2_contingency, ks_2samp
 from prophec_msgs_py.completion_model import CompletionTables, quantiles, set_key
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.search import HallucinationModel, PlannerConfig
-from prophec_planner.fitted_hallucination import (
-    fitted_tables,
-    hallucinate_fitted,
-    hallucinate_fitted_reference,
-)
+from prophec_planner.fitted_hallucination import fitted_tables, hallucinate_fitted
+from prophec_planner.fitted_hallucination_reference import hallucinate_fitted_reference
 from prophec_planner.hallucination import HallucinationTables, hallucinate
 from prophec_planner.sampling import KnownRooms, complete
 from prophec_planner.unseen_space import FrontierSpace, KnownRoom, unseen_space

@@ -1,0 +1,226 @@
+"""The slow, plainly written twin of the ``fitted`` completion (``fitted_hallucination``): the same
+model in explicit loops over the JSON tables, with and without a map, which
+``test_fitted_hallucination`` compares with the fast sampler in distribution. Why a separate module:
+the fast sampler is compiled against table rows and arrays; this one reads the tables as written, so
+a mistake in the compilation shows up as a difference between the two.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from bisect import bisect_left
+from collections import Counter
+from collections.abc import Sequence
+
+import numpy as np
+
+from prophec_msgs_py.completion_model import CompletionTables, set_labels
+from prophec_msgs_py.search import PlannerConfig
+from prophec_planner.fitted_hallucination import (
+    BEHIND_DOORWAY_QUANTILE,
+    DIRECTION_SPREAD_RAD,
+    RAY_STEP_M,
+    RING_HALF_WIDTH_M,
+    _draw_index,
+    _quantile_loop,
+)
+from prophec_planner.hallucination import HallucinationTables
+from prophec_planner.unseen_space import FrontierSpace, UnseenSpace
+
+
+def hallucinate_fitted_reference(
+    tables: HallucinationTables,
+    completion: CompletionTables,
+    frontier_labels: Sequence[str],
+    frontier_positions: Sequence[tuple[float, float]],
+    known_room_labels: Sequence[str],
+    config: PlannerConfig,
+    rng: np.random.Generator,
+    seen_centre: tuple[float, float] | None = None,
+    space: FrontierSpace | None = None,
+) -> dict[str, list]:
+    """The fitted model written plainly (module doc, steps 1-3 and *On a map* with ``space``):
+    loops over the JSON tables and over the map's cells.
+
+    Returns per slot (frontier rooms first, then unseen rooms in the order placed) its ``label``,
+    ``parent`` (-1 for frontier rooms), ``position``, ``offset`` and ``furniture`` (a list of
+    (label, position, offset)). Draws from ``rng`` in its own order (not the fast sampler's)."""
+    labels = list(frontier_labels)
+    parents = [-1] * len(labels)
+    positions = [tuple(p) for p in frontier_positions]
+    offsets = [0.0] * len(labels)
+    origins: list[tuple[float, float] | None] = [seen_centre] * len(labels)
+    anchors = list(range(len(labels)))
+    if labels:
+        known = Counter(known_room_labels)
+        candidates: list[list[str]] = []
+        weights: list[float] = []
+        for key, probability in completion.room_sets.items():
+            house = Counter(set_labels(key))
+            if probability <= 0 or sum(house.values()) > config.max_rooms:
+                continue
+            if all(house[name] >= count for name, count in known.items()):
+                unseen: list[str] = []
+                for name in sorted(house):
+                    unseen.extend([name] * (house[name] - known[name]))
+                ways = 1.0
+                for name, count in known.items():
+                    ways *= math.comb(house[name], count)
+                ways /= math.comb(sum(house.values()), sum(known.values()))
+                candidates.append(unseen)
+                weights.append(probability * ways)
+        if candidates:
+            count_row = completion.unseen_room_count.get(str(len(known_room_labels)), {})
+            given = [count_row.get(str(len(c)), 0.0) for c in candidates]
+            if sum(given) > 0:
+                reweighted = []
+                for i, c in enumerate(candidates):
+                    mass = 0.0
+                    for other, w in zip(candidates, weights):
+                        if len(other) == len(c):
+                            mass += w
+                    reweighted.append(given[i] * weights[i] / mass)
+                weights = reweighted
+            unseen = candidates[_draw_index(weights, float(rng.random()))]
+            remaining = list(unseen)
+            claimed: list[tuple[float, float]] = []
+            geodesic = [0.0] * len(labels)
+            while remaining:
+                child = remaining.pop(int(rng.integers(len(remaining))))
+                if space is not None:
+                    _place_on_map_reference(tables, completion, space, child, labels, parents, positions, offsets,
+                                            anchors, claimed, geodesic, rng)
+                    continue
+                parent_weights = [tables.link_model.room_adjacency.get(label, tables.link_model.room_type).get(child, 0.0)
+                                  for label in labels]
+                if sum(parent_weights) > 0:
+                    parent = _draw_index(parent_weights, float(rng.random()))
+                else:
+                    parent = int(rng.integers(len(labels)))
+                distance = _quantile_loop(completion.room_distance_m, float(rng.random()))
+                origin, through = origins[parent], positions[parent]
+                if origin is None or (origin[0] == through[0] and origin[1] == through[1]):
+                    angle = 2.0 * math.pi * float(rng.random())
+                else:
+                    base = math.atan2(through[1] - origin[1], through[0] - origin[0])
+                    angle = base + (2.0 * float(rng.random()) - 1.0) * DIRECTION_SPREAD_RAD
+                labels.append(child)
+                parents.append(parent)
+                anchors.append(anchors[parent])
+                offsets.append(offsets[parent] + distance)
+                origins.append(through)
+                positions.append((through[0] + distance * math.cos(angle), through[1] + distance * math.sin(angle)))
+    furniture: list[list[tuple[str, tuple[float, float], float]]] = []
+    for slot, (label, position, offset) in enumerate(zip(labels, positions, offsets)):
+        pieces: list[tuple[str, tuple[float, float], float]] = []
+        table = completion.furniture_sets.get(label) if config.max_furniture_per_room > 0 else None
+        if table:
+            sets = [(key, p) for key, p in table.items()
+                    if p > 0 and len(set_labels(key)) <= config.max_furniture_per_room
+                    and all(n in tables.furniture_labels for n in set_labels(key))]
+            if sets:
+                chosen = sets[_draw_index([p for _, p in sets], float(rng.random()))][0]
+                quantiles = completion.furniture_distance_m.get(label)
+                for name in set_labels(chosen):
+                    radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
+                    angle = 2.0 * math.pi * float(rng.random())
+                    start = position
+                    if space is not None:
+                        room = space.frontier_rooms[anchors[slot]]
+                        seed = space.space.seed_cells[room]
+                        if seed is not None:
+                            if slot < len(frontier_labels):
+                                start = _cell_centre(space.space, seed)
+                            start, _ = _walk_reference(space.space, room, start, radius, angle)
+                            pieces.append((name, start, offset + math.dist(start, position)))
+                            continue
+                    pieces.append((name, (start[0] + radius * math.cos(angle), start[1] + radius * math.sin(angle)),
+                                   offset + radius))
+        furniture.append(pieces)
+    return {"label": labels, "parent": parents, "position": positions, "offset": offsets, "furniture": furniture}
+
+
+def _cell_centre(space: UnseenSpace, flat: int) -> tuple[float, float]:
+    row, col = divmod(flat, space.shape[1])
+    return (space.origin[0] + (col + 0.5) * space.resolution_m, space.origin[1] + (row + 0.5) * space.resolution_m)
+
+
+_REFERENCE_REGIONS: weakref.WeakKeyDictionary[UnseenSpace, dict[int, list[tuple[float, int]]]] = (
+    weakref.WeakKeyDictionary())
+
+
+def _region_reference(space: UnseenSpace, room: int) -> list[tuple[float, int]]:
+    """(geodesic metres, flat cell) of every cell of ``room``'s region, nearest first (listed once
+    per space: the slow twin is slow in its loops, not in repeating them)."""
+    regions = _REFERENCE_REGIONS.setdefault(space, {})
+    if room not in regions:
+        cells = []
+        for flat in range(space.owner.size):
+            if int(space.owner.flat[flat]) == room:
+                cells.append((float(space.distance_m.flat[flat]), flat))
+        regions[room] = sorted(cells)
+    return regions[room]
+
+
+def _place_on_map_reference(tables: HallucinationTables, completion: CompletionTables, space: FrontierSpace, child: str,
+                            labels: list[str], parents: list[int], positions: list, offsets: list[float],
+                            anchors: list[int], claimed: list[tuple[float, float]], geodesic: list[float],
+                            rng: np.random.Generator) -> None:
+    """One unseen room placed on the map, written plainly (module doc, *On a map*)."""
+    gap = _quantile_loop(completion.room_distance_m, BEHIND_DOORWAY_QUANTILE)
+    open_slots = []
+    for slot in range(len(labels)):
+        room = space.frontier_rooms[anchors[slot]]
+        if space.space.seed_cells[room] is None:
+            continue
+        region = _region_reference(space.space, room)
+        if region and region[-1][0] >= geodesic[slot] + gap:
+            open_slots.append(slot)
+    parent_u, distance_u, cell_u = float(rng.random()), float(rng.random()), float(rng.random())
+    if not open_slots:
+        return
+    weights = [tables.link_model.room_adjacency.get(labels[s], tables.link_model.room_type).get(child, 0.0)
+               for s in open_slots]
+    if sum(weights) > 0:
+        parent = open_slots[_draw_index(weights, parent_u)]
+    else:
+        parent = open_slots[min(int(parent_u * len(open_slots)), len(open_slots) - 1)]
+    wanted = geodesic[parent] + _quantile_loop(completion.room_distance_m, distance_u)
+    available = []
+    region = _region_reference(space.space, space.frontier_rooms[anchors[parent]])
+    nearest = bisect_left(region, (geodesic[parent] + gap, -1))  # the cells nearer are the parent's own floor
+    for distance, flat in region[nearest:]:
+        x, y = _cell_centre(space.space, flat)
+        if all(math.hypot(x - cx, y - cy) >= gap for cx, cy in claimed):
+            available.append((distance, (x, y)))
+    if not available:
+        return
+    ring = [cell for cell in available if abs(cell[0] - wanted) <= RING_HALF_WIDTH_M]
+    if ring:
+        distance, position = ring[min(int(cell_u * len(ring)), len(ring) - 1)]
+    else:
+        distance, position = min(available, key=lambda cell: abs(cell[0] - wanted))
+    claimed.append(position)
+    geodesic.append(distance)
+    labels.append(child)
+    parents.append(parent)
+    anchors.append(anchors[parent])
+    offsets.append(offsets[parent] + math.dist(position, positions[parent]))
+    positions.append(position)
+
+
+def _walk_reference(space: UnseenSpace, room: int, start: tuple[float, float], radius: float,
+                    angle: float) -> tuple[tuple[float, float], float]:
+    """(position, metres walked) of a piece walking from ``start``: ``RAY_STEP_M`` steps toward
+    ``angle``, up to ``radius``, stopping before the first point off ``room``'s free region."""
+    here, walked = start, 0.0
+    step = 0
+    while walked < radius:
+        step += 1
+        along = min(step * RAY_STEP_M, radius)
+        point = (start[0] + along * math.cos(angle), start[1] + along * math.sin(angle))
+        if space.owner_of(point) != room:
+            break
+        here, walked = point, along
+    return here, walked
