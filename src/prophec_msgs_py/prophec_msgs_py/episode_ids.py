@@ -14,6 +14,13 @@ publisher's DDS source timestamp, ties broken by episode id (``RequestOrder``). 
 before the newest one this node has seen is SUPERSEDED, whatever its arrival time and whether that
 newer episode still runs or already ended: the verdict depends only on the set of requests, so every
 node reaches the same one. Pure Python, no rclpy.
+
+Clocks: ordering by source timestamp trusts the publisher's clock. A request stamped far ahead of the
+receiver's clock (``clock_skew_reason``: more than ``max_clock_skew_s``) is rejected before it is
+ordered, so it never becomes the newest request and never supersedes the requests that follow it; a
+superseded request stamped far behind is reported naming the skew (a host whose clock lags), not only
+ended PREEMPTED. A request far in the past is otherwise admitted: a latched request re-delivered to a
+restarted node is legitimately old.
 """
 
 from __future__ import annotations
@@ -28,6 +35,14 @@ from prophec_msgs_py.messages import SearchRequest
 REMEMBERED_IDS = 1000
 #: Nanoseconds per millisecond (a superseded request's reason says how much earlier it was issued).
 NS_PER_MS = 1_000_000
+#: Nanoseconds per second.
+NS_PER_S = 1_000_000_000
+#: Default largest distance (s) between a request's source timestamp and the receiver's clock that
+#: is put down to clock disagreement between hosts: NTP keeps hosts within milliseconds, so 5 s is
+#: a clock that is wrong, not a slow network (DDS delivers on loopback in under 0.1 s).
+DEFAULT_MAX_CLOCK_SKEW_S = 5.0
+#: Longest ``max_clock_skew_s`` accepted (s): one day.
+MAX_CLOCK_SKEW_LIMIT_S = 86_400.0
 
 
 @dataclass(frozen=True, order=True)
@@ -67,6 +82,30 @@ def superseded_reason(episode_id: str, newer_id: str) -> str:
     return f"preempted by request {newer_id!r} (issued later; {episode_id!r} never ran)"
 
 
+def clock_skew_reason(episode_id: str, source_ns: int, now_ns: int, max_skew_s: float) -> str:
+    """Why a request stamped ``source_ns`` may not be ordered by a receiver whose clock reads ``now_ns``
+    ('' = acceptable): its stamp is more than ``max_skew_s`` ahead. Why only ahead: a request stamped
+    in the future would be the newest one for as long as the receiver's clock trails it, superseding
+    every legitimate request meanwhile; an old stamp harms nobody but its own request."""
+    ahead_s = (source_ns - now_ns) / NS_PER_S
+    if ahead_s <= max_skew_s:
+        return ""
+    return (f"request {episode_id!r} rejected: its source timestamp is {ahead_s:.3f} s ahead of this node's clock "
+            f"(more than max_clock_skew_s = {max_skew_s:g} s; is the publisher's clock wrong?); it is not ordered "
+            "against other requests, so it supersedes none")
+
+
+def lagging_clock_reason(episode_id: str, source_ns: int, now_ns: int, max_skew_s: float) -> str:
+    """For a SUPERSEDED request: why it looks issued by a host whose clock lags ('' = it does not):
+    its stamp is more than ``max_skew_s`` behind the receiver's clock when it arrives live."""
+    behind_s = (now_ns - source_ns) / NS_PER_S
+    if behind_s <= max_skew_s:
+        return ""
+    return (f"request {episode_id!r}: its source timestamp is {behind_s:.3f} s behind this node's clock (more than "
+            f"max_clock_skew_s = {max_skew_s:g} s), so an earlier request superseded it; is the publisher's clock "
+            "behind? (requests are ordered by the publishers' clocks)")
+
+
 class RequestLedger:
     """The requests this node accepted or superseded, by id, bounded to ``REMEMBERED_IDS``, and the
     newest request order seen (``newest``): the one place the preemption rule lives."""
@@ -74,6 +113,8 @@ class RequestLedger:
     def __init__(self, max_ids: int = REMEMBERED_IDS) -> None:
         self._seen: OrderedDict[str, SearchRequest] = OrderedDict()
         self._superseded_by: OrderedDict[str, str] = OrderedDict()  # superseded id -> the newer id
+        #: Ids that ended in an earlier process (``finish``: a durable record) -> how they ended.
+        self._finished: OrderedDict[str, str] = OrderedDict()
         self._max_ids = max_ids
         self.current: str | None = None
         self.newest: RequestOrder | None = None
@@ -84,6 +125,10 @@ class RequestLedger:
         if order.episode_id != request.episode_id:
             raise ValueError(f"order names episode {order.episode_id!r}, the request {request.episode_id!r}")
         known = self._seen.get(request.episode_id)
+        ended = self._finished.get(request.episode_id)
+        if known is None and ended is not None:
+            return Verdict.REPEAT, (f"request {request.episode_id!r} ignored: that episode already ended ({ended}; "
+                                    "recorded before this process started; an id runs once, use a new id)")
         if known is None:
             if self.newest is not None and order < self.newest:
                 return Verdict.SUPERSEDED, (
@@ -104,6 +149,13 @@ class RequestLedger:
                                     f"{newer!r} (an id runs once; use a new id to search again)")
         return Verdict.REPEAT, (f"request {request.episode_id!r} ignored: that episode already ran "
                                 "(an id runs once; use a new id to search again)")
+
+    def finish(self, episode_id: str, how: str) -> None:
+        """Record that ``episode_id`` ended (``how``: its terminal status) in an earlier process."""
+        self._finished[episode_id] = how
+        self._finished.move_to_end(episode_id)
+        while len(self._finished) > self._max_ids:
+            self._finished.popitem(last=False)
 
     def saw(self, order: RequestOrder) -> None:
         """Record that a request of ``order`` was issued (a NEW one, even if the node then rejects its

@@ -124,6 +124,17 @@ class MapBook:
             self._infos.pop(evicted)
             self._floors.pop(evicted, None)
 
+    def held_digest(self, instance: str, floor_id: str | None = None) -> str | None:
+        """The digest ``instance`` announced (for ``floor_id``, a building's floor; None = its one map)
+        when its grid arrived too, else None: the floor plan a receiver already drives on."""
+        if floor_id is None:
+            info = self._infos.get(instance)
+            digest = info[1] if info is not None else None
+        else:
+            entry = self._floors.get(instance, {}).get(floor_id)
+            digest = entry[1] if entry is not None else None
+        return digest if digest is not None and digest in self._grids else None
+
     def is_building(self, instance: str) -> bool:
         """Whether ``instance`` announced floors (a multi-floor building)."""
         return bool(self._floors.get(instance))

@@ -8,6 +8,9 @@
     link_model_file: ""
     # With link_model_file '': search data-set houses with the hand-written household tables instead.
     household_tables: false
+    # sqlite3 file of finished episodes, read at start before any request is admitted, so an id runs once
+    # across restarts; '' = remembered by this process only.
+    episode_record_file: ""
     # Seconds to wait for the graph update an observation names before asking the sim for a snapshot.
     graph_wait_s: 5.0
     # Seconds the current goal may stay unanswered by an observation before it is re-sent (lossy links).
@@ -23,3 +26,9 @@
     # Seconds the scene graph of an episode may precede its request before the planner ends that
     # episode FAILED as never requested (its publisher left before the planner discovered it).
     request_wait_s: 15.0
+    # Seconds a search request's source timestamp may be ahead of this node's clock before it is rejected
+    # (and behind, for a superseded request to be reported as from a lagging clock).
+    max_clock_skew_s: 5.0
+    # Graph versions a scene-graph snapshot may be ahead of the held one; further ahead: not applied,
+    # reported, and a snapshot is asked for.
+    max_seq_gap: 20

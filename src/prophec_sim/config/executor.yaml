@@ -9,3 +9,8 @@
     arrival_resend_s: 2.0
     # Seconds a goal waits for the graph version it needs before asking the sim for a snapshot.
     graph_wait_s: 2.0
+    # Seconds a search request's source timestamp may be ahead of this node's clock before it is rejected.
+    max_clock_skew_s: 5.0
+    # Graph versions a scene-graph snapshot may be ahead of the held one; further ahead: not applied,
+    # reported, and a snapshot is asked for.
+    max_seq_gap: 20

@@ -15,3 +15,5 @@
     building: ""
     # Seed of the generated building (used when building is set).
     building_seed: 0
+    # Seconds a search request's source timestamp may be ahead of this node's clock before it is rejected.
+    max_clock_skew_s: 5.0

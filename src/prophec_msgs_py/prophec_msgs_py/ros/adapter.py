@@ -11,6 +11,7 @@ import array
 from collections import deque
 import math
 import sys
+import time
 import typing
 from collections.abc import Callable, Sequence
 from dataclasses import MISSING, fields, replace
@@ -38,7 +39,13 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from prophec_msgs_py import messages
-from prophec_msgs_py.episode_ids import RequestLedger, RequestOrder, Verdict
+from prophec_msgs_py.episode_ids import (
+    DEFAULT_MAX_CLOCK_SKEW_S,
+    RequestLedger,
+    RequestOrder,
+    Verdict,
+    clock_skew_reason,
+)
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.sim_identity import grid_digest
@@ -369,12 +376,20 @@ def request_order(request: messages.SearchRequest, msg_info: Any) -> RequestOrde
     return RequestOrder(source_ns, request.episode_id)
 
 
-def classify_request(errors: ErrorReporter, ledger: RequestLedger, text: str, msg_info: Any
+def wall_clock_ns() -> int:
+    """The receiver's clock for judging a source timestamp: the system clock, the clock DDS stamps
+    samples with (not the node clock, which is ``/clock`` under ``use_sim_time``)."""
+    return time.time_ns()
+
+
+def classify_request(errors: ErrorReporter, ledger: RequestLedger, text: str, msg_info: Any,
+                     max_clock_skew_s: float = DEFAULT_MAX_CLOCK_SKEW_S,
                      ) -> tuple[messages.SearchRequest, RequestOrder, Verdict, str] | None:
     """Decode a search request and judge it by the ledger's rule (``episode_ids``): the request, its
-    order, the verdict and its reason; None when it is malformed (reported). A NEW request's order is
-    recorded at once (``RequestLedger.saw``), so an older request is superseded by it on every node
-    even when this node goes on to reject the newer one's contents."""
+    order, the verdict and its reason; None when it is malformed or stamped more than
+    ``max_clock_skew_s`` ahead of this node's clock (reported; not recorded, so it supersedes nothing).
+    A NEW request's order is recorded at once (``RequestLedger.saw``), so an older request is
+    superseded by it on every node even when this node goes on to reject the newer one's contents."""
     request = errors.decode(SEARCH_REQUEST.name, text, messages.SearchRequest)
     if request is None:
         return None
@@ -383,19 +398,24 @@ def classify_request(errors: ErrorReporter, ledger: RequestLedger, text: str, ms
     except ValueError as exc:
         errors.report(SEARCH_REQUEST.name, str(exc), text)
         return None
+    skewed = clock_skew_reason(request.episode_id, order.source_ns, wall_clock_ns(), max_clock_skew_s)
+    if skewed:
+        errors.report(SEARCH_REQUEST.name, skewed, text)
+        return None
     verdict, why = ledger.classify(request, order)
     if verdict is Verdict.NEW:
         ledger.saw(order)
     return request, order, verdict, why
 
 
-def new_request(node: Node, errors: ErrorReporter, ledger: RequestLedger, text: str, msg_info: Any
+def new_request(node: Node, errors: ErrorReporter, ledger: RequestLedger, text: str, msg_info: Any,
+                max_clock_skew_s: float = DEFAULT_MAX_CLOCK_SKEW_S,
                 ) -> tuple[messages.SearchRequest, RequestOrder] | None:
     """The search request in ``text`` and its order when it starts a new episode on this node, else
     None. A malformed request is reported; a repeat, a conflicting repeat or a superseded request is
     only logged here (the planner reports those, once for the suite: errors, or the superseded
     request's PREEMPTED status). The caller ``ledger.accept``s the request once it starts it."""
-    judged = classify_request(errors, ledger, text, msg_info)
+    judged = classify_request(errors, ledger, text, msg_info, max_clock_skew_s)
     if judged is None:
         return None
     request, order, verdict, why = judged

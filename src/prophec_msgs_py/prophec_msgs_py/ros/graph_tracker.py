@@ -29,6 +29,13 @@ from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.sim_identity import MAX_KNOWN_MAPS, Source, foreign_reason
 from prophec_msgs_py.topics import MAP_INFO, SCENE_GRAPH, SNAPSHOT_REQUEST
 
+#: Default graph versions a snapshot may be ahead of the held version (the initial graph, seq 0,
+#: before any). Why 20: the sim adds one version per reached check, and a receiver falls behind only
+#: by the deltas a lossy link dropped in a row; a snapshot far ahead of that is not the sim's.
+DEFAULT_MAX_SEQ_GAP = 20
+#: Largest ``max_seq_gap`` accepted (versions): one per decision of the longest episode allowed.
+MAX_SEQ_GAP_LIMIT = 10_000
+
 
 class SimPresence:
     """The ``MapInfo`` of every sim instance heard (bounded) and how many sims are alive now.
@@ -87,11 +94,21 @@ class GraphTracker:
     graph never steps back to an older version). Different (another house, another start room):
     a ``conflict`` is reported and kept, the held graph stays, and the planner fails the episode
     with that reason instead of planning on a world that changed under it.
+
+    Why the gap bound: a snapshot always applies, so one stamped far ahead (``max_seq_gap`` versions
+    beyond the held one, a forgery's seq + 1000) would make every later real delta look stale and
+    stall the episode in silence. Such a snapshot is not applied: it is reported and a snapshot is
+    asked for, which the sim answers with its current version (resync).
     """
 
     def __init__(self, node: Node, reporter: ErrorReporter, snapshot_wait_s: float = DEFAULT_SNAPSHOT_WAIT_S,
-                 on_map_info: Callable[[messages.MapInfo], None] | None = None) -> None:
+                 on_map_info: Callable[[messages.MapInfo], None] | None = None,
+                 max_seq_gap: int = DEFAULT_MAX_SEQ_GAP) -> None:
         self._node = node
+        #: Versions a snapshot may be ahead of the held one (a node parameter).
+        self.max_seq_gap = max_seq_gap
+        #: Snapshots not applied because they were too far ahead.
+        self.far_ahead = 0
         self.presence = SimPresence(node, reporter, on_map_info)
         #: The sim instance and house the episode's graph comes from (None before its first update).
         self.source: Source | None = None
@@ -214,6 +231,13 @@ class GraphTracker:
             return False
         if update.kind is messages.UpdateKind.SNAPSHOT and update.seq < self.seq:
             self.duplicates += 1  # an older version this tracker never held: stepping back would lose knowledge
+            return False
+        if update.kind is messages.UpdateKind.SNAPSHOT and update.seq > max(self.seq, 0) + self.max_seq_gap:
+            self.far_ahead += 1
+            reason = (f"{what} not applied: it is {update.seq - max(self.seq, 0)} versions ahead of the held graph "
+                      f"(seq {self.seq}; more than max_seq_gap = {self.max_seq_gap}); asking the sim for a snapshot")
+            self._reporter.report(SCENE_GRAPH.name, reason, text)
+            self.request_snapshot(reason)
             return False
         before = self._receiver.last_seq
         try:

@@ -7,7 +7,15 @@ preempts it: the old episode ends PREEMPTED, naming the new id. A request the pl
 refuses is reported and changes nothing.
 
 Observations: only the current episode's, in decision order, at the node of their goal, from the
-episode's sim; history that precedes the request is buffered and replayed when it comes.
+episode's sim; history that precedes the request is buffered and replayed when it comes. An
+observation counts only once an executor drive and the scene graph explain it
+(``_unexplained``): the executor's ``Arrival`` of that decision names the same leaf (and reached
+flag), and the graph version the observation names shows the target in that leaf exactly when it
+says found. Until then it is a candidate; a candidate they contradict is reported and dropped, and
+the episode goes on (the real observation of that decision still counts). Why: observations and
+arrivals carry no signature, so a forged "found" at the goal's leaf would otherwise end the episode.
+Arrivals: one at another leaf than this planner's goal of its decision, or for a decision after the
+last goal this planner sent, is reported (no executor drive explains it) and explains nothing.
 
 Requests that never come (``prophec_msgs_py.unrequested_episodes``): scene-graph traffic of an
 episode whose request this planner never received ends that episode FAILED after ``request_wait_s``,
@@ -21,14 +29,26 @@ from __future__ import annotations
 from typing import Any
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.episode_ids import RequestLedger, Verdict
-from prophec_msgs_py.ros.adapter import Backlog, classify_request, clock_s
+from prophec_msgs_py.episode_ids import RequestLedger, Verdict, lagging_clock_reason
+from prophec_msgs_py.ros.adapter import Backlog, classify_request, clock_s, wall_clock_ns
+from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 from prophec_msgs_py.search import EpisodeState
 from prophec_msgs_py.sim_identity import Source
 from prophec_msgs_py.unrequested_episodes import UnrequestedEpisodes
 from std_msgs.msg import String
 
 from prophec_planner.nodes.decision_worker import describe_exception
+
+#: Candidate observations kept per decision (a forger may send many; the real one must still count).
+MAX_CANDIDATES_PER_DECISION = 16
+#: Executor arrivals remembered, by (episode, decision): a whole episode's history and more.
+MAX_REMEMBERED_ARRIVALS = 4 * topics.EPISODE_HISTORY_DEPTH
+
+
+def target_in(graph: SceneGraph, container: str, target: str) -> bool:
+    """Whether the observed ``graph`` shows an object of type ``target`` inside ``container``."""
+    return any(node.label == target and graph.parent(node.id) == container
+               for node in graph.of_class(NodeClass.OBJECT))
 
 
 class RequestAdmission:
@@ -46,11 +66,13 @@ class RequestAdmission:
     errors: Any
     config: Any
     _foreign_reported: set[str]
+    candidates: dict[int, list[tuple[messages.Observation, str]]]
+    arrivals: dict[tuple[str, int], set[tuple[str, bool]]]
 
     def _on_request(self, msg: String, msg_info: Any) -> None:
         """A search request; ``msg_info`` (rclpy's MessageInfo) carries its source timestamp, which
         orders it against the other requests (``RequestLedger``: the newest-issued one wins)."""
-        judged = classify_request(self.errors, self.ledger, msg.data, msg_info)
+        judged = classify_request(self.errors, self.ledger, msg.data, msg_info, self.config.max_clock_skew_s)
         if judged is None:
             return
         request, order, verdict, why = judged
@@ -65,6 +87,10 @@ class RequestAdmission:
             self.errors.report(topics.SEARCH_REQUEST.name, why, msg.data)
             return
         if verdict is Verdict.SUPERSEDED:
+            lagging = lagging_clock_reason(request.episode_id, order.source_ns, wall_clock_ns(),
+                                           self.config.max_clock_skew_s)
+            if lagging:
+                self.errors.report(topics.SEARCH_REQUEST.name, lagging, msg.data)
             self._end_superseded(request, self.ledger.supersede(request), why)  # type: ignore[attr-defined]
             return
         if verdict is not Verdict.NEW:
@@ -135,10 +161,11 @@ class RequestAdmission:
                     topics.OBSERVATION.name, f"observation {index} contradicts the one received before", text
                 )
             return
-        if index != len(self.observations):
+        if index != len(self.observations) and index - 1 not in self.candidates:
             self.errors.report(
                 topics.OBSERVATION.name,
-                f"observation for decision {index} out of order: the next is {len(self.observations)}",
+                f"observation for decision {index} out of order: the next is {len(self.observations)}"
+                + (f" (candidates wait for decisions {sorted(self.candidates)})" if self.candidates else ""),
                 text,
             )
             return
@@ -150,8 +177,93 @@ class RequestAdmission:
                 text,
             )
             return
-        self.observations[index] = observation
-        self.progress_s = clock_s(self)  # type: ignore[arg-type]
+        waiting = self.candidates.setdefault(index, [])
+        if any(candidate == observation for candidate, _ in waiting):
+            return
+        if len(waiting) >= MAX_CANDIDATES_PER_DECISION:
+            self.errors.report(topics.OBSERVATION.name, f"observation {index} dropped: {len(waiting)} candidates for "
+                               "that decision already wait for an executor arrival and graph version explaining them",
+                               text)
+            return
+        waiting.append((observation, text))
+        self._promote()
+
+    def _promote(self) -> None:
+        """Count the next decision's first candidate observation that a drive and the graph explain;
+        report and drop the ones they contradict. Called on every tick and intake."""
+        index = len(self.observations)
+        waiting = self.candidates.get(index)
+        if not waiting:
+            return
+        kept = []
+        for observation, text in waiting:
+            if index in self.observations:
+                if observation != self.observations[index]:
+                    self.errors.report(topics.OBSERVATION.name, f"observation {index} dropped: it differs from the "
+                                       "one the executor's drive and the scene graph explain", text)
+                continue
+            why = self._unexplained(observation)
+            if why is None:
+                kept.append((observation, text))  # cannot be judged yet
+            elif why:
+                self.errors.report(topics.OBSERVATION.name, why, text)
+            else:
+                self.observations[index] = observation
+                self.progress_s = clock_s(self)  # type: ignore[arg-type]
+        if index in self.observations:
+            self.candidates.pop(index, None)
+            self._promote()
+        elif kept:
+            self.candidates[index] = kept
+        else:
+            self.candidates.pop(index, None)
+
+    def _unexplained(self, observation: messages.Observation) -> str | None:
+        """'' when an executor arrival and the graph explain ``observation``; None while they cannot
+        tell yet (no arrival for its decision at its leaf, or its graph version not here); else why not."""
+        index, node = observation.decision_index, observation.node_reached
+        what = f"observation {index} of episode {observation.episode_id!r} ({node}, found={observation.found})"
+        drives = self.arrivals.get((observation.episode_id, index), set())
+        if (node, observation.reached) not in drives:
+            return None
+        if not observation.reached:
+            return f"{what} rejected: an unreached leaf cannot find anything" if observation.found else ""
+        if not self.tracker.wait_for(observation.graph_seq, f"observation {index}"):
+            return None
+        graph = self.tracker.graph
+        assert graph is not None and self.request is not None
+        if node not in graph:
+            return f"{what} rejected: {node!r} is not in the scene graph version {self.tracker.seq}"
+        there = target_in(graph, node, self.request.target)
+        if there != observation.found:
+            return (f"{what} rejected: the scene graph version {self.tracker.seq} shows "
+                    f"{'a' if there else 'no'} {self.request.target} in {node} (no executor drive and sim check "
+                    "explain it); the episode goes on")
+        return ""
+
+    def _on_arrival(self, msg: String) -> None:
+        """An executor's arrival: the evidence that a drive explains an observation (``_unexplained``)."""
+        arrival = self.errors.decode(topics.ARRIVAL.name, msg.data, messages.Arrival)
+        if arrival is None:
+            return
+        request = self.request
+        if request is not None and arrival.episode_id == request.episode_id and self.final is None:
+            index = arrival.decision_index
+            goal = self.goals.get(index)
+            made = max(self.goals) if self.goals else None
+            if goal is not None and goal.node_id != arrival.node_id:
+                self.errors.report(topics.ARRIVAL.name, f"arrival {index} at {arrival.node_id!r} rejected: goal "
+                                   f"{index} was {goal.node_id!r} (no executor drive explains it)", msg.data)
+                return
+            if goal is None and made is not None and index > made:
+                self.errors.report(topics.ARRIVAL.name, f"arrival {index} at {arrival.node_id!r} rejected: no goal "
+                                   f"was sent for decision {index} (the last was {made}; no executor drive explains "
+                                   "it)", msg.data)
+                return
+        key = (arrival.episode_id, arrival.decision_index)
+        self.arrivals.setdefault(key, set()).add((arrival.node_id, arrival.reached))
+        while len(self.arrivals) > MAX_REMEMBERED_ARRIVALS:
+            self.arrivals.pop(next(iter(self.arrivals)))
 
     def _on_ack(self, msg: String) -> None:
         ack = self.errors.decode(topics.GOAL_ACK.name, msg.data, messages.GoalAck)

@@ -10,7 +10,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from prophec_msgs_py.episode_ids import DEFAULT_MAX_CLOCK_SKEW_S, MAX_CLOCK_SKEW_LIMIT_S
 from prophec_msgs_py.link_model import LinkModel
+from prophec_msgs_py.ros.graph_tracker import DEFAULT_MAX_SEQ_GAP, MAX_SEQ_GAP_LIMIT
 from prophec_msgs_py.ros.adapter import NodeConfigError
 
 #: Period of the planner's decision loop (s).
@@ -48,6 +50,11 @@ class PlannerNodeConfig:
         default=False, metadata={"description": "with link_model_file '': search data-set houses with the "
                                                 "hand-written household tables instead of the model fitted on the "
                                                 "data set's tuning split"}
+    )
+    episode_record_file: str = field(
+        default="", metadata={"description": "sqlite3 file of finished episodes (read at start, before any request "
+                                             "is admitted; every terminal status is written to it), so an id runs "
+                                             "once across restarts; '' = remembered by this process only"}
     )
     graph_wait_s: float = field(
         default=5.0,
@@ -88,10 +95,21 @@ class PlannerNodeConfig:
                                  "the planner discovered it)",
                   "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
+    max_clock_skew_s: float = field(default=DEFAULT_MAX_CLOCK_SKEW_S, metadata={
+        "description": "seconds a search request's source timestamp may be ahead of this node's clock (a "
+                       "request stamped further ahead is rejected and reported: it would supersede every later "
+                       "request); a superseded request stamped further behind is reported as a lagging clock",
+        "range": (0.0, MAX_CLOCK_SKEW_LIMIT_S), "runtime": True})
+    max_seq_gap: int = field(default=DEFAULT_MAX_SEQ_GAP, metadata={
+        "description": "graph versions a scene-graph snapshot may be ahead of the held one; one further ahead "
+                       "is not applied, it is reported and a snapshot is asked for (resync)",
+        "range": (1, MAX_SEQ_GAP_LIMIT), "runtime": True})
 
     def validate(self) -> PlannerNodeConfig:
+        if self.max_seq_gap < 1:
+            raise ValueError(f"max_seq_gap: {self.max_seq_gap} must be >= 1")
         for name in ("graph_wait_s", "goal_resend_s", "decision_timeout_s", "first_graph_timeout_s",
-                     "max_planning_s", "request_wait_s"):
+                     "max_planning_s", "request_wait_s", "max_clock_skew_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: {value} must be a finite number > 0")

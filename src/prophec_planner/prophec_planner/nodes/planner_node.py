@@ -45,9 +45,11 @@ observation's ``graph_seq``) is asked for with a snapshot request every ``graph_
 
 from __future__ import annotations
 
+import sqlite3
 import traceback
 
 from prophec_msgs_py.episode_ids import RequestLedger
+from prophec_msgs_py.episode_record import EpisodeRecord
 from prophec_msgs_py.ros.graph_tracker import GraphTracker
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
@@ -56,6 +58,7 @@ from prophec_msgs_py.ros.adapter import (
     Backlog,
     CancelWatch,
     ErrorReporter,
+    NodeConfigError,
     clock_s,
     declare_config,
     main_for,
@@ -94,7 +97,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, self._apply_config)
         self.link_model: LinkModel | None = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)
-        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s)
+        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s, max_seq_gap=self.config.max_seq_gap)
         self.goal_pub = make_publisher(self, topics.LEAF_GOAL)
         self.goal_pose_pub = make_publisher(self, topics.GOAL_POSE)
         self.status_pub = make_publisher(self, topics.EPISODE_STATUS)
@@ -104,10 +107,16 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         make_subscription(self, topics.SCENE_GRAPH, self._on_graph)
         make_subscription(self, topics.OBSERVATION, self._on_observation)
         make_subscription(self, topics.GOAL_ACK, self._on_ack)
+        make_subscription(self, topics.ARRIVAL, self._on_arrival)
+        #: Observations waiting for an executor arrival and a graph version that explain them.
+        self.candidates: dict[int, list[tuple[messages.Observation, str]]] = {}
+        #: (episode, decision) -> (leaf, reached) of the executor's arrivals (bounded, oldest first).
+        self.arrivals: dict[tuple[str, int], set[tuple[str, bool]]] = {}
         self.acks: dict[int, tuple[messages.GoalAck, float]] = {}  # decision -> executor's ack, received (s)
         self.cancels = CancelWatch(self, self.errors)
         self.request: messages.SearchRequest | None = None
         self.ledger = RequestLedger()
+        self.record = self._read_record(self.config.episode_record_file)
         self.unrequested = UnrequestedEpisodes()
         self.planner: SearchPlanner | None = None
         self.planner_link_model: LinkModel | None = None  # the model ``planner`` was made with
@@ -128,10 +137,26 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.create_timer(TICK_PERIOD_S, self._tick)
         self.get_logger().info("planner ready; waiting for a search request")
 
+    def _read_record(self, path: str) -> EpisodeRecord:
+        """The finished episodes of earlier processes, known to the ledger before any request comes
+        (subscriptions deliver nothing until the node spins, after ``configure``)."""
+        try:
+            record = EpisodeRecord(path)
+            finished = record.load()
+        except (OSError, sqlite3.Error) as exc:
+            raise NodeConfigError(f"episode_record_file {path!r}: {exc}") from exc
+        for status in finished:
+            self.ledger.finish(status.episode_id, f"{status.state.value}: {status.reason}" if status.reason
+                               else status.state.value)
+        if path:
+            self.get_logger().info(f"episode record {path}: {len(finished)} finished episodes")
+        return record
+
     def _apply_config(self, config: PlannerNodeConfig) -> None:
         """A run-time parameter change (``link_model_file`` is read-only, so the model stays)."""
         self.config = config
         self.tracker.snapshot_wait_s = config.graph_wait_s
+        self.tracker.max_seq_gap = config.max_seq_gap
 
     # -- episodes ---------------------------------------------------------------------------------
 
@@ -149,6 +174,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         self.request, self.planner, self.planner_link_model = request, planner, self._admission_model()
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final, self.acks = {}, {}, None, {}
+        self.candidates = {}
         self.progress_s = self.requested_s = clock_s(self)
         self.waiting_said = set()
 
@@ -186,6 +212,9 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
     def destroy_node(self) -> None:
         self._closing = True
         self.worker.shutdown()
+        record = getattr(self, "record", None)
+        if record is not None:
+            record.close()
         super().destroy_node()
 
     # -- goals ----------------------------------------------------------------------------------------
@@ -222,6 +251,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
         request, planner = self.request, self.planner
         if request is None or planner is None or self.final is not None:
             return
+        self._promote()
         k = len(self.observations)
         cancel = self.cancels.cancelled(request.episode_id)
         if cancel is not None:

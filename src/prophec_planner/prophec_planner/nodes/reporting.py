@@ -31,12 +31,21 @@ class EpisodeReporting:
     errors: Any
     config: Any
     requested_s: float
+    record: Any
 
     def goals_made(self) -> list[int]:
         raise NotImplementedError
 
     def _publish_status(self, status: messages.EpisodeStatus) -> None:
+        """Publish ``status``; a terminal one is first written to the episode record, and a second
+        terminal status of an episode that already ended is logged, never published."""
         if status.state.terminal:
+            if not self.record.add(status):
+                ended = self.record.get(status.episode_id)
+                self.get_logger().error(  # type: ignore[attr-defined]
+                    f"episode {status.episode_id}: terminal status {status.state.value} ({status.reason}) not published: "
+                    f"the episode already ended {ended.state.value if ended else '?'}")
+                return
             self.get_logger().info(f"episode {status.summary()}")  # type: ignore[attr-defined]
         self.status_pub.publish(string_msg(status))
 

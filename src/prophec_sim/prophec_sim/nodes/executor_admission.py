@@ -56,11 +56,12 @@ class GoalAdmission:
     errors: Any
     cancels: Any
     ends: Any
+    config: Any
 
     def _on_request(self, msg: String, msg_info: Any) -> None:
         """A search request; ``msg_info`` (rclpy's MessageInfo) carries its source timestamp, which
         orders it against the other requests (``RequestLedger``: the newest-issued one wins)."""
-        judged = new_request(self, self.errors, self.ledger, msg.data, msg_info)
+        judged = new_request(self, self.errors, self.ledger, msg.data, msg_info, self.config.max_clock_skew_s)
         if judged is None:
             return
         request, order = judged

@@ -8,7 +8,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from prophec_msgs_py.episode_ids import DEFAULT_MAX_CLOCK_SKEW_S, MAX_CLOCK_SKEW_LIMIT_S
 from prophec_msgs_py.ros.adapter import DEFAULT_SNAPSHOT_WAIT_S
+from prophec_msgs_py.ros.graph_tracker import DEFAULT_MAX_SEQ_GAP, MAX_SEQ_GAP_LIMIT
 
 #: Period of the executor's control loop (s): goal checks and pose updates while driving.
 TICK_PERIOD_S = 0.05
@@ -51,11 +53,21 @@ class ExecutorConfig:
                                  "the sim for a snapshot (repeated every graph_wait_s)",
                   "range": (0.0, MAX_WAIT_S), "runtime": True},
     )
+    max_clock_skew_s: float = field(default=DEFAULT_MAX_CLOCK_SKEW_S, metadata={
+        "description": "seconds a search request's source timestamp may be ahead of this node's clock; a "
+                       "request stamped further ahead is rejected and reported (it would supersede every "
+                       "later request)", "range": (0.0, MAX_CLOCK_SKEW_LIMIT_S), "runtime": True})
+    max_seq_gap: int = field(default=DEFAULT_MAX_SEQ_GAP, metadata={
+        "description": "graph versions a scene-graph snapshot may be ahead of the held one; one further ahead "
+                       "is not applied, it is reported and a snapshot is asked for (resync)",
+        "range": (1, MAX_SEQ_GAP_LIMIT), "runtime": True})
 
     def validate(self) -> ExecutorConfig:
         if not (math.isfinite(self.speed_mps) and self.speed_mps >= 0):
             raise ValueError(f"speed_mps: {self.speed_mps} must be a finite number >= 0")
-        for name in ("goal_wait_s", "arrival_resend_s", "graph_wait_s"):
+        if self.max_seq_gap < 1:
+            raise ValueError(f"max_seq_gap: {self.max_seq_gap} must be >= 1")
+        for name in ("goal_wait_s", "arrival_resend_s", "graph_wait_s", "max_clock_skew_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: {value} must be a finite number > 0")

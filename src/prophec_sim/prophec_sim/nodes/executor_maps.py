@@ -6,6 +6,11 @@ rejected and reported. A building's sim announces one MapInfo per floor and publ
 grid on ``map/<floor_id>``: the executor subscribes to each announced floor's topic and routes only
 once every floor of its episode's sim instance is announced and received, on one ``House`` built
 from them and the observed graph (``floor_maps.navigation_house``). A mixin of ``ExecutorNode``.
+
+Within an episode an instance's floor plan is fixed: a MapInfo naming an instance (and floor) whose
+announced grid the executor already holds, with another digest, is rejected and reported naming
+both digests. Why: MapInfo carries no signature, so anyone can copy the real sim's instance id with
+the digest of a forged grid; without this rule the next drive would route on the forgery.
 """
 
 from __future__ import annotations
@@ -30,6 +35,8 @@ class FloorPlans:
     nav_house: House | None
     tracker: Any
     errors: Any
+    ends: Any
+    cancels: Any
 
     def _on_map(self, msg: object, topic: str = topics.MAP.name) -> None:
         try:
@@ -37,7 +44,29 @@ class FloorPlans:
         except ValueError as exc:
             self.errors.report(topic, f"bad map: {exc}")
 
+    def _episode_running(self) -> bool:
+        request = self.request  # type: ignore[attr-defined]
+        return request is not None and not self.ends.ended(request.episode_id) and (  # type: ignore[attr-defined]
+            self.cancels.cancelled(request.episode_id) is None)  # type: ignore[attr-defined]
+
+    def _replaces_held_map(self, info: messages.MapInfo) -> bool:
+        """True (reported) when ``info`` would replace a floor plan the running episode holds."""
+        floor_id = info.floor.floor_id if info.floor is not None else None
+        held = self.maps.held_digest(info.sim_instance, floor_id)
+        if held is None or held == info.digest or not self._episode_running():
+            return False
+        where = "" if floor_id is None else f" floor {floor_id!r}"
+        self.errors.report(
+            topics.MAP_INFO.name,
+            f"MapInfo of sim instance {info.sim_instance}{where} rejected: it announces digest {info.digest[:12]}, but "
+            f"the executor holds that instance's grid of digest {held[:12]} and episode "
+            f"{self.request.episode_id!r} runs on it (a floor plan is not replaced within an episode)",  # type: ignore[attr-defined]
+            messages.encode(info))
+        return True
+
     def _on_map_info(self, info: messages.MapInfo) -> None:
+        if self._replaces_held_map(info):
+            return
         self.maps.add_info(info.sim_instance, info.house_id, info.digest, info.floor)
         if info.floor is not None:
             spec = topics.floor_map_topic(info.floor.floor_id)

@@ -84,7 +84,8 @@ class ExecutorNode(GoalAdmission, FloorPlans, ManagedNode):
         self.config: ExecutorConfig = declare_config(self, ExecutorConfig, self._apply_config)
         self.errors = ErrorReporter(self, topics.ERRORS)
         self.maps = MapBook()
-        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s, self._on_map_info)
+        self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s, self._on_map_info,
+                                    max_seq_gap=self.config.max_seq_gap)
         self.arrival_pub = make_publisher(self, topics.ARRIVAL)
         self.path_pub = make_publisher(self, topics.PATH)
         self.ack_pub = make_publisher(self, topics.GOAL_ACK)
@@ -125,6 +126,7 @@ class ExecutorNode(GoalAdmission, FloorPlans, ManagedNode):
             drive.started_s = clock_s(self) - travelled / config.speed_mps
         self.config = config
         self.tracker.snapshot_wait_s = config.graph_wait_s
+        self.tracker.max_seq_gap = config.max_seq_gap
 
     def _resend_unanswered(self) -> None:
         if self.request is not None and self.cancels.cancelled(self.request.episode_id) is not None:

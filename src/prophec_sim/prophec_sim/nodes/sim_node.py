@@ -53,7 +53,7 @@ from typing import Any
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.episode_ids import RequestLedger
+from prophec_msgs_py.episode_ids import DEFAULT_MAX_CLOCK_SKEW_S, MAX_CLOCK_SKEW_LIMIT_S, RequestLedger
 from prophec_msgs_py.floor_maps import map_floors
 from prophec_msgs_py.sim_identity import new_instance_id
 from prophec_msgs_py.house import House
@@ -100,10 +100,16 @@ class SimConfig:
                        "(dataset_file or house_seed)"})
     building_seed: int = field(default=0, metadata={
         "description": "seed of the generated building (building set)", "range": (0, messages.INT64_MAX)})
+    max_clock_skew_s: float = field(default=DEFAULT_MAX_CLOCK_SKEW_S, metadata={
+        "description": "seconds a search request's source timestamp may be ahead of this node's clock; a "
+                       "request stamped further ahead is rejected and reported (it would supersede every "
+                       "later request)", "range": (0.0, MAX_CLOCK_SKEW_LIMIT_S)})
 
     def validate(self) -> SimConfig:
         if self.house_seed < 0:
             raise ValueError(f"house_seed: {self.house_seed} must be >= 0")
+        if not (math.isfinite(self.max_clock_skew_s) and self.max_clock_skew_s > 0):
+            raise ValueError(f"max_clock_skew_s: {self.max_clock_skew_s} must be a finite number > 0")
         if self.building_seed < 0:
             raise ValueError(f"building_seed: {self.building_seed} must be >= 0")
         if self.building:
@@ -215,7 +221,7 @@ class SimNode(ManagedNode):
     def _on_request(self, msg: String, msg_info: Any) -> None:
         """A search request; ``msg_info`` (rclpy's MessageInfo) carries its source timestamp, which
         orders it against the other requests (``RequestLedger``: the newest-issued one wins)."""
-        judged = new_request(self, self.errors, self.ledger, msg.data, msg_info)
+        judged = new_request(self, self.errors, self.ledger, msg.data, msg_info, self.config.max_clock_skew_s)
         if judged is None:
             return
         request, order = judged

@@ -1,0 +1,163 @@
+"""Defences that hold without message signing, attacked over real DDS.
+
+Anyone on the domain may publish on any topic, so each test injects what an attacker copied from the
+latched topics, with the real sim's identity, while an episode of the real suite runs:
+- a MapInfo of the real sim instance with the digest of a forged grid (a wall through the house);
+- a scene-graph snapshot of the episode with seq + 1000;
+- an Observation that the goal's leaf holds the target where it does not.
+Each must be reported on /prophec/errors, and the episode must end exactly as the episode runner
+says on the true world (found at fridge0 after 3 decisions): an outcome the attack would change.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ros_harness import Probe, ProcessGroup, configure_ros_environment
+
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.ros.adapter import grid_to_msg, map_info_of
+from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+
+SIM = "prophec_sim.nodes.sim_node"
+EXECUTOR = "prophec_sim.nodes.executor_node"
+PLANNER = "prophec_planner.nodes.planner_node"
+HOUSE_SEED = 4
+TARGET = "milk"
+#: The request: seed 3 finds the milk at fridge0 after 3 decisions on the true floor plan.
+SEED = 3
+#: Driving speed (m/s): slow enough that the attack lands while the episode runs.
+SPEED_MPS = 1.0
+#: The forged floor plan: 300 x 300 cells of 0.05 m, a wall at columns 148-151.
+FORGED_CELLS = 300
+FORGED_RESOLUTION_M = 0.05
+FORGED_WALL_COLUMNS = slice(148, 152)
+#: How far ahead the forged snapshot's seq is (versions).
+FORGED_SEQ_JUMP = 1000
+#: Leading hex digits of a digest a report names.
+DIGEST_PREFIX = 12
+STARTUP_TIMEOUT_S = 30.0
+#: Bound on one episode at SPEED_MPS, attack included (s).
+EPISODE_TIMEOUT_S = 120.0
+#: Bound on the report of an attack (s).
+REPORT_TIMEOUT_S = 15.0
+
+
+@pytest.fixture
+def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
+    configure_ros_environment()
+    group = ProcessGroup(tmp_path / "logs")
+    probe = Probe("probe_unsigned_defences")
+    try:
+        yield group, probe
+    finally:
+        probe.close()
+        group.close()
+
+
+def _start(group: ProcessGroup, probe: Probe) -> messages.MapInfo:
+    """The suite, and the real sim's MapInfo (what an attacker copies)."""
+    group.start(SIM, "sim", params={"house_seed": HOUSE_SEED})
+    group.start(PLANNER, "planner")
+    group.start(EXECUTOR, "executor", params={"speed_mps": SPEED_MPS})
+    assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+    infos = probe.spin_until(lambda: probe.of(topics.MAP_INFO, messages.MapInfo), STARTUP_TIMEOUT_S)
+    assert infos, group.logs()
+    return infos[0]
+
+
+def _request(probe: Probe, episode_id: str) -> None:
+    probe.publish(topics.SEARCH_REQUEST, messages.SearchRequest(
+        episode_id=episode_id, target=TARGET, method=Method.PROPHEC_DOMAIN,
+        scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig(seed=SEED)))
+
+
+def _honest_outcome() -> tuple[EpisodeState, str | None, int]:
+    """The episode runner's outcome for the request on the sim's house and its own floor plan."""
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.generator import generate_house
+
+    house = generate_house(HOUSE_SEED)
+    result = run_episode(house, Problem(house.rooms()[0], TARGET, Scenario.PARTIALLY_OBSERVED),
+                         Method.PROPHEC_DOMAIN, PlannerConfig(seed=SEED))
+    return result.outcome, result.steps[-1].leaf if result.found else None, len(result.steps)
+
+
+def _assert_honest(probe: Probe, group: ProcessGroup, episode_id: str) -> None:
+    status = probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S)
+    assert status is not None, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    expected = _honest_outcome()
+    assert expected[0] is EpisodeState.FOUND and expected[2] > 1  # the attacks change this: a test that can fail
+    assert (status.state, status.found_at, status.decisions) == expected, (status.summary(), group.logs())
+    terminal = [s for s in probe.of(topics.EPISODE_STATUS, messages.EpisodeStatus, episode_id) if s.state.terminal]
+    assert len({(s.state, s.reason) for s in terminal}) == 1, [s.summary() for s in terminal]
+
+
+def _reports(probe: Probe, node: str, *words: str) -> list[str]:
+    return [r.reason for r in probe.reports_of(node) if all(w in r.reason for w in words)]
+
+
+def _first(probe: Probe, topic: topics.TopicSpec, kind: type, episode_id: str, group: ProcessGroup) -> object:
+    found = probe.spin_until(lambda: probe.of(topic, kind, episode_id), STARTUP_TIMEOUT_S)
+    assert found, group.logs()
+    return found[0]
+
+
+@pytest.mark.ros
+def test_a_map_info_copying_the_sim_instance_cannot_replace_the_map_within_an_episode(harness) -> None:
+    group, probe = harness
+    real = _start(group, probe)
+    _request(probe, "forged-info-1")
+    _first(probe, topics.GOAL_ACK, messages.GoalAck, "forged-info-1", group)  # driving on the real plan
+    occupied = np.zeros((FORGED_CELLS, FORGED_CELLS), dtype=bool)
+    occupied[:, FORGED_WALL_COLUMNS] = True
+    forged_msg = grid_to_msg(OccupancyGrid(occupied, FORGED_RESOLUTION_M, (0.0, 0.0)))
+    forged = map_info_of(forged_msg, real.sim_instance, real.house_id)
+    assert forged.digest != real.digest
+    probe.publisher(topics.MAP).publish(forged_msg)
+    probe.publish(topics.MAP_INFO, forged)
+    named = probe.spin_until(lambda: _reports(probe, topics.EXECUTOR_NODE, forged.digest[:DIGEST_PREFIX],
+                                              real.digest[:DIGEST_PREFIX]), REPORT_TIMEOUT_S)
+    assert named, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    _assert_honest(probe, group, "forged-info-1")
+
+
+@pytest.mark.ros
+def test_a_snapshot_far_ahead_is_reported_and_the_episode_resyncs(harness) -> None:
+    group, probe = harness
+    _start(group, probe)
+    _request(probe, "forged-seq-1")
+    _first(probe, topics.GOAL_ACK, messages.GoalAck, "forged-seq-1", group)
+    snapshot = next(u for u in probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, "forged-seq-1")
+                    if u.kind is messages.UpdateKind.SNAPSHOT)
+    probe.publish(topics.SCENE_GRAPH, replace(snapshot, seq=snapshot.seq + FORGED_SEQ_JUMP))
+    for node in (topics.PLANNER_NODE, topics.EXECUTOR_NODE):
+        named = probe.spin_until(lambda n=node: _reports(probe, n, "versions ahead", "max_seq_gap"), REPORT_TIMEOUT_S)
+        assert named, (node, [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    _assert_honest(probe, group, "forged-seq-1")
+
+
+@pytest.mark.ros
+def test_an_observation_no_drive_explains_is_reported_and_the_episode_goes_on(harness) -> None:
+    group, probe = harness
+    _start(group, probe)
+    _request(probe, "forged-found-1")
+    goal = _first(probe, topics.LEAF_GOAL, messages.LeafGoal, "forged-found-1", group)
+    snapshot = next(u for u in probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, "forged-found-1")
+                    if u.kind is messages.UpdateKind.SNAPSHOT)
+    assert goal.decision_index == 0 and goal.node_id != _honest_outcome()[1]
+    probe.publish(topics.OBSERVATION, messages.Observation(
+        episode_id="forged-found-1", decision_index=0, node_reached=goal.node_id, found=True,
+        revealed_node_ids=(), path_length_m=1.0, reached=True, reason="", graph_seq=snapshot.seq + 1,
+        sim_instance=snapshot.sim_instance, house_id=snapshot.house_id))
+    named = probe.spin_until(lambda: _reports(probe, topics.PLANNER_NODE, "observation 0", goal.node_id,
+                                              "episode goes on"), EPISODE_TIMEOUT_S)
+    assert named, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    _assert_honest(probe, group, "forged-found-1")
