@@ -4,7 +4,9 @@ Anyone on the domain may publish on any topic, so each test injects what an atta
 latched topics, with the real sim's identity, while an episode of the real suite runs:
 - a MapInfo of the real sim instance with the digest of a forged grid (a wall through the house);
 - a scene-graph snapshot of the episode with seq + 1000;
-- an Observation that the goal's leaf holds the target where it does not.
+- an Observation that the goal's leaf holds the target where it does not;
+- a request from a client whose clock is a year ahead (libfaketime), or 10 s behind;
+- a finished request still latched when every node restarts (with an episode record file).
 Each must be reported on /prophec/errors, and the episode must end exactly as the episode runner
 says on the true world (found at fridge0 after 3 decisions): an outcome the attack would change.
 """
@@ -61,11 +63,11 @@ def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
         group.close()
 
 
-def _start(group: ProcessGroup, probe: Probe) -> messages.MapInfo:
+def _start(group: ProcessGroup, probe: Probe, speed_mps: float = SPEED_MPS) -> messages.MapInfo:
     """The suite, and the real sim's MapInfo (what an attacker copies)."""
     group.start(SIM, "sim", params={"house_seed": HOUSE_SEED})
     group.start(PLANNER, "planner")
-    group.start(EXECUTOR, "executor", params={"speed_mps": SPEED_MPS})
+    group.start(EXECUTOR, "executor", params={"speed_mps": speed_mps})
     assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
     infos = probe.spin_until(lambda: probe.of(topics.MAP_INFO, messages.MapInfo), STARTUP_TIMEOUT_S)
     assert infos, group.logs()
@@ -161,3 +163,140 @@ def test_an_observation_no_drive_explains_is_reported_and_the_episode_goes_on(ha
                                               "episode goes on"), EPISODE_TIMEOUT_S)
     assert named, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
     _assert_honest(probe, group, "forged-found-1")
+
+
+# -- clocks: a request stamped by a publisher whose clock is wrong -------------------------------------
+
+#: The client with a wrong clock: says "ready" once the three nodes subscribe, publishes one request
+#: (JSON in argv[1]) when a line comes on stdin, says "published", and lives (its latched sample with
+#: it) until its stdin closes.
+SKEWED_CLIENT = """
+import sys, time, rclpy
+from prophec_msgs_py import messages, topics
+from prophec_msgs_py.ros.adapter import make_publisher, string_msg
+rclpy.init()
+node = rclpy.create_node("skewed_client", namespace=topics.ROOT_NAMESPACE)
+pub = make_publisher(node, topics.SEARCH_REQUEST)
+end = time.monotonic() + float(sys.argv[2])
+while pub.get_subscription_count() < 3 and time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print("ready", flush=True)
+sys.stdin.readline()
+pub.publish(string_msg(messages.decode(sys.argv[1], messages.SearchRequest)))
+print("published", flush=True)
+sys.stdin.read()
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+#: libfaketime offsets of the wrong clocks: a year ahead, and 10 s behind.
+YEAR_AHEAD = "+365d"
+SECONDS_BEHIND = "-10"
+#: Seconds the skewed client may wait for the three nodes to subscribe.
+CLIENT_DISCOVERY_S = 30.0
+CLIENT_EXIT_TIMEOUT_S = 20.0
+
+
+def _skewed_client(offset: str, request: messages.SearchRequest):  # noqa: ANN202 (subprocess.Popen)
+    """A client process whose wall clock is ``offset`` from the host's (libfaketime), ready to publish
+    (``_publish_from``)."""
+    import os
+    import subprocess
+    import sys
+
+    libfaketime = pytest.importorskip("libfaketime")
+    _, preload = libfaketime.get_reload_information()
+    library = Path(preload["LD_LIBRARY_PATH"]) / preload["LD_PRELOAD"]
+    env = dict(os.environ, LD_PRELOAD=str(library), FAKETIME=offset, DONT_FAKE_MONOTONIC="1",
+               FAKETIME_NO_CACHE="1")
+    proc = subprocess.Popen([sys.executable, "-c", SKEWED_CLIENT, messages.encode(request), str(CLIENT_DISCOVERY_S)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, text=True)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready", proc.poll()
+    return proc
+
+
+def _publish_from(proc) -> None:  # noqa: ANN001
+    proc.stdin.write("go\n")
+    proc.stdin.flush()
+    assert proc.stdout.readline().strip() == "published", proc.poll()
+
+
+def _end_client(proc) -> None:  # noqa: ANN001
+    proc.stdin.close()
+    try:
+        proc.wait(timeout=CLIENT_EXIT_TIMEOUT_S)
+    except Exception:  # noqa: BLE001 (a client that does not stop is killed)
+        proc.kill()
+        proc.wait(timeout=CLIENT_EXIT_TIMEOUT_S)
+
+
+def _search_request(episode_id: str) -> messages.SearchRequest:
+    return messages.SearchRequest(episode_id=episode_id, target=TARGET, method=Method.PROPHEC_DOMAIN,
+                                  scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig(seed=SEED))
+
+
+@pytest.mark.ros
+def test_a_request_stamped_a_year_ahead_is_rejected_by_every_node_and_locks_nobody_out(harness) -> None:
+    group, probe = harness
+    _start(group, probe)
+    client = _skewed_client(YEAR_AHEAD, _search_request("from-the-future"))
+    try:
+        _publish_from(client)
+        for node in (topics.SIM_NODE, topics.PLANNER_NODE, topics.EXECUTOR_NODE):
+            named = probe.spin_until(lambda n=node: _reports(probe, n, "'from-the-future'", "s ahead",
+                                                             "max_clock_skew_s"), REPORT_TIMEOUT_S)
+            assert named, (node, [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    finally:
+        _end_client(client)
+    assert not probe.of(topics.EPISODE_STATUS, messages.EpisodeStatus, "from-the-future")
+    _request(probe, "after-the-future")
+    _assert_honest(probe, group, "after-the-future")
+
+
+@pytest.mark.ros
+def test_a_request_from_a_clock_behind_is_reported_naming_the_skew(harness) -> None:
+    group, probe = harness
+    _start(group, probe, speed_mps=0.0)
+    client = _skewed_client(SECONDS_BEHIND, _search_request("from-behind"))
+    try:
+        _request(probe, "on-time")  # issued less than 10 s before the lagging client's request
+        _assert_honest(probe, group, "on-time")
+        _publish_from(client)
+        named = probe.spin_until(lambda: _reports(probe, topics.PLANNER_NODE, "'from-behind'", "s behind",
+                                                  "max_clock_skew_s"), REPORT_TIMEOUT_S)
+        assert named, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+        status = probe.wait_for_episode("from-behind", REPORT_TIMEOUT_S)
+        assert status is not None and status.state is EpisodeState.PREEMPTED, group.logs()
+    finally:
+        _end_client(client)
+
+
+# -- finished ids across restarts --------------------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_a_finished_id_is_not_run_again_after_every_node_restarts(harness, tmp_path: Path) -> None:
+    group, probe = harness
+    record = tmp_path / "record" / "finished.sqlite"
+
+    def start() -> list:
+        started = [group.start(SIM, "sim", params={"house_seed": HOUSE_SEED}),
+                   group.start(PLANNER, "planner", params={"episode_record_file": str(record)}),
+                   group.start(EXECUTOR, "executor", params={"speed_mps": 0.0})]
+        assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+        return started
+
+    nodes = start()
+    _request(probe, "runs-once")  # stays latched in the probe's writer across the restart
+    _assert_honest(probe, group, "runs-once")
+    goals_before = len(probe.of(topics.LEAF_GOAL, messages.LeafGoal, "runs-once"))
+    for node in nodes:
+        node.stop()
+    start()
+    named = probe.spin_until(lambda: _reports(probe, topics.PLANNER_NODE, "'runs-once'", "already ended"),
+                             STARTUP_TIMEOUT_S)
+    assert named, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    _request(probe, "after-restart")  # a later request runs, and shows the repeat started nothing meanwhile
+    _assert_honest(probe, group, "after-restart")
+    terminal = [s for s in probe.of(topics.EPISODE_STATUS, messages.EpisodeStatus, "runs-once") if s.state.terminal]
+    assert len(terminal) == 1, [s.summary() for s in terminal]
+    assert len(probe.of(topics.LEAF_GOAL, messages.LeafGoal, "runs-once")) == goals_before
