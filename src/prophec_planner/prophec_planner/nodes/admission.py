@@ -14,8 +14,9 @@ flag), and the graph version the observation names shows the target in that leaf
 says found. Until then it is a candidate; a candidate they contradict is reported and dropped, and
 the episode goes on (the real observation of that decision still counts). Why: observations and
 arrivals carry no signature, so a forged "found" at the goal's leaf would otherwise end the episode.
-Arrivals: one at another leaf than this planner's goal of its decision, or for a decision after the
-last goal this planner sent, is reported (no executor drive explains it) and explains nothing.
+Arrivals: one at another leaf than this planner's goal of its decision is reported and explains
+nothing; one for a decision after the last goal this planner sent is reported (kept: a restarted
+planner hears an earlier process's arrivals).
 
 Requests that never come (``prophec_msgs_py.unrequested_episodes``): scene-graph traffic of an
 episode whose request this planner never received ends that episode FAILED after ``request_wait_s``,
@@ -223,6 +224,9 @@ class RequestAdmission:
         tell yet (no arrival for its decision at its leaf, or its graph version not here); else why not."""
         index, node = observation.decision_index, observation.node_reached
         what = f"observation {index} of episode {observation.episode_id!r} ({node}, found={observation.found})"
+        goal = self.goals.get(index)
+        if goal is not None and goal.node_id != node:
+            return f"{what} rejected: goal {index} was {goal.node_id!r}"
         drives = self.arrivals.get((observation.episode_id, index), set())
         if (node, observation.reached) not in drives:
             return None
@@ -255,11 +259,12 @@ class RequestAdmission:
                 self.errors.report(topics.ARRIVAL.name, f"arrival {index} at {arrival.node_id!r} rejected: goal "
                                    f"{index} was {goal.node_id!r} (no executor drive explains it)", msg.data)
                 return
-            if goal is None and made is not None and index > made:
-                self.errors.report(topics.ARRIVAL.name, f"arrival {index} at {arrival.node_id!r} rejected: no goal "
-                                   f"was sent for decision {index} (the last was {made}; no executor drive explains "
-                                   "it)", msg.data)
-                return
+            if goal is None and made is not None and index > made and index > len(self.observations):
+                # Reported, still kept: a restarted planner may hear an earlier process's arrivals
+                # before their observations; an observation counts only at its goal's leaf anyway.
+                self.errors.report(topics.ARRIVAL.name, f"arrival {index} at {arrival.node_id!r}: no goal was sent "
+                                   f"for decision {index} by this planner (its last was {made}; no executor drive "
+                                   "of this planner's explains it)", msg.data)
         key = (arrival.episode_id, arrival.decision_index)
         self.arrivals.setdefault(key, set()).add((arrival.node_id, arrival.reached))
         while len(self.arrivals) > MAX_REMEMBERED_ARRIVALS:
