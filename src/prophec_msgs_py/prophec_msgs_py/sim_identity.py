@@ -81,6 +81,25 @@ def foreign_reason(bound: Source | None, got: Source, what: str, second_sim: boo
     return f"{what} from {got.describe()} rejected: the episode's is {bound.describe()} (a sim restarted with another house?)"
 
 
+def blocks_held_plan(held: OccupancyGrid, new: OccupancyGrid) -> str:
+    """Why ``new`` may not replace ``held`` within an episode ('' = it only grows the map): a floor
+    plan may grow (a scene-graph bridge's all-free map widens as the robot explores) but never lose a
+    free cell of the plan the episode drives on (a forged wall, a shrunk map). Every free cell centre
+    of ``held`` must fall on a free cell of ``new``, at the same resolution."""
+    if not np.isclose(held.resolution_m, new.resolution_m):
+        return f"its resolution {new.resolution_m:g} m differs from the held plan's {held.resolution_m:g} m"
+    rows, cols = np.nonzero(~held.occupied)
+    xs = held.origin[0] + (cols + 0.5) * held.resolution_m
+    ys = held.origin[1] + (rows + 0.5) * held.resolution_m
+    c = np.floor((xs - new.origin[0]) / new.resolution_m).astype(np.int64)
+    r = np.floor((ys - new.origin[1]) / new.resolution_m).astype(np.int64)
+    outside = (c < 0) | (c >= new.width) | (r < 0) | (r >= new.height)
+    if outside.any():
+        return f"{int(outside.sum())} free cells of the held plan fall outside it"
+    blocked = int(new.occupied[r, c].sum())
+    return f"{blocked} cells free in the held plan are blocked in it" if blocked else ""
+
+
 class MapBook:
     """Floor plans received, matched to the ``MapInfo`` of the sim instance that published them."""
 
@@ -134,6 +153,11 @@ class MapBook:
             entry = self._floors.get(instance, {}).get(floor_id)
             digest = entry[1] if entry is not None else None
         return digest if digest is not None and digest in self._grids else None
+
+    def grid_of(self, digest: str) -> OccupancyGrid | None:
+        """The received grid of ``digest`` (announced or not), None when it has not arrived."""
+        entry = self._grids.get(digest)
+        return entry[0] if entry is not None else None
 
     def is_building(self, instance: str) -> bool:
         """Whether ``instance`` announced floors (a multi-floor building)."""

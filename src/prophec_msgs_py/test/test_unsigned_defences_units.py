@@ -15,7 +15,7 @@ from prophec_msgs_py.episode_ids import NS_PER_S, RequestLedger, RequestOrder, V
 from prophec_msgs_py.episode_record import EpisodeRecord
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
-from prophec_msgs_py.sim_identity import MapBook, grid_digest
+from prophec_msgs_py.sim_identity import MapBook, blocks_held_plan, grid_digest
 
 NOW_NS = 1_700_000_000_000_000_000
 MAX_SKEW_S = 5.0
@@ -96,3 +96,41 @@ def test_the_held_digest_is_the_announced_grid_once_it_arrived() -> None:
     book.add_grid(grid, 0.0)
     assert book.held_digest("sim@1") == digest
     assert book.held_digest("sim@2") is None
+
+
+def _free(cells_x: int, cells_y: int, origin: tuple[float, float]) -> OccupancyGrid:
+    return OccupancyGrid(np.zeros((cells_y, cells_x), dtype=bool), GRID_RESOLUTION_M, origin)
+
+
+def test_a_plan_may_grow_by_any_offset_but_not_shrink_block_or_change_resolution() -> None:
+    held = _free(GRID_CELLS, GRID_CELLS, (0.0, 0.0))
+    assert blocks_held_plan(held, _free(GRID_CELLS + 5, GRID_CELLS + 3, (-0.37, -0.21))) == ""
+    assert "outside" in blocks_held_plan(held, _free(GRID_CELLS - 1, GRID_CELLS, (0.0, 0.0)))
+    wall = np.zeros((GRID_CELLS, GRID_CELLS), dtype=bool)
+    wall[:, GRID_CELLS // 2] = True
+    walled = OccupancyGrid(wall, GRID_RESOLUTION_M, (0.0, 0.0))
+    assert f"{GRID_CELLS} cells free in the held plan are blocked" in blocks_held_plan(held, walled)
+    finer = OccupancyGrid(np.zeros((2 * GRID_CELLS, 2 * GRID_CELLS), dtype=bool), GRID_RESOLUTION_M / 2, (0.0, 0.0))
+    assert "resolution" in blocks_held_plan(held, finer)
+
+
+def test_the_slow_reading_of_the_rule_agrees_cell_by_cell() -> None:
+    """The readable twin: every free cell centre of the held plan, one at a time."""
+    rng = np.random.default_rng(7)
+    held = OccupancyGrid(rng.random((GRID_CELLS, GRID_CELLS)) < 0.3, GRID_RESOLUTION_M, (0.0, 0.0))
+    for trial in range(20):
+        new = OccupancyGrid(rng.random((GRID_CELLS + 2, GRID_CELLS + 2)) < 0.05, GRID_RESOLUTION_M,
+                            (-GRID_RESOLUTION_M * rng.random(), -GRID_RESOLUTION_M * rng.random()))
+        blocked = 0
+        for row in range(held.height):
+            for col in range(held.width):
+                if held.occupied[row, col]:
+                    continue
+                x = held.origin[0] + (col + 0.5) * GRID_RESOLUTION_M
+                y = held.origin[1] + (row + 0.5) * GRID_RESOLUTION_M
+                blocked += bool(new.occupied[int((y - new.origin[1]) // GRID_RESOLUTION_M),
+                                             int((x - new.origin[0]) // GRID_RESOLUTION_M)])
+        why = blocks_held_plan(held, new)
+        assert (why == "") == (blocked == 0), (trial, why, blocked)
+        if blocked:
+            assert why.startswith(f"{blocked} cells"), (trial, why)

@@ -7,10 +7,13 @@ grid on ``map/<floor_id>``: the executor subscribes to each announced floor's to
 once every floor of its episode's sim instance is announced and received, on one ``House`` built
 from them and the observed graph (``floor_maps.navigation_house``). A mixin of ``ExecutorNode``.
 
-Within an episode an instance's floor plan is fixed: a MapInfo naming an instance (and floor) whose
-announced grid the executor already holds, with another digest, is rejected and reported naming
-both digests. Why: MapInfo carries no signature, so anyone can copy the real sim's instance id with
-the digest of a forged grid; without this rule the next drive would route on the forgery.
+Within an episode an instance's floor plan only grows: a MapInfo naming an instance (and floor)
+whose announced grid the executor already holds, with another digest, is held until its grid
+arrives and applied only when that grid keeps every free cell of the held one
+(``sim_identity.blocks_held_plan``: a bridge's all-free map widens as the robot explores); else it
+is rejected and reported naming both digests. Why: MapInfo carries no signature, so anyone can copy
+the real sim's instance id with the digest of a forged grid; without this rule the next drive would
+route on the forgery (a wall through the house).
 """
 
 from __future__ import annotations
@@ -22,8 +25,11 @@ from prophec_msgs_py.floor_maps import FloorMapError, navigation_house
 from prophec_msgs_py.house import House
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros.adapter import clock_s, grid_from_msg, make_subscription
-from prophec_msgs_py.sim_identity import MapBook, Source
+from prophec_msgs_py.sim_identity import MapBook, Source, blocks_held_plan
 from prophec_sim.nodes.executor_config import MAP_CLAIM_WAIT_S, MAX_FLOOR_SUBSCRIPTIONS
+
+#: MapInfos held back until their grid comes (each would replace a held floor plan; oldest dropped).
+MAX_PENDING_REPLACEMENTS = 64
 
 
 class FloorPlans:
@@ -37,12 +43,17 @@ class FloorPlans:
     errors: Any
     ends: Any
     cancels: Any
+    #: digest -> (MapInfo announcing it, digest of the held grid it would replace), until its grid comes.
+    replacements: dict[str, tuple[messages.MapInfo, str]]
 
     def _on_map(self, msg: object, topic: str = topics.MAP.name) -> None:
         try:
-            self.maps.add_grid(grid_from_msg(msg), clock_s(self))  # type: ignore[arg-type]
+            digest = self.maps.add_grid(grid_from_msg(msg), clock_s(self))  # type: ignore[arg-type]
         except ValueError as exc:
             self.errors.report(topic, f"bad map: {exc}")
+            return
+        if digest in self.replacements:
+            self._judge_replacement(digest)
 
     def _episode_running(self) -> bool:
         request = self.request  # type: ignore[attr-defined]
@@ -50,19 +61,34 @@ class FloorPlans:
             self.cancels.cancelled(request.episode_id) is None)  # type: ignore[attr-defined]
 
     def _replaces_held_map(self, info: messages.MapInfo) -> bool:
-        """True (reported) when ``info`` would replace a floor plan the running episode holds."""
+        """True when ``info`` would replace a floor plan the running episode holds: it is then judged
+        once its grid is here (``_judge_replacement``), and applied only if that grid only grows the plan."""
         floor_id = info.floor.floor_id if info.floor is not None else None
         held = self.maps.held_digest(info.sim_instance, floor_id)
         if held is None or held == info.digest or not self._episode_running():
             return False
-        where = "" if floor_id is None else f" floor {floor_id!r}"
+        if len(self.replacements) >= MAX_PENDING_REPLACEMENTS:
+            self.replacements.pop(next(iter(self.replacements)))
+        self.replacements[info.digest] = (info, held)
+        if self.maps.grid_of(info.digest) is not None:
+            self._judge_replacement(info.digest)
+        return True
+
+    def _judge_replacement(self, digest: str) -> None:
+        """Apply or reject (reported, naming both digests) the held-back MapInfo announcing ``digest``."""
+        info, held = self.replacements.pop(digest)
+        grid, held_grid = self.maps.grid_of(digest), self.maps.grid_of(held)
+        assert grid is not None
+        why = blocks_held_plan(held_grid, grid) if held_grid is not None else ""
+        if not why:
+            self.maps.add_info(info.sim_instance, info.house_id, info.digest, info.floor)
+            return
+        where = "" if info.floor is None else f" floor {info.floor.floor_id!r}"
         self.errors.report(
             topics.MAP_INFO.name,
-            f"MapInfo of sim instance {info.sim_instance}{where} rejected: it announces digest {info.digest[:12]}, but "
-            f"the executor holds that instance's grid of digest {held[:12]} and episode "
-            f"{self.request.episode_id!r} runs on it (a floor plan is not replaced within an episode)",  # type: ignore[attr-defined]
-            messages.encode(info))
-        return True
+            f"MapInfo of sim instance {info.sim_instance}{where} rejected: its grid (digest {digest[:12]}) would replace "
+            f"the held grid (digest {held[:12]}) that episode {self.request.episode_id!r} runs on, "  # type: ignore[attr-defined]
+            f"and {why} (within an episode a floor plan may only grow)", messages.encode(info))
 
     def _on_map_info(self, info: messages.MapInfo) -> None:
         if self._replaces_held_map(info):

@@ -92,6 +92,7 @@ class ExecutorNode(GoalAdmission, FloorPlans, ManagedNode):
         self.pose_pub = make_publisher(self, topics.ROBOT_POSE)
         make_subscription(self, topics.MAP, self._on_map)
         self.floor_subs: dict[str, object] = {}  # floor map topic -> subscription
+        self.replacements: dict[str, tuple[messages.MapInfo, str]] = {}  # see executor_maps
         self.map_wait = ""  # what a goal waits for about the floor plans ('' = nothing)
         self.nav_house: House | None = None  # the building the next drive routes on
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
