@@ -4,7 +4,8 @@ Anyone on the domain may publish on any topic, so each test injects what an atta
 latched topics, with the real sim's identity, while an episode of the real suite runs:
 - a MapInfo of the real sim instance with the digest of a forged grid (a wall through the house);
 - a scene-graph snapshot of the episode with seq + 1000;
-- an Observation that the goal's leaf holds the target where it does not;
+- an Observation that the goal's leaf holds the target where it does not, and an Arrival for a
+  decision no goal was sent for;
 - a request from a client whose clock is a year ahead (libfaketime), or 10 s behind;
 - a finished request still latched when every node restarts (with an episode record file).
 Each must be reported on /prophec/errors, and the episode must end exactly as the episode runner
@@ -42,6 +43,8 @@ FORGED_RESOLUTION_M = 0.05
 FORGED_WALL_COLUMNS = slice(148, 152)
 #: How far ahead the forged snapshot's seq is (versions).
 FORGED_SEQ_JUMP = 1000
+#: Decision index of the forged arrival: far beyond any goal of the episode.
+FORGED_ARRIVAL_INDEX = 50
 #: Leading hex digits of a digest a report names.
 DIGEST_PREFIX = 12
 STARTUP_TIMEOUT_S = 30.0
@@ -159,35 +162,21 @@ def test_an_observation_no_drive_explains_is_reported_and_the_episode_goes_on(ha
         episode_id="forged-found-1", decision_index=0, node_reached=goal.node_id, found=True,
         revealed_node_ids=(), path_length_m=1.0, reached=True, reason="", graph_seq=snapshot.seq + 1,
         sim_instance=snapshot.sim_instance, house_id=snapshot.house_id))
+    # An arrival for a decision no goal was sent for (the sim keeps it until that decision: harmless there).
+    probe.publish(topics.ARRIVAL, messages.Arrival(episode_id="forged-found-1", decision_index=FORGED_ARRIVAL_INDEX,
+                                                   node_id=goal.node_id, path_length_m=1.0))
     named = probe.spin_until(lambda: _reports(probe, topics.PLANNER_NODE, "observation 0", goal.node_id,
                                               "episode goes on"), EPISODE_TIMEOUT_S)
     assert named, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    assert _reports(probe, topics.PLANNER_NODE, f"arrival {FORGED_ARRIVAL_INDEX}", "no goal was sent"), (
+        [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)])
     _assert_honest(probe, group, "forged-found-1")
 
 
 # -- clocks: a request stamped by a publisher whose clock is wrong -------------------------------------
 
-#: The client with a wrong clock: says "ready" once the three nodes subscribe, publishes one request
-#: (JSON in argv[1]) when a line comes on stdin, says "published", and lives (its latched sample with
-#: it) until its stdin closes.
-SKEWED_CLIENT = """
-import sys, time, rclpy
-from prophec_msgs_py import messages, topics
-from prophec_msgs_py.ros.adapter import make_publisher, string_msg
-rclpy.init()
-node = rclpy.create_node("skewed_client", namespace=topics.ROOT_NAMESPACE)
-pub = make_publisher(node, topics.SEARCH_REQUEST)
-end = time.monotonic() + float(sys.argv[2])
-while pub.get_subscription_count() < 3 and time.monotonic() < end:
-    rclpy.spin_once(node, timeout_sec=0.05)
-print("ready", flush=True)
-sys.stdin.readline()
-pub.publish(string_msg(messages.decode(sys.argv[1], messages.SearchRequest)))
-print("published", flush=True)
-sys.stdin.read()
-node.destroy_node()
-rclpy.try_shutdown()
-"""
+#: The client with a wrong clock (its protocol: its module doc).
+SKEWED_CLIENT = Path(__file__).with_name("skewed_client.py")
 #: libfaketime offsets of the wrong clocks: a year ahead, and 10 s behind.
 YEAR_AHEAD = "+365d"
 SECONDS_BEHIND = "-10"
@@ -208,7 +197,7 @@ def _skewed_client(offset: str, request: messages.SearchRequest):  # noqa: ANN20
     library = Path(preload["LD_LIBRARY_PATH"]) / preload["LD_PRELOAD"]
     env = dict(os.environ, LD_PRELOAD=str(library), FAKETIME=offset, DONT_FAKE_MONOTONIC="1",
                FAKETIME_NO_CACHE="1")
-    proc = subprocess.Popen([sys.executable, "-c", SKEWED_CLIENT, messages.encode(request), str(CLIENT_DISCOVERY_S)],
+    proc = subprocess.Popen([sys.executable, str(SKEWED_CLIENT), messages.encode(request), str(CLIENT_DISCOVERY_S)],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, text=True)
     assert proc.stdout is not None and proc.stdout.readline().strip() == "ready", proc.poll()
     return proc

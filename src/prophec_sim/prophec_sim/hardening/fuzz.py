@@ -59,7 +59,7 @@ log = logging.getLogger(__name__)
 #: Which node subscribes to which topic (every subscription of the three nodes).
 SUBSCRIBERS: Mapping[str, tuple[str, ...]] = {
     topics.SEARCH_REQUEST.name: (topics.SIM_NODE, topics.EXECUTOR_NODE, topics.PLANNER_NODE),
-    topics.ARRIVAL.name: (topics.SIM_NODE,),
+    topics.ARRIVAL.name: (topics.SIM_NODE, topics.PLANNER_NODE),  # the planner: arrivals explain observations
     topics.SNAPSHOT_REQUEST.name: (topics.SIM_NODE,),
     topics.MAP.name: (topics.EXECUTOR_NODE,),
     topics.MAP_INFO.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),  # both through GraphTracker's SimPresence
