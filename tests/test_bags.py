@@ -42,7 +42,9 @@ NODE_TOPICS = [t.resolved() for t in topics.ALL_TOPICS if t not in topics.USER_T
 #: Subscribers of the search request before it is sent: sim, planner, executor, recorder.
 REQUEST_SUBSCRIBERS = 4
 PLAYER_TIMEOUT_S = 90.0
-PLAYED_INPUTS = [topics.SEARCH_REQUEST.resolved(), topics.SCENE_GRAPH.resolved(), topics.OBSERVATION.resolved()]
+#: The planner's inputs: an observation counts once the executor's arrival of its decision explains it.
+PLAYED_INPUTS = [topics.SEARCH_REQUEST.resolved(), topics.SCENE_GRAPH.resolved(), topics.OBSERVATION.resolved(),
+                 topics.ARRIVAL.resolved()]
 
 SIM = "prophec_sim.nodes.sim_node"
 EXECUTOR = "prophec_sim.nodes.executor_node"
