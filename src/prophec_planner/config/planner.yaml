@@ -11,6 +11,9 @@
     # Prior kinds whose language model loads and self-checks when the node configures (comma-separated;
     # '' = none); a request of another prior loads it before its first decision's planning clock starts.
     preload_priors: "minilm"
+    # sqlite3 file of finished episodes, read at start before any request is admitted, so an id runs once
+    # across restarts; '' = remembered by this process only.
+    episode_record_file: ""
     # Seconds to wait for the graph update an observation names before asking the sim for a snapshot.
     graph_wait_s: 5.0
     # Seconds the current goal may stay unanswered by an observation before it is re-sent (lossy links).
@@ -41,3 +44,9 @@
     # Seconds a decision waits for a MapInfo of its episode's sim before it plans without a map (the
     # scene-graph metric: a Hydra graph without occupancy).
     map_announce_wait_s: 2.0
+    # Seconds a search request's source timestamp may be ahead of this node's clock before it is rejected
+    # (and behind, for a superseded request to be reported as from a lagging clock).
+    max_clock_skew_s: 5.0
+    # Graph versions a scene-graph snapshot may be ahead of the held one; further ahead: not applied,
+    # reported, and a snapshot is asked for.
+    max_seq_gap: 20

@@ -18,3 +18,8 @@
     # Oldest a message on a non-latched topic may be when it arrives, s; how far a sender's clock may run ahead, s.
     max_message_age_s: 30.0
     max_clock_ahead_s: 5.0
+    # Seconds a search request's source timestamp may be ahead of this node's clock before it is rejected.
+    max_clock_skew_s: 5.0
+    # Graph versions a scene-graph snapshot may be ahead of the held one; further ahead: not applied,
+    # reported, and a snapshot is asked for.
+    max_seq_gap: 20
