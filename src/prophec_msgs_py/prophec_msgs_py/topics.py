@@ -245,7 +245,8 @@ OBSERVATION = TopicSpec(
 )
 CANCEL_REQUEST = TopicSpec(
     _topic("cancel_request"), STRING, LATCHED_LAST, "CancelRequest",
-    "user -> all: stop an episode (the planner ends it as failed, the executor stops, the sim ignores it)",
+    "user, or a node that cannot serve the episode -> all: stop an episode (the planner ends it as failed, "
+    "the executor stops, the sim ignores it)",
 )
 EPISODE_STATUS = TopicSpec(
     _topic("episode_status"), STRING, LATCHED_STATUSES, "EpisodeStatus",

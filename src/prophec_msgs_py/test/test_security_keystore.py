@@ -201,7 +201,7 @@ def test_each_prophec_topic_has_only_its_own_publishers(store: keystore.Keystore
     assert _prophec_publishers(store, topics.ROBOT_POSE) == {"executor"}
     assert _prophec_publishers(store, topics.PATH) == {"executor"}
     assert _prophec_publishers(store, topics.SEARCH_REQUEST) == {"client"}
-    assert _prophec_publishers(store, topics.CANCEL_REQUEST) == {"client"}
+    assert _prophec_publishers(store, topics.CANCEL_REQUEST) == {"client", "sim", "planner", "executor"}
     assert _prophec_publishers(store, topics.SNAPSHOT_REQUEST) == {"planner", "executor"}
     assert _prophec_publishers(store, topics.ERRORS) == set(ENCLAVES)
 

@@ -447,7 +447,9 @@ class SnapshotRequest(Message):
 @_register("cancel_request")
 @dataclass(frozen=True, kw_only=True)
 class CancelRequest(Message):
-    """Stop episode ``episode_id`` (the search client sends it on Ctrl-C).
+    """Stop episode ``episode_id`` (the search client sends it on Ctrl-C; the sim, planner or executor
+    sends it, as ``requester``, for an episode it cannot serve: a refused request, a floor plan that
+    never came, the node deactivated or stopped mid-episode).
 
     Every node honours it: the planner ends the episode as failed with a reason naming the
     requester, the executor stops driving and drops the episode's goals, the sim ignores the

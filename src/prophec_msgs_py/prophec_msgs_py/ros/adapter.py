@@ -10,6 +10,7 @@ from __future__ import annotations
 import array
 from collections import deque
 import math
+import signal
 import sys
 import typing
 from collections.abc import Callable, Sequence
@@ -29,11 +30,12 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
@@ -296,10 +298,15 @@ MAX_CANCELLED_EPISODES = 64
 
 
 class CancelWatch:
-    """Subscribes to ``cancel_request`` and remembers which episodes were cancelled (bounded).
+    """Subscribes to ``cancel_request`` and remembers which episodes were cancelled (bounded); ``send``
+    cancels an episode this node cannot serve.
 
     Why one helper: the planner, executor and sim honour a cancel the same way (check ``cancelled``
-    before acting on an episode); ``on_cancel`` lets a node stop at once (the executor's drive).
+    before acting on an episode); ``on_cancel`` lets a node stop at once (the executor's drive). Why a
+    node sends cancels: an episode it cannot serve (the sim refuses the request's start room, a floor
+    plan never comes, the node is deactivated or stopped) must end at once, and the cancel is the one
+    message every node already honours; the planner, which owns the status, ends the episode FAILED
+    naming the requester and reason, once (a cancel of an episode that already ended is a no-op).
     """
 
     def __init__(self, node: Node, reporter: ErrorReporter,
@@ -309,15 +316,28 @@ class CancelWatch:
         self._on_cancel = on_cancel
         self._ids: deque[str] = deque(maxlen=MAX_CANCELLED_EPISODES)
         self.requests: dict[str, messages.CancelRequest] = {}
+        self.publisher = make_publisher(node, CANCEL_REQUEST)
         make_subscription(node, CANCEL_REQUEST, self._on_message)
 
     def cancelled(self, episode_id: str) -> messages.CancelRequest | None:
         """The cancel request of ``episode_id`` (None when it was not cancelled)."""
         return self.requests.get(episode_id)
 
+    def send(self, episode_id: str, reason: str) -> None:
+        """Cancel ``episode_id`` in the name of this node: honoured here at once (its own sample comes
+        back later, or never while the node is inactive), published for the others."""
+        request = messages.CancelRequest(episode_id=episode_id, requester=self._node.get_name(), reason=reason)
+        self._node.get_logger().warning(f"ending episode {episode_id}: {reason}")
+        self.publisher.publish(string_msg(request))
+        self._record(request)
+
     def _on_message(self, msg: String) -> None:
         request = self._reporter.decode(CANCEL_REQUEST.name, msg.data, messages.CancelRequest)
-        if request is None or request.episode_id in self.requests:
+        if request is not None:
+            self._record(request)
+
+    def _record(self, request: messages.CancelRequest) -> None:
+        if request.episode_id in self.requests:
             return
         if len(self._ids) == self._ids.maxlen:
             self.requests.pop(self._ids[0], None)
@@ -484,23 +504,47 @@ def path_msg(points: Sequence[Point], stamp: Any = None) -> PathMsg:
 # -- process main -------------------------------------------------------------------------------------
 
 
+#: Signals that stop a node process; each first ends the episode the node serves (``stop_serving``).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Longest blocking wait of the node process's spin loop (s): how soon a stop signal is acted on.
+STOP_POLL_S = 0.1
+
+
 def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM, clean up; return the exit code.
 
     A ``NodeConfigError`` raised while the node is built (bad parameters) is logged and gives
-    ``EXIT_BAD_CONFIG``; a normal stop (Ctrl-C, SIGTERM -> ``ExternalShutdownException``) gives 0.
+    ``EXIT_BAD_CONFIG``; a normal stop (Ctrl-C, SIGTERM) gives 0. Why the process handles the signals
+    itself (rclpy's handlers off): rclpy's shut the context down at once, so a node could not end the
+    episode it serves; here the signal only stops the spin loop, the node's ``stop_serving(<signal>)``
+    (a ``ManagedNode``'s: cancel or fail its running episode, wait for the samples to be acknowledged)
+    runs while the context still works, then the node is destroyed. A second signal stops at once.
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    stopped_by: list[str] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stopped_by.append(signal.Signals(signum).name)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
     node: Node | None = None
     code = 0
     try:
         node = node_factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stopped_by:
+            executor.spin_once(timeout_sec=STOP_POLL_S)
+        stop_serving = getattr(node, "stop_serving", None)
+        if stopped_by and stop_serving is not None and rclpy.ok():
+            stop_serving(stopped_by[0])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except rclpy_implementation.RCLError:
-        # SIGINT's handler shut the context down while the executor was building its wait set
-        # (rclpy 7.1.6 raises RCLError "context is not valid" then): a normal stop, not a fault.
+        # The context was shut down while the executor was building its wait set (rclpy 7.1.6
+        # raises RCLError "context is not valid" then): a normal stop, not a fault.
         if rclpy.ok():
             raise
     except NodeConfigError as exc:
@@ -510,6 +554,8 @@ def run_node(node_factory: Callable[[], Node], args: Sequence[str] | None = None
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
 
 

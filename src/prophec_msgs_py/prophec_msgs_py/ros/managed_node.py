@@ -10,16 +10,24 @@ and incoming messages are kept (bounded, oldest dropped) and delivered in arriva
 activation, so latched history received early is not lost. ``cleanup`` destroys every publisher,
 subscription and timer ``configure`` made; a later ``configure`` builds them again (parameters keep
 their values). Part of the package's ROS layer, beside ``ros.adapter``.
+
+Stopping mid-episode: ``deactivate`` and ``shutdown`` of an active node, and SIGINT/SIGTERM of its
+process (``adapter.run_node``), first call ``end_running_episode`` (the node ends the episode it
+serves: the planner publishes FAILED, the sim and executor cancel it, naming the node and the
+transition or signal), then wait up to ``STOP_FLUSH_S`` for every subscriber to acknowledge the
+samples, so the end is delivered before the node goes quiet or away.
 """
 
 from __future__ import annotations
 
 import inspect
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.duration import Duration
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
@@ -31,6 +39,9 @@ AUTOSTART_PARAMETER = "autostart"
 AUTOSTART_DEFAULT = True
 #: Messages kept while a node is configured but not active (all subscriptions together).
 INACTIVE_BUFFER_MESSAGES = 4 * EPISODE_HISTORY_DEPTH
+#: Longest wait (s) for the subscribers to acknowledge the samples that end an episode when the node
+#: stops serving it (deactivate, shutdown, a stop signal); a subscriber that never answers is not waited for.
+STOP_FLUSH_S = 3.0
 
 
 def takes_message_info(callback: Callable[..., None]) -> bool:
@@ -106,6 +117,25 @@ class ManagedNode(LifecycleNode):
     def on_activated(self) -> None:
         """Called once the node is active (after held messages are delivered)."""
 
+    def end_running_episode(self, why: str) -> bool:
+        """End the episode this node serves because it stops serving it (``why`` names the node and the
+        transition or signal); True when there was one. The default serves none."""
+        return False
+
+    def stop_serving(self, transition: str) -> None:
+        """An active node about to go inactive or away (``transition``: deactivate, shutdown, SIGINT,
+        SIGTERM): end its running episode, then let the samples reach their subscribers."""
+        if not self.active:
+            return  # not serving: a deactivate already ended the episode
+        if not self.end_running_episode(f"{self.get_name()} {transition}"):
+            return
+        deadline_s = time.monotonic() + STOP_FLUSH_S  # one wait for all the publishers together
+        for kind, entity in self._entities:
+            left_s = max(0.0, deadline_s - time.monotonic())
+            if kind == "publisher" and not entity.wait_for_all_acked(Duration(seconds=left_s)):
+                self.get_logger().warning(f"{entity.topic_name}: not every subscriber acknowledged the end of "
+                                          f"the episode within {STOP_FLUSH_S:g} s")
+
     # -- entity tracking and gating ----------------------------------------------------------------
 
     def create_publisher(self, *args: Any, **kwargs: Any) -> Any:
@@ -178,6 +208,7 @@ class ManagedNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.stop_serving("deactivate")
         self.active = False
         self.get_logger().info("inactive: timers paused, incoming messages held")
         return TransitionCallbackReturn.SUCCESS
@@ -189,6 +220,7 @@ class ManagedNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.stop_serving("shutdown")
         self.active = False
         self._destroy_entities()
         return TransitionCallbackReturn.SUCCESS

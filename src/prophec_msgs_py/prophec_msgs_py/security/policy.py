@@ -3,7 +3,8 @@
 One table, ``NODE_ROLES``, says which ``prophec_msgs_py.topics`` each node publishes and subscribes
 to (it follows each ``TopicSpec``'s doc: the sim publishes maps, map_info, scene graphs and
 observations; the planner goals and statuses; the executor arrivals, acks, paths and poses; a
-client only requests and cancels). Every node may also publish ``errors`` and what rclpy itself
+client only requests and cancels; the sim, planner and executor also cancel an episode they cannot
+serve, ``adapter.CancelWatch.send``). Every node may also publish ``errors`` and what rclpy itself
 creates for a node: ``/rosout``, ``/parameter_events``, the parameter and type-description services
 (a lifecycle node also its lifecycle services and ``transition_event``), ``/clock`` for sim time, and
 the rmw's ``ros_discovery_info``. Names follow SROS2's mapping to DDS topics: ``rt`` + topic,
@@ -85,18 +86,19 @@ _SIM_SUBSCRIBES = (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.ARRIVAL,
 #: topics and services are added to every role by ``role_rules``).
 NODE_ROLES: dict[str, NodeRole] = {
     role.name: role for role in (
-        NodeRole("sim", topics.SIM_NODE, _SIM_PUBLISHES, _SIM_SUBSCRIBES,
+        NodeRole("sim", topics.SIM_NODE, (*_SIM_PUBLISHES, topics.CANCEL_REQUEST), _SIM_SUBSCRIBES,
                  doc="the household simulator: the world's maps, scene graphs and observations"),
         NodeRole("dsg_bridge", topics.DSG_BRIDGE_NODE, _SIM_PUBLISHES, _SIM_SUBSCRIBES,
                  doc="the Hydra scene-graph bridge: stands in for the sim"),
         NodeRole("planner", topics.PLANNER_NODE,
                  (topics.LEAF_GOAL, topics.GOAL_POSE, topics.EPISODE_STATUS, topics.SNAPSHOT_REQUEST,
-                  topics.MARKERS_SCENE_GRAPH, topics.MARKERS_BELIEF),
+                  topics.MARKERS_SCENE_GRAPH, topics.MARKERS_BELIEF, topics.CANCEL_REQUEST),
                  (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.SCENE_GRAPH, topics.MAP_INFO,
                   topics.OBSERVATION, topics.GOAL_ACK),
                  doc="the PROPHE-C planner: goals and episode statuses"),
         NodeRole("executor", topics.EXECUTOR_NODE,
-                 (topics.ARRIVAL, topics.GOAL_ACK, topics.PATH, topics.ROBOT_POSE, topics.SNAPSHOT_REQUEST),
+                 (topics.ARRIVAL, topics.GOAL_ACK, topics.PATH, topics.ROBOT_POSE, topics.SNAPSHOT_REQUEST,
+                  topics.CANCEL_REQUEST),
                  (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.MAP, FLOOR_MAPS, topics.MAP_INFO,
                   topics.SCENE_GRAPH, topics.LEAF_GOAL, topics.OBSERVATION, topics.EPISODE_STATUS),
                  doc="the navigation executor: arrivals, acks, paths and poses"),

@@ -23,7 +23,10 @@ own tables, the model fitted on the tuning split for a data-set house (the house
 ``household_tables``), the household tables otherwise.
 
 Terminal states: FOUND (an observation found the target), EXHAUSTED (``NoCandidateLeaves``; an
-unreachable goal is only marked tried, as in the runner), FAILED (a ``CancelRequest``; ``max_decisions``
+unreachable goal is only marked tried, as in the runner), FAILED (a ``CancelRequest``, from a user or
+from the sim or executor ending an episode they cannot serve: a refused start room, a floor plan that
+never came, a node deactivated or stopped; the planner's own deactivate, shutdown or stop signal;
+``max_decisions``
 reached; the scene-graph history changed under the episode, e.g. a sim restarted with other house
 parameters; no new observation or goal for ``decision_timeout_s``, so an episode never hangs; or
 a request that reached the sim but not the planner: the sim's graph of the episode came, its request
@@ -182,6 +185,16 @@ class PlannerNode(RequestAdmission, EpisodeReporting, ManagedNode):
     @staticmethod
     def _hallucinates(request: messages.SearchRequest) -> bool:
         return method_spec(request.method).planner is PlannerFamily.PROPHEC
+
+    def end_running_episode(self, why: str) -> bool:
+        """The planner stops serving (deactivate, shutdown, a stop signal): the running episode ends
+        FAILED naming it, and a cancel stops the executor's drive and the sim's checks."""
+        request = self.request
+        if request is None or self.final is not None:
+            return False
+        self._status(EpisodeState.FAILED, f"{why} during the episode: the planner stopped serving it")
+        self.cancels.send(request.episode_id, f"{why} during the episode")
+        return True
 
     def destroy_node(self) -> None:
         self._closing = True

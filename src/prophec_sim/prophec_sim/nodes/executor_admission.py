@@ -9,7 +9,9 @@ before the executor discovered it: ``prophec_msgs_py.unrequested_episodes``) is 
 that cause: at once when another episode runs, after ``goal_wait_s`` when none does.
 A ``CancelRequest`` stops the drive where it is and drops the episode's goals. A request with a new
 id while an episode runs (it is preempted) drops the old episode's drive and goals; without a start
-room the new episode's first drive starts where the robot stopped. An id runs once
+room the new episode's first drive starts where the robot is (``_robot_at``): where the drive
+stopped, else at the last reached container, else where the preempted episode itself started (a
+preemption before any drive of that episode), and the same after a cancelled episode. An id runs once
 (``prophec_msgs_py.episode_ids``). A mixin of ``ExecutorNode``.
 """
 
@@ -22,7 +24,7 @@ from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.episode_ids import RequestLedger
-from prophec_msgs_py.ros.adapter import Backlog, clock_s, new_request
+from prophec_msgs_py.ros.adapter import Backlog, clock_s, new_request, pose_stamped
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.sim_identity import Source
 from prophec_msgs_py.unrequested_episodes import UnrequestedEpisodes, unrequested_reason
@@ -52,6 +54,10 @@ class GoalAdmission:
     pending: list[Pending]
     drive: Drive | None
     start_point: tuple[str | None, Point] | None
+    halted_at: tuple[str | None, Point] | None
+    map_wait: str
+    floors_wanted_s: float | None
+    pose_pub: Any
     tracker: Any
     errors: Any
     cancels: Any
@@ -66,6 +72,8 @@ class GoalAdmission:
         request, order = judged
         self.unrequested.requested(request.episode_id)
         self.start_point = self._preempted_at(request)
+        self.halted_at = None
+        self.map_wait, self.floors_wanted_s = "", None
         self.ledger.accept(request, order)
         self.request = request
         self.tracker.reset(request.episode_id)
@@ -78,27 +86,45 @@ class GoalAdmission:
             self._keep(observation)
 
     def _preempted_at(self, request: messages.SearchRequest) -> tuple[str | None, Point] | None:
-        """Where the robot is (floor, point) when ``request`` (without a start room) preempts a running
-        episode: the point a stopped drive reached, else the stand point of the last reached container;
-        None when no episode runs (the new episode starts at its start room, as the episode runner
-        does). The floor is None in a floor-less house."""
+        """Where the robot is (floor, point) when ``request`` (without a start room) follows an episode
+        that runs (it is preempted) or was cancelled: ``_robot_at``. None after an episode that ended
+        otherwise, or with no episode before (the new episode starts at its start room, as the episode
+        runner does). The floor is None in a floor-less house."""
         old = self.request
-        if old is None or request.start_room or self.ends.ended(old.episode_id) or self.cancels.cancelled(
-                old.episode_id) is not None:
+        if old is None or request.start_room:
+            return None
+        cancelled = self.cancels.cancelled(old.episode_id) is not None
+        if self.ends.ended(old.episode_id) and not cancelled:
             return None
         if self.drive is not None:
-            floor, here = self._stop_point(self.drive)
-            on = "" if floor is None else f" on {floor}"
-            self.get_logger().warning(
-                f"episode {old.episode_id} preempted by {request.episode_id}: stopping at "
-                f"({here[0]:.{STOP_POINT_DIGITS}f}, {here[1]:.{STOP_POINT_DIGITS}f}){on} during decision "
-                f"{self.drive.goal.decision_index}")
-            return floor, here
+            self._halt(f"episode {old.episode_id} preempted by {request.episode_id}")
+        return self._robot_at()
+
+    def _robot_at(self) -> tuple[str | None, Point] | None:
+        """Where the robot is between drives: where a stopped drive stopped (``halted_at``), else the
+        stand point of the episode's last reached container, else where the episode started
+        (``start_point``; None = its start room's stand point)."""
+        if self.halted_at is not None:
+            return self.halted_at
         graph = self.tracker.graph
         reached = [o.node_reached for _, o in sorted(self.observations.items()) if o.reached]
         if graph is None or not reached or reached[-1] not in graph:
-            return None
+            return self.start_point  # no container reached: the robot is where this episode started
         return graph.floor_of(reached[-1]), graph.node(reached[-1]).stand_point
+
+    def _halt(self, why: str) -> None:
+        """Stop the drive where it is now: logged with the stop point, its pose published, and kept
+        (``halted_at``) as where the next episode's first drive starts."""
+        drive = self.drive
+        assert drive is not None
+        floor, here = self._stop_point(drive)
+        on = "" if floor is None else f" on {floor}"
+        self.get_logger().warning(
+            f"{why}: stopping at ({here[0]:.{STOP_POINT_DIGITS}f}, {here[1]:.{STOP_POINT_DIGITS}f}){on} during "
+            f"decision {drive.goal.decision_index}")
+        self.pose_pub.publish(pose_stamped(here, self._pose_on(drive)[1], self.get_clock().now().to_msg()))
+        self.halted_at = (floor, here)
+        self.drive = None
 
     def _on_observation(self, msg: String) -> None:
         observation = self.errors.decode(topics.OBSERVATION.name, msg.data, messages.Observation)
@@ -134,11 +160,10 @@ class GoalAdmission:
             self.pending.append(Pending(goal, msg.data, clock_s(self)))
 
     def _on_cancel(self, cancel: messages.CancelRequest) -> None:
-        """Stop driving and drop the episode's goals; its unanswered arrivals are no longer re-sent."""
+        """Stop driving where the robot is (the next episode starts there) and drop the episode's goals;
+        its unanswered arrivals are no longer re-sent."""
         if self.drive is not None and self.drive.goal.episode_id == cancel.episode_id:
-            self.get_logger().warning(f"episode {cancel.episode_id} cancelled: stopping at decision "
-                                      f"{self.drive.goal.decision_index}")
-            self.drive = None
+            self._halt(f"episode {cancel.episode_id} cancelled by {cancel.requester}")
         self.pending = [p for p in self.pending if p.goal.episode_id != cancel.episode_id]
         if self.request is not None and self.request.episode_id == cancel.episode_id:
             self.sent = {}
@@ -146,7 +171,11 @@ class GoalAdmission:
     def _judge(self, pending: Pending) -> str:
         """'go', 'wait' or 'drop' (dropping an inconsistent goal reports why)."""
         goal = pending.goal
-        if self.request is None or self.grid is None:  # type: ignore[attr-defined]
+        if self.request is None:
+            return "wait"
+        if self.grid is None:  # type: ignore[attr-defined]
+            if self.tracker.graph is not None:
+                self._building_ready()  # type: ignore[attr-defined]  # a building's missing ground floor: map_wait
             return "wait"
 
         def reject(reason: str) -> str:

@@ -12,6 +12,10 @@ from prophec_msgs_py.ros.adapter import DEFAULT_SNAPSHOT_WAIT_S
 
 #: Period of the executor's control loop (s): goal checks and pose updates while driving.
 TICK_PERIOD_S = 0.05
+#: Default seconds an episode's goals may wait for a building's floor plans before the executor ends
+#: the episode naming the missing floors: a sim publishes every floor's grid at activation, latched, so
+#: a floor missing this long (twice the default ``goal_wait_s``) is not on its way.
+DEFAULT_FLOOR_WAIT_S = 30.0
 #: Default seconds an arrival may stay unanswered by an observation before it is re-sent.
 DEFAULT_ARRIVAL_RESEND_S = 2.0
 #: Seconds a received grid may wait for the MapInfo that announces it before it is reported (a sim
@@ -32,13 +36,19 @@ STOP_POINT_DIGITS = 6
 class ExecutorConfig:
     """Parameters of the executor node."""
 
-    # All four are changeable at run time (``ros2 param set executor speed_mps 1.0``).
+    # All five are changeable at run time (``ros2 param set executor speed_mps 1.0``).
     speed_mps: float = field(default=0.0, metadata={
         "description": "driving speed in m/s; 0 = arrive at once", "range": (0.0, MAX_SPEED_MPS), "runtime": True})
     goal_wait_s: float = field(
         default=15.0,
         metadata={"description": "seconds a goal may wait for the request, map and graph update it needs",
                   "range": (0.0, MAX_WAIT_S), "runtime": True},
+    )
+    floor_wait_s: float = field(
+        default=DEFAULT_FLOOR_WAIT_S,
+        metadata={"description": "seconds an episode's goals may wait for a building's floor plans before the "
+                                 "episode is ended naming the missing floors", "range": (0.0, MAX_WAIT_S),
+                  "runtime": True},
     )
     arrival_resend_s: float = field(
         default=DEFAULT_ARRIVAL_RESEND_S,
@@ -55,7 +65,7 @@ class ExecutorConfig:
     def validate(self) -> ExecutorConfig:
         if not (math.isfinite(self.speed_mps) and self.speed_mps >= 0):
             raise ValueError(f"speed_mps: {self.speed_mps} must be a finite number >= 0")
-        for name in ("goal_wait_s", "arrival_resend_s", "graph_wait_s"):
+        for name in ("goal_wait_s", "floor_wait_s", "arrival_resend_s", "graph_wait_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: {value} must be a finite number > 0")

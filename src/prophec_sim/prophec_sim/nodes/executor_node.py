@@ -15,7 +15,9 @@ travel function, so each arrival's length is the runner's ``astar_m`` (metres dr
 stairs/lift costs). The drive follows the legs; a transition takes its cost in metres-equivalent at
 ``speed_mps`` and the pose jumps to the next floor's leg (poses and paths are plan-view x-y in
 ``map``). A goal that waits past ``goal_wait_s`` for a floor is dropped with a report naming the
-missing floors. A building episode that preempts a drive continues from where the drive stopped, on
+missing floors; once the episode's goals have waited ``floor_wait_s`` for floor plans in all, the
+executor cancels the episode naming the missing floors (the planner ends it FAILED). Deactivating or
+stopping the executor mid-episode cancels the episode naming the transition or signal. A building episode that preempts a drive continues from where the drive stopped, on
 that floor (``building_navigation.plan_route_from``); a drive stopped during a stairs/lift
 transition counts as not yet on its way (it continues from the transition's start).
 
@@ -105,6 +107,10 @@ class ExecutorNode(GoalAdmission, FloorPlans, ManagedNode):
         #: Where a preempting episode's first drive starts: (floor or None, point); None = its start
         #: room's stand point.
         self.start_point: tuple[str | None, Point] | None = None
+        #: Where a drive stopped by a preemption or a cancel left the robot (floor or None, point).
+        self.halted_at: tuple[str | None, Point] | None = None
+        #: Since when (node clock s) a goal of the current episode waits for floor plans (None: it does not).
+        self.floors_wanted_s: float | None = None
         self.request: messages.SearchRequest | None = None
         self.observations: dict[int, messages.Observation] = {}
         self.early_observations: Backlog[messages.Observation] = Backlog()
@@ -148,6 +154,9 @@ class ExecutorNode(GoalAdmission, FloorPlans, ManagedNode):
         still_waiting = []
         for pending in self.pending:
             verdict = self._judge(pending)
+            if verdict == "wait" and self._floors_overdue(pending):
+                still_waiting = [p for p in still_waiting if p.goal.episode_id != pending.goal.episode_id]
+                continue
             if verdict == "wait":
                 if clock_s(self) - pending.received_s > self.config.goal_wait_s:
                     self._drop_overdue(pending)
@@ -158,6 +167,37 @@ class ExecutorNode(GoalAdmission, FloorPlans, ManagedNode):
             elif verdict == "go":
                 still_waiting.append(pending)
         self.pending = still_waiting
+
+    def _floors_overdue(self, pending: Pending) -> bool:
+        """Whether a goal of the current episode has waited ``floor_wait_s`` for a building's floor plans
+        (``map_wait`` names them): then the episode is cancelled in the executor's name, naming the
+        missing floors, so the planner ends it FAILED instead of re-sending the goal. Why a wait of its
+        own, counted from the episode's first goal that waited: the planner re-sends the goal every
+        ``goal_resend_s``, so a per-goal wait would start again with every re-send."""
+        request = self.request
+        if not self.map_wait or request is None or pending.goal.episode_id != request.episode_id:
+            return False
+        now = clock_s(self)
+        if self.floors_wanted_s is None:
+            self.floors_wanted_s = now
+        if now - self.floors_wanted_s <= self.config.floor_wait_s:
+            return False
+        reason = (f"goal {pending.goal.decision_index} ({pending.goal.node_id}) waited {self.config.floor_wait_s:g} s "
+                  f"(floor_wait_s) for the {self.map_wait}")
+        self.errors.report(topics.LEAF_GOAL.name, reason, pending.text)
+        self.cancels.send(request.episode_id, f"{topics.EXECUTOR_NODE} cannot drive: {reason}")
+        self.floors_wanted_s = None
+        return True
+
+    def end_running_episode(self, why: str) -> bool:
+        """The executor stops serving (deactivate, shutdown, a stop signal): its running episode is
+        cancelled in its name (the drive stops where it is; the planner ends the episode FAILED)."""
+        request = self.request
+        if request is None or self.ends.ended(request.episode_id) or self.cancels.cancelled(
+                request.episode_id) is not None or any(o.found for o in self.observations.values()):
+            return False
+        self.cancels.send(request.episode_id, f"{why} during the episode: the executor stopped serving it")
+        return True
 
     def _drop_overdue(self, pending: Pending) -> None:
         """Report a goal that waited ``goal_wait_s`` in vain: for the request of an episode this executor

@@ -20,7 +20,10 @@ scene-graph update and observation, and announces its floor plan with a latched 
 house, grid digest; ``prophec_msgs_py.sim_identity``), so receivers reject maps and graphs that are not
 their episode's. Requests: an id runs once; a new id while an episode runs (not ended on the planner's
 status topic) preempts it, and without a start room the new episode starts in the room of the robot's
-last reached container.
+last reached container (so does a request after a cancelled episode). A request the sim cannot run (a
+scenario it does not serve, a start room that is not a room of its house, a target the world refuses)
+is reported and cancelled in the sim's name, so the planner fails it at once with the sim's reason;
+deactivating or stopping the sim mid-episode cancels the episode naming the transition or signal.
 
 Repeated arrivals for an already checked decision (a restarted executor re-driving a latched goal,
 an executor re-sending an unanswered arrival over a lossy link) are idempotent: the stored
@@ -220,25 +223,18 @@ class SimNode(ManagedNode):
             return
         request, order = judged
         if self.config.scenario and request.scenario.value != self.config.scenario:
-            self.errors.report(
-                topics.SEARCH_REQUEST.name,
-                f"request {request.episode_id!r} asks for scenario {request.scenario.value}, "
-                f"this sim serves {self.config.scenario}",
-                msg.data,
-            )
+            self._refuse(request, f"request {request.episode_id!r} asks for scenario {request.scenario.value}, "
+                                  f"this sim serves {self.config.scenario}", msg.data)
             return
         start_room = request.start_room or self._robot_room() or self.config.start_room or self.house.rooms()[0]
         if start_room not in self.house.rooms():
-            self.errors.report(
-                topics.SEARCH_REQUEST.name,
-                f"request {request.episode_id!r}: start_room {start_room!r} is not a room of house {self.house.id}",
-                msg.data,
-            )
+            self._refuse(request, f"request {request.episode_id!r}: start_room {start_room!r} is not a room of "
+                                  f"house {self.house.id}", msg.data)
             return
         try:
             world = World(self.house, request.scenario, start_room, request.target)
         except (WorldError, ValueError) as exc:
-            self.errors.report(topics.SEARCH_REQUEST.name, f"request {request.episode_id!r}: {exc}", msg.data)
+            self._refuse(request, f"request {request.episode_id!r}: {exc}", msg.data)
             return
         self.ledger.accept(request, order)
         self.episode = _Episode(request, world, start_room, seq=0)
@@ -260,12 +256,36 @@ class SimNode(ManagedNode):
         for arrival, text in recorded:
             self._handle_arrival(arrival, text)
 
-    def _robot_room(self) -> str | None:
-        """When a request preempts a running episode: the room of the robot's last reached container (or
-        that episode's start room), so the new episode starts where the robot is. None otherwise."""
+    def _refuse(self, request: messages.SearchRequest, reason: str, text: str) -> None:
+        """A request this sim cannot run: reported, and cancelled in the sim's name, so the planner ends
+        the episode FAILED with this reason at once (it would otherwise wait for a scene graph that
+        never comes, ``first_graph_timeout_s``). The sim's current episode, if any, is untouched."""
+        self.errors.report(topics.SEARCH_REQUEST.name, reason, text)
+        self.cancels.send(request.episode_id, f"{topics.SIM_NODE} refused the request: {reason}")
+
+    def end_running_episode(self, why: str) -> bool:
+        """The sim stops serving (deactivate, shutdown, a stop signal): its running episode is cancelled
+        in its name (the planner ends it FAILED with ``why``)."""
         episode = self.episode
-        if episode is None or self.ends.ended(episode.request.episode_id) or any(
+        if episode is None:
+            return False
+        episode_id = episode.request.episode_id
+        if self.ends.ended(episode_id) or self.cancels.cancelled(episode_id) is not None or any(
                 o.found for o in episode.observations.values()):
+            return False
+        self.cancels.send(episode_id, f"{why} during the episode: the sim stopped serving it")
+        return True
+
+    def _robot_room(self) -> str | None:
+        """When a request follows an episode that was preempted or cancelled (the robot stopped where it
+        was): the room of the robot's last reached container (or that episode's start room), so the new
+        episode starts where the robot is. None after an episode that ended otherwise (the new one
+        starts at its start room, as the episode runner does)."""
+        episode = self.episode
+        if episode is None or any(o.found for o in episode.observations.values()):
+            return None
+        episode_id = episode.request.episode_id
+        if self.ends.ended(episode_id) and self.cancels.cancelled(episode_id) is None:
             return None
         reached = [o.node_reached for _, o in sorted(episode.observations.items()) if o.reached]
         room = self.house.graph.room_of(reached[-1]) if reached else None
