@@ -257,6 +257,7 @@ class ExecutorNode(GoalAdmission, FloorPlans, ManagedNode):
             self._arrive(goal, reached=False, length_m=0.0, reason=f"unreachable: {reason}")
             return
         self.path_pub.publish(path_msg(points, stamp))
+        self.floors_wanted_s = None  # the floor plans came: a later wait for them counts afresh
         speed = self.config.speed_mps
         self.ack_pub.publish(string_msg(messages.GoalAck(
             episode_id=goal.episode_id, decision_index=goal.decision_index, node_id=goal.node_id,
