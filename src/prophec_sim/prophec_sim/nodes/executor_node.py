@@ -17,8 +17,8 @@ stairs/lift costs). The drive follows the legs; a transition takes its cost in m
 ``map``). A goal that waits past ``goal_wait_s`` for a floor is dropped with a report naming the
 missing floors; once the episode's goals have waited ``floor_wait_s`` for floor plans in all, the
 executor cancels the episode naming the missing floors (the planner ends it FAILED). Deactivating or
-stopping the executor mid-episode cancels the episode naming the transition or signal. A building episode that preempts a drive continues from where the drive stopped, on
-that floor (``building_navigation.plan_route_from``); a drive stopped during a stairs/lift
+stopping the executor mid-episode cancels the episode naming the transition or signal. A building
+episode that preempts a drive continues from where the drive stopped, on that floor (``building_navigation.plan_route_from``); a drive stopped during a stairs/lift
 transition counts as not yet on its way (it continues from the transition's start).
 
 Floor plans: a grid is used only when a ``MapInfo`` of the episode's sim instance (the instance of its
@@ -153,6 +153,8 @@ class ExecutorNode(GoalAdmission, FloorPlans, ManagedNode):
             return
         still_waiting = []
         for pending in self.pending:
+            if self.cancels.cancelled(pending.goal.episode_id) is not None:
+                continue  # its episode was cancelled (by a floor wait just now, or by anyone)
             verdict = self._judge(pending)
             if verdict == "wait" and self._floors_overdue(pending):
                 still_waiting = [p for p in still_waiting if p.goal.episode_id != pending.goal.episode_id]
