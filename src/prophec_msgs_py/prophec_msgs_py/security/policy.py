@@ -2,7 +2,8 @@
 
 One table, ``NODE_ROLES``, says which ``prophec_msgs_py.topics`` each node publishes and subscribes
 to (it follows each ``TopicSpec``'s doc: the sim publishes maps, map_info, scene graphs and
-observations; the planner goals and statuses; the executor arrivals, acks, paths and poses; a
+observations (the dsg_bridge the same, but it follows neither cancels nor statuses and is no
+lifecycle node); the planner goals and statuses; the executor arrivals, acks, paths and poses; a
 client only requests and cancels; the sim, planner and executor also cancel an episode they cannot
 serve, ``adapter.CancelWatch.send``). Every node may also publish ``errors`` and what rclpy itself
 creates for a node: ``/rosout``, ``/parameter_events``, the parameter and type-description services
@@ -81,6 +82,9 @@ class NodeRole:
 _SIM_PUBLISHES = (topics.MAP, FLOOR_MAPS, topics.MAP_INFO, topics.SCENE_GRAPH, topics.OBSERVATION)
 _SIM_SUBSCRIBES = (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST,
                    topics.EPISODE_STATUS)
+#: The bridge serves requests, arrivals and snapshots like the sim, but neither honours cancels nor
+#: follows episode statuses (no ``CancelWatch`` or ``EpisodeEnds``).
+_BRIDGE_SUBSCRIBES = (topics.SEARCH_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST)
 
 #: Role name -> what the node of that role publishes and subscribes to (``errors`` and the rclpy
 #: topics and services are added to every role by ``role_rules``).
@@ -88,8 +92,8 @@ NODE_ROLES: dict[str, NodeRole] = {
     role.name: role for role in (
         NodeRole("sim", topics.SIM_NODE, (*_SIM_PUBLISHES, topics.CANCEL_REQUEST), _SIM_SUBSCRIBES,
                  doc="the household simulator: the world's maps, scene graphs and observations"),
-        NodeRole("dsg_bridge", topics.DSG_BRIDGE_NODE, _SIM_PUBLISHES, _SIM_SUBSCRIBES,
-                 doc="the Hydra scene-graph bridge: stands in for the sim"),
+        NodeRole("dsg_bridge", topics.DSG_BRIDGE_NODE, _SIM_PUBLISHES, _BRIDGE_SUBSCRIBES, lifecycle=False,
+                 doc="the Hydra scene-graph bridge: stands in for the sim (a plain node, no cancels)"),
         NodeRole("planner", topics.PLANNER_NODE,
                  (topics.LEAF_GOAL, topics.GOAL_POSE, topics.EPISODE_STATUS, topics.SNAPSHOT_REQUEST,
                   topics.MARKERS_SCENE_GRAPH, topics.MARKERS_BELIEF, topics.CANCEL_REQUEST),

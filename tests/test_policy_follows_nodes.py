@@ -1,0 +1,150 @@
+"""The SROS2 permission policy (``prophec_msgs_py.security.policy.NODE_ROLES``) against the nodes'
+real DDS endpoints: every prophec topic a running node publishes or subscribes to is granted to its
+role, and every topic its role grants is one the node uses, so the policy cannot drift either way.
+
+One run covers every role the suite starts: the sim in a multi-floor building (``home``: a map per
+floor, so ``map/*`` is exercised), the planner and executor on it (they subscribe to each floor's
+map once its MapInfo arrives), and a dsg_bridge in its own namespace on a Spark-DSG file of the same
+building (no cross-talk with the sim; its names resolve under the namespace, as ``role_rules`` says).
+A floor-less house uses the same endpoints without ``map/<floor_id>``.
+
+Why the graph and not the code: the graph is what DDS Security checks a grant against, after
+namespaces, remaps and helpers such as ``CancelWatch`` have added their endpoints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from ros_harness import Probe, ProcessGroup
+
+from prophec_msgs_py import topics
+from prophec_msgs_py.security import policy
+from prophec_msgs_py.security.topic_expression import matches
+
+#: Multi-floor building preset and seed of the sim and of the bridge's graph file.
+BUILDING = "home"
+BUILDING_SEED = 0
+#: Namespace of the dsg_bridge (the sim owns the root namespace's maps).
+BRIDGE_NAMESPACE = "/bridge_check"
+#: Start-up, configure/activate and discovery of four nodes on a loaded 2-core machine (s).
+STARTUP_TIMEOUT_S = 30.0
+#: Nodes that subscribe to ``search_request`` in the root namespace (sim, planner, executor).
+ROOT_SUITE_SIZE = 3
+
+BRIDGE = "prophec_sim.nodes.dsg_bridge_node"
+
+#: What the graph of one node holds: topic name -> its types.
+Endpoints = dict[str, list[str]]
+
+
+@dataclass(frozen=True)
+class Watched:
+    """One running node and the role its permissions come from."""
+
+    role: policy.NodeRole
+    namespace: str
+
+    @property
+    def prefix(self) -> str:
+        """Full-name prefix of this node's prophec topics (``/prophec/`` in the root namespace)."""
+        return topics.resolve(topics.NAMESPACE, self.namespace) + "/"
+
+    def prophec(self, endpoints: Endpoints) -> set[str]:
+        """The prophec topics among ``endpoints`` (rclpy's own, ``/rosout``, ``/parameter_events``,
+        ``transition_event``, are outside ``/prophec``)."""
+        return {name for name in endpoints if name.startswith(self.prefix)}
+
+
+def _graph(probe: Probe, node: Watched) -> tuple[Endpoints, Endpoints]:
+    """The node's publishers and subscriptions as the probe's graph shows them (empty while unknown)."""
+    args = (node.role.node_name, node.namespace)
+    try:
+        publishers = probe.node.get_publisher_names_and_types_by_node(*args)
+        subscriptions = probe.node.get_subscriber_names_and_types_by_node(*args)
+    except RuntimeError:  # rclpy's NodeNameNonExistentError (an RCLError) until discovery knows the node
+        return {}, {}
+    return dict(publishers), dict(subscriptions)
+
+
+def _not_granted(used: set[str], grant: tuple[str, ...]) -> list[str]:
+    """The topics in ``used`` that no expression of the DDS grant (``rt/...``) matches."""
+    return sorted(name for name in used
+                  if not any(matches(expression, f"{policy.TOPIC_PREFIX}{name}") for expression in grant))
+
+
+def _unused(granted: tuple[topics.TopicSpec, ...], namespace: str, used: set[str]) -> list[str]:
+    """The role's topics (``map/*`` a pattern) that match none of the topics the node uses."""
+    return sorted(name for name in (t.resolved(namespace) for t in granted)
+                  if not any(matches(name, topic) for topic in used))
+
+
+def _drift(probe: Probe, node: Watched) -> list[str]:
+    """Everything in which ``node``'s graph and its role disagree (empty: they agree)."""
+    publishers, subscriptions = _graph(probe, node)
+    published, subscribed = node.prophec(publishers), node.prophec(subscriptions)
+    rules = policy.role_rules(node.role, node.namespace)
+    # ``errors`` is granted to every role by ``role_rules``; every node reports rejected input on it.
+    problems = [f"{node.role.name} publishes {t} without a grant" for t in _not_granted(published, rules.publish)]
+    problems += [f"{node.role.name} subscribes {t} without a grant"
+                 for t in _not_granted(subscribed, rules.subscribe)]
+    problems += [f"{node.role.name} is granted to publish {t} and does not"
+                 for t in _unused((*node.role.publishes, topics.ERRORS), node.namespace, published)]
+    problems += [f"{node.role.name} is granted to subscribe {t} and does not"
+                 for t in _unused(node.role.subscribes, node.namespace, subscribed)]
+    transition_event = topics.resolve(f"{node.role.node_name}/{policy.LIFECYCLE_TOPIC}", node.namespace)
+    if (transition_event in publishers) != node.role.lifecycle:
+        problems.append(f"{node.role.name}: role lifecycle={node.role.lifecycle}, node publishes "
+                        f"{transition_event}: {transition_event in publishers}")
+    return problems
+
+
+def _wait_all(probe: Probe, check: Callable[[], list[str]]) -> list[str]:
+    """``check()`` once it comes back empty (spinning at most ``STARTUP_TIMEOUT_S``), else its last
+    answer: the graph fills in as discovery learns each endpoint, so a missing endpoint is only a
+    finding once the wait for it has run out."""
+    found = probe.spin_until(lambda: not check(), STARTUP_TIMEOUT_S)
+    return [] if found else check()
+
+
+@pytest.mark.ros
+def test_every_role_grants_exactly_the_topics_its_node_uses(group: ProcessGroup, tmp_path: Path) -> None:
+    from prophec_msgs_py.spark_dsg_convert import save_dsg, to_spark_dsg
+    from prophec_sim.world.building_generator import generate_preset
+
+    house = generate_preset(BUILDING, BUILDING_SEED)
+    assert len(house.floors()) > 1, "the building must have several floors: map/* is checked"
+    graph_file = tmp_path / "building.json"
+    save_dsg(to_spark_dsg(house.graph, house.id), graph_file)
+    roles = {r.node_name: r for r in policy.NODE_ROLES.values()}
+    watched = [Watched(roles[spec], topics.ROOT_NAMESPACE)
+               for spec in (topics.SIM_NODE, topics.PLANNER_NODE, topics.EXECUTOR_NODE)]
+    watched.append(Watched(roles[topics.DSG_BRIDGE_NODE], BRIDGE_NAMESPACE))
+    probe = Probe("probe_policy")
+    try:
+        group.start_suite(params={topics.SIM_NODE: {"building": BUILDING, "building_seed": BUILDING_SEED},
+                                  topics.EXECUTOR_NODE: {"speed_mps": 0.0}})
+        group.start(BRIDGE, "bridge", namespace=BRIDGE_NAMESPACE, params={"dsg_file": str(graph_file)})
+        # Active: the three lifecycle nodes read requests and the planner's goal writer is up.
+        assert probe.wait_for_suite(ROOT_SUITE_SIZE, STARTUP_TIMEOUT_S), group.logs()
+        floor_maps = {topics.floor_map_topic(f).resolved() for f in house.floors()}
+
+        def floors_followed() -> list[str]:
+            """The floor maps the sim publishes that the planner or executor does not read yet (they
+            subscribe to a floor once its MapInfo arrives)."""
+            missing = []
+            for node in watched[1:3]:
+                _, subscriptions = _graph(probe, node)
+                missing += [f"{node.role.name}: {t}" for t in sorted(floor_maps - set(subscriptions))]
+            return missing
+
+        unread = _wait_all(probe, floors_followed)
+        assert not unread, "\n".join(unread) + "\n" + group.logs()
+        problems = _wait_all(probe, lambda: [p for node in watched for p in _drift(probe, node)])
+        assert not problems, "\n".join(problems) + "\n" + group.logs()
+        assert all(node.running for node in group.nodes), group.logs()
+    finally:
+        probe.close()
