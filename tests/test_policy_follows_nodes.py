@@ -5,8 +5,11 @@ role, and every topic its role grants is one the node uses, so the policy cannot
 One run covers every role the suite starts: the sim in a multi-floor building (``home``: a map per
 floor, so ``map/*`` is exercised), the planner and executor on it (they subscribe to each floor's
 map once its MapInfo arrives), and a dsg_bridge in its own namespace on a Spark-DSG file of the same
-building (no cross-talk with the sim; its names resolve under the namespace, as ``role_rules`` says).
-A floor-less house uses the same endpoints without ``map/<floor_id>``.
+building (no cross-talk with the sim; its names resolve under the namespace, as ``role_rules`` says),
+and the ``prophec_search`` client's node (``SearchFollower``, in this process, in a namespace of its
+own so it only waits for a suite and sends nothing). A floor-less house uses the same endpoints
+without ``map/<floor_id>``. Endpoints a node creates later in an episode would not be seen: the
+nodes create all of theirs when configured, except the floor maps, which the wait below covers.
 
 Why the graph and not the code: the graph is what DDS Security checks a grant against, after
 namespaces, remaps and helpers such as ``CancelWatch`` have added their endpoints.
@@ -30,6 +33,10 @@ BUILDING = "home"
 BUILDING_SEED = 0
 #: Namespace of the dsg_bridge (the sim owns the root namespace's maps).
 BRIDGE_NAMESPACE = "/bridge_check"
+#: Namespace of the client: no suite there, so it waits and never sends its request.
+CLIENT_NAMESPACE = "/client_check"
+#: The client's request (never sent: only its node's endpoints are read).
+CLIENT_TARGET = "book"
 #: Start-up, configure/activate and discovery of four nodes on a loaded 2-core machine (s).
 STARTUP_TIMEOUT_S = 30.0
 #: Nodes that subscribe to ``search_request`` in the root namespace (sim, planner, executor).
@@ -47,6 +54,10 @@ class Watched:
 
     role: policy.NodeRole
     namespace: str
+    #: Whether the node reports rejected input on ``errors`` (granted to every role by ``role_rules``;
+    #: the client logs its rejections instead, so its grant is the one ``errors`` grant not checked
+    #: as used).
+    reports: bool = True
 
     @property
     def prefix(self) -> str:
@@ -87,12 +98,12 @@ def _drift(probe: Probe, node: Watched) -> list[str]:
     publishers, subscriptions = _graph(probe, node)
     published, subscribed = node.prophec(publishers), node.prophec(subscriptions)
     rules = policy.role_rules(node.role, node.namespace)
-    # ``errors`` is granted to every role by ``role_rules``; every node reports rejected input on it.
     problems = [f"{node.role.name} publishes {t} without a grant" for t in _not_granted(published, rules.publish)]
     problems += [f"{node.role.name} subscribes {t} without a grant"
                  for t in _not_granted(subscribed, rules.subscribe)]
     problems += [f"{node.role.name} is granted to publish {t} and does not"
-                 for t in _unused((*node.role.publishes, topics.ERRORS), node.namespace, published)]
+                 for t in _unused((*node.role.publishes, *((topics.ERRORS,) if node.reports else ())),
+                                  node.namespace, published)]
     problems += [f"{node.role.name} is granted to subscribe {t} and does not"
                  for t in _unused(node.role.subscribes, node.namespace, subscribed)]
     transition_event = topics.resolve(f"{node.role.node_name}/{policy.LIFECYCLE_TOPIC}", node.namespace)
@@ -113,6 +124,7 @@ def _wait_all(probe: Probe, check: Callable[[], list[str]]) -> list[str]:
 @pytest.mark.ros
 def test_every_role_grants_exactly_the_topics_its_node_uses(group: ProcessGroup, tmp_path: Path) -> None:
     from prophec_msgs_py.spark_dsg_convert import save_dsg, to_spark_dsg
+    from prophec_sim.nodes.search_client import CLIENT_NODE, SearchFollower, build_parser, request_from_args
     from prophec_sim.world.building_generator import generate_preset
 
     house = generate_preset(BUILDING, BUILDING_SEED)
@@ -123,7 +135,11 @@ def test_every_role_grants_exactly_the_topics_its_node_uses(group: ProcessGroup,
     watched = [Watched(roles[spec], topics.ROOT_NAMESPACE)
                for spec in (topics.SIM_NODE, topics.PLANNER_NODE, topics.EXECUTOR_NODE)]
     watched.append(Watched(roles[topics.DSG_BRIDGE_NODE], BRIDGE_NAMESPACE))
+    watched.append(Watched(roles[CLIENT_NODE], CLIENT_NAMESPACE, reports=False))
     probe = Probe("probe_policy")
+    request, namespace = request_from_args(build_parser().parse_args(
+        ["--target", CLIENT_TARGET, "--namespace", CLIENT_NAMESPACE]))
+    client = SearchFollower(request, namespace)
     try:
         group.start_suite(params={topics.SIM_NODE: {"building": BUILDING, "building_seed": BUILDING_SEED},
                                   topics.EXECUTOR_NODE: {"speed_mps": 0.0}})
@@ -147,4 +163,5 @@ def test_every_role_grants_exactly_the_topics_its_node_uses(group: ProcessGroup,
         assert not problems, "\n".join(problems) + "\n" + group.logs()
         assert all(node.running for node in group.nodes), group.logs()
     finally:
+        client.close()
         probe.close()
