@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import textwrap
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
 from prophec_msgs_py.ros import process_memory
 
+#: The script measured in a fresh process.
+PROBE = Path(__file__).with_name("allocator_probe.py")
 #: Namespace of Fast DDS XML profiles.
 FASTDDS_NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
 #: Blocks the allocator test frees (count x bytes: above the mmap threshold, as a 4 MiB snapshot).
@@ -49,23 +51,8 @@ def test_large_blocks_freed_after_the_settings_return_to_the_system() -> None:
     and freed leave at most ``KEPT_LIMIT_MIB`` resident. With glibc's default dynamic threshold the
     first freed block moves the threshold above 4 MiB, later blocks come from the heap, and their
     memory stays resident behind the live blocks."""
-    script = textwrap.dedent(f"""
-        import os
-        from prophec_msgs_py.ros import process_memory
-        assert process_memory.tune_allocator()
-        page = os.sysconf("SC_PAGE_SIZE")
-        rss = lambda: int(open("/proc/self/statm").read().split()[1]) * page
-        first = bytearray({BLOCK_BYTES})
-        del first  # one block freed first: glibc's dynamic threshold would rise above 4 MiB
-        start = rss()
-        blocks, keep = [], []
-        for i in range({BLOCKS}):
-            blocks.append(bytearray({BLOCK_BYTES}))
-            keep.append(bytearray({MIDDLE_BYTES}))  # live malloc blocks between the large ones
-        del blocks
-        print((rss() - start) / 2**20)
-    """)
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
+    out = subprocess.run([sys.executable, str(PROBE), str(BLOCKS), str(BLOCK_BYTES), str(MIDDLE_BYTES)],
+                         capture_output=True, text=True, timeout=120, check=True)
     assert float(out.stdout.strip()) < KEPT_LIMIT_MIB, out.stdout
 
 

@@ -13,7 +13,6 @@ from collections import deque
 import math
 import signal
 import sys
-import time
 import typing
 from collections.abc import Callable, Sequence
 from dataclasses import MISSING, fields, replace
@@ -42,13 +41,6 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from prophec_msgs_py import messages
-from prophec_msgs_py.episode_ids import (
-    DEFAULT_MAX_CLOCK_SKEW_S,
-    RequestLedger,
-    RequestOrder,
-    Verdict,
-    clock_skew_reason,
-)
 from prophec_msgs_py.occupancy_grid import OccupancyGrid, grid_of_map_message
 from prophec_msgs_py.ros import process_memory
 from prophec_msgs_py.ros.message_security import (
@@ -67,7 +59,6 @@ from prophec_msgs_py.topics import (
     EPISODE_STATUS,
     ERRORS,
     MAP_FRAME_ID,
-    SEARCH_REQUEST,
     Durability,
     QosSpec,
     Reliability,
@@ -447,78 +438,6 @@ class EpisodeEnds:
         status = self._reporter.decode(EPISODE_STATUS.name, msg.data, messages.EpisodeStatus)
         if status is not None and status.state.terminal and status.episode_id not in self._ids:
             self._ids.append(status.episode_id)
-
-
-# -- search requests: the newest-issued one wins on every node -------------------------------------
-
-
-#: Key of the publisher's DDS source timestamp (ns) in the MessageInfo rclpy hands a subscription
-#: callback that takes two arguments ``(msg, msg_info)``.
-SOURCE_TIMESTAMP_KEY = "source_timestamp"
-
-
-def request_order(request: messages.SearchRequest, msg_info: Any) -> RequestOrder:
-    """When ``request`` was issued: its sample's DDS source timestamp, ties broken by episode id.
-
-    Raises ``ValueError`` when the MessageInfo carries no usable source timestamp."""
-    try:
-        source_ns = int(msg_info[SOURCE_TIMESTAMP_KEY])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"request {request.episode_id!r}: no DDS source timestamp in its message info "
-                         f"({exc!r})") from None
-    return RequestOrder(source_ns, request.episode_id)
-
-
-def wall_clock_ns() -> int:
-    """The receiver's clock for judging a source timestamp: the system clock, the clock DDS stamps
-    samples with (not the node clock, which is ``/clock`` under ``use_sim_time``)."""
-    return time.time_ns()
-
-
-def classify_request(errors: ErrorReporter, ledger: RequestLedger, text: str, msg_info: Any,
-                     max_clock_skew_s: float = DEFAULT_MAX_CLOCK_SKEW_S,
-                     ) -> tuple[messages.SearchRequest, RequestOrder, Verdict, str] | None:
-    """Decode a search request and judge it by the ledger's rule (``episode_ids``): the request, its
-    order, the verdict and its reason; None when it is malformed or stamped more than
-    ``max_clock_skew_s`` ahead of this node's clock (reported; not recorded, so it supersedes nothing).
-    A NEW request's order is recorded at once (``RequestLedger.saw``), so an older request is
-    superseded by it on every node even when this node goes on to reject the newer one's contents."""
-    request = errors.decode(SEARCH_REQUEST.name, text, messages.SearchRequest)
-    if request is None:
-        return None
-    try:
-        order = request_order(request, msg_info)
-    except ValueError as exc:
-        errors.report(SEARCH_REQUEST.name, str(exc), text)
-        return None
-    skewed = clock_skew_reason(request.episode_id, order.source_ns, wall_clock_ns(), max_clock_skew_s)
-    if skewed:
-        errors.report(SEARCH_REQUEST.name, skewed, text)
-        return None
-    verdict, why = ledger.classify(request, order)
-    if verdict is Verdict.NEW:
-        ledger.saw(order)
-    return request, order, verdict, why
-
-
-def new_request(node: Node, errors: ErrorReporter, ledger: RequestLedger, text: str, msg_info: Any,
-                max_clock_skew_s: float = DEFAULT_MAX_CLOCK_SKEW_S,
-                ) -> tuple[messages.SearchRequest, RequestOrder] | None:
-    """The search request in ``text`` and its order when it starts a new episode on this node, else
-    None. A malformed request is reported; a repeat, a conflicting repeat or a superseded request is
-    only logged here (the planner reports those, once for the suite: errors, or the superseded
-    request's PREEMPTED status). The caller ``ledger.accept``s the request once it starts it."""
-    judged = classify_request(errors, ledger, text, msg_info, max_clock_skew_s)
-    if judged is None:
-        return None
-    request, order, verdict, why = judged
-    if verdict is Verdict.SUPERSEDED:
-        ledger.supersede(request)
-    if verdict is not Verdict.NEW:
-        if why:
-            node.get_logger().warning(why)
-        return None
-    return request, order
 
 
 # -- map, pose and path conversions ---------------------------------------------------------------------

@@ -31,7 +31,8 @@ from typing import Any
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.episode_ids import RequestLedger, Verdict, lagging_clock_reason
-from prophec_msgs_py.ros.adapter import Backlog, classify_request, clock_s, wall_clock_ns
+from prophec_msgs_py.ros.adapter import Backlog, clock_s
+from prophec_msgs_py.ros.request_intake import classify_request, wall_clock_ns
 from prophec_msgs_py.scene_graph import NodeClass, SceneGraph
 from prophec_msgs_py.search import EpisodeState
 from prophec_msgs_py.sim_identity import Source

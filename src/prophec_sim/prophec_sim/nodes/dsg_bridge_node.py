@@ -43,9 +43,9 @@ from prophec_msgs_py.ros.adapter import (
     main_for,
     make_publisher,
     make_subscription,
-    new_request,
     string_msg,
 )
+from prophec_msgs_py.ros.request_intake import new_request
 from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.sim_identity import new_instance_id
 from prophec_msgs_py.house import House
@@ -207,7 +207,7 @@ class DsgBridgeNode(Node):
     # -- episodes -----------------------------------------------------------------------------------
 
     def _on_request(self, msg: String, msg_info: Any) -> None:
-        """A search request, admitted as the sim admits it (``ros.adapter.new_request``: repeats and
+        """A search request, admitted as the sim admits it (``ros.request_intake.new_request``: repeats and
         requests issued before the newest one seen do not start an episode), so the bridge, planner
         and executor agree on the running episode whatever order requests arrive in."""
         judged = new_request(self, self.errors, self.ledger, msg.data, msg_info)

@@ -24,7 +24,8 @@ from std_msgs.msg import String
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.episode_ids import RequestLedger
-from prophec_msgs_py.ros.adapter import Backlog, clock_s, new_request, pose_stamped
+from prophec_msgs_py.ros.adapter import Backlog, clock_s, pose_stamped
+from prophec_msgs_py.ros.request_intake import new_request
 from prophec_msgs_py.scene_graph import Point
 from prophec_msgs_py.sim_identity import Source
 from prophec_msgs_py.unrequested_episodes import UnrequestedEpisodes, unrequested_reason

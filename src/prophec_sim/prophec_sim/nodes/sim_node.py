@@ -73,9 +73,9 @@ from prophec_msgs_py.ros.adapter import (
     map_info_of,
     make_publisher,
     make_subscription,
-    new_request,
     string_msg,
 )
+from prophec_msgs_py.ros.request_intake import new_request
 from prophec_msgs_py.search import Scenario
 from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
 from prophec_sim.world.generator import DEFAULT_HOUSE_SEED
