@@ -48,8 +48,16 @@ MAX_REMEMBERED_ARRIVALS = 4 * topics.EPISODE_HISTORY_DEPTH
 
 
 def target_in(graph: SceneGraph, container: str, target: str) -> bool:
-    """Whether the observed ``graph`` shows an object of type ``target`` inside ``container``."""
-    return any(node.label == target and graph.parent(node.id) == container
+    """Whether the observed ``graph`` shows an object of type ``target`` that checking ``container``
+    finds: inside it, or, for a piece of furniture, lying in its room (a check of furniture in a
+    room not yet entered enters the room, and the sim's world reports the room's loose objects as
+    found by that check)."""
+    places = {container}
+    if container in graph and graph.nodes[container].node_class is NodeClass.FURNITURE:
+        room = graph.parent(container)
+        if room is not None:
+            places.add(room)
+    return any(node.label == target and graph.parent(node.id) in places
                for node in graph.of_class(NodeClass.OBJECT))
 
 
