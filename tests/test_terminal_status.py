@@ -121,7 +121,10 @@ def test_a_node_stopped_mid_episode_ends_it_naming_the_node_and_transition(group
 
 
 @pytest.mark.ros
-def test_a_withheld_floor_grid_fails_the_episode_after_floor_wait_naming_the_floor(group: ProcessGroup) -> None:
+def test_a_withheld_floor_grid_fails_the_episode_after_the_map_wait_naming_the_floor(group: ProcessGroup) -> None:
+    """The planner plans only on every announced floor plan, so it is the one that waits for the
+    withheld grid (``map_wait_s``) and fails the episode naming the floor; the executor, which never
+    gets a goal, drives nothing."""
     from prophec_msgs_py.floor_maps import map_floors
     from prophec_msgs_py.ros.adapter import grid_to_msg, map_info_of
     from prophec_sim.world.building_generator import generate_preset
@@ -133,7 +136,7 @@ def test_a_withheld_floor_grid_fails_the_episode_after_floor_wait_naming_the_flo
     floors = map_floors(house)
     withheld = floors[-1]
     group.start(EXECUTOR, "executor", params={"speed_mps": 0.0, "floor_wait_s": FLOOR_WAIT_S})
-    group.start(PLANNER, "planner")
+    group.start(PLANNER, "planner", params={"map_wait_s": FLOOR_WAIT_S})
     probe = Probe("probe_withheld_floor")
     try:
         assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 2, STARTUP_TIMEOUT_S), group.logs()
@@ -153,8 +156,7 @@ def test_a_withheld_floor_grid_fails_the_episode_after_floor_wait_naming_the_flo
         status = probe.spin_until(lambda: probe.terminal_status(episode_id), REPLY_TIMEOUT_S)
         assert status is not None, group.logs()
         assert status.state is EpisodeState.FAILED, status.summary()
-        assert withheld.floor_id in status.reason and "floor_wait_s" in status.reason, status.summary()
-        assert "cancelled by executor" in status.reason, status.summary()
+        assert withheld.floor_id in status.reason and "map_wait_s" in status.reason, status.summary()
         assert probe.of(topics.ARRIVAL, messages.Arrival, episode_id) == []
         assert all(n.running for n in group.nodes), group.logs()
     finally:
