@@ -53,6 +53,7 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
+from prophec_msgs_py.security.freshness import DEFAULT_MAX_AGE_S, DEFAULT_MAX_FUTURE_S
 from prophec_msgs_py.messages.limits import MAX_PAYLOAD_BYTES
 from prophec_msgs_py.security import keystore, smime
 from prophec_msgs_py.security.errors import AuthenticationError, KeystoreError, RejectReason
@@ -75,10 +76,6 @@ FINGERPRINT_HEX = 64
 MAX_SIGNATURE_BYTES = 80  # DER ECDSA P-256 signatures are at most 72 bytes
 MAX_SEQ = 2**63 - 1
 NS_PER_S = 1_000_000_000
-#: Oldest a message may be when it arrives (s); None turns the check off (see ``TrustStore.reader``).
-DEFAULT_MAX_AGE_S = 30.0
-#: How far ahead of the receiver's clock a timestamp may be (s): clock skew between hosts.
-DEFAULT_MAX_FUTURE_S = 5.0
 #: Certificates whose verification result is kept (LRU); writers whose last sequence is kept per reader.
 MAX_CACHED_CERTIFICATES = 256
 MAX_TRACKED_WRITERS = 1024

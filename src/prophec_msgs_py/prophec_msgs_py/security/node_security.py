@@ -15,18 +15,15 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 from prophec_msgs_py import topics
-from prophec_msgs_py.security.envelope import (
-    DEFAULT_MAX_AGE_S,
-    DEFAULT_MAX_FUTURE_S,
-    EnvelopeReader,
-    EnvelopeWriter,
-    SigningKey,
-    TrustStore,
-)
 from prophec_msgs_py.security.errors import KeystoreError
-from prophec_msgs_py.security.keystore import suite_enclave, validate_enclave
+from prophec_msgs_py.security.freshness import DEFAULT_MAX_AGE_S, DEFAULT_MAX_FUTURE_S
 from prophec_msgs_py.topics import TopicSpec
+
+if TYPE_CHECKING:  # the cryptography-backed modules load only when a node signs (``configure``)
+    from prophec_msgs_py.security.envelope import EnvelopeReader, EnvelopeWriter, SigningKey, TrustStore
 
 #: Parameter names the nodes declare for message-level security, and where the keystore defaults from.
 SECURE_PARAMETER = "secure"
@@ -60,6 +57,8 @@ class SecurityConfig:
 
     def resolved(self, node_name: str) -> SecurityConfig:
         """The settings with defaults filled in and checked; ``KeystoreError`` naming the fault."""
+        from prophec_msgs_py.security.keystore import suite_enclave, validate_enclave
+
         keystore = self.keystore or os.environ.get(KEYSTORE_ENV, "")
         if self.secure and not keystore:
             raise KeystoreError(f"{SECURE_PARAMETER} is on but neither the {KEYSTORE_PARAMETER} parameter nor "
@@ -88,6 +87,8 @@ class NodeSecurity:
         """The node's security, or None when ``config.secure`` is off; ``KeystoreError`` on a bad keystore."""
         if not config.secure:
             return None
+        from prophec_msgs_py.security.envelope import SigningKey, TrustStore
+
         settled = config.resolved(node_name)
         root = Path(settled.keystore)
         return cls(settled, SigningKey.load(root, settled.enclave), TrustStore(root, domain_id), namespace)
