@@ -5,8 +5,10 @@ where it stopped, over real DDS.
   planner publishes FAILED itself; the sim and executor cancel the episode in their own name
   (``CancelWatch.send``), and the planner, which owns the status, ends it FAILED naming the node and
   the transition or signal.
-- A building floor's grid that never comes fails the episode after the executor's ``floor_wait_s``,
-  naming the floor (a probe plays the sim of office36 and withholds one grid).
+- A building floor's grid that never comes (a probe plays the sim of office36 and withholds one grid)
+  fails the episode after the planner's ``map_wait_s``, naming the floor; a goal that waits for it
+  (the probe plays the planner too) makes the executor cancel the episode after its
+  ``floor_wait_s``, naming the floor.
 - A start room the sim refuses fails the episode at once with the sim's reason, not after the
   planner's ``first_graph_timeout_s`` blaming a missing sim.
 - After a preemption with no drive in between (two requests back to back) and after a cancel, the
@@ -29,7 +31,7 @@ from ros_harness import Probe, ProcessGroup
 from test_ros_lifecycle import Lifecycle
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.ros.adapter import make_publisher, string_msg
+from prophec_msgs_py.ros.adapter import make_publisher, make_subscription, string_msg
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
 SIM = "prophec_sim.nodes.sim_node"
@@ -51,7 +53,7 @@ MIN_DRIVEN_M = 1.0
 #: The next episode starts within this of the stop point (m): its path begins at the centre of the
 #: 0.05 m grid cell holding the stop point (at most 0.035 m away).
 STOP_TOLERANCE_M = 0.05
-#: The executor's floor_wait_s in the withheld-floor test (s).
+#: The executor's floor_wait_s and the planner's map_wait_s in the withheld-floor tests (s).
 FLOOR_WAIT_S = 3.0
 STOP_RE = r"episode {episode} {why}: stopping at \((-?[\d.]+), (-?[\d.]+)\)"
 
@@ -120,45 +122,117 @@ def test_a_node_stopped_mid_episode_ends_it_naming_the_node_and_transition(group
 # -- a building floor that never comes ------------------------------------------------------------------
 
 
+class WithheldFloor:
+    """A probe plays the sim of office36 (sim instance ``<house>@probe-1``): it announces every floor
+    with a MapInfo and publishes every floor's grid but the last one's."""
+
+    START = "lift_lobby0"
+    TARGET = "plant"
+
+    def __init__(self, probe: Probe) -> None:
+        from prophec_msgs_py.floor_maps import map_floors
+        from prophec_sim.world.building_generator import generate_preset
+        from prophec_sim.world.household import World
+
+        self.probe = probe
+        self.house = generate_preset("office36", 0)
+        self.instance = f"{self.house.id}@probe-1"
+        self.world = World(self.house, Scenario.PARTIALLY_OBSERVED, self.START, self.TARGET)
+        self.floors = map_floors(self.house)
+        self.withheld = self.floors[-1]
+
+    def publish_maps(self) -> None:
+        from prophec_msgs_py.ros.adapter import grid_to_msg, map_info_of
+
+        for floor in self.floors:  # every floor announced; one floor's grid never published
+            grid_msg = grid_to_msg(self.house.floor_grids[floor.floor_id])
+            info = map_info_of(grid_msg, self.instance, self.house.id)
+            self.probe.publish(topics.MAP_INFO, replace(info, floor=floor))
+            if floor != self.withheld:
+                self.probe.publisher(topics.floor_map_topic(floor.floor_id)).publish(grid_msg)
+            if floor.index == 0:
+                self.probe.publisher(topics.MAP).publish(grid_msg)
+
+    def start_episode(self, episode_id: str) -> None:
+        """The request, then the sim's first scene-graph snapshot of the episode."""
+        self.probe.publish(topics.SEARCH_REQUEST, messages.SearchRequest(
+            episode_id=episode_id, target=self.TARGET, method=Method.GREEDY_DOMAIN,
+            scenario=Scenario.PARTIALLY_OBSERVED, start_room=self.START, planner=PlannerConfig(seed=0)))
+        self.probe.publish(topics.SCENE_GRAPH, messages.snapshot_of(
+            self.world.observed, 0, self.house.id, episode_id=episode_id, sim_instance=self.instance))
+
+
 @pytest.mark.ros
 def test_a_withheld_floor_grid_fails_the_episode_after_the_map_wait_naming_the_floor(group: ProcessGroup) -> None:
     """The planner plans only on every announced floor plan, so it is the one that waits for the
     withheld grid (``map_wait_s``) and fails the episode naming the floor; the executor, which never
     gets a goal, drives nothing."""
-    from prophec_msgs_py.floor_maps import map_floors
-    from prophec_msgs_py.ros.adapter import grid_to_msg, map_info_of
-    from prophec_sim.world.building_generator import generate_preset
-    from prophec_sim.world.household import World
-
-    house = generate_preset("office36", 0)
-    start, instance, episode_id = "lift_lobby0", f"{house.id}@probe-1", "withheld-floor"
-    world = World(house, Scenario.PARTIALLY_OBSERVED, start, "plant")
-    floors = map_floors(house)
-    withheld = floors[-1]
+    episode_id = "withheld-floor"
     group.start(EXECUTOR, "executor", params={"speed_mps": 0.0, "floor_wait_s": FLOOR_WAIT_S})
     group.start(PLANNER, "planner", params={"map_wait_s": FLOOR_WAIT_S})
     probe = Probe("probe_withheld_floor")
     try:
+        sim = WithheldFloor(probe)
         assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 2, STARTUP_TIMEOUT_S), group.logs()
         assert probe.wait_for_subscribers(topics.LEAF_GOAL, 1, STARTUP_TIMEOUT_S), group.logs()
-        for floor in floors:  # every floor announced; one floor's grid never published
-            grid_msg = grid_to_msg(house.floor_grids[floor.floor_id])
-            probe.publish(topics.MAP_INFO, replace(map_info_of(grid_msg, instance, house.id), floor=floor))
-            if floor != withheld:
-                probe.publisher(topics.floor_map_topic(floor.floor_id)).publish(grid_msg)
-            if floor.index == 0:
-                probe.publisher(topics.MAP).publish(grid_msg)
-        probe.publish(topics.SEARCH_REQUEST, messages.SearchRequest(
-            episode_id=episode_id, target="plant", method=Method.GREEDY_DOMAIN, scenario=Scenario.PARTIALLY_OBSERVED,
-            start_room=start, planner=PlannerConfig(seed=0)))
-        probe.publish(topics.SCENE_GRAPH, messages.snapshot_of(world.observed, 0, house.id, episode_id=episode_id,
-                                                               sim_instance=instance))
+        sim.publish_maps()
+        sim.start_episode(episode_id)
         status = probe.spin_until(lambda: probe.terminal_status(episode_id), REPLY_TIMEOUT_S)
         assert status is not None, group.logs()
         assert status.state is EpisodeState.FAILED, status.summary()
-        assert withheld.floor_id in status.reason and "map_wait_s" in status.reason, status.summary()
+        assert sim.withheld.floor_id in status.reason and "map_wait_s" in status.reason, status.summary()
         assert probe.of(topics.ARRIVAL, messages.Arrival, episode_id) == []
         assert all(n.running for n in group.nodes), group.logs()
+    finally:
+        probe.close()
+
+
+@pytest.mark.ros
+def test_a_goal_waiting_for_a_withheld_floor_grid_is_cancelled_by_the_executor_after_floor_wait(
+        group: ProcessGroup) -> None:
+    """The executor drives only once every announced floor plan is here: a goal that waits
+    ``floor_wait_s`` for the withheld grid makes the executor cancel the episode in its own name and
+    report it, both naming the floor; it drives nothing and serves on. The probe plays the sim and
+    the planner (the planner itself never sends a goal without every floor)."""
+    episode_id = "withheld-floor-goal"
+    executor = group.start(EXECUTOR, "executor", params={"speed_mps": 0.0, "floor_wait_s": FLOOR_WAIT_S})
+    probe = Probe("probe_withheld_floor_goal")
+    cancels: list[messages.CancelRequest] = []
+
+    def on_cancel(msg: Any) -> None:
+        request = messages.decode(msg.data)
+        if isinstance(request, messages.CancelRequest) and request.episode_id == episode_id:
+            cancels.append(request)
+
+    try:
+        make_subscription(probe.node, topics.CANCEL_REQUEST, on_cancel)
+        sim = WithheldFloor(probe)
+        # A leaf on the withheld floor: the drive would end there (any leaf waits for every floor).
+        leaf = next(n for n in sorted(sim.world.observed.candidate_leaves())
+                    if sim.world.observed.floor_of(n) == sim.withheld.floor_id)
+        assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 1, STARTUP_TIMEOUT_S), group.logs()
+        assert probe.wait_for_subscribers(topics.LEAF_GOAL, 1, STARTUP_TIMEOUT_S), group.logs()
+        assert probe.wait_for_subscribers(topics.SCENE_GRAPH, 1, STARTUP_TIMEOUT_S), group.logs()
+        sim.publish_maps()
+        sim.start_episode(episode_id)
+        probe.publish(topics.LEAF_GOAL, messages.LeafGoal(
+            episode_id=episode_id, decision_index=0, node_id=leaf, position=sim.house.graph.node(leaf).stand_point,
+            method=Method.GREEDY_DOMAIN, belief={}))
+        assert probe.spin_until(lambda: cancels, REPLY_TIMEOUT_S), group.logs()
+        cancel = cancels[0]
+        assert cancel.requester == topics.EXECUTOR_NODE, cancel.summary()
+        assert sim.withheld.floor_id in cancel.reason and "floor_wait_s" in cancel.reason, cancel.summary()
+        assert f"goal 0 ({leaf})" in cancel.reason, cancel.summary()
+
+        def names_the_wait(report: messages.ErrorReport) -> bool:
+            return report.topic == topics.LEAF_GOAL.name and "floor_wait_s" in report.reason
+
+        reports = [r for r in probe.wait_for_report(topics.EXECUTOR_NODE, names_the_wait) if names_the_wait(r)]
+        assert reports, group.logs()
+        assert sim.withheld.floor_id in reports[0].reason and sim.instance in reports[0].reason, reports[0]
+        assert probe.of(topics.ARRIVAL, messages.Arrival, episode_id) == []
+        assert probe.of(topics.GOAL_ACK, messages.GoalAck, episode_id) == []
+        assert executor.running, group.logs()
     finally:
         probe.close()
 
