@@ -191,7 +191,8 @@ def test_a_building_episode_replayed_lockstep_gives_the_same_goals(building_bag:
     try:
         planner = group.start(PLANNER, "planner")
         assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 1, STARTUP_TIMEOUT_S), planner.output()
-        inputs = [topics.SEARCH_REQUEST.resolved(), topics.SCENE_GRAPH.resolved(), topics.OBSERVATION.resolved()]
+        inputs = [topics.SEARCH_REQUEST.resolved(), topics.SCENE_GRAPH.resolved(), topics.OBSERVATION.resolved(),
+                  topics.ARRIVAL.resolved()]  # an observation counts once the arrival of its drive is heard
         played = subprocess.run([sys.executable, "-m", "prophec_sim.bags.cli", "play", str(building_bag.bag),
                                  "--topics", *inputs, "--lockstep", "--wait-subscribers", "1", "--linger", "0.5"],
                                 capture_output=True, text=True, timeout=REPLY_TIMEOUT_S)
