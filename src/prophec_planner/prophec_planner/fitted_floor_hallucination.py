@@ -20,7 +20,7 @@ One completion, for a ``FloorLayout`` (the observed floors, their frontier rooms
    all explored rooms; none at all: uniform), as in ``fitted_hallucination`` step 2.
 2. *Unseen floors* (``PlannerConfig.floor_hallucination`` ``unseen_floors`` or ``all``; ``off``:
    none): the floor count, portals and entry rooms exactly as the ``independent`` floor path
-   (``hallucination._floor_slots``: an entry of the portal's type at the portal's x-y, joined by one
+   (``hallucination.unseen_floor_entries``: an entry of the portal's type at the portal's x-y, joined by one
    flight per floor or a lift ride); then the floor's rooms are a draw from its label's
    ``room_sets`` conditioned on the entry room alone, at most ``unseen_floor_cap`` - 1 of them,
    placed as in 1. A floor label without tables gets its entry only.
@@ -63,8 +63,8 @@ from prophec_planner.hallucination import (
     HallucinationError,
     HallucinationTables,
     _cdf,
-    building_floor_count,
     shared_offsets,
+    unseen_floor_entries,
 )
 
 #: ``FittedTables.unseen_rooms``' set-size cap on floors: none (``max_rooms`` caps what is imagined).
@@ -263,41 +263,16 @@ def _unseen_floors(tables: HallucinationTables, per_floor: Mapping[str, FittedTa
                    slots: _Slots, config: PlannerConfig, rng: np.random.Generator, known_levels: list[int]) -> None:
     """Step 2: the independent floor path's floor count, portals and entries; rooms from the tables."""
     labels = tables.link_model.floor_labels or ()
-    distribution = building_floor_count(tables, known_levels[-1] + 1)
-    total = 0 if distribution is None else distribution[0][bisect_right(distribution[1], rng.random())]
-    unseen = [level for level in range(total) if level not in layout.known_rooms]
-    frontier = len(layout.frontier_level)
-    portals: dict[int, tuple[int, int] | None] = {}
-    entries: dict[int, int] = {}
 
-    def base_of(level: int) -> int:
-        below = [b for b in known_levels if b < level]
-        return below[-1] if below else known_levels[0]
-
-    for level in sorted(unseen, key=lambda lv: (abs(lv - base_of(lv)), lv)):
-        base = base_of(level)
-        if base not in portals:
-            transitions = [s for s in range(frontier) if slots.level[s] == base and layout.frontier_transition[s] >= 0]
-            pool = transitions or [s for s in range(len(slots.row)) if slots.level[s] == base]
-            if pool:
-                chosen = pool[min(int(rng.random() * len(pool)), len(pool) - 1)]
-                portals[base] = (chosen, layout.frontier_transition[chosen] if transitions else _STAIRS)
-            else:
-                portals[base] = None
-        portal = portals[base]
-        if portal is None:
-            continue
-        portal_slot, relation = portal
-        toward_base = level - 1 if level > base else level + 1
-        parent = portal_slot if relation == _LIFT or toward_base == base else entries.get(toward_base)
-        if parent is None:
-            continue
+    def enter(level: int, parent: int, portal_slot: int, relation: int) -> int:
         position = slots.position[parent]
         entry = slots.add(parent, slots.row[portal_slot], level, relation, position, tables.relation_m[relation], None)
-        entries[level] = entry
         compiled = per_floor.get(labels[level]) if level < len(labels) else None
         if compiled is not None:
             _grow(slots, compiled, [entry], [slots.row[portal_slot]], config.unseen_floor_cap - 1, level, rng)
+        return entry
+
+    unseen_floor_entries(tables, layout, known_levels, slots.level, rng, enter)
 
 
 def _furnish(per_floor: Mapping[str, FittedTables], labels: Sequence[str], slots: _Slots, k: int, config: PlannerConfig,

@@ -52,7 +52,7 @@ from __future__ import annotations
 import logging
 import math
 from bisect import bisect_right
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -535,7 +535,33 @@ def _floor_slots(
             members = [s for s in range(len(slot_row)) if slot_level[s] == level]
             if members:
                 grow(members, draw(floor_extra_rooms(tables, level, floors.known_rooms[level], max_rooms)), level)
-    total = draw(building_floor_count(tables, known_levels[-1] + 1)) if known_levels else 0
+    if not known_levels:
+        return
+
+    def enter(level: int, parent: int, portal_slot: int, relation: int) -> int:
+        px, py = all_positions[parent]
+        entry = add(parent, slot_row[portal_slot], level, relation, (px, py), tables.relation_m[relation])
+        grow([entry], draw(floor_extra_rooms(tables, level, 1, config.unseen_floor_cap - 1)), level)
+        return entry
+
+    unseen_floor_entries(tables, floors, known_levels, slot_level, rng, enter)
+
+
+def unseen_floor_entries(
+    tables: HallucinationTables, floors: FloorLayout, known_levels: list[int], slot_level: Sequence[int],
+    rng: np.random.Generator, enter: Callable[[int, int, int, int], int],
+) -> None:
+    """The unseen floors of a building (module doc): draws the floor count, then for every unseen
+    level (nearest its known base floor first) the portal it is reached by and the slot its entry
+    hangs off, and calls ``enter(level, parent slot, portal slot, relation)``, which appends the
+    entry (and the floor's rooms) and returns the entry's slot. Shared by the ``independent`` and
+    ``fitted_floors`` paths so both imagine the same floors, portals and entries from one stream.
+
+    A base floor's portal is one of its frontier rooms with a stairs/lift transition (uniformly),
+    else any of its slots by stairs; read from ``slot_level`` when the base is first needed.
+    ``known_levels``: sorted, not empty."""
+    distribution = building_floor_count(tables, known_levels[-1] + 1)
+    total = 0 if distribution is None else distribution[0][bisect_right(distribution[1], rng.random())]
     unseen = [level for level in range(total) if level not in floors.known_rooms]
     portals: dict[int, tuple[int, int] | None] = {}
     entries: dict[int, int] = {}
@@ -549,7 +575,7 @@ def _floor_slots(
         base = base_of(level)
         if base not in portals:
             transitions = [s for s in range(frontier) if slot_level[s] == base and floors.frontier_transition[s] >= 0]
-            pool = transitions or [s for s in range(len(slot_row)) if slot_level[s] == base]
+            pool = transitions or [s for s in range(len(slot_level)) if slot_level[s] == base]
             if pool:
                 chosen = pool[min(int(rng.random() * len(pool)), len(pool) - 1)]
                 portals[base] = (chosen, floors.frontier_transition[chosen] if transitions else _STAIRS)
@@ -563,10 +589,7 @@ def _floor_slots(
         parent = portal_slot if relation == _LIFT or toward_base == base else entries.get(toward_base)
         if parent is None:
             continue
-        px, py = all_positions[parent]
-        entry = add(parent, slot_row[portal_slot], level, relation, (px, py), tables.relation_m[relation])
-        entries[level] = entry
-        grow([entry], draw(floor_extra_rooms(tables, level, 1, config.unseen_floor_cap - 1)), level)
+        entries[level] = enter(level, parent, portal_slot, relation)
 
 
 _EMPTY_INT = np.zeros(0, dtype=int)
