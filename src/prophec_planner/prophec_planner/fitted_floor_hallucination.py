@@ -51,7 +51,10 @@ from prophec_msgs_py.search import FloorHallucination, PlannerConfig
 from prophec_planner.fitted_hallucination import (
     DIRECTION_SPREAD_RAD,
     FittedTables,
+    _assemble,
+    _behind,
     _draw_index,
+    _pick_parent,
     _quantile_loop,
 )
 from prophec_planner.hallucination import (
@@ -62,8 +65,6 @@ from prophec_planner.hallucination import (
     FloorLayout,
     HallucinationError,
     HallucinationTables,
-    _cdf,
-    shared_offsets,
     unseen_floor_entries,
 )
 
@@ -113,27 +114,14 @@ class FloorFittedTables(FittedTables):
         #: binomial[n, k] = C(n, k) as floats, n, k up to the largest set.
         self._binomial = np.array([[math.comb(n, k) for k in range(largest)] for n in range(largest)], dtype=float)
 
-    def _unseen(self, known: tuple[int, ...], max_rooms: int):  # type: ignore[override]
-        if any(r >= self._set_rows for r in known):
-            return None
-        need = np.bincount(np.array(known, dtype=int), minlength=self._set_rows)
-        fits = (self.room_set_counts >= need).all(axis=1) & (self.room_set_sizes <= max_rooms)
-        chosen = np.flatnonzero(fits & (self.room_set_p > 0))
-        if chosen.size == 0:
-            return None
+    def _ways(self, chosen: np.ndarray, need: np.ndarray, known: int) -> np.ndarray:
         counts = self.room_set_counts[chosen]
-        rest = counts - need
         present = np.flatnonzero(need)
-        ways = (np.prod(self._binomial[counts[:, present], need[present]], axis=1)
-                / self._binomial[self.room_set_sizes[chosen], len(known)])
-        p = self.room_set_p[chosen] * ways
-        unseen = rest.sum(axis=1)
-        row = self.completion.unseen_room_count.get(str(len(known)), {})
-        given = np.array([row.get(str(u), 0.0) for u in unseen.tolist()])
-        if given.sum() > 0:
-            mass = np.bincount(unseen, weights=p)
-            p = given * p / mass[unseen]
-        return _UnseenLists(rest), _cdf(p).tolist()
+        return (np.prod(self._binomial[counts[:, present], need[present]], axis=1)
+                / self._binomial[self.room_set_sizes[chosen], known])
+
+    def _unseen_lists(self, rest: np.ndarray) -> Sequence[list[int]]:
+        return _UnseenLists(rest)
 
 
 def floor_fitted_tables(tables: HallucinationTables) -> dict[str, FittedTables] | None:
@@ -153,15 +141,6 @@ def floor_fitted_tables(tables: HallucinationTables) -> dict[str, FittedTables] 
         compiled = (floor_completion, by_label)
         tables._fitted_floors = compiled  # type: ignore[attr-defined]
     return compiled[1]
-
-
-def _away(origin: tuple[float, float] | None, through: Sequence[float]) -> float | None:
-    if origin is None:
-        return None
-    dx, dy = through[0] - origin[0], through[1] - origin[1]
-    if dx == 0.0 and dy == 0.0:
-        return None
-    return math.atan2(dy, dx)
 
 
 class _Slots:
@@ -207,24 +186,10 @@ def _grow(slots: _Slots, compiled: FittedTables, members: list[int], known_rows:
     quantiles = compiled.room_quantile_list
     for child, (parent_u, distance_u, angle_u) in zip((unseen[i] for i in order), rng.random((len(order), 3)).tolist()):
         weights = [adjacency[slots.row[m]][child] if child < len(adjacency[slots.row[m]]) else 0.0 for m in members]
-        total = sum(weights)
-        pick = len(members) - 1
-        if total > 0:
-            running, target = 0.0, parent_u * total
-            for i, w in enumerate(weights):
-                running += w
-                if target < running:
-                    pick = i
-                    break
-        else:
-            pick = min(int(parent_u * len(members)), len(members) - 1)
-        parent = members[pick]
+        parent = members[_pick_parent(weights, parent_u)]
         distance = _quantile_loop(quantiles, distance_u)
-        base = _away(slots.origin[parent], slots.position[parent])
-        angle = 2.0 * math.pi * angle_u if base is None else base + (2.0 * angle_u - 1.0) * DIRECTION_SPREAD_RAD
-        px, py = slots.position[parent]
-        position = (px + distance * math.cos(angle), py + distance * math.sin(angle))
-        members.append(slots.add(parent, child, level, _ADJACENT, position, distance, (px, py)))
+        position = _behind(slots.origin[parent], slots.position[parent], distance, angle_u)
+        members.append(slots.add(parent, child, level, _ADJACENT, position, distance, slots.position[parent]))
 
 
 def hallucinate_fitted_floors(
@@ -306,26 +271,8 @@ def _furnish(per_floor: Mapping[str, FittedTables], labels: Sequence[str], slots
         furniture_offset = offsets[piece_slot] + radius
     else:
         furniture_pos, furniture_offset = np.zeros((0, 2)), np.zeros(0)
-    rooms = count - k
-    rows = np.array(slots.row, dtype=int)
-    anchors = np.array(slots.anchor, dtype=int)
-    shared = np.zeros((count + 1, count + 1))
-    if rooms:
-        shared[k:count, k:count] = shared_offsets(slots.parent, offsets, k)
-    return Completion(
-        is_room=np.arange(rooms + pieces) < rooms,
-        room_row=np.concatenate([rows[k:], rows[piece_slot]]).astype(int),
-        furniture_col=np.concatenate([np.full(rooms, -1), np.array(columns, dtype=int)]).astype(int),
-        anchor=np.concatenate([anchors[k:], anchors[piece_slot]]).astype(int),
-        offset=np.concatenate([offsets[k:], furniture_offset]),
-        slot=np.concatenate([np.arange(k, count), piece_slot]).astype(int),
-        positions=np.vstack([positions[k:], furniture_pos]).reshape(-1, 2),
-        slot_parent=np.array(slots.parent, dtype=int),
-        slot_row=rows,
-        slot_shared=shared,
-        slot_level=np.array(slots.level, dtype=int),
-        slot_relation=np.array(slots.relation, dtype=int),
-    )
+    return _assemble(k, slots.parent, slots.row, offsets, slots.anchor, positions, piece_slot,
+                     np.array(columns, dtype=int), furniture_pos, furniture_offset, slots.level, slots.relation)
 
 
 # -- the slow twin ----------------------------------------------------------------------------------

@@ -126,12 +126,12 @@ class FittedTables:
         self.room_quantile_list: list[float] = list(completion.room_distance_m)
         self._adjacency_rows: list[list[float]] | None = None
         self._quantile_table: np.ndarray | None = None
-        self._unseen_cache: dict[tuple[tuple[int, ...], int], tuple[list[list[int]], list[float]] | None] = {}
+        self._unseen_cache: dict[tuple[tuple[int, ...], int], tuple[Sequence[list[int]], list[float]] | None] = {}
         self._furniture_cache: dict[tuple[int, int], tuple[list[np.ndarray], list[float]] | None] = {}
         self._distance_cache: dict[int, np.ndarray | None] = {}
         self._column = {name: j for j, name in enumerate(tables.furniture_labels)}
 
-    def unseen_rooms(self, known_rows: Sequence[int], max_rooms: int) -> tuple[list[list[int]], list[float]] | None:
+    def unseen_rooms(self, known_rows: Sequence[int], max_rooms: int) -> tuple[Sequence[list[int]], list[float]] | None:
         """(unseen-room row lists, CDF) over the room sets that contain ``known_rows`` (step 1)."""
         known = tuple(sorted(known_rows))
         key = (known, max_rooms)
@@ -139,7 +139,7 @@ class FittedTables:
             self._unseen_cache[key] = self._unseen(known, max_rooms)
         return self._unseen_cache[key]
 
-    def _unseen(self, known: tuple[int, ...], max_rooms: int) -> tuple[list[list[int]], list[float]] | None:
+    def _unseen(self, known: tuple[int, ...], max_rooms: int) -> tuple[Sequence[list[int]], list[float]] | None:
         if any(r >= self._set_rows for r in known):
             return None
         need = np.bincount(np.array(known, dtype=int), minlength=self._set_rows)
@@ -148,18 +148,24 @@ class FittedTables:
         if chosen.size == 0:
             return None
         rest = self.room_set_counts[chosen] - need
-        lists = [np.repeat(np.arange(self._set_rows), row).tolist() for row in rest]
-        present = np.flatnonzero(need)
-        ways = np.array([math.prod(math.comb(int(row[t]), int(need[t])) for t in present) / math.comb(int(size), len(known))
-                         for row, size in zip(self.room_set_counts[chosen], self.room_set_sizes[chosen])])
-        p = self.room_set_p[chosen] * ways
+        p = self.room_set_p[chosen] * self._ways(chosen, need, len(known))
         unseen = rest.sum(axis=1)
         row = self.completion.unseen_room_count.get(str(len(known)), {})
         given = np.array([row.get(str(u), 0.0) for u in unseen.tolist()])
         if given.sum() > 0:
             mass = np.bincount(unseen, weights=p)
             p = given * p / mass[unseen]
-        return lists, _cdf(p).tolist()
+        return self._unseen_lists(rest), _cdf(p).tolist()
+
+    def _ways(self, chosen: np.ndarray, need: np.ndarray, known: int) -> np.ndarray:
+        """``H(K | C)`` of the ``chosen`` sets for the known-room counts ``need`` (``known`` rooms)."""
+        present = np.flatnonzero(need)
+        return np.array([math.prod(math.comb(int(row[t]), int(need[t])) for t in present) / math.comb(int(size), known)
+                         for row, size in zip(self.room_set_counts[chosen], self.room_set_sizes[chosen])])
+
+    def _unseen_lists(self, rest: np.ndarray) -> Sequence[list[int]]:
+        """The unseen-room row list of every candidate set (``rest``: its unseen count per row)."""
+        return [np.repeat(np.arange(self._set_rows), row).tolist() for row in rest]
 
     def furniture_sets(self, row: int, cap: int) -> tuple[list[np.ndarray], list[float]] | None:
         """(furniture column arrays, CDF) of ``furniture_sets[row type]`` with at most ``cap`` pieces."""
@@ -216,13 +222,37 @@ def fitted_tables(tables: HallucinationTables) -> FittedTables | None:
     return compiled
 
 
-def _away_angle(origin: tuple[float, float] | None, through: tuple[float, float]) -> float | None:
+def _away_angle(origin: tuple[float, float] | None, through: Sequence[float]) -> float | None:
     if origin is None:
         return None
     dx, dy = through[0] - origin[0], through[1] - origin[1]
     if dx == 0.0 and dy == 0.0:
         return None
     return math.atan2(dy, dx)
+
+
+def _pick_parent(weights: Sequence[float], u: float) -> int:
+    """Index a uniform ``u`` picks among candidate parents, in proportion to ``weights`` (step 2;
+    uniformly when every weight is 0)."""
+    total = sum(weights)
+    if total > 0:
+        running, target = 0.0, u * total
+        for i, w in enumerate(weights):
+            running += w
+            if target < running:
+                return i
+        return len(weights) - 1
+    return min(int(u * len(weights)), len(weights) - 1)
+
+
+def _behind(origin: tuple[float, float] | None, through: Sequence[float], distance: float,
+            angle_u: float) -> tuple[float, float]:
+    """Position ``distance`` metres from ``through``, away from ``origin`` spread by
+    +-``DIRECTION_SPREAD_RAD`` (``angle_u`` uniform; no direction away: a uniform direction)."""
+    base = _away_angle(origin, through)
+    angle = 2.0 * math.pi * angle_u if base is None else base + (2.0 * angle_u - 1.0) * DIRECTION_SPREAD_RAD
+    px, py = through
+    return (px + distance * math.cos(angle), py + distance * math.sin(angle))
 
 
 def hallucinate_fitted(
@@ -267,28 +297,15 @@ def hallucinate_fitted(
                                   slot_position)
                     children = []
                 for child, (parent_u, distance_u, angle_u) in zip(children, draws):
-                    weights = [adjacency[r][child] if child < len(adjacency[r]) else 0.0 for r in slot_row]
-                    total = sum(weights)
-                    if total > 0:
-                        running, parent, target = 0.0, len(slot_row) - 1, parent_u * total
-                        for i, w in enumerate(weights):
-                            running += w
-                            if target < running:
-                                parent = i
-                                break
-                    else:
-                        parent = min(int(parent_u * len(slot_row)), len(slot_row) - 1)
+                    parent = _pick_parent([adjacency[r][child] if child < len(adjacency[r]) else 0.0 for r in slot_row],
+                                          parent_u)
                     distance = _quantile_loop(quantiles, distance_u)
-                    base = _away_angle(slot_origin[parent], slot_position[parent])
-                    angle = (2.0 * math.pi * angle_u if base is None
-                             else base + (2.0 * angle_u - 1.0) * DIRECTION_SPREAD_RAD)
-                    px, py = slot_position[parent]
                     slot_parent.append(parent)
                     slot_row.append(child)
                     slot_offset.append(slot_offset[parent] + distance)
                     slot_anchor.append(slot_anchor[parent])
                     slot_origin.append(slot_position[parent])
-                    slot_position.append((px + distance * math.cos(angle), py + distance * math.sin(angle)))
+                    slot_position.append(_behind(slot_origin[parent], slot_position[parent], distance, angle_u))
     slots = len(slot_row)
     columns_per_slot: list[np.ndarray] = []
     for row, u in zip(slot_row, rng.random(slots).tolist()):
@@ -447,8 +464,10 @@ def _check_inputs(k: int, frontier_positions: np.ndarray, known_room_rows: Seque
 
 def _assemble(k: int, slot_parent: list[int], slot_row: list[int], offsets: np.ndarray, slot_anchor: list[int],
               positions: np.ndarray, furniture_slot: np.ndarray, columns: np.ndarray, furniture_pos: np.ndarray,
-              furniture_offset: np.ndarray) -> Completion:
-    """The ``Completion`` arrays (hallucinated rooms first, in slot order, then furniture)."""
+              furniture_offset: np.ndarray, slot_level: Sequence[int] | None = None,
+              slot_relation: Sequence[int] | None = None) -> Completion:
+    """The ``Completion`` arrays (hallucinated rooms first, in slot order, then furniture); in a
+    building also each slot's floor level and relation to its parent."""
     slots = len(slot_row)
     rooms = slots - k
     rows = np.array(slot_row, dtype=int)
@@ -468,6 +487,8 @@ def _assemble(k: int, slot_parent: list[int], slot_row: list[int], offsets: np.n
         slot_parent=np.array(slot_parent, dtype=int),
         slot_row=rows,
         slot_shared=shared,
+        slot_level=None if slot_level is None else np.array(slot_level, dtype=int),
+        slot_relation=None if slot_relation is None else np.array(slot_relation, dtype=int),
     )
 
 
