@@ -40,16 +40,14 @@ from __future__ import annotations
 import math
 import sys
 from bisect import bisect_right
-from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from prophec_msgs_py.completion_model import CompletionTables, set_labels
+from prophec_msgs_py.completion_model import CompletionTables
 from prophec_msgs_py.search import FloorHallucination, PlannerConfig
 from prophec_planner.fitted_hallucination import (
-    DIRECTION_SPREAD_RAD,
     FittedTables,
     _assemble,
     _behind,
@@ -57,6 +55,7 @@ from prophec_planner.fitted_hallucination import (
     _pick_parent,
     _quantile_loop,
 )
+from prophec_planner.fitted_hallucination_reference import _furniture_set_reference, _hang_reference, _unseen_reference
 from prophec_planner.hallucination import (
     _ADJACENT,
     _LIFT,
@@ -278,37 +277,6 @@ def _furnish(per_floor: Mapping[str, FittedTables], labels: Sequence[str], slots
 # -- the slow twin ----------------------------------------------------------------------------------
 
 
-def _reference_unseen(completion: CompletionTables, known: Sequence[str], rng: np.random.Generator) -> list[str]:
-    """Step 1's draw written plainly: every room set containing ``known``, weight p(C) H(K | C),
-    reweighted by ``unseen_room_count[|K|]`` per unseen count; the unseen rooms of the drawn set."""
-    need = Counter(known)
-    candidates: list[list[str]] = []
-    weights: list[float] = []
-    for key, probability in completion.room_sets.items():
-        house = Counter(set_labels(key))
-        if probability <= 0 or not all(house[name] >= count for name, count in need.items()):
-            continue
-        unseen: list[str] = []
-        for name in sorted(house):
-            unseen.extend([name] * (house[name] - need[name]))
-        ways = 1.0
-        for name, count in need.items():
-            ways *= math.comb(house[name], count)
-        ways /= math.comb(sum(house.values()), len(known))
-        candidates.append(unseen)
-        weights.append(probability * ways)
-    if not candidates:
-        return []
-    row = completion.unseen_room_count.get(str(len(known)), {})
-    given = [row.get(str(len(c)), 0.0) for c in candidates]
-    if sum(given) > 0:
-        mass: dict[int, float] = {}
-        for c, w in zip(candidates, weights):
-            mass[len(c)] = mass.get(len(c), 0.0) + w
-        weights = [g * w / mass[len(c)] for c, g, w in zip(candidates, given, weights)]
-    return list(candidates[_draw_index(weights, float(rng.random()))])
-
-
 def hallucinate_fitted_floors_reference(
     tables: HallucinationTables,
     layout: FloorLayout,
@@ -346,25 +314,15 @@ def hallucinate_fitted_floors_reference(
         placed = 0
         while remaining and placed < cap:
             child = remaining.pop(int(rng.integers(len(remaining))))
-            weights = [model.room_adjacency.get(labels[m], model.room_type).get(child, 0.0) for m in members]
-            if sum(weights) > 0:
-                parent = members[_draw_index(weights, float(rng.random()))]
-            else:
-                parent = members[int(rng.integers(len(members)))]
-            distance = _quantile_loop(completion.room_distance_m, float(rng.random()))
-            origin, through = origins[parent], positions[parent]
-            if origin is None or (origin[0] == through[0] and origin[1] == through[1]):
-                angle = 2.0 * math.pi * float(rng.random())
-            else:
-                base = math.atan2(through[1] - origin[1], through[0] - origin[0])
-                angle = base + (2.0 * float(rng.random()) - 1.0) * DIRECTION_SPREAD_RAD
+            parent, distance, position = _hang_reference(tables, completion, child, members, labels, origins, positions,
+                                                         rng)
             labels.append(child)
             parents.append(parent)
             levels.append(level)
             relations.append(_ADJACENT)
             offsets.append(offsets[parent] + distance)
-            origins.append(through)
-            positions.append((through[0] + distance * math.cos(angle), through[1] + distance * math.sin(angle)))
+            origins.append(positions[parent])
+            positions.append(position)
             members.append(len(labels) - 1)
             placed += 1
 
@@ -374,7 +332,7 @@ def hallucinate_fitted_floors_reference(
         completion = table_of(level)
         if members and completion is not None:
             known = [name for name, lv in zip(known_labels, known_levels) if lv == level]
-            hang(members, _reference_unseen(completion, known, rng), config.max_rooms, level, completion)
+            hang(members, _unseen_reference(completion, known, None, rng), config.max_rooms, level, completion)
     if config.floor_hallucination is not FloorHallucination.OFF and seen_levels:
         counts = {int(f): p for f, p in (model.floor_count or {}).items() if int(f) >= seen_levels[-1] + 1 and p > 0}
         total = sorted(counts)[_draw_index([counts[f] for f in sorted(counts)], float(rng.random()))] if counts else 0
@@ -408,22 +366,17 @@ def hallucinate_fitted_floors_reference(
             entries[level] = len(labels) - 1
             completion = table_of(level)
             if completion is not None:
-                hang([entries[level]], _reference_unseen(completion, [labels[portal_slot]], rng),
+                hang([entries[level]], _unseen_reference(completion, [labels[portal_slot]], None, rng),
                      config.unseen_floor_cap - 1, level, completion)
     furniture: list[list[tuple[str, float]]] = []
     for label, level, offset in zip(labels, levels, offsets):
         pieces: list[tuple[str, float]] = []
         completion = table_of(level)
-        row = completion.furniture_sets.get(label) if completion is not None and config.max_furniture_per_room > 0 else None
-        if row:
-            sets = [(key, p) for key, p in row.items() if p > 0 and len(set_labels(key)) <= config.max_furniture_per_room
-                    and all(n in tables.furniture_labels for n in set_labels(key))]
-            if sets:
-                chosen_key = sets[_draw_index([p for _, p in sets], float(rng.random()))][0]
-                quantiles = completion.furniture_distance_m.get(label) if completion is not None else None
-                for name in set_labels(chosen_key):
-                    radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
-                    pieces.append((name, offset + radius))
+        if completion is not None:
+            quantiles = completion.furniture_distance_m.get(label)
+            for name in _furniture_set_reference(tables, completion, label, config.max_furniture_per_room, rng):
+                radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
+                pieces.append((name, offset + radius))
         furniture.append(pieces)
     return {"label": labels, "parent": parents, "level": levels, "relation": relations, "position": positions,
             "offset": offsets, "furniture": furniture}

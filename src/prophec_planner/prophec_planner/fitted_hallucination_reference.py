@@ -53,92 +53,120 @@ def hallucinate_fitted_reference(
     origins: list[tuple[float, float] | None] = [seen_centre] * len(labels)
     anchors = list(range(len(labels)))
     if labels:
-        known = Counter(known_room_labels)
-        candidates: list[list[str]] = []
-        weights: list[float] = []
-        for key, probability in completion.room_sets.items():
-            house = Counter(set_labels(key))
-            if probability <= 0 or sum(house.values()) > config.max_rooms:
+        remaining = _unseen_reference(completion, known_room_labels, config.max_rooms, rng)
+        claimed: list[tuple[float, float]] = []
+        geodesic = [0.0] * len(labels)
+        while remaining:
+            child = remaining.pop(int(rng.integers(len(remaining))))
+            if space is not None:
+                _place_on_map_reference(tables, completion, space, child, labels, parents, positions, offsets,
+                                        anchors, claimed, geodesic, rng)
                 continue
-            if all(house[name] >= count for name, count in known.items()):
-                unseen: list[str] = []
-                for name in sorted(house):
-                    unseen.extend([name] * (house[name] - known[name]))
-                ways = 1.0
-                for name, count in known.items():
-                    ways *= math.comb(house[name], count)
-                ways /= math.comb(sum(house.values()), sum(known.values()))
-                candidates.append(unseen)
-                weights.append(probability * ways)
-        if candidates:
-            count_row = completion.unseen_room_count.get(str(len(known_room_labels)), {})
-            given = [count_row.get(str(len(c)), 0.0) for c in candidates]
-            if sum(given) > 0:
-                reweighted = []
-                for i, c in enumerate(candidates):
-                    mass = 0.0
-                    for other, w in zip(candidates, weights):
-                        if len(other) == len(c):
-                            mass += w
-                    reweighted.append(given[i] * weights[i] / mass)
-                weights = reweighted
-            unseen = candidates[_draw_index(weights, float(rng.random()))]
-            remaining = list(unseen)
-            claimed: list[tuple[float, float]] = []
-            geodesic = [0.0] * len(labels)
-            while remaining:
-                child = remaining.pop(int(rng.integers(len(remaining))))
-                if space is not None:
-                    _place_on_map_reference(tables, completion, space, child, labels, parents, positions, offsets,
-                                            anchors, claimed, geodesic, rng)
-                    continue
-                parent_weights = [tables.link_model.room_adjacency.get(label, tables.link_model.room_type).get(child, 0.0)
-                                  for label in labels]
-                if sum(parent_weights) > 0:
-                    parent = _draw_index(parent_weights, float(rng.random()))
-                else:
-                    parent = int(rng.integers(len(labels)))
-                distance = _quantile_loop(completion.room_distance_m, float(rng.random()))
-                origin, through = origins[parent], positions[parent]
-                if origin is None or (origin[0] == through[0] and origin[1] == through[1]):
-                    angle = 2.0 * math.pi * float(rng.random())
-                else:
-                    base = math.atan2(through[1] - origin[1], through[0] - origin[0])
-                    angle = base + (2.0 * float(rng.random()) - 1.0) * DIRECTION_SPREAD_RAD
-                labels.append(child)
-                parents.append(parent)
-                anchors.append(anchors[parent])
-                offsets.append(offsets[parent] + distance)
-                origins.append(through)
-                positions.append((through[0] + distance * math.cos(angle), through[1] + distance * math.sin(angle)))
+            parent, distance, position = _hang_reference(tables, completion, child, list(range(len(labels))), labels,
+                                                         origins, positions, rng)
+            labels.append(child)
+            parents.append(parent)
+            anchors.append(anchors[parent])
+            offsets.append(offsets[parent] + distance)
+            origins.append(positions[parent])
+            positions.append(position)
     furniture: list[list[tuple[str, tuple[float, float], float]]] = []
     for slot, (label, position, offset) in enumerate(zip(labels, positions, offsets)):
         pieces: list[tuple[str, tuple[float, float], float]] = []
-        table = completion.furniture_sets.get(label) if config.max_furniture_per_room > 0 else None
-        if table:
-            sets = [(key, p) for key, p in table.items()
-                    if p > 0 and len(set_labels(key)) <= config.max_furniture_per_room
-                    and all(n in tables.furniture_labels for n in set_labels(key))]
-            if sets:
-                chosen = sets[_draw_index([p for _, p in sets], float(rng.random()))][0]
-                quantiles = completion.furniture_distance_m.get(label)
-                for name in set_labels(chosen):
-                    radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
-                    angle = 2.0 * math.pi * float(rng.random())
-                    start = position
-                    if space is not None:
-                        room = space.frontier_rooms[anchors[slot]]
-                        seed = space.space.seed_cells[room]
-                        if seed is not None:
-                            if slot < len(frontier_labels):
-                                start = _cell_centre(space.space, seed)
-                            start, _ = _walk_reference(space.space, room, start, radius, angle)
-                            pieces.append((name, start, offset + math.dist(start, position)))
-                            continue
-                    pieces.append((name, (start[0] + radius * math.cos(angle), start[1] + radius * math.sin(angle)),
-                                   offset + radius))
+        names = _furniture_set_reference(tables, completion, label, config.max_furniture_per_room, rng)
+        quantiles = completion.furniture_distance_m.get(label)
+        for name in names:
+            radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
+            angle = 2.0 * math.pi * float(rng.random())
+            start = position
+            if space is not None:
+                room = space.frontier_rooms[anchors[slot]]
+                seed = space.space.seed_cells[room]
+                if seed is not None:
+                    if slot < len(frontier_labels):
+                        start = _cell_centre(space.space, seed)
+                    start, _ = _walk_reference(space.space, room, start, radius, angle)
+                    pieces.append((name, start, offset + math.dist(start, position)))
+                    continue
+            pieces.append((name, (start[0] + radius * math.cos(angle), start[1] + radius * math.sin(angle)),
+                           offset + radius))
         furniture.append(pieces)
     return {"label": labels, "parent": parents, "position": positions, "offset": offsets, "furniture": furniture}
+
+
+def _unseen_reference(completion: CompletionTables, known: Sequence[str], max_rooms: int | None,
+                      rng: np.random.Generator) -> list[str]:
+    """Step 1's draw written plainly: every room set (of at most ``max_rooms`` rooms; None: any size)
+    containing ``known``, weight p(C) H(K | C), reweighted by ``unseen_room_count[|K|]`` per unseen
+    count; the unseen rooms of the drawn set (none without a candidate)."""
+    need = Counter(known)
+    candidates: list[list[str]] = []
+    weights: list[float] = []
+    for key, probability in completion.room_sets.items():
+        house = Counter(set_labels(key))
+        if probability <= 0 or (max_rooms is not None and sum(house.values()) > max_rooms):
+            continue
+        if not all(house[name] >= count for name, count in need.items()):
+            continue
+        unseen: list[str] = []
+        for name in sorted(house):
+            unseen.extend([name] * (house[name] - need[name]))
+        ways = 1.0
+        for name, count in need.items():
+            ways *= math.comb(house[name], count)
+        ways /= math.comb(sum(house.values()), len(known))
+        candidates.append(unseen)
+        weights.append(probability * ways)
+    if not candidates:
+        return []
+    count_row = completion.unseen_room_count.get(str(len(known)), {})
+    given = [count_row.get(str(len(c)), 0.0) for c in candidates]
+    if sum(given) > 0:
+        reweighted = []
+        for i, c in enumerate(candidates):
+            mass = 0.0
+            for other, w in zip(candidates, weights):
+                if len(other) == len(c):
+                    mass += w
+            reweighted.append(given[i] * weights[i] / mass)
+        weights = reweighted
+    return list(candidates[_draw_index(weights, float(rng.random()))])
+
+
+def _hang_reference(tables: HallucinationTables, completion: CompletionTables, child: str, members: Sequence[int],
+                    labels: Sequence[str], origins: Sequence[tuple[float, float] | None], positions: Sequence,
+                    rng: np.random.Generator) -> tuple[int, float, tuple[float, float]]:
+    """Step 2 without a map, written plainly, for one unseen room: (parent slot among ``members``,
+    distance from it, position), the parent drawn by ``room_adjacency`` (uniformly when all are 0),
+    the direction away from the parent's origin (none: uniform)."""
+    model = tables.link_model
+    weights = [model.room_adjacency.get(labels[m], model.room_type).get(child, 0.0) for m in members]
+    if sum(weights) > 0:
+        parent = members[_draw_index(weights, float(rng.random()))]
+    else:
+        parent = members[int(rng.integers(len(members)))]
+    distance = _quantile_loop(completion.room_distance_m, float(rng.random()))
+    origin, through = origins[parent], positions[parent]
+    if origin is None or (origin[0] == through[0] and origin[1] == through[1]):
+        angle = 2.0 * math.pi * float(rng.random())
+    else:
+        base = math.atan2(through[1] - origin[1], through[0] - origin[0])
+        angle = base + (2.0 * float(rng.random()) - 1.0) * DIRECTION_SPREAD_RAD
+    return parent, distance, (through[0] + distance * math.cos(angle), through[1] + distance * math.sin(angle))
+
+
+def _furniture_set_reference(tables: HallucinationTables, completion: CompletionTables, label: str, cap: int,
+                             rng: np.random.Generator) -> tuple[str, ...]:
+    """Step 3's set written plainly: one of ``furniture_sets[label]``'s sets of at most ``cap``
+    pieces the tables know, drawn by its probability (none: no piece)."""
+    table = completion.furniture_sets.get(label) if cap > 0 else None
+    if not table:
+        return ()
+    sets = [(key, p) for key, p in table.items()
+            if p > 0 and len(set_labels(key)) <= cap and all(n in tables.furniture_labels for n in set_labels(key))]
+    if not sets:
+        return ()
+    return set_labels(sets[_draw_index([p for _, p in sets], float(rng.random()))][0])
 
 
 def _cell_centre(space: UnseenSpace, flat: int) -> tuple[float, float]:
