@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from ros_harness import ProcessGroup, configure_ros_environment
+from ros_harness import ProcessGroup, Probe, configure_ros_environment
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -26,6 +26,17 @@ def group(tmp_path: Path, ros_environment: None) -> Iterator[ProcessGroup]:
         yield processes
     finally:
         processes.close()
+
+
+@pytest.fixture
+def harness(group: ProcessGroup, request: pytest.FixtureRequest) -> Iterator[tuple[ProcessGroup, Probe]]:
+    """``group`` and a probe node (``probe_<module>``, the test module's name without ``test_``) that
+    publishes and watches the suite's topics; the probe closes before the group stops the nodes."""
+    probe = Probe("probe_" + request.module.__name__.rsplit(".", 1)[-1].removeprefix("test_"))
+    try:
+        yield group, probe
+    finally:
+        probe.close()
 
 
 @pytest.fixture

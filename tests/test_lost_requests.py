@@ -9,12 +9,11 @@ the episode FAILED naming the cause, the executor reports the goal it cannot rel
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
-from pathlib import Path
+from collections.abc import Callable
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
@@ -33,18 +32,6 @@ STARTUP_TIMEOUT_S = 30.0
 EVENT_TIMEOUT_S = 60.0
 CAUSE = "its publisher left before the"
 HINT = "ros2 topic pub -w 3 --keep-alive 3"
-
-
-@pytest.fixture
-def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
-    configure_ros_environment()
-    group = ProcessGroup(tmp_path / "logs")
-    watcher = Probe("probe_lost_requests")
-    try:
-        yield group, watcher
-    finally:
-        watcher.close()
-        group.close()
 
 
 def _request(episode_id: str) -> messages.SearchRequest:

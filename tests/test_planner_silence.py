@@ -4,12 +4,9 @@ FAILED after ``first_graph_timeout_s``."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
-
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import Probe
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
@@ -22,18 +19,6 @@ STARTUP_TIMEOUT_S = 30.0
 FIRST_GRAPH_TIMEOUT_S = 4.0
 #: Bound on hearing each status (s): the planner says what it waits for after 2 s, fails after 4 s.
 STATUS_TIMEOUT_S = 15.0
-
-
-@pytest.fixture
-def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
-    configure_ros_environment()
-    group = ProcessGroup(tmp_path / "logs")
-    probe = Probe("probe_silence")
-    try:
-        yield group, probe
-    finally:
-        probe.close()
-        group.close()
 
 
 def _request(episode_id: str) -> messages.SearchRequest:

@@ -10,13 +10,11 @@ being published; the seconds from the new request to the old episode's end are p
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import PARAMETER_MAXIMA, EpisodeState, Method, PlannerConfig, Scenario
@@ -35,19 +33,14 @@ MAXIMA = replace(PlannerConfig(seed=3), **{k: v for k, v in PARAMETER_MAXIMA.ite
 
 
 @pytest.fixture
-def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
-    configure_ros_environment()
-    group = ProcessGroup(tmp_path / "logs")
-    probe = Probe("probe_budget")
-    try:
-        group.start(SIM, "sim", params={"house_seed": HOUSE_SEED})
-        group.start(EXECUTOR, "executor", params={"speed_mps": 0.0})
-        group.start(PLANNER, "planner", params={"max_planning_s": UNREACHED_BUDGET_S})
-        assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
-        yield group, probe
-    finally:
-        probe.close()
-        group.close()
+def harness(harness: tuple[ProcessGroup, Probe]) -> tuple[ProcessGroup, Probe]:
+    """The shared harness (conftest) with the suite started, the planner under ``UNREACHED_BUDGET_S``."""
+    group, probe = harness
+    group.start(SIM, "sim", params={"house_seed": HOUSE_SEED})
+    group.start(EXECUTOR, "executor", params={"speed_mps": 0.0})
+    group.start(PLANNER, "planner", params={"max_planning_s": UNREACHED_BUDGET_S})
+    assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+    return harness
 
 
 def _request(episode_id: str, config: PlannerConfig, method: Method = Method.PROPHEC_DOMAIN) -> messages.SearchRequest:

@@ -14,12 +14,10 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.ros.adapter import make_publisher, string_msg
@@ -48,18 +46,6 @@ MIN_DRIVEN_M = 1.0
 #: How close the preempting episode's first path must start to the robot's last pose (m): the
 #: executor's A* snaps the start to its grid cell.
 START_TOLERANCE_M = 0.3
-
-
-@pytest.fixture
-def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
-    configure_ros_environment()
-    group = ProcessGroup(tmp_path / "logs")
-    probe = Probe("probe_requests")
-    try:
-        yield group, probe
-    finally:
-        probe.close()
-        group.close()
 
 
 def _start(group: ProcessGroup, probe: Probe, speed_mps: float = 0.0) -> None:

@@ -14,33 +14,21 @@ says on the true world (found at fridge0 after 3 decisions): an outcome the atta
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from attack_scenario import (EXECUTOR, HOUSE_SEED, PLANNER, SIM, forged_wall_grid, honest_outcome, search_request,
+                             start_suite)
+from ros_harness import Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
-from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.ros.adapter import grid_to_msg, map_info_of
-from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import EpisodeState
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
-HOUSE_SEED = 4
-TARGET = "milk"
-#: The request: seed 3 finds the milk at fridge0 after 3 decisions on the true floor plan.
-SEED = 3
 #: Driving speed (m/s): slow enough that the attack lands while the episode runs.
 SPEED_MPS = 1.0
-#: The forged floor plan: 300 x 300 cells of 0.05 m, a wall at columns 148-151.
-FORGED_CELLS = 300
-FORGED_RESOLUTION_M = 0.05
-FORGED_WALL_COLUMNS = slice(148, 152)
 #: How far ahead the forged snapshot's seq is (versions).
 FORGED_SEQ_JUMP = 1000
 #: Decision index of the forged arrival: far beyond any goal of the episode.
@@ -54,51 +42,22 @@ EPISODE_TIMEOUT_S = 120.0
 REPORT_TIMEOUT_S = 15.0
 
 
-@pytest.fixture
-def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
-    configure_ros_environment()
-    group = ProcessGroup(tmp_path / "logs")
-    probe = Probe("probe_unsigned_defences")
-    try:
-        yield group, probe
-    finally:
-        probe.close()
-        group.close()
-
-
 def _start(group: ProcessGroup, probe: Probe, speed_mps: float = SPEED_MPS) -> messages.MapInfo:
     """The suite, and the real sim's MapInfo (what an attacker copies)."""
-    group.start(SIM, "sim", params={"house_seed": HOUSE_SEED})
-    group.start(PLANNER, "planner")
-    group.start(EXECUTOR, "executor", params={"speed_mps": speed_mps})
-    assert probe.wait_for_subscribers(topics.SEARCH_REQUEST, 3, STARTUP_TIMEOUT_S), group.logs()
+    start_suite(group, probe, speed_mps, STARTUP_TIMEOUT_S)
     infos = probe.spin_until(lambda: probe.of(topics.MAP_INFO, messages.MapInfo), STARTUP_TIMEOUT_S)
     assert infos, group.logs()
     return infos[0]
 
 
 def _request(probe: Probe, episode_id: str) -> None:
-    probe.publish(topics.SEARCH_REQUEST, messages.SearchRequest(
-        episode_id=episode_id, target=TARGET, method=Method.PROPHEC_DOMAIN,
-        scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig(seed=SEED)))
-
-
-def _honest_outcome() -> tuple[EpisodeState, str | None, int]:
-    """The episode runner's outcome for the request on the sim's house and its own floor plan."""
-    from prophec_sim.episode.record import Problem
-    from prophec_sim.episode.runner import run_episode
-    from prophec_sim.world.generator import generate_house
-
-    house = generate_house(HOUSE_SEED)
-    result = run_episode(house, Problem(house.rooms()[0], TARGET, Scenario.PARTIALLY_OBSERVED),
-                         Method.PROPHEC_DOMAIN, PlannerConfig(seed=SEED))
-    return result.outcome, result.steps[-1].leaf if result.found else None, len(result.steps)
+    probe.publish(topics.SEARCH_REQUEST, search_request(episode_id))
 
 
 def _assert_honest(probe: Probe, group: ProcessGroup, episode_id: str) -> None:
     status = probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S)
     assert status is not None, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
-    expected = _honest_outcome()
+    expected = honest_outcome()
     assert expected[0] is EpisodeState.FOUND and expected[2] > 1  # the attacks change this: a test that can fail
     assert (status.state, status.found_at, status.decisions) == expected, (status.summary(), group.logs())
     terminal = [s for s in probe.of(topics.EPISODE_STATUS, messages.EpisodeStatus, episode_id) if s.state.terminal]
@@ -121,9 +80,7 @@ def test_a_map_info_copying_the_sim_instance_cannot_replace_the_map_within_an_ep
     real = _start(group, probe)
     _request(probe, "forged-info-1")
     _first(probe, topics.GOAL_ACK, messages.GoalAck, "forged-info-1", group)  # driving on the real plan
-    occupied = np.zeros((FORGED_CELLS, FORGED_CELLS), dtype=bool)
-    occupied[:, FORGED_WALL_COLUMNS] = True
-    forged_msg = grid_to_msg(OccupancyGrid(occupied, FORGED_RESOLUTION_M, (0.0, 0.0)))
+    forged_msg = grid_to_msg(forged_wall_grid())
     forged = map_info_of(forged_msg, real.sim_instance, real.house_id)
     assert forged.digest != real.digest
     probe.publisher(topics.MAP).publish(forged_msg)
@@ -157,7 +114,7 @@ def test_an_observation_no_drive_explains_is_reported_and_the_episode_goes_on(ha
     goal = _first(probe, topics.LEAF_GOAL, messages.LeafGoal, "forged-found-1", group)
     snapshot = next(u for u in probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, "forged-found-1")
                     if u.kind is messages.UpdateKind.SNAPSHOT)
-    assert goal.decision_index == 0 and goal.node_id != _honest_outcome()[1]
+    assert goal.decision_index == 0 and goal.node_id != honest_outcome()[1]
     probe.publish(topics.OBSERVATION, messages.Observation(
         episode_id="forged-found-1", decision_index=0, node_reached=goal.node_id, found=True,
         revealed_node_ids=(), path_length_m=1.0, reached=True, reason="", graph_seq=snapshot.seq + 1,
@@ -218,16 +175,11 @@ def _end_client(proc) -> None:  # noqa: ANN001
         proc.wait(timeout=CLIENT_EXIT_TIMEOUT_S)
 
 
-def _search_request(episode_id: str) -> messages.SearchRequest:
-    return messages.SearchRequest(episode_id=episode_id, target=TARGET, method=Method.PROPHEC_DOMAIN,
-                                  scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig(seed=SEED))
-
-
 @pytest.mark.ros
 def test_a_request_stamped_a_year_ahead_is_rejected_by_every_node_and_locks_nobody_out(harness) -> None:
     group, probe = harness
     _start(group, probe)
-    client = _skewed_client(YEAR_AHEAD, _search_request("from-the-future"))
+    client = _skewed_client(YEAR_AHEAD, search_request("from-the-future"))
     try:
         _publish_from(client)
         for node in (topics.SIM_NODE, topics.PLANNER_NODE, topics.EXECUTOR_NODE):
@@ -245,7 +197,7 @@ def test_a_request_stamped_a_year_ahead_is_rejected_by_every_node_and_locks_nobo
 def test_a_request_from_a_clock_behind_is_reported_naming_the_skew(harness) -> None:
     group, probe = harness
     _start(group, probe, speed_mps=0.0)
-    client = _skewed_client(SECONDS_BEHIND, _search_request("from-behind"))
+    client = _skewed_client(SECONDS_BEHIND, search_request("from-behind"))
     try:
         _request(probe, "on-time")  # issued less than 10 s before the lagging client's request
         _assert_honest(probe, group, "on-time")
