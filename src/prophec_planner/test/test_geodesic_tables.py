@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_planner.geodesic_tables import GeodesicTable, stand_points, tables_for
 from prophec_planner.planner_maps import SINGLE_FLOOR, PlannerMaps, Portal
+from test_grid_distances import plain_dijkstra
 
 RES_M = 0.5  # coarse enough not to be merged (>= MIN_CELL_M)
 SNAP_M = 0.5
@@ -238,7 +239,8 @@ def test_the_paper_rule_on_the_grid_equals_the_plain_formula_and_falls_back_to_t
         a, b = anchor_of[u], anchor_of[v]
         if a != b and math.isfinite(graph_metres):
             if from_robot is None:
-                from_robot = plain_grid_field(free, plain_grid_cell(free, stand[a], res, house.grid.origin), res)
+                start = plain_grid_cell(free, stand[a], res, house.grid.origin)
+                from_robot = {} if start is None else plain_dijkstra(free, start, res)
             cb = plain_grid_cell(free, stand[b], res, house.grid.origin)
             g = from_robot.get(cb, math.inf) if cb is not None else math.nan
             if math.isfinite(g):
@@ -265,31 +267,6 @@ def plain_grid_cell(free: np.ndarray, point: tuple[float, float], res: float,
     gap = np.hypot(origin[0] + (cols + 0.5) * res - point[0], origin[1] + (rows + 0.5) * res - point[1])
     best = int(np.argmin(gap))
     return None if gap[best] > SNAP_M else (int(rows[best]), int(cols[best]))
-
-
-def plain_grid_field(free: np.ndarray, start: tuple[int, int] | None, res: float) -> dict[tuple[int, int], float]:
-    """Octile metres from ``start`` over one floor (``plain_distances`` without portals, any resolution)."""
-    if start is None:
-        return {}
-    best = {start: 0.0}
-    queue = [(0.0, start)]
-    height, width = free.shape
-    while queue:
-        d, (r, c) = heapq.heappop(queue)
-        if d > best[(r, c)]:
-            continue
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                nr, nc = r + dr, c + dc
-                if (dr, dc) == (0, 0) or not (0 <= nr < height and 0 <= nc < width) or not free[nr, nc]:
-                    continue
-                if dr and dc and not (free[r + dr, c] and free[r, c + dc]):
-                    continue
-                nd = d + (math.sqrt(2.0) if dr and dc else 1.0) * res
-                if nd < best.get((nr, nc), math.inf):
-                    best[(nr, nc)] = nd
-                    heapq.heappush(queue, (nd, (nr, nc)))
-    return best
 
 
 def test_the_table_worker_fills_the_table_of_the_maps_once_per_graph() -> None:
