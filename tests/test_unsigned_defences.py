@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -74,6 +75,18 @@ def _first(probe: Probe, topic: topics.TopicSpec, kind: type, episode_id: str, g
     return found[0]
 
 
+def _under_way(group: ProcessGroup, probe: Probe, episode_id: str, topic: topics.TopicSpec,
+               kind: type) -> tuple[Any, messages.SceneGraphUpdate]:
+    """The suite started and ``episode_id`` requested: its first ``kind`` message on ``topic`` (the
+    episode is under way) and its scene-graph snapshot (what an attacker copies)."""
+    _start(group, probe)
+    _request(probe, episode_id)
+    first = _first(probe, topic, kind, episode_id, group)
+    snapshot = next(u for u in probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, episode_id)
+                    if u.kind is messages.UpdateKind.SNAPSHOT)
+    return first, snapshot
+
+
 @pytest.mark.ros
 def test_a_map_info_copying_the_sim_instance_cannot_replace_the_map_within_an_episode(harness) -> None:
     group, probe = harness
@@ -94,11 +107,7 @@ def test_a_map_info_copying_the_sim_instance_cannot_replace_the_map_within_an_ep
 @pytest.mark.ros
 def test_a_snapshot_far_ahead_is_reported_and_the_episode_resyncs(harness) -> None:
     group, probe = harness
-    _start(group, probe)
-    _request(probe, "forged-seq-1")
-    _first(probe, topics.GOAL_ACK, messages.GoalAck, "forged-seq-1", group)
-    snapshot = next(u for u in probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, "forged-seq-1")
-                    if u.kind is messages.UpdateKind.SNAPSHOT)
+    _, snapshot = _under_way(group, probe, "forged-seq-1", topics.GOAL_ACK, messages.GoalAck)
     probe.publish(topics.SCENE_GRAPH, replace(snapshot, seq=snapshot.seq + FORGED_SEQ_JUMP))
     for node in (topics.PLANNER_NODE, topics.EXECUTOR_NODE):
         named = probe.spin_until(lambda n=node: _reports(probe, n, "versions ahead", "max_seq_gap"), REPORT_TIMEOUT_S)
@@ -109,11 +118,7 @@ def test_a_snapshot_far_ahead_is_reported_and_the_episode_resyncs(harness) -> No
 @pytest.mark.ros
 def test_an_observation_no_drive_explains_is_reported_and_the_episode_goes_on(harness) -> None:
     group, probe = harness
-    _start(group, probe)
-    _request(probe, "forged-found-1")
-    goal = _first(probe, topics.LEAF_GOAL, messages.LeafGoal, "forged-found-1", group)
-    snapshot = next(u for u in probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, "forged-found-1")
-                    if u.kind is messages.UpdateKind.SNAPSHOT)
+    goal, snapshot = _under_way(group, probe, "forged-found-1", topics.LEAF_GOAL, messages.LeafGoal)
     assert goal.decision_index == 0 and goal.node_id != honest_outcome()[1]
     probe.publish(topics.OBSERVATION, messages.Observation(
         episode_id="forged-found-1", decision_index=0, node_reached=goal.node_id, found=True,
