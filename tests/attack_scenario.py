@@ -7,15 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ros_harness import Probe, ProcessGroup
+from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 HOUSE_SEED = 4
 TARGET = "milk"
 #: The request: seed 3 finds the milk at fridge0 after 3 decisions on the true floor plan.

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import os
 
+from prophec_msgs_py import topics
 from prophec_sim.nodes.suite import SuiteMonitor, distinct_by_index
+from prophec_sim.processes import node_specs
 from prophec_sim.processes.group import NodeProcess, ProcessGroup, shm_clean
 
 #: Fallback private domain when the test runner did not set one (the runner's range is 60..99).
@@ -14,7 +16,17 @@ FALLBACK_DOMAIN_SPAN = 20
 
 Probe = SuiteMonitor
 
-__all__ = ["NodeProcess", "ProcessGroup", "Probe", "configure_ros_environment", "distinct_by_index", "shm_clean"]
+#: The suite's node modules, as ``ProcessGroup.start`` runs them (``python -m``).
+SIM = node_specs.SIM.module
+EXECUTOR = node_specs.EXECUTOR.module
+PLANNER = node_specs.PLANNER.module
+#: The topics the suite's nodes publish: a recorder must hear a publisher on each before the request
+#: goes out (the request's own publisher is the probe's, created when the request is sent: latched,
+#: so a late match is harmless).
+NODE_TOPICS = [t.resolved() for t in topics.ALL_TOPICS if t not in topics.USER_TOPICS]
+
+__all__ = ["EXECUTOR", "NODE_TOPICS", "PLANNER", "SIM", "NodeProcess", "ProcessGroup", "Probe",
+           "configure_ros_environment", "distinct_by_index", "shm_clean"]
 
 
 def configure_ros_environment() -> None:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import EXECUTOR, NODE_TOPICS, PLANNER, SIM, Probe, ProcessGroup, configure_ros_environment, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
@@ -36,19 +36,12 @@ EPISODE_TIMEOUT_S = 60.0
 LATE_MESSAGE_TIMEOUT_S = 5.0
 #: Robot speed of the SIGKILL episode (m/s): slow enough that the recorder dies mid-episode.
 KILL_SPEED_MPS = 3.0
-#: Topics the recorder must hear a publisher on before the request goes out (the request's own
-#: publisher is the probe's, created when the request is sent: latched, so a late match is harmless).
-NODE_TOPICS = [t.resolved() for t in topics.ALL_TOPICS if t not in topics.USER_TOPICS]
 #: Subscribers of the search request before it is sent: sim, planner, executor, recorder.
 REQUEST_SUBSCRIBERS = 4
 PLAYER_TIMEOUT_S = 90.0
 #: The planner's inputs: an observation counts once the executor's arrival of its decision explains it.
 PLAYED_INPUTS = [topics.SEARCH_REQUEST.resolved(), topics.SCENE_GRAPH.resolved(), topics.OBSERVATION.resolved(),
                  topics.ARRIVAL.resolved()]
-
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 
 
 @dataclass

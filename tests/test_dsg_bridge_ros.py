@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from ros_harness import Probe, ProcessGroup, distinct_by_index
+from ros_harness import EXECUTOR, PLANNER, Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.scene_graph import TRANSITION_COST_M, NodeClass
@@ -30,8 +30,6 @@ STARTUP_TIMEOUT_S = 30.0
 EXIT_BAD_CONFIG = 2
 
 BRIDGE = "prophec_sim.nodes.dsg_bridge_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 
 
 def _free_port() -> int:

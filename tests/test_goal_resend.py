@@ -11,14 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup, configure_ros_environment
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 #: Generated house 7, book from the living room: the first drive is 8.45 m, longer than the 5 s
 #: ``goal_resend_s`` at 1 m/s.
 HOUSE_SEED = 7

@@ -13,14 +13,11 @@ from collections.abc import Callable
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup
+from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 HOUSE_SEED = 7
 TARGET = "book"
 #: The nodes' waits for a request that never comes (s): short, so the test is quick; the default is

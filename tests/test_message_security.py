@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import EXECUTOR, NODE_TOPICS, PLANNER, SIM, Probe, ProcessGroup, configure_ros_environment, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.cli_errors import EXIT_FOUND, EXIT_NOT_FOUND
@@ -42,9 +42,6 @@ from prophec_msgs_py.security.node_security import SecurityConfig
 from prophec_sim.bags import cli as bag_cli
 from prophec_sim.bags import envelopes, episodes, storage
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 HOUSE_SEED = 7
 TARGET = "book"
 START_ROOM = "living_room0"
@@ -58,7 +55,6 @@ REPORT_TIMEOUT_S = 10.0
 CLIENT_TIMEOUT_S = 120.0
 #: Subscribers of the search request before it is sent: sim, planner, executor, recorder.
 REQUEST_SUBSCRIBERS = 4
-NODE_TOPICS = [t.resolved() for t in topics.ALL_TOPICS if t not in topics.USER_TOPICS]
 
 #: The forged messages' topics, and the suite nodes that subscribe to each.
 FORGED_TOPICS: dict[str, tuple[topics.TopicSpec, tuple[str, ...]]] = {

@@ -6,13 +6,11 @@ from __future__ import annotations
 
 import pytest
 
-from ros_harness import Probe
+from ros_harness import PLANNER, SIM, Probe
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
-PLANNER = "prophec_planner.nodes.planner_node"
-SIM = "prophec_sim.nodes.sim_node"
 #: Node start-up + discovery bound (s).
 STARTUP_TIMEOUT_S = 30.0
 #: First-graph timeout given to the planner under test (s; the default is 30 s).

@@ -14,14 +14,11 @@ from dataclasses import replace
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup
+from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import PARAMETER_MAXIMA, EpisodeState, Method, PlannerConfig, Scenario
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 HOUSE_SEED = 4
 #: A budget no decision reaches (s): the heavy decision ends only when it is no longer wanted.
 UNREACHED_BUDGET_S = 600.0

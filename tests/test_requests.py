@@ -17,15 +17,12 @@ import time
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, distinct_by_index
+from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.ros.adapter import make_publisher, string_msg
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 HOUSE_SEED = 7
 TARGET = "book"
 #: Gap between the two clients' publications in the agreement test (s): the second is issued

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import EXECUTOR, PLANNER, Probe, ProcessGroup, configure_ros_environment, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, Scenario
@@ -32,8 +32,6 @@ STARTUP_TIMEOUT_S = 60.0
 REPLY_TIMEOUT_S = 90.0
 #: Distances of the executor and the runner agree to this (m): same routes, same sums.
 DISTANCE_TOLERANCE_M = 1e-6
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 
 
 @dataclass(frozen=True)

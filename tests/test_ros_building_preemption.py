@@ -12,12 +12,11 @@ from dataclasses import replace
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup
+from ros_harness import EXECUTOR, Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
-EXECUTOR = "prophec_sim.nodes.executor_node"
 START_ROOM, TARGET = "lift_lobby0", "plant"
 #: Node start-up and discovery on a loaded 2-core machine (s).
 STARTUP_TIMEOUT_S = 60.0

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, distinct_by_index
+from ros_harness import EXECUTOR, Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
@@ -136,7 +136,6 @@ def test_the_demo_runs_a_building_through_the_nodes_and_its_bag_verifies(tmp_pat
     assert other.returncode == 1, other.stdout + other.stderr
 
 
-EXECUTOR = "prophec_sim.nodes.executor_node"
 #: The executor's goal wait in the missing-floor test (s): short, so the drop report comes soon.
 GOAL_WAIT_S = 3.0
 #: Bound on a report or an arrival in the missing-floor test (s).

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ros_harness import Probe, ProcessGroup, distinct_by_index
+from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
@@ -46,9 +46,6 @@ CONFIG_FILES = {
     "planner": ROOT / "src/prophec_planner/config/planner.yaml",
 }
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 
 
 # -- parameter files (no ROS traffic) ----------------------------------------------------------------

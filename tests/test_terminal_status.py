@@ -25,16 +25,13 @@ from typing import Any
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup
+from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup
 from test_ros_lifecycle import Lifecycle
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.ros.adapter import make_publisher, string_msg
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 HOUSE_SEED = 7
 TARGET = "book"
 START_ROOM = "living_room0"
