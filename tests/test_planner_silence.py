@@ -4,36 +4,19 @@ FAILED after ``first_graph_timeout_s``."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
-
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment
+from ros_harness import PLANNER, SIM, Probe
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
-PLANNER = "prophec_planner.nodes.planner_node"
-SIM = "prophec_sim.nodes.sim_node"
 #: Node start-up + discovery bound (s).
 STARTUP_TIMEOUT_S = 30.0
 #: First-graph timeout given to the planner under test (s; the default is 30 s).
 FIRST_GRAPH_TIMEOUT_S = 4.0
 #: Bound on hearing each status (s): the planner says what it waits for after 2 s, fails after 4 s.
 STATUS_TIMEOUT_S = 15.0
-
-
-@pytest.fixture
-def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
-    configure_ros_environment()
-    group = ProcessGroup(tmp_path / "logs")
-    probe = Probe("probe_silence")
-    try:
-        yield group, probe
-    finally:
-        probe.close()
-        group.close()
 
 
 def _request(episode_id: str) -> messages.SearchRequest:

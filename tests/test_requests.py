@@ -14,20 +14,15 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
-from ros_harness import Probe, ProcessGroup, configure_ros_environment, distinct_by_index
+from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup, distinct_by_index
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.ros.adapter import make_publisher, string_msg
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
 
-SIM = "prophec_sim.nodes.sim_node"
-EXECUTOR = "prophec_sim.nodes.executor_node"
-PLANNER = "prophec_planner.nodes.planner_node"
 HOUSE_SEED = 7
 TARGET = "book"
 #: Gap between the two clients' publications in the agreement test (s): the second is issued
@@ -48,18 +43,6 @@ MIN_DRIVEN_M = 1.0
 #: How close the preempting episode's first path must start to the robot's last pose (m): the
 #: executor's A* snaps the start to its grid cell.
 START_TOLERANCE_M = 0.3
-
-
-@pytest.fixture
-def harness(tmp_path: Path) -> Iterator[tuple[ProcessGroup, Probe]]:
-    configure_ros_environment()
-    group = ProcessGroup(tmp_path / "logs")
-    probe = Probe("probe_requests")
-    try:
-        yield group, probe
-    finally:
-        probe.close()
-        group.close()
 
 
 def _start(group: ProcessGroup, probe: Probe, speed_mps: float = 0.0) -> None:

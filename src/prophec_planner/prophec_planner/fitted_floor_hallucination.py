@@ -20,7 +20,7 @@ One completion, for a ``FloorLayout`` (the observed floors, their frontier rooms
    all explored rooms; none at all: uniform), as in ``fitted_hallucination`` step 2.
 2. *Unseen floors* (``PlannerConfig.floor_hallucination`` ``unseen_floors`` or ``all``; ``off``:
    none): the floor count, portals and entry rooms exactly as the ``independent`` floor path
-   (``hallucination._floor_slots``: an entry of the portal's type at the portal's x-y, joined by one
+   (``hallucination.unseen_floor_entries``: an entry of the portal's type at the portal's x-y, joined by one
    flight per floor or a lift ride); then the floor's rooms are a draw from its label's
    ``room_sets`` conditioned on the entry room alone, at most ``unseen_floor_cap`` - 1 of them,
    placed as in 1. A floor label without tables gets its entry only.
@@ -40,20 +40,22 @@ from __future__ import annotations
 import math
 import sys
 from bisect import bisect_right
-from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from prophec_msgs_py.completion_model import CompletionTables, set_labels
+from prophec_msgs_py.completion_model import CompletionTables
 from prophec_msgs_py.search import FloorHallucination, PlannerConfig
 from prophec_planner.fitted_hallucination import (
-    DIRECTION_SPREAD_RAD,
     FittedTables,
+    _assemble,
+    _behind,
     _draw_index,
+    _pick_parent,
     _quantile_loop,
 )
+from prophec_planner.fitted_hallucination_reference import _furniture_set_reference, _hang_reference, _unseen_reference
 from prophec_planner.hallucination import (
     _ADJACENT,
     _LIFT,
@@ -62,9 +64,7 @@ from prophec_planner.hallucination import (
     FloorLayout,
     HallucinationError,
     HallucinationTables,
-    _cdf,
-    building_floor_count,
-    shared_offsets,
+    unseen_floor_entries,
 )
 
 #: ``FittedTables.unseen_rooms``' set-size cap on floors: none (``max_rooms`` caps what is imagined).
@@ -113,27 +113,14 @@ class FloorFittedTables(FittedTables):
         #: binomial[n, k] = C(n, k) as floats, n, k up to the largest set.
         self._binomial = np.array([[math.comb(n, k) for k in range(largest)] for n in range(largest)], dtype=float)
 
-    def _unseen(self, known: tuple[int, ...], max_rooms: int):  # type: ignore[override]
-        if any(r >= self._set_rows for r in known):
-            return None
-        need = np.bincount(np.array(known, dtype=int), minlength=self._set_rows)
-        fits = (self.room_set_counts >= need).all(axis=1) & (self.room_set_sizes <= max_rooms)
-        chosen = np.flatnonzero(fits & (self.room_set_p > 0))
-        if chosen.size == 0:
-            return None
+    def _ways(self, chosen: np.ndarray, need: np.ndarray, known: int) -> np.ndarray:
         counts = self.room_set_counts[chosen]
-        rest = counts - need
         present = np.flatnonzero(need)
-        ways = (np.prod(self._binomial[counts[:, present], need[present]], axis=1)
-                / self._binomial[self.room_set_sizes[chosen], len(known)])
-        p = self.room_set_p[chosen] * ways
-        unseen = rest.sum(axis=1)
-        row = self.completion.unseen_room_count.get(str(len(known)), {})
-        given = np.array([row.get(str(u), 0.0) for u in unseen.tolist()])
-        if given.sum() > 0:
-            mass = np.bincount(unseen, weights=p)
-            p = given * p / mass[unseen]
-        return _UnseenLists(rest), _cdf(p).tolist()
+        return (np.prod(self._binomial[counts[:, present], need[present]], axis=1)
+                / self._binomial[self.room_set_sizes[chosen], known])
+
+    def _unseen_lists(self, rest: np.ndarray) -> Sequence[list[int]]:
+        return _UnseenLists(rest)
 
 
 def floor_fitted_tables(tables: HallucinationTables) -> dict[str, FittedTables] | None:
@@ -153,15 +140,6 @@ def floor_fitted_tables(tables: HallucinationTables) -> dict[str, FittedTables] 
         compiled = (floor_completion, by_label)
         tables._fitted_floors = compiled  # type: ignore[attr-defined]
     return compiled[1]
-
-
-def _away(origin: tuple[float, float] | None, through: Sequence[float]) -> float | None:
-    if origin is None:
-        return None
-    dx, dy = through[0] - origin[0], through[1] - origin[1]
-    if dx == 0.0 and dy == 0.0:
-        return None
-    return math.atan2(dy, dx)
 
 
 class _Slots:
@@ -207,24 +185,10 @@ def _grow(slots: _Slots, compiled: FittedTables, members: list[int], known_rows:
     quantiles = compiled.room_quantile_list
     for child, (parent_u, distance_u, angle_u) in zip((unseen[i] for i in order), rng.random((len(order), 3)).tolist()):
         weights = [adjacency[slots.row[m]][child] if child < len(adjacency[slots.row[m]]) else 0.0 for m in members]
-        total = sum(weights)
-        pick = len(members) - 1
-        if total > 0:
-            running, target = 0.0, parent_u * total
-            for i, w in enumerate(weights):
-                running += w
-                if target < running:
-                    pick = i
-                    break
-        else:
-            pick = min(int(parent_u * len(members)), len(members) - 1)
-        parent = members[pick]
+        parent = members[_pick_parent(weights, parent_u)]
         distance = _quantile_loop(quantiles, distance_u)
-        base = _away(slots.origin[parent], slots.position[parent])
-        angle = 2.0 * math.pi * angle_u if base is None else base + (2.0 * angle_u - 1.0) * DIRECTION_SPREAD_RAD
-        px, py = slots.position[parent]
-        position = (px + distance * math.cos(angle), py + distance * math.sin(angle))
-        members.append(slots.add(parent, child, level, _ADJACENT, position, distance, (px, py)))
+        position = _behind(slots.origin[parent], slots.position[parent], distance, angle_u)
+        members.append(slots.add(parent, child, level, _ADJACENT, position, distance, slots.position[parent]))
 
 
 def hallucinate_fitted_floors(
@@ -263,41 +227,16 @@ def _unseen_floors(tables: HallucinationTables, per_floor: Mapping[str, FittedTa
                    slots: _Slots, config: PlannerConfig, rng: np.random.Generator, known_levels: list[int]) -> None:
     """Step 2: the independent floor path's floor count, portals and entries; rooms from the tables."""
     labels = tables.link_model.floor_labels or ()
-    distribution = building_floor_count(tables, known_levels[-1] + 1)
-    total = 0 if distribution is None else distribution[0][bisect_right(distribution[1], rng.random())]
-    unseen = [level for level in range(total) if level not in layout.known_rooms]
-    frontier = len(layout.frontier_level)
-    portals: dict[int, tuple[int, int] | None] = {}
-    entries: dict[int, int] = {}
 
-    def base_of(level: int) -> int:
-        below = [b for b in known_levels if b < level]
-        return below[-1] if below else known_levels[0]
-
-    for level in sorted(unseen, key=lambda lv: (abs(lv - base_of(lv)), lv)):
-        base = base_of(level)
-        if base not in portals:
-            transitions = [s for s in range(frontier) if slots.level[s] == base and layout.frontier_transition[s] >= 0]
-            pool = transitions or [s for s in range(len(slots.row)) if slots.level[s] == base]
-            if pool:
-                chosen = pool[min(int(rng.random() * len(pool)), len(pool) - 1)]
-                portals[base] = (chosen, layout.frontier_transition[chosen] if transitions else _STAIRS)
-            else:
-                portals[base] = None
-        portal = portals[base]
-        if portal is None:
-            continue
-        portal_slot, relation = portal
-        toward_base = level - 1 if level > base else level + 1
-        parent = portal_slot if relation == _LIFT or toward_base == base else entries.get(toward_base)
-        if parent is None:
-            continue
+    def enter(level: int, parent: int, portal_slot: int, relation: int) -> int:
         position = slots.position[parent]
         entry = slots.add(parent, slots.row[portal_slot], level, relation, position, tables.relation_m[relation], None)
-        entries[level] = entry
         compiled = per_floor.get(labels[level]) if level < len(labels) else None
         if compiled is not None:
             _grow(slots, compiled, [entry], [slots.row[portal_slot]], config.unseen_floor_cap - 1, level, rng)
+        return entry
+
+    unseen_floor_entries(tables, layout, known_levels, slots.level, rng, enter)
 
 
 def _furnish(per_floor: Mapping[str, FittedTables], labels: Sequence[str], slots: _Slots, k: int, config: PlannerConfig,
@@ -331,60 +270,11 @@ def _furnish(per_floor: Mapping[str, FittedTables], labels: Sequence[str], slots
         furniture_offset = offsets[piece_slot] + radius
     else:
         furniture_pos, furniture_offset = np.zeros((0, 2)), np.zeros(0)
-    rooms = count - k
-    rows = np.array(slots.row, dtype=int)
-    anchors = np.array(slots.anchor, dtype=int)
-    shared = np.zeros((count + 1, count + 1))
-    if rooms:
-        shared[k:count, k:count] = shared_offsets(slots.parent, offsets, k)
-    return Completion(
-        is_room=np.arange(rooms + pieces) < rooms,
-        room_row=np.concatenate([rows[k:], rows[piece_slot]]).astype(int),
-        furniture_col=np.concatenate([np.full(rooms, -1), np.array(columns, dtype=int)]).astype(int),
-        anchor=np.concatenate([anchors[k:], anchors[piece_slot]]).astype(int),
-        offset=np.concatenate([offsets[k:], furniture_offset]),
-        slot=np.concatenate([np.arange(k, count), piece_slot]).astype(int),
-        positions=np.vstack([positions[k:], furniture_pos]).reshape(-1, 2),
-        slot_parent=np.array(slots.parent, dtype=int),
-        slot_row=rows,
-        slot_shared=shared,
-        slot_level=np.array(slots.level, dtype=int),
-        slot_relation=np.array(slots.relation, dtype=int),
-    )
+    return _assemble(k, slots.parent, slots.row, offsets, slots.anchor, positions, piece_slot,
+                     np.array(columns, dtype=int), furniture_pos, furniture_offset, slots.level, slots.relation)
 
 
 # -- the slow twin ----------------------------------------------------------------------------------
-
-
-def _reference_unseen(completion: CompletionTables, known: Sequence[str], rng: np.random.Generator) -> list[str]:
-    """Step 1's draw written plainly: every room set containing ``known``, weight p(C) H(K | C),
-    reweighted by ``unseen_room_count[|K|]`` per unseen count; the unseen rooms of the drawn set."""
-    need = Counter(known)
-    candidates: list[list[str]] = []
-    weights: list[float] = []
-    for key, probability in completion.room_sets.items():
-        house = Counter(set_labels(key))
-        if probability <= 0 or not all(house[name] >= count for name, count in need.items()):
-            continue
-        unseen: list[str] = []
-        for name in sorted(house):
-            unseen.extend([name] * (house[name] - need[name]))
-        ways = 1.0
-        for name, count in need.items():
-            ways *= math.comb(house[name], count)
-        ways /= math.comb(sum(house.values()), len(known))
-        candidates.append(unseen)
-        weights.append(probability * ways)
-    if not candidates:
-        return []
-    row = completion.unseen_room_count.get(str(len(known)), {})
-    given = [row.get(str(len(c)), 0.0) for c in candidates]
-    if sum(given) > 0:
-        mass: dict[int, float] = {}
-        for c, w in zip(candidates, weights):
-            mass[len(c)] = mass.get(len(c), 0.0) + w
-        weights = [g * w / mass[len(c)] for c, g, w in zip(candidates, given, weights)]
-    return list(candidates[_draw_index(weights, float(rng.random()))])
 
 
 def hallucinate_fitted_floors_reference(
@@ -424,25 +314,15 @@ def hallucinate_fitted_floors_reference(
         placed = 0
         while remaining and placed < cap:
             child = remaining.pop(int(rng.integers(len(remaining))))
-            weights = [model.room_adjacency.get(labels[m], model.room_type).get(child, 0.0) for m in members]
-            if sum(weights) > 0:
-                parent = members[_draw_index(weights, float(rng.random()))]
-            else:
-                parent = members[int(rng.integers(len(members)))]
-            distance = _quantile_loop(completion.room_distance_m, float(rng.random()))
-            origin, through = origins[parent], positions[parent]
-            if origin is None or (origin[0] == through[0] and origin[1] == through[1]):
-                angle = 2.0 * math.pi * float(rng.random())
-            else:
-                base = math.atan2(through[1] - origin[1], through[0] - origin[0])
-                angle = base + (2.0 * float(rng.random()) - 1.0) * DIRECTION_SPREAD_RAD
+            parent, distance, position = _hang_reference(tables, completion, child, members, labels, origins, positions,
+                                                         rng)
             labels.append(child)
             parents.append(parent)
             levels.append(level)
             relations.append(_ADJACENT)
             offsets.append(offsets[parent] + distance)
-            origins.append(through)
-            positions.append((through[0] + distance * math.cos(angle), through[1] + distance * math.sin(angle)))
+            origins.append(positions[parent])
+            positions.append(position)
             members.append(len(labels) - 1)
             placed += 1
 
@@ -452,7 +332,7 @@ def hallucinate_fitted_floors_reference(
         completion = table_of(level)
         if members and completion is not None:
             known = [name for name, lv in zip(known_labels, known_levels) if lv == level]
-            hang(members, _reference_unseen(completion, known, rng), config.max_rooms, level, completion)
+            hang(members, _unseen_reference(completion, known, None, rng), config.max_rooms, level, completion)
     if config.floor_hallucination is not FloorHallucination.OFF and seen_levels:
         counts = {int(f): p for f, p in (model.floor_count or {}).items() if int(f) >= seen_levels[-1] + 1 and p > 0}
         total = sorted(counts)[_draw_index([counts[f] for f in sorted(counts)], float(rng.random()))] if counts else 0
@@ -486,22 +366,17 @@ def hallucinate_fitted_floors_reference(
             entries[level] = len(labels) - 1
             completion = table_of(level)
             if completion is not None:
-                hang([entries[level]], _reference_unseen(completion, [labels[portal_slot]], rng),
+                hang([entries[level]], _unseen_reference(completion, [labels[portal_slot]], None, rng),
                      config.unseen_floor_cap - 1, level, completion)
     furniture: list[list[tuple[str, float]]] = []
     for label, level, offset in zip(labels, levels, offsets):
         pieces: list[tuple[str, float]] = []
         completion = table_of(level)
-        row = completion.furniture_sets.get(label) if completion is not None and config.max_furniture_per_room > 0 else None
-        if row:
-            sets = [(key, p) for key, p in row.items() if p > 0 and len(set_labels(key)) <= config.max_furniture_per_room
-                    and all(n in tables.furniture_labels for n in set_labels(key))]
-            if sets:
-                chosen_key = sets[_draw_index([p for _, p in sets], float(rng.random()))][0]
-                quantiles = completion.furniture_distance_m.get(label) if completion is not None else None
-                for name in set_labels(chosen_key):
-                    radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
-                    pieces.append((name, offset + radius))
+        if completion is not None:
+            quantiles = completion.furniture_distance_m.get(label)
+            for name in _furniture_set_reference(tables, completion, label, config.max_furniture_per_room, rng):
+                radius = 0.0 if quantiles is None else _quantile_loop(quantiles, float(rng.random()))
+                pieces.append((name, offset + radius))
         furniture.append(pieces)
     return {"label": labels, "parent": parents, "level": levels, "relation": relations, "position": positions,
             "offset": offsets, "furniture": furniture}
