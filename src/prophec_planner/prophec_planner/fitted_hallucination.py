@@ -45,9 +45,9 @@ the map's free space not yet seen, split among the known rooms geodesically (``u
     within ``RING_HALF_WIDTH_M`` of the parent's geodesic distance plus the distance drawn from
     ``room_distance_m`` (the nearest such distance if none is; every cell taken: the room is left
     out). So the geodesic decides where the room lies; its offset stays the straight line from its
-    parent's position, the length ``to_scene_graph``'s edge gives it, so that the planner, the
-    reference planner and the completed scene graph measure one completion alike (an edge of the
-    scene-graph contract carries no length of its own).
+    parent's position, the length ``completion_graph.to_scene_graph``'s edge gives it, so that the
+    planner, the reference planner and the completed scene graph measure one completion alike (an
+    edge of the scene-graph contract carries no length of its own).
 3'. Each piece walks from its room's cell (a frontier room's: its stand point's cell) in the drawn
     direction, up to the radius drawn from ``furniture_distance_m``, in ``RAY_STEP_M`` steps, and
     stops on the last point still on free floor of the room's region: never on a wall, never in a

@@ -1,7 +1,7 @@
 """PROPHE-C written plainly: the readable twin of ``planner.ProphecPlanner``, for reading and testing.
 
 Same algorithm, same random draws (``sampling.draw_completions``), none of the fast path's
-machinery: each completion is a real ``SceneGraph`` (``hallucination.to_scene_graph``, built with
+machinery: each completion is a real ``SceneGraph`` (``completion_graph.to_scene_graph``, built with
 ``SceneGraph.with_changes``), its belief is the prior called on the completed graph's leaves, every
 distance is ``SceneGraph.distance`` on the completed graph, and trajectories, values and the mode
 are explicit loops. Slow (a distance matrix per completion); never used to plan an episode.
@@ -26,7 +26,8 @@ from prophec_planner.decision import (
     map_digest_of,
     untried_candidates,
 )
-from prophec_planner.hallucination import HallucinationTables, floor_layout, hallucinated_ids, to_scene_graph
+from prophec_planner.completion_graph import hallucinated_ids, to_scene_graph
+from prophec_planner.hallucination import HallucinationTables, floor_layout
 from prophec_planner.planner import is_frontier_room
 from prophec_planner.rollout import MIN_REMAINING_MASS
 from prophec_planner.sampling import KnownRooms, completion_layout, decision_grid, draw_completions

@@ -22,9 +22,8 @@ from prophec_planner.hallucination import (
     floor_extra_rooms,
     floor_layout,
     hallucinate,
-    hallucinated_ids,
-    to_scene_graph,
 )
+from prophec_planner.completion_graph import hallucinated_ids, to_scene_graph
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.priors import PriorKind, make_prior
 from prophec_planner.prophec_plus import PROPHEC_PLUS_RULE, Metric, ProphecPlusPlanner, _metric

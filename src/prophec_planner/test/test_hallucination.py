@@ -17,9 +17,8 @@ from prophec_planner.hallucination import (
     HallucinationError,
     HallucinationTables,
     hallucinate,
-    hallucinated_ids,
-    to_scene_graph,
 )
+from prophec_planner.completion_graph import hallucinated_ids, to_scene_graph
 from prophec_planner.rollout import GraphMetric, PointSet
 
 

@@ -23,8 +23,8 @@ from prophec_planner.hallucination import (
     Completion,
     HallucinationTables,
     hallucinate,
-    to_scene_graph,
 )
+from prophec_planner.completion_graph import to_scene_graph
 from prophec_planner.leaf_scoring import ContextScorer
 from prophec_planner.planner import ProphecPlanner, _completion_logits, paper_leaf_belief
 
@@ -296,7 +296,7 @@ def test_completion_logits_match_the_prior_on_the_completed_graph() -> None:
         completion = hallucinate(tables, rows, positions, 3, PlannerConfig(), np.random.default_rng(seed))
         mine = _completion_logits(known, frontier_idx, completion, vocabulary)
         full = to_scene_graph(graph, frontier, completion, tables)
-        from prophec_planner.hallucination import hallucinated_ids
+        from prophec_planner.completion_graph import hallucinated_ids
 
         reference = prior.logits(full, candidates + hallucinated_ids(completion), "laptop")
         np.testing.assert_allclose(mine, reference)
