@@ -48,6 +48,7 @@ from prophec_sim.bags.readiness import write_ready
 from prophec_sim.bags.storage import (
     BagContents,
     BagError,
+    BagMessage,
     BagWriter,
     in_namespace,
     select_topics,
@@ -232,6 +233,8 @@ class PlayReport:
     published: int = 0
     paused_s: float = 0.0
     live_goals: dict[tuple[str, int], str] = field(default_factory=dict)
+    #: Episodes a live planner acknowledged (any status of theirs heard), in lock-step mode.
+    live_requests: set[str] = field(default_factory=set)
     mismatches: list[str] = field(default_factory=list)
     lockstep_gave_up: str = ""
 
@@ -265,6 +268,15 @@ class BagPlayer:
             spec = replace(topics.LEAF_GOAL.qos, depth=EPISODE_HISTORY_DEPTH)
             self.node.create_subscription(String, topics.LEAF_GOAL.resolved(namespace), self._on_goal,
                                           qos_profile(spec))
+            self.node.create_subscription(String, topics.EPISODE_STATUS.resolved(namespace), self._on_status,
+                                          qos_profile(topics.EPISODE_STATUS.qos))
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            status = messages.decode(msg.data, messages.EpisodeStatus)
+        except messages.MessageError:
+            return
+        self.report.live_requests.add(status.episode_id)
 
     def _on_goal(self, msg: String) -> None:
         try:
@@ -324,8 +336,31 @@ class BagPlayer:
                 break
             self.publishers[item.message.topic].publish(item.message.data)
             report.published += 1
+            if lockstep_timeout_s is not None and not report.lockstep_gave_up:
+                self._wait_for_acknowledgement(item.message, lockstep_timeout_s, stop)
         self.spin_until(lambda: False, time.monotonic() + linger_s, stop)
         return report
+
+    def _wait_for_acknowledgement(self, message: BagMessage, timeout_s: float, stop: StopFlag) -> None:
+        """After a played search request, wait until the live planner acknowledges it (a status of its
+        episode). Why: DDS discovery is matched from both sides separately, so a request writer can see
+        the planner's reader before the planner's reader sees the writer; the snapshot played next would
+        then reach the planner first, and an episode whose request comes ``request_wait_s`` after its
+        graph fails. Waiting for the acknowledgement is the event that the request arrived."""
+        report = self.report
+        if message.topic != topics.SEARCH_REQUEST.resolved():
+            return
+        try:
+            episode_id = messages.decode(message.text(), messages.SearchRequest).episode_id
+        except messages.MessageError:
+            return
+        waited_from = time.monotonic()
+        ok = self.spin_until(lambda: episode_id in report.live_requests, waited_from + timeout_s, stop)
+        report.paused_s += time.monotonic() - waited_from
+        if not ok and not stop:
+            report.lockstep_gave_up = (f"no live planner acknowledged request {episode_id} within {timeout_s:.0f} s; "
+                                       "playing on with the recorded timing")
+            self.node.get_logger().warning(report.lockstep_gave_up)
 
     def close(self) -> None:
         self.executor.shutdown()
