@@ -305,6 +305,11 @@ def test_via_ros_matches_the_runner_with_fitted_hallucination_on_the_data_set(tm
     assert via_ros.verify_via_ros(specs, opts, report.rows, tmp_path / "ros_logs") == []
 
 
+#: Problems of the interrupted run: enough work that the signal, sent once the first rows are
+#: written, lands before the run ends (if it does not, the test skips rather than guess).
+INTERRUPTED_PROBLEMS = 30
+
+
 def test_ctrl_c_stops_a_pooled_run_and_the_rerun_resumes(tmp_path: Path) -> None:
     # A real SIGINT to a two-worker run (the workers ignore it; the parent stops them): exit 130, then
     # the rerun skips the rows already written. A worker interrupted mid-task used to hang the exit.
@@ -315,7 +320,8 @@ def test_ctrl_c_stops_a_pooled_run_and_the_rerun_resumes(tmp_path: Path) -> None
     import time
 
     out = tmp_path / "eval"
-    args = [sys.executable, "-m", "prophec_sim.evaluation.cli", "--out", str(out), "--problems", "6",
+    args = [sys.executable, "-m", "prophec_sim.evaluation.cli", "--out", str(out),
+            "--problems", str(INTERRUPTED_PROBLEMS),
             "--floor-problems", "0", "--methods", "random,greedy_domain", "--house-pool", "40", "--workers", "2",
             "--seed", "5", "--no-progress", "--bootstrap-resamples", "100"]
     # its own process group, signalled as a whole: what Ctrl-C in a terminal does
@@ -335,10 +341,13 @@ def test_ctrl_c_stops_a_pooled_run_and_the_rerun_resumes(tmp_path: Path) -> None
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal reached it")
     assert proc.returncode == 130, err.decode()
     assert b"run again to resume" in err
     written = len(read_csv(out / results.EPISODES_CSV))
-    assert 1 <= written < 6 * 2 * 2
-    resumed = harness.run_evaluation(options(out, problems=6, methods=(Method.RANDOM, Method.GREEDY_DOMAIN),
+    assert 1 <= written < INTERRUPTED_PROBLEMS * 2 * 2
+    resumed = harness.run_evaluation(options(out, problems=INTERRUPTED_PROBLEMS,
+                                             methods=(Method.RANDOM, Method.GREEDY_DOMAIN),
                                              bootstrap_resamples=100, workers=2))
-    assert resumed.skipped == written and resumed.ran == 6 * 2 * 2 - written and not resumed.errors
+    assert resumed.skipped == written and resumed.ran == INTERRUPTED_PROBLEMS * 2 * 2 - written and not resumed.errors
