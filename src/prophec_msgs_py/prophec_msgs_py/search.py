@@ -19,7 +19,8 @@ _TUNED = tuned_parameters().planner
 
 
 class Method(str, Enum):
-    """Search methods: PROPHE-C with a prior, PROPHE-C+ (``prophec_plus_<prior>``), the paper's baselines."""
+    """Search methods: PROPHE-C with a prior, PROPHE-C+ (``prophec_plus_<prior>``), the paper's baselines,
+    and both planners on priors that learn (``prophec_exp_<prior>``, ``prophec_plus_exp_<prior>``)."""
 
     RANDOM = "random"
     GREEDY_DOMAIN = "greedy_domain"
@@ -34,6 +35,16 @@ class Method(str, Enum):
     PROPHEC_PLUS_GLOVE = "prophec_plus_glove"
     PROPHEC_PLUS_MINILM = "prophec_plus_minilm"
     PROPHEC_PLUS_DOMAIN = "prophec_plus_domain"
+    # Priors that learn from an experience store (``prophec_planner.experience``): the language or
+    # uniform prior as pseudo-counts, updated by what the robot saw in earlier searches.
+    PROPHEC_EXP_SM = "prophec_exp_sm"
+    PROPHEC_EXP_GLOVE = "prophec_exp_glove"
+    PROPHEC_EXP_MINILM = "prophec_exp_minilm"
+    PROPHEC_EXP_UNIFORM = "prophec_exp_uniform"
+    PROPHEC_PLUS_EXP_SM = "prophec_plus_exp_sm"
+    PROPHEC_PLUS_EXP_GLOVE = "prophec_plus_exp_glove"
+    PROPHEC_PLUS_EXP_MINILM = "prophec_plus_exp_minilm"
+    PROPHEC_PLUS_EXP_UNIFORM = "prophec_plus_exp_uniform"
 
 
 class Scenario(str, Enum):

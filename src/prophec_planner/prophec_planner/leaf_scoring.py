@@ -53,6 +53,10 @@ class ContextScorer:
     (building, per room type one bare and one furnished room, one furniture piece per (room type,
     furniture type)) built once per (target, building label, table size), so no model call happens
     inside sampling loops and a hallucinated node costs an array look-up.
+
+    A prior that learns (``experience.prior.ExperiencePrior``) offers ``context_logits`` (cached
+    here like any prior's logits), ``memory_adjust`` (applied to the known leaves on every call: it
+    depends on leaf ids and on the whole leaf set) and ``revision()`` (the caches drop when it changes).
     """
 
     def __init__(self, prior: Prior) -> None:
@@ -60,11 +64,25 @@ class ContextScorer:
         self._cache: dict[tuple[str, LeafKey], float] = {}
         self._vocabulary: dict[tuple[str, tuple[str, ...]], VocabularyLogits] = {}
         self.prior_calls = 0
+        self._context_logits = getattr(prior, "context_logits", prior.logits)
+        self._memory_adjust = getattr(prior, "memory_adjust", None)
+        self._revision_of = getattr(prior, "revision", None)
+        self._revision: object = None
+
+    def _check_revision(self) -> None:
+        """Drop the caches when a learning prior's store changed (a finished episode, a reset)."""
+        if self._revision_of is None:
+            return
+        revision = self._revision_of()
+        if revision != self._revision:
+            self._cache.clear()
+            self._vocabulary.clear()
+            self._revision = revision
 
     def _score(self, graph: SceneGraph, ids: Sequence[str], keys: Sequence[tuple[str, LeafKey]], target: str) -> None:
         if not ids:
             return
-        logits = np.asarray(self.prior.logits(graph, list(ids), target), dtype=float)
+        logits = np.asarray(self._context_logits(graph, list(ids), target), dtype=float)
         self.prior_calls += 1
         if logits.shape != (len(ids),) or not np.all(np.isfinite(logits)):
             raise PlannerError(
@@ -76,6 +94,7 @@ class ContextScorer:
 
     def known(self, graph: SceneGraph, leaves: Sequence[str], keys: Sequence[LeafKey], target: str) -> np.ndarray:
         """Logits of observed leaves, given their keys (one prior call for the unseen keys)."""
+        self._check_revision()
         full = [(target, key) for key in keys]
         cache = self._cache
         missing_ids: list[str] = []
@@ -87,12 +106,16 @@ class ContextScorer:
                 missing_ids.append(leaf)
                 missing_keys.append(key)
         self._score(graph, missing_ids, missing_keys, target)
-        return np.fromiter((cache[key] for key in full), dtype=float, count=len(full))
+        logits = np.fromiter((cache[key] for key in full), dtype=float, count=len(full))
+        if self._memory_adjust is not None:
+            logits = np.asarray(self._memory_adjust(graph, list(leaves), target, logits), dtype=float)
+        return logits
 
     def vocabulary(self, tables: HallucinationTables, suffix: tuple[str, ...], target: str) -> VocabularyLogits:
         """Logits for hallucinated nodes whose rooms hang below ``suffix``, the building's context
         (``(building label,)``, ``(floor label, building label)`` on a floor of a building, or ``()``
         for a graph without a building)."""
+        self._check_revision()
         cached = self._vocabulary.get((target, suffix))
         rows = tables.row_count
         if cached is not None and cached.rows == rows:

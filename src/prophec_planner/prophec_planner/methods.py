@@ -27,8 +27,12 @@ class PlannerFamily(str, Enum):
 
 @dataclass(frozen=True)
 class MethodSpec:
+    """``prior``: the base prior; ``experience``: wrapped in an ``experience.prior.ExperiencePrior``
+    (its pseudo-counts), updated by the factory's experience store."""
+
     planner: PlannerFamily
     prior: PriorKind
+    experience: bool = False
 
 
 METHODS: Mapping[Method, MethodSpec] = {
@@ -45,6 +49,14 @@ METHODS: Mapping[Method, MethodSpec] = {
     Method.PROPHEC_PLUS_GLOVE: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.GLOVE),
     Method.PROPHEC_PLUS_MINILM: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.MINILM),
     Method.PROPHEC_PLUS_DOMAIN: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.DOMAIN),
+    Method.PROPHEC_EXP_SM: MethodSpec(PlannerFamily.PROPHEC, PriorKind.SPACY_SM, experience=True),
+    Method.PROPHEC_EXP_GLOVE: MethodSpec(PlannerFamily.PROPHEC, PriorKind.GLOVE, experience=True),
+    Method.PROPHEC_EXP_MINILM: MethodSpec(PlannerFamily.PROPHEC, PriorKind.MINILM, experience=True),
+    Method.PROPHEC_EXP_UNIFORM: MethodSpec(PlannerFamily.PROPHEC, PriorKind.UNIFORM, experience=True),
+    Method.PROPHEC_PLUS_EXP_SM: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.SPACY_SM, experience=True),
+    Method.PROPHEC_PLUS_EXP_GLOVE: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.GLOVE, experience=True),
+    Method.PROPHEC_PLUS_EXP_MINILM: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.MINILM, experience=True),
+    Method.PROPHEC_PLUS_EXP_UNIFORM: MethodSpec(PlannerFamily.PROPHEC_PLUS, PriorKind.UNIFORM, experience=True),
 }
 
 #: The method of a default request (the demo, the search client, the episode CLI): PROPHE-C on
@@ -71,7 +83,35 @@ def hallucinating_methods() -> frozenset[Method]:
     return frozenset(m for m, s in METHODS.items() if s.planner in (PlannerFamily.PROPHEC, PlannerFamily.PROPHEC_PLUS))
 
 
-def methods_with_prior(kind: PriorKind | str, planner: PlannerFamily | None = None) -> tuple[Method, ...]:
-    """The methods using prior ``kind`` (and planner family ``planner`` when given), in table order."""
+def methods_with_prior(
+    kind: PriorKind | str, planner: PlannerFamily | None = None, experience: bool = False
+) -> tuple[Method, ...]:
+    """The methods using prior ``kind`` (and planner family ``planner`` when given), zero-shot ones
+    unless ``experience``, in table order."""
     kind = PriorKind(kind)
-    return tuple(m for m, s in METHODS.items() if s.prior is kind and (planner is None or s.planner is planner))
+    return tuple(
+        m for m, s in METHODS.items()
+        if s.prior is kind and s.experience is experience and (planner is None or s.planner is planner)
+    )
+
+
+def experience_methods() -> tuple[Method, ...]:
+    """The methods whose prior learns from an experience store, in table order."""
+    return tuple(m for m, s in METHODS.items() if s.experience)
+
+
+def zero_shot_methods() -> tuple[Method, ...]:
+    """The methods whose prior is fixed, in table order (the evaluation's default set)."""
+    return tuple(m for m, s in METHODS.items() if not s.experience)
+
+
+def zero_shot_twin(method: Method | str) -> Method | None:
+    """The zero-shot method with the same planner and base prior (None: uniform, which has no
+    zero-shot PROPHE-C method; its twin is the planner with ``priors.UniformPrior``)."""
+    spec = method_spec(method)
+    if not spec.experience:
+        return Method(method)
+    for m, s in METHODS.items():
+        if not s.experience and s.planner is spec.planner and s.prior is spec.prior:
+            return m
+    return None

@@ -437,8 +437,9 @@ def load_prior(prior: Prior) -> float:
     uniform priors) and return the seconds it took (about 0 once loaded). Raises what loading raises
     (``PriorUnavailable``, ``ModelCheckFailed``)."""
     started = time.perf_counter()
-    if isinstance(prior, LanguagePrior):
-        prior.load()
+    load = getattr(prior, "load", None)  # a language prior, or a prior wrapping one (experience)
+    if callable(load):
+        load()
     return time.perf_counter() - started
 
 
