@@ -27,6 +27,7 @@ setup(
         "console_scripts": [
             "planner = prophec_planner.nodes.planner_node:main",
             "prophec_similarity = prophec_planner.similarity_cli:main",
+            "prophec_experience = prophec_planner.experience.cli:main",
         ],
     },
 )

@@ -424,6 +424,14 @@ def test_prior_for_method_covers_every_method() -> None:
         Method.PROPHEC_PLUS_GLOVE: PriorKind.GLOVE,
         Method.PROPHEC_PLUS_MINILM: PriorKind.MINILM,
         Method.PROPHEC_PLUS_DOMAIN: PriorKind.DOMAIN,
+        Method.PROPHEC_EXP_SM: PriorKind.SPACY_SM,
+        Method.PROPHEC_EXP_GLOVE: PriorKind.GLOVE,
+        Method.PROPHEC_EXP_MINILM: PriorKind.MINILM,
+        Method.PROPHEC_EXP_UNIFORM: PriorKind.UNIFORM,
+        Method.PROPHEC_PLUS_EXP_SM: PriorKind.SPACY_SM,
+        Method.PROPHEC_PLUS_EXP_GLOVE: PriorKind.GLOVE,
+        Method.PROPHEC_PLUS_EXP_MINILM: PriorKind.MINILM,
+        Method.PROPHEC_PLUS_EXP_UNIFORM: PriorKind.UNIFORM,
     }
     assert {m: prior_for_method(m) for m in Method} == expected
     assert prior_for_method("prophec_minilm") is PriorKind.MINILM
@@ -434,6 +442,7 @@ def test_prior_for_method_covers_every_method() -> None:
         family = "prophec_plus" if method.value.startswith("prophec_plus_") else method.value.split("_")[0]
         assert family == spec.planner.value
     assert methods_with_prior("glove", PlannerFamily.PROPHEC) == (Method.PROPHEC_GLOVE,)
+    assert methods_with_prior("glove", PlannerFamily.PROPHEC, experience=True) == (Method.PROPHEC_EXP_GLOVE,)
 
 
 def test_every_language_kind_is_a_language_model() -> None:

@@ -160,7 +160,9 @@ def test_expected_travel_checks_the_near_leaf_first_where_greedy_goes_far() -> N
 
 def test_plus_methods_are_planners_everywhere() -> None:
     plus = {m for m, spec in METHODS.items() if spec.planner is PlannerFamily.PROPHEC_PLUS}
-    assert plus == {Method.PROPHEC_PLUS_SM, Method.PROPHEC_PLUS_GLOVE, Method.PROPHEC_PLUS_MINILM, Method.PROPHEC_PLUS_DOMAIN}
+    assert plus == {Method.PROPHEC_PLUS_SM, Method.PROPHEC_PLUS_GLOVE, Method.PROPHEC_PLUS_MINILM, Method.PROPHEC_PLUS_DOMAIN,
+                    Method.PROPHEC_PLUS_EXP_SM, Method.PROPHEC_PLUS_EXP_GLOVE, Method.PROPHEC_PLUS_EXP_MINILM,
+                    Method.PROPHEC_PLUS_EXP_UNIFORM}
     assert prior_for_method(Method.PROPHEC_PLUS_DOMAIN) is PriorKind.DOMAIN
     assert prior_for_method(Method.PROPHEC_PLUS_SM) is PriorKind.SPACY_SM
     house = generate_house(4)

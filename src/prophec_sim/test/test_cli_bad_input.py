@@ -18,6 +18,8 @@ CASES: list[tuple[str, str, list[str], tuple[str, ...]]] = [
     ("house_info", "prophec_msgs_py.house_info", ["--file", "{tmp}/missing.json"], ("missing.json",)),
     ("prophec_fit_link_model", "prophec_msgs_py.statistics", ["--dataset", "{tmp}/nowhere"], ("nowhere",)),
     ("prophec_similarity", "prophec_planner.similarity_cli", ["--model", "nosuch", "cup"], ("nosuch",)),
+    ("prophec_experience", "prophec_planner.experience.cli", ["info", "--store", "{tmp}/missing.sqlite"],
+     ("missing.sqlite",)),
     ("prophec_episode", "prophec_sim.episode.cli", ["--start-room", "garage9"], ("garage9", "rooms:")),
     ("prophec_dsg", "prophec_sim.hydra.cli", ["info", "{tmp}/missing.json"], ("missing.json",)),
     ("prophec_demo", "prophec_sim.nodes.demo", ["--start-room", "attic9", "--out-dir", "{tmp}/demo"], ("attic9",)),

@@ -312,6 +312,18 @@ class SqliteExperienceStore:
         )
         return {(r, f): ContextCount(hits=int(h), checks=int(n)) for r, f, n, h in rows}
 
+    def all_context_counts(self) -> list[tuple[str, str, str, int, int]]:
+        """(room class, furniture class, object class, hits, checks) for every object class seen in a
+        finished episode, sorted (``prophec_experience export --format csv``)."""
+        classes = [c for (c,) in self._query(
+            f"SELECT DISTINCT o.object_class FROM check_objects o JOIN checks c ON c.seq = o.check_seq "
+            f"WHERE c.episode_seq IN ({_FINISHED}) ORDER BY o.object_class")]
+        rows = []
+        for cls in classes:
+            for (room, furniture), count in sorted(self.context_counts(cls).items()):
+                rows.append((room, furniture, cls, count.hits, count.checks))
+        return rows
+
     def furniture_counts(self) -> Mapping[tuple[str, str], int]:
         rows = self._query(
             "SELECT r.room_class, f.furniture_class, SUM(f.pieces) FROM room_furniture f JOIN rooms r "

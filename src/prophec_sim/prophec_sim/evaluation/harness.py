@@ -59,6 +59,7 @@ from pathlib import Path
 from typing import Any
 
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
+from prophec_planner.methods import zero_shot_methods
 
 from prophec_sim.evaluation.bounds import (
     DEFAULT_MAX_LEAVES,
@@ -105,8 +106,11 @@ from prophec_sim.evaluation.tasks import init_worker, run_batch, run_task
 LOG = logging.getLogger(__name__)
 
 
-#: Every method: the baselines, PROPHE-C and PROPHE-C+ on each prior (the method table's order).
-DEFAULT_METHODS: tuple[Method, ...] = tuple(Method)
+#: Every zero-shot method: the baselines, PROPHE-C and PROPHE-C+ on each fixed prior (the method
+#: table's order). The experience methods learn from a store that grows along a sequence of
+#: searches, which the evaluation of learning runs; here each would use an empty store and decide
+#: exactly as its zero-shot twin.
+DEFAULT_METHODS: tuple[Method, ...] = zero_shot_methods()
 
 
 DEFAULT_SCENARIOS: tuple[Scenario, ...] = (Scenario.FULLY_KNOWN, Scenario.PARTIALLY_OBSERVED)
