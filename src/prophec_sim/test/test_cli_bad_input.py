@@ -30,6 +30,7 @@ CASES: list[tuple[str, str, list[str], tuple[str, ...]]] = [
     ("prophec_evaluate", "prophec_sim.evaluation.cli", ["--building-seed-base", "7"], ("--building-seed-base",)),
     ("prophec_context_choice", "prophec_sim.evaluation.context_choice",
      ["--dataset", "{tmp}", "--also", "nosuch"], ("nosuch",)),
+    ("prophec_fit_experience", "prophec_sim.evaluation.experience_fit", ["--dataset", "{tmp}/nowhere"], ("nowhere",)),
     ("prophec_tune", "prophec_sim.evaluation.tune", ["--dataset", "{tmp}", "--methods", ","], ("method",)),
     ("planner_benchmark", "prophec_sim.episode.planner_benchmark", ["--decisions", "0"], ("--decisions",)),
     ("geodesics_benchmark", "prophec_sim.episode.geodesics_benchmark", ["--min-cell-m", "0"], ("--min-cell-m",)),

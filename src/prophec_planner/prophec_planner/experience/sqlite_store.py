@@ -165,7 +165,8 @@ class SqliteExperienceStore:
                             if statement.strip():
                                 conn.execute(statement)
                         conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-                        LOGGER.info("experience store %s: created (schema version %d)", self.path, SCHEMA_VERSION)
+                        LOGGER.log(logging.DEBUG if self.path == MEMORY else logging.INFO,
+                                   "experience store %s: created (schema version %d)", self.path, SCHEMA_VERSION)
                 except BaseException:
                     conn.execute("ROLLBACK")
                     raise

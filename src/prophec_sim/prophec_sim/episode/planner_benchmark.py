@@ -36,6 +36,8 @@ from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig, Sc
 from prophec_msgs_py.statistics import dataset_link_model
 from prophec_msgs_py.dataset import default_dataset_dir
 from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
+from prophec_planner.experience.prior import ExperiencePrior
+from prophec_planner.experience.sqlite_store import open_store
 from prophec_planner.methods import PlannerFamily, methods_with_prior
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.priors import Prior, PriorKind, make_prior
@@ -234,6 +236,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="PlannerConfig.hallucination_model (fitted: uses --link-model dataset's completion tables)")
     parser.add_argument("--link-model", choices=("household", "dataset"), default="household",
                         help="household: the hand-written tables (default); dataset: the model fitted on the tuning split")
+    parser.add_argument("--experience-store", type=Path, default=None,
+                        help="wrap the prior in an experience prior over this store (read-only; e.g. one written by "
+                             "prophec_fit_experience --save-store): the prophec_exp / prophec_plus_exp methods")
     parser.add_argument("--maps", action="store_true",
                         help="give every decision the house's occupancy grid (SearchState.maps)")
     args = parser.parse_args(argv)
@@ -244,10 +249,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     rss_before, _ = rss_mb()
     loading = time.perf_counter()
     prior = load_prior(args.prior, link_model, config)
+    store = None if args.experience_store is None else open_store(args.experience_store, read_only=True)
+    if store is not None:
+        prior = ExperiencePrior(prior, store, config.temperature)
     load_s = time.perf_counter() - loading
     rss_after, _ = rss_mb()
     family = PlannerFamily.PROPHEC if args.rule == "prophec" else PlannerFamily.PROPHEC_PLUS
-    methods = methods_with_prior(args.prior, family)
+    methods = methods_with_prior(args.prior, family, experience=args.experience_store is not None)
     method = methods[0] if methods else UNIFORM_METHOD[args.rule]
 
     def factory() -> SearchPlanner:
@@ -261,6 +269,9 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"g={config.hallucinations} m={config.trajectories} n={config.horizon} eta={config.eta_per_m}/m, "
           f"hallucination {config.hallucination_model.value}, link model {args.link_model}"
           f"{', maps' if args.maps else ''}")
+    if store is not None:
+        info = store.info()
+        print(f"experience store {args.experience_store}: {info.finished_episodes} episodes, {info.checks} checks")
     print(f"prior {args.prior}: loaded in {load_s:.2f} s, resident memory +{rss_after - rss_before:.0f} MiB "
           f"({rss_before:.0f} -> {rss_after:.0f} MiB)", flush=True)
     started = time.perf_counter()

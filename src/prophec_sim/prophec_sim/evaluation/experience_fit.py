@@ -98,12 +98,13 @@ def log_likelihood(prior: Prior, house: House, start: str, target: str, config: 
 
 
 def fold_store(houses: Sequence[tuple[int, House]], problems: dict[str, tuple[str, str]], fold: int, experience_houses: int,
-               seed: int, base: Prior, config: PlannerConfig) -> ExperienceStore:
-    """The experience of ``experience_houses`` houses outside ``fold`` (module docstring)."""
+               seed: int, base: Prior, config: PlannerConfig, path: Path | None = None) -> ExperienceStore:
+    """The experience of ``experience_houses`` houses outside ``fold`` (module docstring), in memory
+    or in the SQLite file ``path``."""
     pool = [h for n, h in houses if n % FOLDS != fold and h.id in problems]
     rng = np.random.default_rng(np.random.SeedSequence([seed, FOLDS, fold]))
     chosen = [pool[int(i)] for i in rng.permutation(len(pool))[:experience_houses]]
-    store = open_store(None)
+    store = open_store(path)
     for house in chosen:
         start, target = problems[house.id]
         greedy_search(house, start, target, base, ExperienceRecorder(store, house.id), f"fit-{house.id}",
@@ -111,10 +112,24 @@ def fold_store(houses: Sequence[tuple[int, House]], problems: dict[str, tuple[st
     return store
 
 
+def tuning_problems(dataset_dir: Path, seed: int) -> tuple[list[tuple[int, House]], dict[str, tuple[str, str]]]:
+    houses = [(house_number(p), load_house(p, dataset_dir=dataset_dir)) for p in split_houses(dataset_dir, Split.TUNING)]
+    return houses, {h.id: p for n, h in houses if (p := draw_problem(h, n, seed)) is not None}
+
+
+def save_store(dataset_dir: Path, experience_houses: int, seed: int, kind: PriorKind, path: Path) -> None:
+    """Write fold 0's experience (base prior ``kind``) to ``path`` (``--save-store``)."""
+    if path.exists():
+        raise EvaluationError(f"--save-store {path}: exists already (pick a new file)")
+    config = PlannerConfig()
+    houses, problems = tuning_problems(dataset_dir, seed)
+    base = make_prior(kind, similarity_scale=config.similarity_scale)
+    fold_store(houses, problems, 0, experience_houses, seed, base, config, path).close()
+
+
 def fit(dataset_dir: Path, experience_houses: int, seed: int, kinds: Sequence[PriorKind]) -> dict[str, object]:
     config = PlannerConfig()
-    houses = [(house_number(p), load_house(p, dataset_dir=dataset_dir)) for p in split_houses(dataset_dir, Split.TUNING)]
-    problems = {h.id: p for n, h in houses if (p := draw_problem(h, n, seed)) is not None}
+    houses, problems = tuning_problems(dataset_dir, seed)
     scores: dict[str, dict[str, float]] = {}
     for kind in kinds:
         base = make_prior(kind, similarity_scale=config.similarity_scale)
@@ -165,6 +180,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--priors", default="minilm,spacy_sm,glove,uniform", help="comma-separated base priors")
     parser.add_argument("--out-json", type=Path, help="also write the scores here")
+    parser.add_argument("--save-store", type=Path, help="only write fold 0's experience (the first prior's) to this "
+                        "new SQLite file, e.g. for planner_benchmark --experience-store; no fit")
     args = parser.parse_args(argv)
     try:
         kinds = [PriorKind(k.strip()) for k in args.priors.split(",") if k.strip()]
@@ -176,6 +193,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not Path(dataset).is_dir():
         raise EvaluationError(f"--dataset {dataset}: no such folder")
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    if args.save_store is not None:
+        save_store(Path(dataset), args.experience_houses, args.seed, kinds[0], args.save_store)
+        sys.stdout.write(f"{args.save_store}: fold 0's experience of {args.experience_houses} houses ({kinds[0].value})\n")
+        return EXIT_OK
     result = fit(Path(dataset), args.experience_houses, args.seed, kinds)
     sys.stdout.write(markdown(result))
     if args.out_json is not None:
