@@ -40,7 +40,8 @@ def make_planner(
 
     ``link_model`` defaults to ``household_tables.default_link_model()`` where a method needs one
     (hallucination, domain prior). ``prior`` replaces the method's default prior (e.g. a language
-    prior with another context mode); language models load on first use only. ``geometry``: the
+    prior with another context mode; an experience method wraps it in an ``ExperiencePrior`` unless
+    it is one); language models load on first use only. ``geometry``: the
     hallucination distances of PROPHE-C and PROPHE-C+ (default: the tuned ones; ``prophec_tune``
     sweeps them). ``store``, ``experience`` (default ``ExperienceConfig()``) and ``home_id`` (whose
     memory applies; ``ExperiencePrior.start_episode`` changes it) are read by experience methods only.
@@ -55,8 +56,8 @@ def make_planner(
         link_model = default_link_model()
     if prior is None:
         prior = priors.make_prior(spec.prior, link_model, config.similarity_scale)
-        if spec.experience:
-            prior = experience_prior(prior, config, store, experience, home_id)
+    if spec.experience and not isinstance(prior, ExperiencePrior):
+        prior = experience_prior(prior, config, store, experience, home_id)
     if spec.planner is PlannerFamily.PROPHEC:
         assert link_model is not None
         return ProphecPlanner(method, config, prior, link_model, geometry)

@@ -18,7 +18,7 @@ from prophec_planner.experience.sqlite_store import open_store
 from prophec_planner.experience.store import ROOM_ITSELF, ContainerCheck, RoomEntry
 from prophec_planner.factory import make_planner
 from prophec_planner.leaf_scoring import ContextScorer, leaf_key
-from prophec_planner.methods import METHODS, experience_methods, method_spec, zero_shot_twin
+from prophec_planner.methods import METHODS, PlannerFamily, experience_methods, method_spec, zero_shot_twin
 from prophec_planner.priors import PriorKind, UniformPrior, make_prior, softmax_belief
 
 #: Tuning-split houses the equality and learning tests use (the data set's first ones).
@@ -87,9 +87,11 @@ def test_an_empty_store_decides_as_the_zero_shot_method(dataset_dir, method: Met
             for seed in SEEDS:
                 config = PlannerConfig(seed=seed, hallucinations=3, trajectories=10)
                 learning = run_episode(house, problem, method, config)
-                if twin is None:  # uniform: the same planner on the plain uniform prior
-                    other = make_planner(method, config, prior=UniformPrior())
-                    zero_shot = run_episode(house, problem, method, config, planner=other)
+                if twin is None:  # uniform: the same planner family on the plain uniform prior
+                    plus = METHODS[method].planner is PlannerFamily.PROPHEC_PLUS
+                    family = Method.PROPHEC_PLUS_MINILM if plus else Method.PROPHEC_MINILM
+                    other = make_planner(family, config, prior=UniformPrior())
+                    zero_shot = run_episode(house, problem, family, config, planner=other)
                 else:
                     zero_shot = run_episode(house, problem, twin, config)
                 assert learning.leaves_visited == zero_shot.leaves_visited, (method, house.id, scenario, seed)
