@@ -25,7 +25,7 @@ import json
 import logging
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -127,6 +127,12 @@ def save_store(dataset_dir: Path, experience_houses: int, seed: int, kind: Prior
     fold_store(houses, problems, 0, experience_houses, seed, base, config, path).close()
 
 
+def choose_strength(scores: Mapping[str, float]) -> float:
+    """The grid strength with the best score (keys ``str(strength)``); ties go to the larger one."""
+    best = max(scores[str(s)] for s in STRENGTH_GRID)
+    return max(s for s in STRENGTH_GRID if scores[str(s)] >= best - TIE_TOLERANCE)
+
+
 def fit(dataset_dir: Path, experience_houses: int, seed: int, kinds: Sequence[PriorKind]) -> dict[str, object]:
     config = PlannerConfig()
     houses, problems = tuning_problems(dataset_dir, seed)
@@ -151,8 +157,7 @@ def fit(dataset_dir: Path, experience_houses: int, seed: int, kinds: Sequence[Pr
         scores[kind.value] = {"zero_shot": zero_shot / count, **{str(s): totals[s] / count for s in STRENGTH_GRID}}
         scores[kind.value]["problems"] = float(count)
     choosing = scores[CHOOSING_PRIOR.value] if CHOOSING_PRIOR.value in scores else scores[kinds[0].value]
-    best = max(choosing[str(s)] for s in STRENGTH_GRID)
-    chosen = max(s for s in STRENGTH_GRID if choosing[str(s)] >= best - TIE_TOLERANCE)
+    chosen = choose_strength(choosing)
     return {"chosen_pseudo_count_strength": chosen, "experience_houses": experience_houses, "seed": seed,
             "folds": FOLDS, "scores": scores}
 
