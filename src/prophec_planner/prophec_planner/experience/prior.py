@@ -59,8 +59,11 @@ __all__ = [
 LOGGER = logging.getLogger(__name__)
 
 #: How many checks the base prior is worth (``pseudo_count_strength``). Chosen on the tuning split
-#: by ``prophec_fit_experience`` (held-out log-likelihood of the true container, leave-houses-out).
-DEFAULT_PSEUDO_COUNT_STRENGTH = 2.0
+#: by ``prophec_fit_experience`` (its rule: the best mean held-out log-likelihood of the true
+#: container for MiniLM, 5 folds of houses 0..499, 50 experience houses per fold, seed 29): 1 of the
+#: grid 0.125 .. 128 (MiniLM -0.785 nats against -1.688 zero-shot; GloVe's best is also 1, spaCy
+#: small's 2, uniform's 0.25).
+DEFAULT_PSEUDO_COUNT_STRENGTH = 1.0
 #: Seconds after which a sighting counts half (set, not fitted: a household's objects stay for days).
 DEFAULT_MEMORY_HALF_LIFE_S = 7.0 * 24.0 * 3600.0
 #: Chance that an object was moved between two searches of its home (set, not fitted; the
