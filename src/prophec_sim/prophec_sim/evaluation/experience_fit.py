@@ -4,7 +4,7 @@ set's TUNING split (houses 0..499) only.
 The rule, fixed before the run:
 
 - *folds*: the 500 tuning houses in ``FOLDS`` = 5 folds by house number modulo 5;
-- *experience*: for each fold, ``--experience-houses`` (default 50: the issue's "after 50 houses")
+- *experience*: for each fold, ``--experience-houses`` (default 50: the learning evaluation's headline point, after 50 houses of experience)
   houses drawn (seeded) from the other four folds; in each, one search as a zero-shot robot does it:
   a problem drawn per house (start room and a target held by furniture, ``SeedSequence([seed,
   house number])``), the fully known scenario, containers checked in the order of the base prior's
