@@ -164,7 +164,7 @@ class ExperienceStore(Protocol):
         ...
 
     def finish_episode(self, episode_seq: int, outcome: str, time_s: float) -> None:
-        """Close an episode: from now on its records count."""
+        """Close an episode: its records count in every answer after this call."""
         ...
 
     def context_counts(self, object_class: str) -> Mapping[tuple[str, str], ContextCount]:

@@ -263,9 +263,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return ProphecPlusPlanner(method, config, prior, link_model)
         return ProphecPlanner(method, config, prior, link_model)
 
-    context = getattr(prior, "context", None)
+    context = getattr(getattr(prior, "base", prior), "context", None)  # an experience prior's base prior's
     title = "PROPHE-C" if args.rule == "prophec" else "PROPHE-C+"
-    print(f"{title} planning time, prior={args.prior}{f' (context {context.value})' if context else ''}, "
+    print(f"{title} planning time, prior={args.prior}{f' (context {context.value})' if context else ''}"
+          f"{' + experience' if store is not None else ''}, "
           f"g={config.hallucinations} m={config.trajectories} n={config.horizon} eta={config.eta_per_m}/m, "
           f"hallucination {config.hallucination_model.value}, link model {args.link_model}"
           f"{', maps' if args.maps else ''}")
