@@ -12,6 +12,7 @@ from prophec_msgs_py.dataset import load_dataset_house
 from prophec_msgs_py.scene_graph import NodeClass
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 
+from prophec_planner.decision import SearchState
 from prophec_planner.experience.prior import ExperienceConfig, ExperiencePrior
 from prophec_planner.experience.recorder import ExperienceRecorder, checks_of_graph
 from prophec_planner.experience.sqlite_store import open_store
@@ -255,3 +256,28 @@ def test_bad_parameters_are_refused_naming_them() -> None:
             ExperienceConfig(**kwargs)
     with pytest.raises(PriorInputError, match="temperature"):
         ExperiencePrior(UniformPrior(), open_store(None), 0.0)
+
+
+@pytest.mark.parametrize("method", [Method.PROPHEC_EXP_MINILM, Method.PROPHEC_PLUS_EXP_UNIFORM], ids=lambda m: m.value)
+def test_a_planner_goes_first_where_this_home_last_saw_the_target(dataset_dir, method: Method) -> None:
+    from prophec_sim.world.household import World
+
+    house = load_dataset_house(dataset_dir, 1)
+    target = first_object(house)
+    world = World(house, Scenario.FULLY_KNOWN, house.rooms()[0], target)
+    config = PlannerConfig(seed=5, hallucinations=3, trajectories=10)
+    state = SearchState(world.observed, world.robot_node, target, frozenset(), 0)
+    zero_shot = make_planner(method, config).decide(state)
+    remembered = next(leaf for leaf in reversed(world.observed.candidate_leaves())
+                      if leaf != zero_shot.leaf and world.observed.nodes[leaf].node_class is NodeClass.FURNITURE)
+    store = open_store(None)
+    seq = store.begin_episode("earlier", house.id, target, 0.0)
+    store.record_check(seq, ContainerCheck(remembered, "r", "f", ((target, "instance0"),), 0.0))
+    store.finish_episode(seq, "found", 0.0)
+    planner = make_planner(method, config, store=store, experience=ExperienceConfig(move_probability=0.0),
+                           home_id=house.id)
+    decision = planner.decide(state)
+    assert decision.leaf == remembered
+    assert decision.belief[remembered] > 0.9
+    elsewhere = make_planner(method, config, store=store, home_id="another_home").decide(state)
+    assert elsewhere.leaf == zero_shot.leaf
