@@ -25,9 +25,13 @@ from prophec_msgs_py.scene_graph import NodeClass
 from prophec_msgs_py.search import HallucinationModel, Method, PlannerConfig, Scenario
 from prophec_msgs_py.statistics import dataset_link_model
 from prophec_planner.decision import SearchState
+from prophec_planner.experience.prior import ExperiencePrior
+from prophec_planner.experience.recorder import checks_of_graph
+from prophec_planner.experience.sqlite_store import open_store
+from prophec_planner.experience.store import ExperienceStore
 from prophec_planner.planner import DecisionTrace, ProphecPlanner
 from prophec_planner.planner_maps import PlannerMaps
-from prophec_planner.priors import PriorKind, make_prior
+from prophec_planner.priors import Prior, PriorKind, UniformPrior, make_prior
 from prophec_planner.reference_planner import ReferencePlanner, ReferenceTrace
 from prophec_planner.rollout import MIN_REMAINING_MASS
 from prophec_sim.world.generator import generate_house
@@ -113,10 +117,10 @@ CRASH_CASE = Case("dataset:0", Scenario.PARTIALLY_OBSERVED, 0, "laptop", 0, 0,
                   PlannerConfig(max_furniture_per_room=0, max_rooms=1))
 
 
-def _planners(kind: PriorKind, config: PlannerConfig,
-              link_model: LinkModel | None = None) -> tuple[ProphecPlanner, ReferencePlanner]:
+def _planners(kind: PriorKind, config: PlannerConfig, link_model: LinkModel | None = None,
+              prior: Prior | None = None) -> tuple[ProphecPlanner, ReferencePlanner]:
     link_model = default_link_model() if link_model is None else link_model
-    prior = make_prior(kind, link_model, config.similarity_scale)
+    prior = make_prior(kind, link_model, config.similarity_scale) if prior is None else prior
     return (ProphecPlanner(Method.PROPHEC_DOMAIN, config, prior, link_model),
             ReferencePlanner(Method.PROPHEC_DOMAIN, config, prior, link_model))
 
@@ -168,12 +172,40 @@ def assert_same(fast: DecisionTrace, slow: ReferenceTrace) -> None:
         assert _close(fast.decision.belief[leaf], slow.decision.belief[leaf]), f"mean belief of {leaf}"
 
 
-def _check(case: Case, kind: PriorKind, dataset_dir: Path, link_model: LinkModel | None = None) -> None:
+def _check(case: Case, kind: PriorKind, dataset_dir: Path, link_model: LinkModel | None = None,
+           prior: Prior | None = None) -> None:
     state = _state(case, dataset_dir)
     if state is None:
         return
-    fast, slow = _planners(kind, case.config, link_model)
+    fast, slow = _planners(kind, case.config, link_model, prior)
     assert_same(fast.plan(state), slow.plan(state))
+
+
+@lru_cache(maxsize=1)
+def _experience_store(dataset_dir: Path) -> ExperienceStore:
+    """Every container of data-set houses 100..119 checked once (their truth), one episode each."""
+    store = open_store(None)
+    for number in range(100, 120):
+        house = load_dataset_house(dataset_dir, number)
+        seq = store.begin_episode(f"truth-{number}", house.id, "anything", 0.0)
+        for node in house.graph.nodes.values():
+            if node.is_container:
+                entry, check = checks_of_graph(house.graph, node.id, 0.0)
+                if entry is not None:
+                    store.record_room(seq, entry)
+                store.record_check(seq, check)
+        store.finish_episode(seq, "found", 0.0)
+    return store
+
+
+@pytest.mark.dataset
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=cases)
+def test_fast_planner_equals_reference_on_an_experience_prior(dataset_dir: Path, case: Case) -> None:
+    """The scorer's cached context logits (and the vocabulary graph's) equal the prior's own logits
+    on every completed graph: the counts part of the experience prior depends on a leaf's key only."""
+    prior = ExperiencePrior(UniformPrior(), _experience_store(dataset_dir), case.config.temperature)
+    _check(case, PriorKind.UNIFORM, dataset_dir, prior=prior)
 
 
 @pytest.mark.dataset
