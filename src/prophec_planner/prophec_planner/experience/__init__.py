@@ -9,6 +9,7 @@
 - ``prior``: ``ExperiencePrior(base, store, temperature, ExperienceConfig(...))``, a ``priors.Prior``;
   ``start_episode(home_id, time_s)`` for the memory of this home.
 - ``counting``: the plain-Python counting twin of the store's SQL (tests compare the two).
+- ``cli``: ``prophec_experience info|export|reset --store PATH``.
 
 Methods ``prophec_exp_<prior>`` / ``prophec_plus_exp_<prior>`` (``methods.METHODS``, ``experience``
 True) get an ``ExperiencePrior`` from ``factory.make_planner(..., store=...)``.
