@@ -16,6 +16,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from prophec_msgs_py import messages
+from prophec_msgs_py.messages.update_header import UpdateHeader, peek_header
 from prophec_msgs_py.ros.adapter import (
     DEFAULT_SNAPSHOT_WAIT_S,
     Backlog,
@@ -95,6 +96,16 @@ class GraphTracker:
     a ``conflict`` is reported and kept, the held graph stays, and the planner fails the episode
     with that reason instead of planning on a world that changed under it.
 
+    Why other episodes' updates stay unparsed: a flood of large valid snapshots of an episode this
+    node does not run (fifty of 8,301 nodes) would otherwise be parsed one by one, in order, before the
+    next episode's own graph behind them, tens of seconds on a loaded machine. Their header is read
+    from the payload's prefix (``messages.update_header``), the text is buffered, and it is parsed only
+    when ``reset`` selects its episode. A buffered update that a newer snapshot of the same episode,
+    sim instance and house supersedes (a lower seq; the same seq as a delta, or as the same text) is
+    dropped unparsed (``superseded``): one sim process's seq names one version of its history, and its
+    snapshot is that whole version. A buffered snapshot of the same seq with other contents stays, so
+    the conflict is found when the episode starts.
+
     Why the gap bound: a snapshot always applies, so one stamped far ahead (``max_seq_gap`` versions
     beyond the held one, a forgery's seq + 1000) would make every later real delta look stale and
     stall the episode in silence. Such a snapshot is not applied: it is reported and a snapshot is
@@ -122,7 +133,9 @@ class GraphTracker:
         #: how a node notices traffic of an episode it never received the request of.
         self.last_update_episode = ""
         self._receiver = messages.SceneGraphReceiver()
-        self._early: Backlog[tuple[messages.SceneGraphUpdate, str]] = Backlog()
+        self._early: Backlog[tuple[UpdateHeader, str]] = Backlog()
+        #: Buffered updates of other episodes dropped unparsed because a newer snapshot superseded them.
+        self.superseded = 0
         self._versions: dict[int, SceneGraph] = {}
         self._house_id = ""
         self._waiting_since: float | None = None
@@ -141,8 +154,10 @@ class GraphTracker:
         self._receiver = messages.SceneGraphReceiver()
         self._versions, self._house_id, self.conflict, self._waiting_since = {}, "", "", None
         self.source = None
-        for update, text in self._early.take(lambda item: item[0].episode_id == episode_id):
-            self._apply(update, text)
+        for _, text in self._early.take(lambda item: item[0].episode_id == episode_id):
+            update = self._reporter.decode(SCENE_GRAPH.name, text, messages.SceneGraphUpdate)
+            if update is not None:
+                self._apply(update, text)
 
     @property
     def graph(self) -> SceneGraph | None:
@@ -169,15 +184,35 @@ class GraphTracker:
         return -1 if seq is None else seq
 
     def on_message(self, msg: String) -> bool:
-        """Decode and apply (or buffer) one update; True when the graph changed."""
+        """Decode and apply one update of the tracked episode, or buffer one of another episode
+        unparsed; True when the graph changed."""
+        header = peek_header(msg.data)
+        if header is not None and header.episode_id != self.episode_id:
+            self.last_update_episode = header.episode_id
+            self._buffer(header, msg.data)
+            return False
         update = self._reporter.decode(SCENE_GRAPH.name, msg.data, messages.SceneGraphUpdate)
         if update is None:
             return False
         self.last_update_episode = update.episode_id
         if self.episode_id is None or update.episode_id != self.episode_id:
-            self._early.append((update, msg.data), len(msg.data))
+            self._buffer(UpdateHeader.of(update), msg.data)
             return False
         return self._apply(update, msg.data)
+
+    def _buffer(self, header: UpdateHeader, text: str) -> None:
+        """Keep an update of another episode until ``reset`` selects it, dropping the buffered ones a
+        snapshot ``header`` supersedes (see the class doc)."""
+        if header.kind is messages.UpdateKind.SNAPSHOT:
+            def superseded(item: tuple[UpdateHeader, str]) -> bool:
+                held, held_text = item
+                return (held.episode_id == header.episode_id and held.sim_instance == header.sim_instance
+                        and held.house_id == header.house_id
+                        and (held.seq < header.seq or (held.seq == header.seq and (
+                            held.kind is messages.UpdateKind.DELTA or held_text == text))))
+
+            self.superseded += len(self._early.take(superseded))
+        self._early.append((header, text), len(text))
 
     def _known_version(self, update: messages.SceneGraphUpdate) -> SceneGraph | None:
         """The graph ``update`` describes, when it names a version this tracker already holds (else None)."""
