@@ -18,8 +18,12 @@ subscribes to the topic reports it on /prophec/errors once it has taken every sa
 (a reader delivers in order). All sentinel reports in = the nodes finished digesting the flood: the
 episode after starts then, and its first-goal latency is the node's usual speed, not its backlog.
 
-Run: ``python -m prophec_sim.hardening.flood --count 50`` (prints RSS per node before and after, the
-time the nodes took to digest the flood and the next episode's first-goal latency).
+At once: with ``at_once`` (``--at-once``) the episode after the flood is requested as soon as the
+flood is sent, before any sentinel: its first-goal latency then includes whatever the nodes still had
+to digest (the figure a user sees), and the sentinels are awaited after the episode.
+
+Run: ``python -m prophec_sim.hardening.flood --count 50 [--at-once]`` (prints RSS per node before and
+after, the time the nodes took to digest the flood and the next episode's first-goal latency).
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from prophec_msgs_py import messages, topics
@@ -156,6 +160,8 @@ class FloodReport:
     digest_s: float | None = None
     #: (node, topic) pairs whose sentinel report never came.
     undigested: tuple[tuple[str, str], ...] = ()
+    #: Whether the episode after was requested right after the flood (before the sentinels).
+    at_once: bool = False
 
     @property
     def digested(self) -> bool:
@@ -165,7 +171,8 @@ class FloodReport:
         out = [f"flooded {self.count} x each of: "
                + ", ".join(f"{name} {size / 1024:.1f} KiB" for name, size in self.sizes.items())
                + f" in {self.flood_s:.1f} s"]
-        out.append(f"nodes digested the flood {self.digest_s:.1f} s after it (every sentinel reported)"
+        since = "the episode after it" if self.at_once else "it"
+        out.append(f"nodes digested the flood {self.digest_s:.1f} s after {since} (every sentinel reported)"
                    if self.digest_s is not None else
                    f"nodes did NOT digest the flood within {DIGEST_TIMEOUT_S:g} s: no sentinel report from "
                    + ", ".join(f"{node} on {topic}" for node, topic in self.undigested))
@@ -177,6 +184,9 @@ class FloodReport:
                        f"peak {mib(after.hwm_bytes):.1f} MiB")
         for when, outcome in (("before", self.episode_before), ("after", self.episode_after)):
             first = f"{outcome.first_goal_s:.2f} s" if outcome.first_goal_s is not None else "none"
+            if when == "after":
+                when += (" (requested right after it; compared on its status)" if self.at_once
+                         else " (requested once it was digested)")
             out.append(f"episode {when} the flood: {outcome.state.value if outcome.state else 'TIMEOUT'}, "
                        f"{outcome.decisions} decisions, first goal after {first}, {outcome.elapsed_s:.2f} s, "
                        f"{'identical to the runner' if outcome.correct else 'MISMATCH ' + '; '.join(outcome.mismatches)}")
@@ -189,10 +199,11 @@ def _request(episode_id: str) -> messages.SearchRequest:
 
 
 def flood(session: SuiteSession, count: int = DEFAULT_COUNT, flooded: Sequence[str] = tuple(BUILDERS),
-          episode_timeout_s: float = EPISODE_TIMEOUT_S) -> FloodReport:
+          episode_timeout_s: float = EPISODE_TIMEOUT_S, at_once: bool = False) -> FloodReport:
     """Episode, flood of ``count`` largest valid messages per topic, episode, memory sample.
 
-    ``episode_timeout_s`` bounds the episode after the flood (it times out as not correct)."""
+    ``episode_timeout_s`` bounds the episode after the flood (it times out as not correct); ``at_once``
+    requests it before waiting for the sentinels (see the module doc)."""
     episode_before = session.run_episode(_request("flood-before"))
     session.forget()
     before = session.samples()
@@ -203,13 +214,32 @@ def flood(session: SuiteSession, count: int = DEFAULT_COUNT, flooded: Sequence[s
         for topic, text in payloads.items():
             session.monitor.publish_text(specs[topic], text)
     flood_s = time.monotonic() - started
-    digest_s, undigested = wait_digested(session, specs)
-    session.forget()
-    episode_after = session.run_episode(_request("flood-after"), episode_timeout_s)
+    if at_once:
+        episode_after = _judged_on_status(session.run_episode(_request("flood-after"), episode_timeout_s))
+        digest_s, undigested = wait_digested(session, specs)
+    else:
+        digest_s, undigested = wait_digested(session, specs)
+        session.forget()
+        episode_after = session.run_episode(_request("flood-after"), episode_timeout_s)
     after = session.samples()
     session.forget()
     return FloodReport({t: len(p.encode()) for t, p in payloads.items()}, count, flood_s, before, after,
-                       episode_before, episode_after, digest_s, undigested)
+                       episode_before, episode_after, digest_s, undigested, at_once)
+
+
+#: Starts of the runner-comparison mismatches that come from the planner's status alone
+#: (``long_run.compare_with_runner``).
+STATUS_MISMATCHES = ("no terminal status", "outcome ")
+
+
+def _judged_on_status(outcome: EpisodeOutcome) -> EpisodeOutcome:
+    """``outcome`` compared with the runner on the planner's terminal status only (state, decision
+    count): requested right after the flood, the episode's goals and observations reach this monitor
+    while it still digests the flood itself (its goal reader keeps one sample), so they are not
+    compared."""
+    kept = tuple(m for m in outcome.mismatches
+                 if m.startswith(STATUS_MISMATCHES) or m.split(" ", 2)[1:2] == ["decisions,"])
+    return replace(outcome, mismatches=kept)
 
 
 def sentinel(topic: str) -> str:
@@ -245,6 +275,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--count", type=int, default=DEFAULT_COUNT, help="messages per flooded topic")
     parser.add_argument("--out", type=Path, default=None, help="folder for node logs (default: a temp folder)")
+    parser.add_argument("--at-once", action="store_true",
+                        help="request the episode after the flood at once, before the nodes digested it")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
@@ -259,7 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not session.wait_ready():
             print("nodes did not come up\n" + session.logs())
             return 1
-        report = flood(session, args.count)
+        report = flood(session, args.count, at_once=args.at_once)
         for line in report.lines():
             print(line)
         ok = (all(mib(s.rss_bytes) < RSS_LIMIT_MIB for s in report.after.values()) and report.episode_after.correct
