@@ -382,3 +382,77 @@ def test_a_streamed_building_gets_one_announced_grid_per_floor_and_a_bad_floor_i
         group.close()
         sender._socket.close(linger=0)
         context.term()
+
+
+#: A malformed arrival sent after real ones: the bridge's report of it shows it took the ones before
+#: (one writer's samples arrive in order; the arrival topic keeps its history).
+SENTINEL = "sentinel (not a JSON payload) on "
+
+
+@pytest.mark.ros
+def test_a_cancelled_episode_ends_on_the_bridge_and_gets_nothing_more_published(
+    group: ProcessGroup, tmp_path: Path
+) -> None:
+    """After a cancel the bridge answers no arrival and no snapshot request of that episode, while the
+    next episode is served: its snapshot and observation come from the same writers after whatever
+    the bridge would have published for the cancelled one. Cancels and snapshot requests are latched
+    with depth 1 (a sentinel after one could replace it): the bridge's log line says it took them."""
+    from hydra_graphs import hydra_layout
+
+    from prophec_msgs_py.spark_dsg_convert import save_dsg
+    from prophec_sim.world.generator import generate_house
+
+    house = generate_house(HOUSE_SEED)
+    graph = tmp_path / "hydra.json"
+    save_dsg(hydra_layout(house.graph), graph)
+    probe = Probe()
+    try:
+        bridge = group.start(BRIDGE, "bridge", params={"dsg_file": str(graph)}, params_file=PARAMS_FILE)
+        for topic in (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST):
+            assert probe.wait_for_subscribers(topic, 1, STARTUP_TIMEOUT_S), (topic.name, group.logs())
+
+        def logged(line: str) -> None:
+            assert probe.spin_until(lambda: line in bridge.output(), STARTUP_TIMEOUT_S), group.logs()
+
+        def request(episode_id: str) -> messages.SceneGraphUpdate:
+            probe.publish(topics.SEARCH_REQUEST, messages.SearchRequest(
+                episode_id=episode_id, target=FILE_TARGET, method=Method.PROPHEC_DOMAIN,
+                scenario=Scenario.PARTIALLY_OBSERVED, planner=PlannerConfig(seed=3)))
+            snapshots = probe.spin_until(lambda: probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, episode_id),
+                                         STARTUP_TIMEOUT_S)
+            assert snapshots, group.logs()
+            return snapshots[0]
+
+        def observed(episode_id: str) -> list[messages.Observation]:
+            return probe.of(topics.OBSERVATION, messages.Observation, episode_id)
+
+        def published() -> tuple[int, int]:
+            return len(observed("cancel-1")), len(probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate, "cancel-1"))
+
+        leaves = sorted(request("cancel-1").to_graph().candidate_leaves())
+        assert len(leaves) >= 2
+        # Unreachable arrivals: the bridge answers them in the arrival's own callback.
+        blocked = {"reached": False, "reason": "blocked", "path_length_m": 1.0}
+        probe.publish(topics.ARRIVAL, messages.Arrival(episode_id="cancel-1", decision_index=0, node_id=leaves[0],
+                                                       **blocked))
+        assert probe.spin_until(lambda: observed("cancel-1"), STARTUP_TIMEOUT_S), group.logs()  # the test can fail
+        probe.publish(topics.CANCEL_REQUEST, messages.CancelRequest(episode_id="cancel-1", requester="test",
+                                                                    reason="user stop"))
+        logged("episode cancel-1 cancelled by test")
+        before = published()
+        probe.publish(topics.ARRIVAL, messages.Arrival(episode_id="cancel-1", decision_index=1, node_id=leaves[1],
+                                                       **blocked))
+        probe.publish_text(topics.ARRIVAL, SENTINEL + topics.ARRIVAL.name)
+        reports = probe.wait_for_report(topics.DSG_BRIDGE_NODE, lambda r: r.excerpt.startswith(SENTINEL),
+                                        STARTUP_TIMEOUT_S)
+        assert any(r.excerpt.startswith(SENTINEL) for r in reports), group.logs()
+        probe.publish(topics.SNAPSHOT_REQUEST, messages.SnapshotRequest(requester="test", reason="after the cancel"))
+        logged("snapshot request of test not answered")
+        second = request("cancel-2")  # on the graph writer after any answer to the snapshot request
+        probe.publish(topics.ARRIVAL, messages.Arrival(episode_id="cancel-2", decision_index=0,
+                                                       node_id=sorted(second.to_graph().candidate_leaves())[0],
+                                                       **blocked))
+        assert probe.spin_until(lambda: observed("cancel-2"), STARTUP_TIMEOUT_S), group.logs()
+        assert published() == before, group.logs()
+    finally:
+        probe.close()

@@ -381,13 +381,15 @@ class CancelWatch:
     """
 
     def __init__(self, node: Node, reporter: ErrorReporter,
-                 on_cancel: Callable[[messages.CancelRequest], None] | None = None) -> None:
+                 on_cancel: Callable[[messages.CancelRequest], None] | None = None, sends: bool = True) -> None:
+        """``sends`` False: the node only honours cancels (no cancel writer, which its permissions may
+        not allow; ``send`` then raises)."""
         self._node = node
         self._reporter = reporter
         self._on_cancel = on_cancel
         self._ids: deque[str] = deque(maxlen=MAX_CANCELLED_EPISODES)
         self.requests: dict[str, messages.CancelRequest] = {}
-        self.publisher = make_publisher(node, CANCEL_REQUEST)
+        self.publisher = make_publisher(node, CANCEL_REQUEST) if sends else None
         make_subscription(node, CANCEL_REQUEST, self._on_message)
 
     def cancelled(self, episode_id: str) -> messages.CancelRequest | None:
@@ -397,6 +399,8 @@ class CancelWatch:
     def send(self, episode_id: str, reason: str) -> None:
         """Cancel ``episode_id`` in the name of this node: honoured here at once (its own sample comes
         back later, or never while the node is inactive), published for the others."""
+        if self.publisher is None:
+            raise RuntimeError(f"{self._node.get_name()} honours cancels but sends none (CancelWatch sends=False)")
         request = messages.CancelRequest(episode_id=episode_id, requester=self._node.get_name(), reason=reason)
         self._node.get_logger().warning(f"ending episode {episode_id}: {reason}")
         self.publisher.publish(string_msg(request))

@@ -82,9 +82,9 @@ class NodeRole:
 _SIM_PUBLISHES = (topics.MAP, FLOOR_MAPS, topics.MAP_INFO, topics.SCENE_GRAPH, topics.OBSERVATION)
 _SIM_SUBSCRIBES = (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST,
                    topics.EPISODE_STATUS)
-#: The bridge serves requests, arrivals and snapshots like the sim, but neither honours cancels nor
-#: follows episode statuses (no ``CancelWatch`` or ``EpisodeEnds``).
-_BRIDGE_SUBSCRIBES = (topics.SEARCH_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST)
+#: The bridge serves requests, arrivals and snapshots and honours cancels like the sim, but sends no
+#: cancels (its ``CancelWatch`` has no writer) and follows no episode statuses (no ``EpisodeEnds``).
+_BRIDGE_SUBSCRIBES = (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST)
 
 #: Role name -> what the node of that role publishes and subscribes to (``errors`` and the rclpy
 #: topics and services are added to every role by ``role_rules``).
@@ -93,7 +93,7 @@ NODE_ROLES: dict[str, NodeRole] = {
         NodeRole("sim", topics.SIM_NODE, (*_SIM_PUBLISHES, topics.CANCEL_REQUEST), _SIM_SUBSCRIBES,
                  doc="the household simulator: the world's maps, scene graphs and observations"),
         NodeRole("dsg_bridge", topics.DSG_BRIDGE_NODE, _SIM_PUBLISHES, _BRIDGE_SUBSCRIBES, lifecycle=False,
-                 doc="the Hydra scene-graph bridge: stands in for the sim (a plain node, no cancels)"),
+                 doc="the Hydra scene-graph bridge: stands in for the sim (a plain node; it sends no cancels)"),
         NodeRole("planner", topics.PLANNER_NODE,
                  (topics.LEAF_GOAL, topics.GOAL_POSE, topics.EPISODE_STATUS, topics.SNAPSHOT_REQUEST,
                   topics.MARKERS_SCENE_GRAPH, topics.MARKERS_BELIEF, topics.CANCEL_REQUEST),

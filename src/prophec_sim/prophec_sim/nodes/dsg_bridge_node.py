@@ -16,6 +16,10 @@ gets one per floor on /prophec/map/<floor_id>, each announced by a MapInfo carry
 the executor routes across floors with stairs and lift costs as for the sim. Graphs that do not
 convert, and arrivals the bridge cannot serve, are reported on /prophec/errors; the node keeps its
 last good graph.
+
+Cancels (``CancelRequest``, as the sim honours them): a cancelled episode ends here at once: its
+pending check is dropped (no delta, no observation after the cancel), its arrivals and snapshot
+requests are ignored, and a request that comes after its own cancel does not start.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from std_msgs.msg import String
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.episode_ids import RequestLedger, RequestOrder
 from prophec_msgs_py.ros.adapter import (
+    CancelWatch,
     ErrorReporter,
     NodeConfigError,
     configure_security,
@@ -140,6 +145,7 @@ class DsgBridgeNode(Node):
             from spark_dsg.zmq import DsgReceiver
 
             self.receiver = DsgReceiver(self.config.zmq_url)
+        self.cancels = CancelWatch(self, self.errors, self._on_cancel, sends=False)
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.ARRIVAL, self._on_arrival)
         make_subscription(self, topics.SNAPSHOT_REQUEST, self._on_snapshot_request)
@@ -218,8 +224,25 @@ class DsgBridgeNode(Node):
             return
         self._start(*judged)
 
+    def _on_cancel(self, cancel: messages.CancelRequest) -> None:
+        """End the cancelled episode here: nothing more is published for it (its pending check included)."""
+        episode = self.episode
+        if episode is not None and episode.request.episode_id == cancel.episode_id:
+            self.episode = None
+            self.get_logger().info(f"episode {cancel.episode_id} cancelled by {cancel.requester}: ended, "
+                                   f"{len(episode.observations)} checks answered")
+        waiting = self.waiting_request
+        if waiting is not None and waiting[0].episode_id == cancel.episode_id:
+            self.waiting_request = None
+            self.get_logger().info(f"request {cancel.episode_id} cancelled before a graph came: not started")
+
     def _start(self, request: messages.SearchRequest, order: RequestOrder) -> None:
         assert self.live is not None
+        cancel = self.cancels.cancelled(request.episode_id)
+        if cancel is not None:
+            self.ledger.accept(request, order)  # seen: a repeat of it is a repeat, not a new episode
+            self.get_logger().info(f"request {request.episode_id} not started: cancelled by {cancel.requester}")
+            return
         try:
             self.episode, snapshot = BridgeEpisode.start(request, self.house_id, self.live, self.config.settle_s,
                                                          self.room_aliases, self.truth)
@@ -233,7 +256,12 @@ class DsgBridgeNode(Node):
 
     def _on_arrival(self, msg: String) -> None:
         arrival = self.errors.decode(topics.ARRIVAL.name, msg.data, messages.Arrival)
-        if arrival is None or self.episode is None:
+        if arrival is None:
+            return
+        if self.cancels.cancelled(arrival.episode_id) is not None:
+            self.get_logger().info(f"arrival {arrival.decision_index} of cancelled episode {arrival.episode_id} ignored")
+            return
+        if self.episode is None:
             return
         try:
             answer = self.episode.on_arrival(arrival, time.monotonic())
@@ -245,8 +273,12 @@ class DsgBridgeNode(Node):
 
     def _on_snapshot_request(self, msg: String) -> None:
         request = self.errors.decode(topics.SNAPSHOT_REQUEST.name, msg.data, messages.SnapshotRequest)
-        if request is not None and self.episode is not None:
-            self.graph_pub.publish(string_msg(self.episode.snapshot()))
+        if request is None:
+            return
+        if self.episode is None:
+            self.get_logger().info(f"snapshot request of {request.requester} not answered: no episode runs")
+            return
+        self.graph_pub.publish(string_msg(self.episode.snapshot()))
 
 
 def main() -> None:
