@@ -49,6 +49,18 @@ def honest_outcome() -> tuple[EpisodeState, str | None, int]:
     return result.outcome, result.steps[-1].leaf if result.found else None, len(result.steps)
 
 
+def honest_leaves() -> tuple[str, ...]:
+    """The leaves the episode runner's decisions visit, in order (``honest_outcome``'s episode)."""
+    from prophec_sim.episode.record import Problem
+    from prophec_sim.episode.runner import run_episode
+    from prophec_sim.world.generator import generate_house
+
+    house = generate_house(HOUSE_SEED)
+    result = run_episode(house, Problem(house.rooms()[0], TARGET, Scenario.PARTIALLY_OBSERVED),
+                         Method.PROPHEC_DOMAIN, PlannerConfig(seed=SEED))
+    return tuple(result.leaves_visited)
+
+
 def forged_wall_grid() -> OccupancyGrid:
     """The forged floor plan: free but for a wall through the house."""
     occupied = np.zeros((FORGED_CELLS, FORGED_CELLS), dtype=bool)

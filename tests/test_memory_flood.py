@@ -30,7 +30,7 @@ SETTLED_RSS_LIMIT_MIB = 150.0
 SUBSCRIBED = {
     topics.PLANNER_NODE: (topics.SEARCH_REQUEST, topics.SCENE_GRAPH, topics.OBSERVATION),
     topics.EXECUTOR_NODE: (topics.SEARCH_REQUEST, topics.SCENE_GRAPH, topics.OBSERVATION, topics.LEAF_GOAL),
-    topics.SIM_NODE: (topics.SEARCH_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST),
+    topics.SIM_NODE: (topics.SEARCH_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST, topics.LEAF_GOAL),
 }
 #: Synthetic 200-room building the scene-graph limit must hold with headroom (10 furniture per room,
 #: above the data set's densest rooms).

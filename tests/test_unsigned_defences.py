@@ -6,6 +6,7 @@ latched topics, with the real sim's identity, while an episode of the real suite
 - a scene-graph snapshot of the episode with seq + 1000;
 - an Observation that the goal's leaf holds the target where it does not, and an Arrival for a
   decision no goal was sent for;
+- an Arrival for the next decision at another unexplored container than its goal's;
 - a request from a client whose clock is a year ahead (libfaketime), or 10 s behind;
 - a finished request still latched when every node restarts (with an episode record file).
 Each must be reported on /prophec/errors, and the episode must end exactly as the episode runner
@@ -20,8 +21,8 @@ from typing import Any
 
 import pytest
 
-from attack_scenario import (EXECUTOR, HOUSE_SEED, PLANNER, SIM, forged_wall_grid, honest_outcome, search_request,
-                             start_suite)
+from attack_scenario import (EXECUTOR, HOUSE_SEED, PLANNER, SIM, forged_wall_grid, honest_leaves, honest_outcome,
+                             search_request, start_suite)
 from ros_harness import Probe, ProcessGroup
 
 from prophec_msgs_py import messages, topics
@@ -133,6 +134,28 @@ def test_an_observation_no_drive_explains_is_reported_and_the_episode_goes_on(ha
     assert _reports(probe, topics.PLANNER_NODE, f"arrival {FORGED_ARRIVAL_INDEX}", "no goal was sent"), (
         [r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)])
     _assert_honest(probe, group, "forged-found-1")
+
+
+@pytest.mark.ros
+def test_an_arrival_at_another_leaf_than_its_goal_is_not_checked_and_the_episode_goes_on(harness) -> None:
+    """Forged for decision 1 while goal 0 is driven: the sim keeps it until decision 1, then checks it
+    only if goal 1 names its leaf. Checked, it would use up decision 1 at the forged leaf, and the
+    executor's real arrival would find the decision observed: the episode would stall until
+    ``decision_timeout_s``."""
+    group, probe = harness
+    leaves = honest_leaves()
+    assert len(leaves) >= 3
+    goal, snapshot = _under_way(group, probe, "forged-arrival-1", topics.LEAF_GOAL, messages.LeafGoal)
+    assert goal.decision_index == 0 and goal.node_id == leaves[0]
+    forged_leaf = sorted(set(snapshot.to_graph().candidate_leaves()) - set(leaves))[0]
+    probe.publish(topics.ARRIVAL, messages.Arrival(episode_id="forged-arrival-1", decision_index=1,
+                                                   node_id=forged_leaf, path_length_m=1.0))
+    named = probe.spin_until(lambda: _reports(probe, topics.SIM_NODE, "arrival 1", forged_leaf, "not checked",
+                                              f"goal 1 was {leaves[1]!r}"), EPISODE_TIMEOUT_S)
+    assert named, ([r.reason for r in probe.of(topics.ERRORS, messages.ErrorReport)], group.logs())
+    _assert_honest(probe, group, "forged-arrival-1")
+    observations = probe.of(topics.OBSERVATION, messages.Observation, "forged-arrival-1")
+    assert forged_leaf not in {o.node_reached for o in observations}  # the sim never checked it
 
 
 # -- clocks: a request stamped by a publisher whose clock is wrong -------------------------------------

@@ -81,7 +81,7 @@ class NodeRole:
 
 _SIM_PUBLISHES = (topics.MAP, FLOOR_MAPS, topics.MAP_INFO, topics.SCENE_GRAPH, topics.OBSERVATION)
 _SIM_SUBSCRIBES = (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST,
-                   topics.EPISODE_STATUS)
+                   topics.EPISODE_STATUS, topics.LEAF_GOAL)
 #: The bridge serves requests, arrivals and snapshots and honours cancels like the sim, but sends no
 #: cancels (its ``CancelWatch`` has no writer) and follows no episode statuses (no ``EpisodeEnds``).
 _BRIDGE_SUBSCRIBES = (topics.SEARCH_REQUEST, topics.CANCEL_REQUEST, topics.ARRIVAL, topics.SNAPSHOT_REQUEST)

@@ -112,7 +112,7 @@ MONITOR = "monitor"
 SUBSCRIBERS: dict[str, tuple[str, ...]] = {
     topics.SCENE_GRAPH.name: (topics.PLANNER_NODE, topics.EXECUTOR_NODE),
     topics.OBSERVATION.name: (topics.PLANNER_NODE, topics.EXECUTOR_NODE),
-    topics.LEAF_GOAL.name: (topics.EXECUTOR_NODE,),
+    topics.LEAF_GOAL.name: (topics.EXECUTOR_NODE, topics.SIM_NODE),
     topics.ARRIVAL.name: (topics.SIM_NODE,),
     topics.SNAPSHOT_REQUEST.name: (topics.SIM_NODE,),
 }

@@ -66,7 +66,7 @@ SUBSCRIBERS: Mapping[str, tuple[str, ...]] = {
     topics.GOAL_ACK.name: (topics.PLANNER_NODE,),
     topics.SCENE_GRAPH.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),
     topics.OBSERVATION.name: (topics.EXECUTOR_NODE, topics.PLANNER_NODE),
-    topics.LEAF_GOAL.name: (topics.EXECUTOR_NODE,),
+    topics.LEAF_GOAL.name: (topics.EXECUTOR_NODE, topics.SIM_NODE),  # the sim: goals say which arrivals it checks
 }
 
 

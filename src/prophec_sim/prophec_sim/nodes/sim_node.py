@@ -25,6 +25,10 @@ scenario it does not serve, a start room that is not a room of its house, a targ
 is reported and cancelled in the sim's name, so the planner fails it at once with the sim's reason;
 deactivating or stopping the sim mid-episode cancels the episode naming the transition or signal.
 
+Arrivals are checked only where a planner goal sends the robot (``nodes.arrival_gate``): the sim
+follows the goals, and an arrival at another leaf than its decision's goal is reported and checks
+nothing (a forged one would otherwise use up the decision); one that comes before its goal waits for it.
+
 Repeated arrivals for an already checked decision (a restarted executor re-driving a latched goal,
 an executor re-sending an unanswered arrival over a lossy link) are idempotent: the stored
 observation is re-published and nothing is re-checked.
@@ -78,6 +82,7 @@ from prophec_msgs_py.ros.adapter import (
 from prophec_msgs_py.ros.request_intake import new_request
 from prophec_msgs_py.search import Scenario
 from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH
+from prophec_sim.nodes.arrival_gate import GoalBook, Verdict, keep_waiting
 from prophec_sim.world.generator import DEFAULT_HOUSE_SEED
 from prophec_sim.world.household import World, WorldError
 
@@ -159,6 +164,8 @@ class _Episode:
     observations: dict[int, messages.Observation] = field(default_factory=dict)
     #: Arrivals ahead of the next expected decision (a lossy link delivered a later one first).
     ahead: dict[int, tuple[messages.Arrival, str]] = field(default_factory=dict)
+    #: Arrivals of the next decision waiting for its goal (``arrival_gate``).
+    before_goal: list[tuple[messages.Arrival, str]] = field(default_factory=list)
 
 
 class SimNode(ManagedNode):
@@ -185,6 +192,9 @@ class SimNode(ManagedNode):
         make_subscription(self, topics.SEARCH_REQUEST, self._on_request)
         make_subscription(self, topics.ARRIVAL, self._on_arrival)
         make_subscription(self, topics.SNAPSHOT_REQUEST, self._on_snapshot_request)
+        #: The planner's goals: where an arrival may be checked.
+        self.goals = GoalBook()
+        make_subscription(self, topics.LEAF_GOAL, self._on_goal)
         self.cancels = CancelWatch(self, self.errors)
         self.ends = EpisodeEnds(self, self.errors)
         self.ledger = RequestLedger()
@@ -362,10 +372,37 @@ class SimNode(ManagedNode):
                 f"arrival for decision {arrival.decision_index} kept until decision {expected} arrives"
             )
             return
+        verdict, why = self.goals.judge(arrival)
+        if verdict is Verdict.REJECT:
+            self.errors.report(topics.ARRIVAL.name, why, text)
+            return
+        if verdict is Verdict.WAIT:
+            if keep_waiting(episode.before_goal, arrival, text):
+                self.get_logger().info(f"arrival {arrival.decision_index} at {arrival.node_id} waits for goal "
+                                       f"{arrival.decision_index} of the planner")
+            else:
+                self.errors.report(topics.ARRIVAL.name, f"arrival {arrival.decision_index} dropped: "
+                                   f"{len(episode.before_goal)} arrivals already wait for that decision's goal", text)
+            return
+        episode.before_goal = [item for item in episode.before_goal if item[0].decision_index > expected]
         if self._check(episode, arrival, text):
             following = episode.ahead.pop(len(episode.observations), None)
             if following is not None:
                 self._handle_arrival(*following)
+
+    def _on_goal(self, msg: String) -> None:
+        """A planner goal: where its decision's arrival may be checked; arrivals waiting for it go on."""
+        goal = self.errors.decode(topics.LEAF_GOAL.name, msg.data, messages.LeafGoal)
+        if goal is None:
+            return
+        self.goals.add(goal)
+        episode = self.episode
+        if episode is None or goal.episode_id != episode.request.episode_id or not episode.before_goal:
+            return
+        waiting, episode.before_goal = episode.before_goal, []
+        for arrival, text in waiting:
+            if self.episode is episode:
+                self._handle_arrival(arrival, text)
 
     def _check(self, episode: _Episode, arrival: messages.Arrival, text: str) -> bool:
         """Check the arrival's container (the next decision); False (reported, nothing checked) if illegal."""
