@@ -2,9 +2,9 @@
 
 Why: the sim is the authority on observations, and it checks whatever an ``Arrival`` names. Anyone on
 the domain may publish one (without message signing): a forged arrival for the running decision at
-another unexplored container made the sim check that container and answer with an observation the
-planner rejects (it is not the goal's leaf), and the executor's real arrival then found the decision
-already observed, so the episode stalled until ``decision_timeout_s``. The planner's ``LeafGoal``
+another unexplored container would make the sim check that container and answer with an observation
+the planner rejects (it is not the goal's leaf), and the executor's real arrival would then find the
+decision already observed: the episode would stall until ``decision_timeout_s``. The planner's ``LeafGoal``
 names the one leaf each decision drives to, so the sim checks an arrival only at its decision's goal
 leaf: an arrival at another leaf is reported and checked nothing, and the real one is checked at once
 when it comes.
@@ -12,7 +12,7 @@ when it comes.
 Order: the executor's arrival may reach the sim before the planner's goal it answers (other writers,
 other topics); it waits (bounded) until that goal is heard. An arrival for a decision before the
 newest goal heard of its episode is history (a restarted sim replays the executor's latched arrivals;
-the goal topic keeps only the last goal) and is checked as before. Not covered: a forged arrival at
+the goal topic keeps only the last goal) and is checked without a goal. Not covered: a forged arrival at
 the goal's own leaf (the drive's outcome cannot be told from outside): message signing (``secure``)
 covers it. Plain Python (no rclpy): the sim node feeds it.
 """
