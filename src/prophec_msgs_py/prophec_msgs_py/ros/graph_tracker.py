@@ -97,7 +97,7 @@ class GraphTracker:
     with that reason instead of planning on a world that changed under it.
 
     Why other episodes' updates stay unparsed: a flood of large valid snapshots of an episode this
-    node does not run (fifty of 8,301 nodes) would otherwise be parsed one by one, in order, before the
+    node does not run (fifty of 4 MiB each) would otherwise be parsed one by one, in order, before the
     next episode's own graph behind them, tens of seconds on a loaded machine. Their header is read
     from the payload's prefix (``messages.update_header``), the text is buffered, and it is parsed only
     when ``reset`` selects its episode. A buffered update that a newer snapshot of the same episode,
