@@ -1,7 +1,7 @@
 """The header of a scene-graph update (kind, seq, house, episode, sim instance), read without parsing
 its nodes and edges.
 
-Why: a snapshot of a large building is megabytes of JSON (8,301 nodes: about 4 MiB) and takes a
+Why: a snapshot of a large building is megabytes of JSON (the flood's: 4,366 nodes, 4 MiB) and takes a
 second or more to parse and validate on a loaded machine. A receiver that gets a flood of them for an
 episode it is not running only needs to know whose they are and which version they carry, to buffer
 them or drop the ones a newer snapshot supersedes: parsing fifty of them delays the next episode by
