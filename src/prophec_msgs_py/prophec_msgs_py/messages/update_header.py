@@ -1,8 +1,8 @@
 """The header of a scene-graph update (kind, seq, house, episode, sim instance), read without parsing
 its nodes and edges.
 
-Why: a snapshot of a large building is megabytes of JSON (the flood's: 4,366 nodes, 4 MiB) and takes a
-second or more to parse and validate on a loaded machine. A receiver that gets a flood of them for an
+Why: a snapshot of a large building is megabytes of JSON (the flood's: 4,366 nodes, 4 MiB) and takes
+about 0.3 s to parse and validate at load 10 on 2 cores (more on a busier machine). A receiver that gets a flood of them for an
 episode it is not running only needs to know whose they are and which version they carry, to buffer
 them or drop the ones a newer snapshot supersedes: parsing fifty of them delays the next episode by
 tens of seconds. ``encode`` writes the header fields first, in declaration order, before ``nodes``; a
