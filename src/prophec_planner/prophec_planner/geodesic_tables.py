@@ -1,12 +1,20 @@
 """Grid geodesics between stand points, computed when the map arrives and reused by every decision.
 
 A ``GeodesicTable`` belongs to one ``PlannerMaps`` (by digest, ``tables_for``: one per map, reused by
-every episode on it). It holds, per floor, the shortest octile metres between every pair of points
-it was told about (``add_points``: known leaves' stand points, rooms' doorways, the robot; a
-building's stairs and lifts from the start), on ``grid_distances``' graph of free cells (the moves and
-costs of the simulator's A*). Each point costs one Dijkstra over its floor (scipy.sparse.csgraph, many
-sources in one call), ever: a later point's field gives its distance to every earlier one (the grid
-graph is undirected), so revealing leaves adds one field per leaf, never recomputes the others.
+every episode on it). It holds, per floor, the shortest octile metres between every pair of cells it
+was told about (known leaves' stand points, rooms' doorways, the robot; a building's stairs and
+lifts from the start), on the fields of ``geodesic_fields`` (one provider per grid and merged cell).
+
+Two ways in. ``add_points`` (the planner node's worker, when the map arrives and as leaves are
+revealed) computes each point's full field, so that it becomes a *hub*: the metres from any later
+point to it are a look-up in its field (the grid graph is undirected). ``matrix`` (a decision) adds
+the cells it lacks cheaply: the metres to a hub are looked up; to a known cell without a field, one
+Dijkstra from the added cell bounded by the longest of those metres (an upper bound through a hub:
+d(a, b) <= d(a, h) + d(h, b)), which inside its radius gives exactly the full field's values. So
+right after a reveal a decision runs at most one small search per revealed leaf (the others in its
+room), never a field over the whole plan; a search that would spread over most of the plan is
+computed full instead and kept as a hub. Where no hub exists (the first decision on a map nobody
+prepared) the first cell's full field is computed.
 
 Floors: points on different floors (or on one floor through another) are joined through the
 portals (``PlannerMaps.portals``: stairs and lifts with their transition costs): a small graph over
@@ -16,9 +24,9 @@ d(a, p) + P(p, q) + d(q, b), and the direct same-floor length. This is exact: a 
 layered grid splits at the portals it uses into single-floor pieces. ``plain_distance`` in the
 tests (one heapq Dijkstra over every cell of every floor plus the portal links) is the slow twin.
 
-Threads: the planner node fills a table in a worker thread when the map arrives and as leaves are
-revealed; a decision reads it, and computes a field it still lacks itself (correctness first). The
-Dijkstras run outside the lock, so a decision never waits for the worker's batch.
+Threads: the worker computes a field outside every lock and enters it under the table's lock (a
+look-up per known cell); a decision adds its cells under that lock, so it waits at most for the
+worker's entry, never for its Dijkstra.
 """
 
 from __future__ import annotations
@@ -32,7 +40,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from prophec_msgs_py.scene_graph import NodeClass, Point, SceneGraph
 
-from prophec_planner.grid_distances import MIN_CELL_M, GridGeodesics
+from prophec_planner.geodesic_fields import MIN_CELL_M, FieldGrid, field_grid, forget_fields, merge_factor
 from prophec_planner.planner_maps import PlannerMaps
 
 LOG = logging.getLogger(__name__)
@@ -44,41 +52,51 @@ MAX_TABLES = 4
 #: 16 sources on a 400 x 400 data-set plan hold 20 MB at once, not hundreds.
 MAX_BATCH_SOURCES = 16
 
+#: A bounded search whose radius reaches this share of the plan's extent from a hub (the farthest
+#: metres in the hub's field) is computed full instead and kept: it would visit most cells anyway.
+FULL_SEARCH_SHARE = 0.5
+#: Relative slack on a bound through a hub: its two looked-up metres are summed in another order
+#: than the search sums the same path, so the search's value may exceed it by rounding.
+_BOUND_SLACK = 1e-9
+
 #: A point a table measures from: (floor id, or ``SINGLE_FLOOR`` None; map-frame metres).
 FloorPoint = tuple[str | None, Point]
 
 
 class _FloorTable:
-    """One floor's known cells (each with a computed field) and the metres between every two of them."""
+    """One floor's known cells and the metres between every two of them."""
 
-    def __init__(self, geodesics: GridGeodesics) -> None:
-        self.geodesics = geodesics
+    def __init__(self, fields: FieldGrid) -> None:
+        self.fields = fields
         self.slot: dict[int, int] = {}  # flat cell -> row/column of ``metres``
         self.cells: list[int] = []
         self.metres = np.zeros((0, 0))
 
-    def grow(self, extra: int) -> None:
-        size, wanted = self.metres.shape[0], len(self.cells) + extra
-        if wanted > size:
-            bigger = np.full((max(wanted, 2 * size), max(wanted, 2 * size)), math.nan)
+    def enter(self, cell: int, row: np.ndarray) -> None:
+        """Add ``cell`` with its metres ``row`` to every known cell (in ``cells`` order)."""
+        size, count = self.metres.shape[0], len(self.cells)
+        if count + 1 > size:
+            bigger = np.full((max(count + 1, 2 * size), max(count + 1, 2 * size)), math.nan)
             bigger[:size, :size] = self.metres
             self.metres = bigger
+        self.slot[cell] = count
+        self.cells.append(cell)
+        self.metres[count, :count] = row
+        self.metres[:count, count] = row
+        self.metres[count, count] = 0.0
 
 
 class GeodesicTable:
     """Geodesic metres between stand points of one ``PlannerMaps`` (see the module doc)."""
 
     def __init__(self, maps: PlannerMaps, min_cell_m: float = MIN_CELL_M) -> None:
-        """``min_cell_m``: the merged cell the fields are computed on (``GridGeodesics``; the
-        benchmark measures coarser cells)."""
+        """``min_cell_m``: the merged cell the fields are computed on (``geodesic_fields.merge_factor``;
+        the benchmark measures coarser cells)."""
         self.digest = maps.digest
         self.floors: dict[str | None, _FloorTable] = {
-            f: _FloorTable(GridGeodesics(g, min_cell_m)) for f, g in maps.grids.items()}
-        self._lock = threading.Lock()
-        self._cells: dict[FloorPoint, int | None] = {}
-        #: (floor, cell) -> set once the thread computing its field has stored it.
-        self._inflight: dict[tuple[str | None, int], threading.Event] = {}
-        #: Dijkstra fields computed so far (one per distinct stand cell; the benchmark reports it).
+            f: _FloorTable(field_grid(g, merge_factor(g.resolution_m, min_cell_m))) for f, g in maps.grids.items()}
+        self._lock = threading.RLock()
+        #: Dijkstra searches run for this table (full fields and bounded searches; the benchmark reports it).
         self.fields_computed = 0
         self._portal_ends: list[tuple[str, int]] = []  # (floor, cell) of every placed portal end
         self._portal_metres = np.zeros((0, 0))
@@ -95,66 +113,64 @@ class GeodesicTable:
         return floor
 
     def cell(self, floor: str | None, point: Point) -> int | None:
-        """The flat free cell of ``point`` on ``floor`` (snapped as ``GridGeodesics.cell``); None if
-        the floor has no grid or the point no free cell near it."""
-        floor = self.floor_key(floor)
-        key = (floor, (float(point[0]), float(point[1])))
-        if key in self._cells:
-            return self._cells[key]
-        table = self.floors.get(floor)
-        found = None if table is None else table.geodesics.cell(key[1])
-        flat = None if found is None else found[0] * table.geodesics._free.shape[1] + found[1]  # type: ignore[union-attr]
-        self._cells[key] = flat
-        return flat
+        """The flat free cell of ``point`` on ``floor`` (``geodesic_fields.snap_cell``); None if the
+        floor has no grid or the point no free cell near it."""
+        table = self.floors.get(self.floor_key(floor))
+        return None if table is None else table.fields.snap(point)
 
     # -- fields ----------------------------------------------------------------------------------
 
-    def _fill(self, floor: str | None, cells: Sequence[int]) -> int:
-        """Give every cell of ``cells`` a row of metres to every known cell of ``floor`` (one
-        multi-source Dijkstra for the cells nobody computes yet, outside the lock; a cell another
-        thread is computing is waited for, not computed twice); returns how many fields this call
-        computed."""
-        from scipy.sparse.csgraph import dijkstra
-
+    def _place(self, floor: str | None, cells: Sequence[int]) -> int:
+        """Enter every cell of ``cells`` not known yet, cheaply (module doc); returns the searches run."""
         table = self.floors[floor]
+        fields = table.fields
+        runs = 0
         with self._lock:
-            wanted = {c for c in cells if c not in table.slot}
-            theirs = [self._inflight[(floor, c)] for c in wanted if (floor, c) in self._inflight]
-            mine = sorted(c for c in wanted if (floor, c) not in self._inflight)
-            done = threading.Event()
-            for c in mine:
-                self._inflight[(floor, c)] = done
-        added = 0
-        try:
-            if mine:
-                fields = np.atleast_2d(dijkstra(table.geodesics._adjacency, directed=False, indices=mine))
-                with self._lock:
-                    table.grow(len(mine))
-                    for cell in mine:
-                        table.slot[cell] = len(table.cells)
-                        table.cells.append(cell)
-                    known = np.array(table.cells)
-                    count = len(table.cells)
-                    for cell, values in zip(mine, fields):
-                        row = values[known]
-                        slot = table.slot[cell]
-                        table.metres[slot, :count] = row
-                        table.metres[:count, slot] = row
-                    added = len(mine)
-                    self.fields_computed += added
-        finally:
-            with self._lock:
-                for c in mine:
-                    self._inflight.pop((floor, c), None)
-            done.set()
-        for event in theirs:
-            event.wait()
-        return added
+            for cell in sorted(set(cells) - set(table.slot)):
+                known = table.cells
+                own = fields.cached(cell)
+                hubs = {k: f for k in known if (f := fields.cached(k)) is not None} if own is None else {}
+                lacking = [k for k in known if k not in hubs] if own is None else []
+                if own is None and lacking:
+                    limit = math.inf
+                    if hubs:
+                        bound = max(min(f[cell] + f[k] for f in hubs.values()) for k in lacking)
+                        spread = min(fields.radius(k, f) for k, f in hubs.items())
+                        if bound < FULL_SEARCH_SHARE * spread:
+                            limit = bound * (1.0 + _BOUND_SLACK) + _BOUND_SLACK
+                    own = fields.field(cell) if math.isinf(limit) else fields.bounded(cell, limit)
+                    runs += 1
+                elif own is None and not known:
+                    own = fields.field(cell)  # the first cell of a floor: the hub of the next ones
+                    runs += 1
+                row = np.array([hubs[k][cell] if k in hubs else own[k] for k in known]) if known else np.zeros(0)
+                table.enter(cell, row)
+            self.fields_computed += runs
+        return runs
+
+    def _prepare(self, floor: str | None, cells: Sequence[int]) -> int:
+        """Give every cell of ``cells`` a full field (one Dijkstra call for those without, outside the
+        lock) and enter the unknown ones by look-ups in it; returns how many fields were computed."""
+        table = self.floors[floor]
+        fields = table.fields
+        missing = sorted({c for c in cells if fields.cached(c) is None})
+        if missing:
+            fields.fields(missing)
+        with self._lock:
+            for cell in sorted(set(cells) - set(table.slot)):
+                own = fields.cached(cell)
+                if own is None:  # forgotten already (a small field budget): enter it the cheap way
+                    self._place(floor, [cell])
+                    continue
+                table.enter(cell, own[np.array(table.cells, dtype=np.int64)] if table.cells else np.zeros(0))
+            self.fields_computed += len(missing)
+        return len(missing)
 
     def add_points(self, points: Iterable[FloorPoint], batch: int | None = None) -> int:
-        """Compute the fields of ``points`` not known yet (one Dijkstra call per ``batch`` sources of a
-        floor, at most ``MAX_BATCH_SOURCES``: a worker thread passes 1 so that no call holds the
-        interpreter long); returns how many fields were computed. Safe from any thread."""
+        """Make every point of ``points``, and every known cell of their floors, a hub (its full
+        field computed, ``batch`` sources per Dijkstra call at most, ``MAX_BATCH_SOURCES``: a worker
+        thread passes 1 so that no call holds the interpreter long); returns how many fields were
+        computed. Safe from any thread."""
         by_floor: dict[str | None, list[int]] = {}
         for floor, point in points:
             flat = self.cell(floor, point)
@@ -162,9 +178,12 @@ class GeodesicTable:
                 by_floor.setdefault(self.floor_key(floor), []).append(flat)
         added = 0
         for floor, cells in by_floor.items():
-            step = max(1, min(MAX_BATCH_SOURCES, len(cells) if batch is None else batch))
-            for start in range(0, len(cells), step):
-                added += self._fill(floor, cells[start:start + step])
+            with self._lock:
+                known = list(self.floors[floor].cells)
+            wanted = list(dict.fromkeys(cells + known))
+            step = max(1, min(MAX_BATCH_SOURCES, len(wanted) if batch is None else batch))
+            for start in range(0, len(wanted), step):
+                added += self._prepare(floor, wanted[start:start + step])
         return added
 
     # -- floors ----------------------------------------------------------------------------------
@@ -187,8 +206,8 @@ class GeodesicTable:
             ib = ends.setdefault((portal.floor_b, b), len(ends))
             links.append((ia, ib, portal.cost_m))
         self._portal_ends = list(ends)
-        for floor in sorted({f for f, _ in self._portal_ends}):
-            self._fill(floor, [c for f, c in self._portal_ends if f == floor])
+        for floor in sorted({f for f, _ in self._portal_ends}):  # one field per floor, the other ends looked up
+            self._place(floor, [c for f, c in self._portal_ends if f == floor])
         size = len(self._portal_ends)
         edges: dict[tuple[int, int], float] = {}  # the cheapest edge per pair (a sparse matrix sums duplicates)
 
@@ -216,10 +235,16 @@ class GeodesicTable:
 
     def matrix(self, points: Sequence[FloorPoint]) -> np.ndarray:
         """(n, n) geodesic metres between ``points``: nan where a point has no cell (no grid for its
-        floor, off the free space), inf where no path joins two. Fields still missing are computed
-        here (a decision that comes before the worker)."""
+        floor, off the free space), inf where no path joins two. Cells still missing are entered the
+        cheap way here (a decision that comes before the worker, module doc)."""
         points = [(self.floor_key(f), p) for f, p in points]
-        self.add_points(points)
+        wanted: dict[str | None, list[int]] = {}
+        for floor, point in points:
+            flat = self.cell(floor, point)
+            if flat is not None:
+                wanted.setdefault(floor, []).append(flat)
+        for floor, floor_cells in wanted.items():
+            self._place(floor, floor_cells)
         count = len(points)
         cells = [self.cell(f, p) for f, p in points]
         out = np.full((count, count), math.nan)
@@ -280,19 +305,20 @@ def stand_points(graph: SceneGraph, robot_node: str | None, leaves: Iterable[str
 
 _TABLES: OrderedDict[str, GeodesicTable] = OrderedDict()
 _TABLES_LOCK = threading.Lock()
-#: The merged cell (metres) tables are built on (``GridGeodesics``); ``configure_tables`` changes it.
+#: The merged cell (metres) tables are built on; ``configure_tables`` changes it.
 _table_cell_m = MIN_CELL_M
 
 
 def configure_tables(min_cell_m: float = MIN_CELL_M) -> None:
-    """Build later tables on merged cells of ``min_cell_m`` and forget the built ones (benchmarks
-    compare cell sizes; a process that never saw a map starts like this)."""
+    """Build later tables on merged cells of ``min_cell_m`` and forget the built ones and every
+    field (benchmarks compare cell sizes; a process that never saw a map starts like this)."""
     global _table_cell_m
     if not (math.isfinite(min_cell_m) and min_cell_m > 0):
         raise ValueError(f"min_cell_m: {min_cell_m} must be a finite number of metres > 0")
     with _TABLES_LOCK:
         _table_cell_m = min_cell_m
         _TABLES.clear()
+    forget_fields()
 
 
 def tables_for(maps: PlannerMaps) -> GeodesicTable:

@@ -5,17 +5,19 @@ doorway that leads to it, in free space nobody has seen, not inside a wall, outs
 top of an explored room. The occupancy grid says where free space is; the observed graph says which
 rooms are known. Every free cell is given to the known room it is geodesically nearest to (a
 geodesic Voronoi partition from the rooms' stand points, 8-connected moves without corner cutting,
-as ``grid_distances``): a cell of an explored (or otherwise furnished) room's region is *seen*, a
+as ``geodesic_fields``): a cell of an explored (or otherwise furnished) room's region is *seen*, a
 cell of a frontier room's region is *unseen* and reached through that frontier room. The distance
 of a cell is its geodesic metres from its room's stand point: the path through the doorway.
 
-The grid is first merged to cells of about ``UNSEEN_CELL_M`` (``grid_distances.coarsen``: a merged
+The grid is first merged to cells of about ``UNSEEN_CELL_M`` (``geodesic_fields.coarsen``: a merged
 cell is free only if all its cells are, so a position on a free merged cell is on free floor). The
 partition is computed once per (grid digest, known rooms with their stand points and seen flags) and
 cached (``unseen_space``): a decision that sees the same rooms on the same map costs a look-up. The
 partition itself depends only on the stand points (the seen flags only say which regions are
-unseen), and the distance field of each stand point is kept, so exploring a room reuses the
-partition and learning a room costs one Dijkstra over the merged cells.
+unseen), and the distance field of each stand point is the one geodesic field provider's
+(``geodesic_fields``: the graph, the snapping rule ``snap_cell`` and the fields of every grid and
+merged cell), so exploring a room reuses the partition and learning a room costs one Dijkstra over
+the merged cells.
 ``unseen_space_reference`` is the slow twin (a plain heapq Dijkstra per room, explicit loops) that
 ``test_unseen_space`` compares with it. Pure Python, no rclpy.
 """
@@ -24,7 +26,6 @@ from __future__ import annotations
 
 import heapq
 import math
-import weakref
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -32,9 +33,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import NodeClass, Point, SceneGraph
-from prophec_msgs_py.sim_identity import grid_digest
 
-from prophec_planner.grid_distances import SNAP_RADIUS_M, coarsen, grid_edges
+from prophec_planner.geodesic_fields import FieldGrid, coarsen, digest_of, field_grid, snap_cell
+
+__all__ = ["FrontierSpace", "KnownRoom", "Region", "UnseenSpace", "frontier_space", "known_rooms", "merge_factor",
+           "merged_free", "snap_cell", "unseen_space", "unseen_space_reference"]
 
 #: Size (metres) of the merged cells imagined rooms and furniture are placed on: fine enough that
 #: every doorway of the data set stays open (the thin wall slivers beside some doorways close a few
@@ -42,11 +45,9 @@ from prophec_planner.grid_distances import SNAP_RADIUS_M, coarsen, grid_edges
 UNSEEN_CELL_M = 0.1
 #: Slack on the cell-size ratio so that 0.1 / 0.02 merges 5 cells, not 6 (rounding).
 _RATIO_TOLERANCE = 1e-9
-#: How many partitions (distinct known-room sets), distance fields (one per stand point's cell,
-#: 0.2 MB each on a data-set plan) and merged grids (a few MB each: a planner uses one map at a time) are kept.
+#: How many partitions (distinct known-room sets) are kept (the fields they are made of are the
+#: provider's, ``geodesic_fields``).
 MAX_CACHED_SPACES = 16
-MAX_CACHED_FIELDS = 32
-MAX_CACHED_GRIDS = 2
 _SQRT2 = math.sqrt(2.0)
 
 
@@ -134,16 +135,6 @@ class UnseenSpace:
         return found
 
 
-@dataclass(frozen=True, eq=False)
-class _MergedGrid:
-    free: np.ndarray
-    resolution_m: float
-    origin: Point
-    adjacency: object  # scipy CSR matrix of cell moves (metres), both directions
-    free_rows: np.ndarray
-    free_cols: np.ndarray
-
-
 def merge_factor(grid: OccupancyGrid) -> int:
     """Cells merged per side so that a merged cell is about ``UNSEEN_CELL_M`` (at least 1)."""
     return max(1, round(UNSEEN_CELL_M / grid.resolution_m + _RATIO_TOLERANCE))
@@ -155,73 +146,7 @@ def merged_free(grid: OccupancyGrid) -> tuple[np.ndarray, float]:
     return ~coarsen(grid.occupied, factor), grid.resolution_m * factor
 
 
-def snap_cell(free: np.ndarray, resolution_m: float, origin: Point, point: Point) -> int | None:
-    """The flat free merged cell of ``point``: its own, else the nearest free cell centre within
-    ``SNAP_RADIUS_M`` (ties: lowest flat index); None if there is none (off the map)."""
-    height, width = free.shape
-    col = math.floor((point[0] - origin[0]) / resolution_m)
-    row = math.floor((point[1] - origin[1]) / resolution_m)
-    if 0 <= row < height and 0 <= col < width and free[row, col]:
-        return row * width + col
-    reach = int(math.ceil(SNAP_RADIUS_M / resolution_m)) + 1
-    best: tuple[float, int] | None = None
-    for r in range(max(0, row - reach), min(height, row + reach + 1)):
-        for c in range(max(0, col - reach), min(width, col + reach + 1)):
-            if free[r, c]:
-                gap = math.hypot(origin[0] + (c + 0.5) * resolution_m - point[0],
-                                 origin[1] + (r + 0.5) * resolution_m - point[1])
-                if gap <= SNAP_RADIUS_M and (best is None or (gap, r * width + c) < best):
-                    best = (gap, r * width + c)
-    return None if best is None else best[1]
-
-
-_GRIDS: OrderedDict[str, _MergedGrid] = OrderedDict()
 _SPACES: OrderedDict[tuple[str, tuple[KnownRoom, ...]], UnseenSpace] = OrderedDict()
-_DIGESTS: weakref.WeakKeyDictionary[OccupancyGrid, str] = weakref.WeakKeyDictionary()
-
-
-def _digest(grid: OccupancyGrid) -> str:
-    found = _DIGESTS.get(grid)
-    if found is None:
-        found = _DIGESTS[grid] = grid_digest(grid)
-    return found
-
-
-def _merged(grid: OccupancyGrid, digest: str) -> _MergedGrid:
-    found = _GRIDS.get(digest)
-    if found is not None:
-        _GRIDS.move_to_end(digest)
-        return found
-    from scipy.sparse import coo_matrix
-
-    free, resolution_m = merged_free(grid)
-    rows, cols, costs = grid_edges(free)
-    one_way = coo_matrix((costs * resolution_m, (rows, cols)), shape=(free.size, free.size)).tocsr()
-    adjacency = (one_way + one_way.T).tocsr()  # both directions once: a directed search skips symmetrising
-    free_rows, free_cols = np.nonzero(free)
-    found = _GRIDS[digest] = _MergedGrid(free, resolution_m, grid.origin, adjacency, free_rows, free_cols)
-    while len(_GRIDS) > MAX_CACHED_GRIDS:
-        _GRIDS.popitem(last=False)
-    return found
-
-
-_FIELDS: OrderedDict[tuple[str, int], np.ndarray] = OrderedDict()
-
-
-def _field(merged: _MergedGrid, digest: str, seed: int) -> np.ndarray:
-    """Geodesic metres from merged cell ``seed`` to every merged cell (cached per map and cell)."""
-    key = (digest, seed)
-    found = _FIELDS.get(key)
-    if found is not None:
-        _FIELDS.move_to_end(key)
-        return found
-    from scipy.sparse.csgraph import dijkstra
-
-    found = _FIELDS[key] = dijkstra(merged.adjacency, directed=True, indices=seed)
-    found.setflags(write=False)
-    while len(_FIELDS) > MAX_CACHED_FIELDS:
-        _FIELDS.popitem(last=False)
-    return found
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,7 +160,7 @@ class _Partition:
 _PARTITIONS: OrderedDict[tuple[str, tuple[Point, ...]], _Partition] = OrderedDict()
 
 
-def _partition(merged: _MergedGrid, digest: str, stand_points: tuple[Point, ...]) -> _Partition:
+def _partition(merged: FieldGrid, digest: str, stand_points: tuple[Point, ...]) -> _Partition:
     """Owner and distance of every merged cell among ``stand_points`` (cached: the seen flags of
     the rooms do not change it, so exploring a room reuses it)."""
     key = (digest, stand_points)
@@ -244,15 +169,16 @@ def _partition(merged: _MergedGrid, digest: str, stand_points: tuple[Point, ...]
         _PARTITIONS.move_to_end(key)
         return found
     free = merged.free
-    seeds = tuple(snap_cell(free, merged.resolution_m, merged.origin, point) for point in stand_points)
+    seeds = tuple(merged.snap(point) for point in stand_points)
     owner = np.full(free.size, -1, dtype=np.int32)
     distance = np.full(free.size, math.inf)
     for i, seed in enumerate(seeds):
         if seed is None:
             continue
-        nearer = _field(merged, digest, seed) < distance  # strict: ties stay with the room listed first
+        metres = merged.field(seed)
+        nearer = metres < distance  # strict: ties stay with the room listed first
         owner[nearer] = i
-        distance[nearer] = _field(merged, digest, seed)[nearer]
+        distance[nearer] = metres[nearer]
     found = _PARTITIONS[key] = _Partition(owner.reshape(free.shape), distance.reshape(free.shape), seeds, {})
     found.owner.setflags(write=False)
     found.distance_m.setflags(write=False)
@@ -263,13 +189,13 @@ def _partition(merged: _MergedGrid, digest: str, stand_points: tuple[Point, ...]
 
 def unseen_space(grid: OccupancyGrid, rooms: Sequence[KnownRoom]) -> UnseenSpace:
     """The partition of ``grid`` among ``rooms`` (module doc), cached per (digest, rooms)."""
-    digest = _digest(grid)
+    digest = digest_of(grid)
     key = (digest, tuple(rooms))
     found = _SPACES.get(key)
     if found is not None:
         _SPACES.move_to_end(key)
         return found
-    merged = _merged(grid, digest)
+    merged = field_grid(grid, merge_factor(grid))
     part = _partition(merged, digest, tuple(room.stand_point for room in rooms))
     found = UnseenSpace(tuple(rooms), merged.resolution_m, merged.origin, merged.free, part.owner, part.distance_m,
                         part.seeds, part.regions)

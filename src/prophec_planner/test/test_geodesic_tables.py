@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
-from prophec_planner.geodesic_tables import GeodesicTable, stand_points, tables_for
+from prophec_planner.geodesic_tables import GeodesicTable, configure_tables, stand_points, tables_for
 from prophec_planner.planner_maps import SINGLE_FLOOR, PlannerMaps, Portal
 from test_grid_distances import plain_dijkstra
 
@@ -110,6 +110,9 @@ def test_tables_equal_a_plain_dijkstra_over_every_floor(seed: int, floors: int, 
     frees = {f: ~o for f, o in occupied.items()}
     assert table.matrix(first) == pytest.approx(plain_matrix(frees, portals, first), nan_ok=True)
     assert table.matrix(later) == pytest.approx(plain_matrix(frees, portals, later), nan_ok=True)
+    table.add_points(later)  # the worker's hubs, then a reveal measured by look-ups
+    revealed = later + [(ids[int(rng.integers(len(ids)))], random_point(rng, occupied[ids[0]])) for _ in range(2)]
+    assert table.matrix(revealed) == pytest.approx(plain_matrix(frees, portals, revealed), nan_ok=True)
 
 
 def two_floors() -> tuple[PlannerMaps, dict[str, np.ndarray]]:
@@ -130,19 +133,28 @@ def test_across_a_wall_the_way_runs_over_the_other_floor() -> None:
     assert got[0, 1] > 4.0 + 2.0 + 4.5  # both transitions and the drive upstairs: no way through the wall
 
 
-def test_a_point_is_one_field_ever_and_the_cache_is_by_digest() -> None:
-    maps, _ = two_floors()
+def test_a_point_costs_one_search_at_most_and_after_the_worker_none() -> None:
+    """The portal graph costs one field per floor (the other ends are looked up in it); a decision's
+    point costs at most one search, once; once the worker made the known cells hubs, a revealed
+    point costs none (its metres are look-ups); the cache is by digest."""
+    configure_tables()  # no field of these grids in memory
+    maps, frees = two_floors()
     table = tables_for(maps)
     again, _ = two_floors()  # another PlannerMaps of the same grids and portals: the same digest
     assert tables_for(again) is table
-    portal_fields = table.fields_computed
-    assert portal_fields == 4  # every portal end once
+    assert table.fields_computed == 2  # one per floor with portal ends
     a, b, c = ("f0", (1.25, 2.25)), ("f0", (2.25, 0.25)), ("f1", (3.0, 2.25))
     table.matrix([a, b])
-    assert table.fields_computed == portal_fields + 2
+    assert table.fields_computed == 2 + 2
     table.matrix([a, b, c])
     table.matrix([c, a])
-    assert table.fields_computed == portal_fields + 3
+    assert table.fields_computed == 2 + 3
+    table.add_points([a, b, c])  # the worker: every known cell a hub
+    searched = table.fields_computed
+    revealed = [("f0", (0.75, 2.75)), ("f1", (4.25, 1.25))]
+    got = table.matrix([a, b, c, *revealed])
+    assert table.fields_computed == searched
+    assert got == pytest.approx(plain_matrix(frees, list(maps.portals), [a, b, c, *revealed]))
 
 
 def test_fields_added_from_a_worker_thread_are_the_ones_a_decision_reads() -> None:
@@ -224,7 +236,7 @@ def test_the_paper_rule_on_the_grid_equals_the_plain_formula_and_falls_back_to_t
     anchors = candidate_anchors(maps, state.graph, inputs.candidates, state.robot_node)
     distance = anchored_grid_distance(view, anchors, view.points.pair_distance)
     table = tables_for(maps)
-    geodesics = table.floors[None].geodesics
+    geodesics = table.floors[None].fields
     free, res = ~coarsen(house.grid.occupied, geodesics.factor), geodesics.resolution_m
     nodes = state.graph.nodes
     stand = [nodes[c].stand_point for c in inputs.candidates] + [nodes[state.robot_node].stand_point]

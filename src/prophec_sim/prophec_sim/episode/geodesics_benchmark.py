@@ -34,7 +34,7 @@ from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
 from prophec_planner.geodesic_tables import GeodesicTable, configure_tables, stand_points, tables_for
-from prophec_planner.grid_distances import MIN_CELL_M
+from prophec_planner.geodesic_fields import MIN_CELL_M
 from prophec_planner.planner import ProphecPlanner
 from prophec_planner.planner_maps import PlannerMaps
 from prophec_planner.priors import PriorKind, make_prior
@@ -144,7 +144,7 @@ def office_build(min_cell_m: float, seed: int) -> str:
     sampled = table.add_points(sample)
     sample_s = time.perf_counter() - started
     per_field_s = sample_s / max(1, sampled)
-    cells = sum(int(t.geodesics._free.sum()) for t in table.floors.values())
+    cells = sum(int(t.fields.free.sum()) for t in table.floors.values())
     return (f"{OFFICE_PRESET} seed {seed}: {len(maps.grids)} floors, {len(maps.portals)} portals, {cells} free cells "
             f"(merged {min_cell_m:g} m); portal table ({portal_fields} fields) {portals_s:.2f} s; first graph of a "
             f"partially observed episode: {first} fields {first_s:.2f} s; {per_field_s * MS_PER_S:.0f} ms per field "
@@ -162,7 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--rule", choices=("plus", "paper"), default="plus",
                         help="PROPHE-C+ Metric.GRID, or the paper's rule with grid_metric")
     parser.add_argument("--min-cell-m", type=float, default=MIN_CELL_M,
-                        help="merged cell the fields are computed on (m; default grid_distances.MIN_CELL_M)")
+                        help="merged cell the fields are computed on (m; default geodesic_fields.MIN_CELL_M)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--skip-office", action="store_true", help=f"skip the {OFFICE_PRESET} table build")
     args = parser.parse_args(argv)
