@@ -121,6 +121,14 @@ FLOOR_HALLUCINATION_DEFAULT = FloorHallucination(_BUILDINGS["floor_hallucination
 UNSEEN_FLOOR_ROOMS_DEFAULT: int | None = _BUILDINGS["unseen_floor_rooms"] if _BUILDINGS else None
 
 
+class Metric(str, Enum):
+    """What a planner measures travel on (``PlannerConfig.metric``; PROPHE-C+'s ``PlusRule.metric``)."""
+
+    GRAPH = "graph"  # scene-graph shortest paths (PROPHE-C's): through room centroids
+    STRAIGHT = "straight"  # straight lines between stand points (inf where the graph has no path)
+    GRID = "grid"  # octile metres on the occupancy grid (``grid_metric``); the fallback without a grid
+
+
 class ConfigError(ValueError):
     """A planner parameter is out of range; the message names it."""
 
@@ -154,6 +162,10 @@ class PlannerConfig:
             when that is None too the cap is ``max_rooms`` (never more than ``max_rooms``).
         hallucination_model: which model completes the graph (``HallucinationModel``); None (or absent
             on the wire) becomes ``HALLUCINATION_MODEL_DEFAULT``.
+        metric: what PROPHE-C and PROPHE-C+ measure travel on (``Metric``); None (or absent on the
+            wire): each method's own (PROPHE-C: ``graph``, PROPHE-C+: its rule's, ``straight``).
+            PROPHE-C takes ``graph`` or ``grid``; ``grid`` without an occupancy grid (a Hydra graph)
+            falls back to the method's own metric, said once. Greedy and random ignore it.
 
     Every instance is valid: the checks run in ``__post_init__`` (and so in ``dataclasses.replace``),
     so code downstream of where a config enters never re-validates one.
@@ -173,6 +185,7 @@ class PlannerConfig:
     floor_hallucination: FloorHallucination | None = None
     unseen_floor_rooms: int | None = None
     hallucination_model: HallucinationModel | None = None
+    metric: Metric | None = None
 
     def __post_init__(self) -> None:
         positive_ints = ("horizon", "trajectories", "hallucinations", "max_rooms", "max_decisions")
@@ -201,6 +214,8 @@ class PlannerConfig:
         self._set_enum("leaf_rule", LeafRule, None)
         self._set_enum("floor_hallucination", FloorHallucination, FLOOR_HALLUCINATION_DEFAULT)
         self._set_enum("hallucination_model", HallucinationModel, HALLUCINATION_MODEL_DEFAULT)
+        if self.metric is not None:
+            self._set_enum("metric", Metric, None)
 
     def _set_enum(self, name: str, kind: type[Enum], default: Enum | None) -> None:
         """Field ``name`` as a member of ``kind`` (``default`` when it is None and there is one), or a
@@ -219,3 +234,16 @@ class PlannerConfig:
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def text_type(cls, name: str) -> type:
+        """The type that parses field ``name`` from command-line text: the enum of a field that may
+        be None (``metric``), else the type of its default value."""
+        value = getattr(cls(), name)
+        if value is None:
+            return _OPTIONAL_TYPES[name]
+        return type(value)
+
+
+#: The text type of each ``PlannerConfig`` field whose default may stay None (the method's own choice).
+_OPTIONAL_TYPES: dict[str, type] = {"metric": Metric, "unseen_floor_rooms": int}

@@ -55,6 +55,7 @@ from prophec_msgs_py.search import (
     EpisodeState,
     FloorHallucination,
     HallucinationModel,
+    Metric,
     Method,
     PlannerConfig,
     Scenario,
@@ -120,7 +121,7 @@ GOLDEN: dict[str, Message] = {
             horizon=3, trajectories=50, hallucinations=3, eta_per_m=0.05, temperature=0.5, similarity_scale=10.0,
             max_rooms=6, max_furniture_per_room=6, max_decisions=200, seed=42, leaf_rule=LeafRule.PAPER,
             floor_hallucination=FloorHallucination.UNSEEN_FLOORS, unseen_floor_rooms=3,
-            hallucination_model=HallucinationModel.FITTED,
+            hallucination_model=HallucinationModel.FITTED, metric=Metric.GRID,
         ),
     ),
     "leaf_goal": LeafGoal(
@@ -334,7 +335,7 @@ planner_configs = st.builds(
     horizon=st.integers(1, 10), trajectories=st.integers(1, 500), hallucinations=st.integers(1, 50),
     eta_per_m=st.floats(0, 10), temperature=st.floats(1e-3, 100), similarity_scale=st.floats(0, 100),
     max_rooms=st.integers(1, 50), max_furniture_per_room=st.integers(0, 20), max_decisions=st.integers(1, 1000),
-    seed=st.integers(0, 2**63 - 1),
+    seed=st.integers(0, 2**63 - 1), metric=st.none() | st.sampled_from(Metric),
 )
 
 

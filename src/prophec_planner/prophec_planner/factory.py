@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_msgs_py.search import ConfigError, Method, Metric, PlannerConfig
 
 from prophec_planner import baselines, priors
 from prophec_planner.decision import SearchPlanner
 from prophec_planner.hallucination import HallucinationGeometry
 from prophec_planner.methods import PlannerFamily, method_spec
 from prophec_planner.planner import ProphecPlanner
-from prophec_planner.prophec_plus import ProphecPlusPlanner
+from prophec_planner.prophec_plus import PROPHEC_PLUS_RULE, ProphecPlusPlanner
+
+#: The metrics PROPHE-C (the paper's rule) can measure on: its scene-graph Dijkstra, or grid metres.
+PAPER_RULE_METRICS = (Metric.GRAPH, Metric.GRID)
 
 
 def make_planner(
@@ -27,7 +32,8 @@ def make_planner(
     (hallucination, domain prior). ``prior`` replaces the method's default prior (e.g. a language
     prior with another context mode); language models load on first use only. ``geometry``: the
     hallucination distances of PROPHE-C and PROPHE-C+ (default: the tuned ones; ``prophec_tune``
-    sweeps them).
+    sweeps them). ``config.metric`` (None: each method's own) chooses what PROPHE-C and PROPHE-C+
+    measure travel on; a metric PROPHE-C cannot use is a ``ConfigError`` naming it.
     """
     method = Method(method)
     spec = method_spec(method)
@@ -41,10 +47,14 @@ def make_planner(
         prior = priors.make_prior(spec.prior, link_model, config.similarity_scale)
     if spec.planner is PlannerFamily.PROPHEC:
         assert link_model is not None
-        return ProphecPlanner(method, config, prior, link_model, geometry)
+        if config.metric is not None and config.metric not in PAPER_RULE_METRICS:
+            raise ConfigError(f"metric: {config.metric.value!r} is not one {method.value} measures on "
+                              f"({', '.join(m.value for m in PAPER_RULE_METRICS)})")
+        return ProphecPlanner(method, config, prior, link_model, geometry, grid_metric=config.metric is Metric.GRID)
     if spec.planner is PlannerFamily.PROPHEC_PLUS:
         assert link_model is not None
-        return ProphecPlusPlanner(method, config, prior, link_model, geometry=geometry)
+        rule = PROPHEC_PLUS_RULE if config.metric is None else dataclasses.replace(PROPHEC_PLUS_RULE, metric=config.metric)
+        return ProphecPlusPlanner(method, config, prior, link_model, rule, geometry=geometry)
     return baselines.GreedyPlanner(method, config, prior)
 
 

@@ -254,6 +254,7 @@ class ProphecPlanner:
         self.completions = CompletionBuilder(prior, link_model, geometry)
         #: Whether decisions read grid geodesics (the planner node then fills them ahead, ``TableWorker``).
         self.uses_geodesics = grid_metric
+        self._mapless_said = False
 
     @property
     def tables(self) -> HallucinationTables:
@@ -288,6 +289,9 @@ class ProphecPlanner:
         anchors = None
         if self.uses_geodesics and state.maps is not None:
             anchors = candidate_anchors(state.maps, state.graph, candidates, state.robot_node)
+        elif self.uses_geodesics and not self._mapless_said:
+            self._mapless_said = True
+            LOG.info("%s: metric 'grid' without an occupancy grid: the scene-graph metric instead", self.method.value)
         for view in views:
             trajectories = top_k_trajectories(view.belief, view.noise, config.horizon)
             distance = view.points.pair_distance

@@ -54,7 +54,7 @@ import numpy as np
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import SceneGraph
-from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_msgs_py.search import Metric, Method, PlannerConfig
 
 from prophec_planner.decision import Decision, SearchState, derived_seed, map_digest_of
 from prophec_planner.grid_distances import GridGeodesics, geodesics_for
@@ -86,12 +86,6 @@ class Objective(str, Enum):
 class Search(str, Enum):
     SAMPLED = "sampled"  # m trajectories (PROPHE-C's draws)
     EXACT = "exact"  # every sequence over a shortlist
-
-
-class Metric(str, Enum):
-    GRAPH = "graph"  # scene-graph shortest paths (PROPHE-C's): through room centroids
-    STRAIGHT = "straight"  # straight lines between stand points (inf where the graph has no path)
-    GRID = "grid"  # octile metres on the occupancy grid (``grid_metric``); straight lines without a grid
 
 
 #: A metric by name, or a distance function already bound to one completion (``grid_metric``).

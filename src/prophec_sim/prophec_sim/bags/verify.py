@@ -140,7 +140,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
         name = name.strip()
         if not sep or name not in hints:
             raise BagError(f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(PlannerConfig.field_names())}")
-        kind = hints[name]
+        kind = PlannerConfig.text_type(name)
         try:
             out[name] = kind(text) if kind is not int else int(text, 10)
         except ValueError:

@@ -99,7 +99,7 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = PlannerConfig()
     for f in fields(PlannerConfig):
         parser.add_argument(
-            f"--{f.name.replace('_', '-')}", type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name),
+            f"--{f.name.replace('_', '-')}", type=PlannerConfig.text_type(f.name), default=getattr(defaults, f.name),
             help=f"planner parameter {f.name} (default {getattr(defaults, f.name)})",
         )
 

@@ -2,18 +2,20 @@
 
 Episodes on data-set houses (the tuning split's first houses, both scenarios) with a planner that
 measures on the grid (PROPHE-C+ ``Metric.GRID``, or the paper's rule with ``grid_metric``), each
-house's maps unseen by the process (the table cache emptied), so every episode's first decision is
-"right after the map arrived". Two timings of that first decision:
+house's maps unseen by the process (tables and fields forgotten), so every episode's first decision
+is "right after the map arrived". Decisions are reported in three groups: the first, those right
+after a reveal (the observed graph gained candidate leaves since the decision before), the others.
+Two modes:
 
-- *cold*: nothing computed ahead; the decision computes every field it needs itself (the runner's
-  case, and the planner node's when the decision comes before its table worker finished);
-- *warm*: the planner node's case once its worker had the time: the table was built and filled with
-  the observed graph's stand points (``TableWorker``) before the decision; that build is timed apart
-  ("worker", off the decision path).
+- *cold*: nothing computed ahead; every decision enters the cells it lacks itself (the runner's
+  case, and the planner node's when a decision comes before its table worker);
+- *worker*: the planner node's case once its worker had the time: when the map arrives and after
+  every reveal the table is given the observed graph's stand points (``TableWorker``: full fields,
+  hubs) before the decision; that work is timed apart ("worker", off the decision path).
 
-Decisions after the first read the table and add the revealed leaves' fields. Then the table of a
-200-room, 5-floor office (``world.building_generator`` preset ``office200``): per-floor fields from
-its stairs and lifts (portals) and from every stand point of the fully known building.
+The same episodes with the planner's own metric (no grid) are the reference. Then the table of a
+200-room, 5-floor office (``world.building_generator`` preset ``office200``): its portals (built when
+the maps arrive), the first graph of an episode, and the rate of fields over its stand points.
 
 Run: ``python -m prophec_sim.episode.geodesics_benchmark [--houses 10] [--rule plus] [--min-cell-m 0.04]``.
 """
@@ -24,6 +26,7 @@ import logging
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +58,15 @@ def _stats(times_s: Sequence[float]) -> str:
     return f"n={ms.size:4d} median {np.median(ms):7.1f} ms, p95 {np.percentile(ms, PERCENTILE_95):7.1f} ms, max {ms.max():7.1f} ms"
 
 
+def _report(scenario: str, mode: str, timings: Timings) -> None:
+    rows = [("first decision", timings.first), ("after a reveal", timings.revealed), ("other decisions", timings.other),
+            ("all decisions", timings.every)]
+    if timings.worker:
+        rows.append(("worker (off path)", timings.worker))
+    for k, (name, values) in enumerate(rows):
+        print(f"{scenario if k == 0 else '':20s} {mode if k == 0 else '':25s} {name:17s} {_stats(values)}", flush=True)
+
+
 def _planner(rule: str, config: PlannerConfig, grid: bool = True) -> SearchPlanner:
     """The planner of ``rule`` on the grid metric (``grid`` False: its default metric, the reference)."""
     link_model = default_link_model()
@@ -76,9 +88,23 @@ def _warm_up(planner: SearchPlanner, seed: int) -> None:
     planner.decide(SearchState(world.observed, world.robot_node, world.target, maps=PlannerMaps.from_house(house)))
 
 
-def run_house(house: House, scenario: Scenario, planner: SearchPlanner, warm: bool, decisions: int,
-              min_cell_m: float, seed: int) -> tuple[float, list[float], float]:
-    """One episode: (first decision s, later decisions s, worker build s; 0 when cold)."""
+@dataclass
+class Timings:
+    """Decision seconds of episodes by group (first, right after a reveal, other) and worker seconds."""
+
+    first: list[float] = field(default_factory=list)
+    revealed: list[float] = field(default_factory=list)
+    other: list[float] = field(default_factory=list)
+    worker: list[float] = field(default_factory=list)
+
+    @property
+    def every(self) -> list[float]:
+        return self.first + self.revealed + self.other
+
+
+def run_house(house: House, scenario: Scenario, planner: SearchPlanner, worker: bool, decisions: int,
+              min_cell_m: float, seed: int, timings: Timings) -> None:
+    """One episode into ``timings`` (``worker``: the table prepared at map arrival and every reveal)."""
     from prophec_sim.world.household import World
 
     rng = np.random.default_rng(seed)
@@ -87,29 +113,28 @@ def run_house(house: House, scenario: Scenario, planner: SearchPlanner, warm: bo
     maps = PlannerMaps.from_house(house)
     assert maps is not None
     configure_tables(min_cell_m)  # a process that never saw the map
-    worker_s = 0.0
-    if warm:
-        started = time.perf_counter()
-        tables_for(maps).add_points(stand_points(world.observed, world.robot_node,
-                                                 world.observed.candidate_leaves(planner.config.leaf_rule)))  # type: ignore[attr-defined]
-        worker_s = time.perf_counter() - started
-    first, later = 0.0, []
+    rule = planner.config.leaf_rule  # type: ignore[attr-defined]
     tried: set[str] = set()
+    known: frozenset[str] = frozenset()
     for index in range(decisions):
         if world.found:
             break
+        leaves = frozenset(world.observed.candidate_leaves(rule))
+        revealed = index > 0 and bool(leaves - known)
+        if worker and (index == 0 or revealed):
+            started = time.perf_counter()
+            tables_for(maps).add_points(stand_points(world.observed, world.robot_node, sorted(leaves)), batch=1)
+            timings.worker.append(time.perf_counter() - started)
+        known = leaves
         state = SearchState(world.observed, world.robot_node, world.target, frozenset(tried), index, maps)
         try:
             decision = planner.decide(state)
         except NoCandidateLeaves:
             break
-        if index == 0:
-            first = decision.planning_time_s
-        else:
-            later.append(decision.planning_time_s)
+        group = timings.first if index == 0 else timings.revealed if revealed else timings.other
+        group.append(decision.planning_time_s)
         world.check(decision.leaf)
         tried.add(decision.leaf)
-    return first, later, worker_s
 
 
 #: Stand points of the office whose fields are timed (the rate extrapolates to all of them).
@@ -128,6 +153,7 @@ def office_build(min_cell_m: float, seed: int) -> str:
     house = generate_preset(OFFICE_PRESET, seed)
     maps = PlannerMaps.from_house(house)
     assert maps is not None
+    configure_tables(min_cell_m)  # no plan or field of the office in memory
     started = time.perf_counter()
     table = GeodesicTable(maps, min_cell_m)
     portals_s = time.perf_counter() - started
@@ -180,25 +206,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"grid metric ({args.rule}), {args.houses} data-set houses, merged cells of {args.min_cell_m:g} m, "
           f"up to {args.decisions} decisions per episode", flush=True)
     for scenario in Scenario:
-        plain: list[float] = []
+        plain = Timings()
         for k, house in enumerate(houses):
-            first, later, _ = run_house(house, scenario, reference, False, args.decisions, args.min_cell_m, args.seed + k)
-            plain.extend([first, *later])
-        print(f"{scenario.value:20s} {'reference (no grid)':25s} all decisions   {_stats(plain)}", flush=True)
-        for warm in (False, True):
-            firsts, laters, workers = [], [], []
+            run_house(house, scenario, reference, False, args.decisions, args.min_cell_m, args.seed + k, plain)
+        _report(scenario.value, "reference (no grid)", plain)
+        for worker in (False, True):
+            timings = Timings()
             for k, house in enumerate(houses):
-                first, later, worker_s = run_house(house, scenario, planner, warm, args.decisions, args.min_cell_m,
-                                                   args.seed + k)
-                firsts.append(first)
-                laters.extend(later)
-                workers.append(worker_s)
-            mode = "warm (worker ahead)" if warm else "cold (decision computes)"
-            print(f"{scenario.value:20s} {mode:25s} first decision {_stats(firsts)}", flush=True)
-            print(f"{'':20s} {'':25s} later decisions {_stats(laters)}", flush=True)
-            print(f"{'':20s} {'':25s} all decisions   {_stats(firsts + laters)}", flush=True)
-            if warm:
-                print(f"{'':20s} {'':25s} worker build    {_stats(workers)}", flush=True)
+                run_house(house, scenario, planner, worker, args.decisions, args.min_cell_m, args.seed + k, timings)
+            _report(scenario.value, "worker ahead" if worker else "cold (decision computes)", timings)
     if not args.skip_office:
         print(office_build(args.min_cell_m, args.seed), flush=True)
     return 0

@@ -15,7 +15,7 @@ from typing import Any
 from prophec_msgs_py.cli_errors import CliParser, bad_input_guard
 from prophec_msgs_py.dataset import Split
 from prophec_msgs_py.scene_graph import LeafRule
-from prophec_msgs_py.search import FloorHallucination, HallucinationModel, Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import FloorHallucination, HallucinationModel, Method, Metric, PlannerConfig, Scenario
 
 from prophec_sim.evaluation.bounds import (
     DEFAULT_MAX_LEAVES,
@@ -94,6 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="which model completes the unobserved graph (PlannerConfig.hallucination_model; default "
         f"{PlannerConfig().hallucination_model.value}); off: the observed graph is the only completion (the "
         "ablation: pair the runs with python -m prophec_sim.evaluation.setting_comparison)",
+    )
+    parser.add_argument(
+        "--metric", choices=[m.value for m in Metric], default=None,
+        help="what PROPHE-C and PROPHE-C+ measure travel on (PlannerConfig.metric; default: each method's own; "
+        "grid: the occupancy grid's metres, the method's own metric where there is no grid)",
     )
     parser.add_argument(
         "--unseen-floor-rooms", type=int, default=None, metavar="ROOMS",
@@ -181,7 +186,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             config=replace(PlannerConfig(), max_decisions=args.max_decisions, leaf_rule=LeafRule(args.leaf_rule),
                            floor_hallucination=FloorHallucination(args.floor_hallucination),
                            unseen_floor_rooms=args.unseen_floor_rooms,
-                           hallucination_model=HallucinationModel(args.hallucination_model)),
+                           hallucination_model=HallucinationModel(args.hallucination_model),
+                           metric=None if args.metric is None else Metric(args.metric)),
             progress=not args.no_progress,
             log_level=level,
         ).validate()

@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
                              f"(default {DEFAULT_DISCOVERY_TIMEOUT_S:g})")
     defaults = PlannerConfig()
     for f in fields(PlannerConfig):
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(getattr(defaults, f.name)),
+        parser.add_argument(f"--{f.name.replace('_', '-')}", type=PlannerConfig.text_type(f.name),
                             default=getattr(defaults, f.name), help=f"planner parameter (default {getattr(defaults, f.name)})")
     return parser
 
