@@ -180,13 +180,17 @@ class FieldGrid:
         self.adjacency = move_graph(self.free, self.resolution_m)
         self.free_rows, self.free_cols = np.nonzero(self.free)
         self._snapped: dict[Point, int | None] = {}
-        self._radius: dict[int, float] = {}
         #: Dijkstra runs on this grid (full and bounded): what the benchmarks and tests count.
         self.runs = 0
 
     @property
     def width(self) -> int:
         return int(self.free.shape[1])
+
+    @property
+    def extent_m(self) -> float:
+        """The plan's diagonal (metres): how far a search may have to spread."""
+        return math.hypot(*self.free.shape) * self.resolution_m
 
     def snap(self, point: Point) -> int | None:
         """``snap_cell`` of ``point`` on the merged cells (remembered per point)."""
@@ -223,14 +227,6 @@ class FieldGrid:
 
         self.runs += 1
         return dijkstra(self.adjacency, directed=True, indices=cell, limit=limit_m)
-
-    def radius(self, cell: int, field: np.ndarray) -> float:
-        """The farthest finite metres of ``cell``'s full ``field`` (how far a search from there spreads)."""
-        found = self._radius.get(cell)
-        if found is None:
-            finite = field[np.isfinite(field)]
-            found = self._radius[cell] = float(finite.max()) if finite.size else 0.0
-        return found
 
 
 _PROVIDERS: OrderedDict[tuple[str, int], FieldGrid] = OrderedDict()

@@ -52,9 +52,13 @@ MAX_TABLES = 4
 #: 16 sources on a 400 x 400 data-set plan hold 20 MB at once, not hundreds.
 MAX_BATCH_SOURCES = 16
 
-#: A bounded search whose radius reaches this share of the plan's extent from a hub (the farthest
-#: metres in the hub's field) is computed full instead and kept: it would visit most cells anyway.
+#: A bounded search whose radius reaches this share of the plan's extent (its diagonal, metres) is
+#: computed full instead and kept as a hub: it would visit most cells anyway.
 FULL_SEARCH_SHARE = 0.5
+#: First radius of a bounded search: this many times the farthest straight line to a cell it must
+#: reach, plus a margin (metres) for the way round a wall; doubled until every such cell is reached.
+SEARCH_GUESS_FACTOR = 1.5
+SEARCH_GUESS_MARGIN_M = 1.0
 #: Relative slack on a bound through a hub: its two looked-up metres are summed in another order
 #: than the search sums the same path, so the search's value may exceed it by rounding.
 _BOUND_SLACK = 1e-9
@@ -120,6 +124,27 @@ class GeodesicTable:
 
     # -- fields ----------------------------------------------------------------------------------
 
+    def _reach(self, fields: FieldGrid, cell: int, lacking: list[int],
+               hubs: dict[int, np.ndarray]) -> tuple[np.ndarray, int]:
+        """Metres from ``cell`` to at least every cell of ``lacking`` (exact): a search bounded by a
+        guess from the straight lines (a lower bound of the metres) and by the bound through a hub,
+        widened until every lacking cell is reached; full (and kept) once it would spread over
+        ``FULL_SEARCH_SHARE`` of the plan. Returns (metres, searches run)."""
+        width, res = fields.width, fields.resolution_m
+        row, col = divmod(cell, width)
+        far = max(math.hypot(row - r, col - c) for r, c in (divmod(k, width) for k in lacking)) * res
+        through = max(min(f[cell] + f[k] for f in hubs.values()) for k in lacking) if hubs else math.inf
+        limit = min(SEARCH_GUESS_FACTOR * far + SEARCH_GUESS_MARGIN_M, through * (1.0 + _BOUND_SLACK) + _BOUND_SLACK)
+        full_at = FULL_SEARCH_SHARE * fields.extent_m
+        searches = 0
+        while limit < full_at:
+            reached = fields.bounded(cell, limit)
+            searches += 1
+            if np.isfinite(reached[np.array(lacking)]).all():
+                return reached, searches
+            limit = min(2.0 * limit, through * (1.0 + _BOUND_SLACK) + _BOUND_SLACK)
+        return fields.field(cell), searches + 1
+
     def _place(self, floor: str | None, cells: Sequence[int]) -> int:
         """Enter every cell of ``cells`` not known yet, cheaply (module doc); returns the searches run."""
         table = self.floors[floor]
@@ -132,14 +157,8 @@ class GeodesicTable:
                 hubs = {k: f for k in known if (f := fields.cached(k)) is not None} if own is None else {}
                 lacking = [k for k in known if k not in hubs] if own is None else []
                 if own is None and lacking:
-                    limit = math.inf
-                    if hubs:
-                        bound = max(min(f[cell] + f[k] for f in hubs.values()) for k in lacking)
-                        spread = min(fields.radius(k, f) for k, f in hubs.items())
-                        if bound < FULL_SEARCH_SHARE * spread:
-                            limit = bound * (1.0 + _BOUND_SLACK) + _BOUND_SLACK
-                    own = fields.field(cell) if math.isinf(limit) else fields.bounded(cell, limit)
-                    runs += 1
+                    own, searches = self._reach(fields, cell, lacking, hubs)
+                    runs += searches
                 elif own is None and not known:
                     own = fields.field(cell)  # the first cell of a floor: the hub of the next ones
                     runs += 1

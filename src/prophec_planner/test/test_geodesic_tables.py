@@ -331,3 +331,24 @@ def test_across_floors_the_table_equals_the_simulator_s_routes() -> None:
         assert route.ok
         assert metres[2 * k, 2 * k + 1] == pytest.approx(route.cost_m, rel=1e-6), (a, b)
     assert graph.floor_of(pairs[0][0]) != graph.floor_of(pairs[0][1])
+
+
+def test_a_revealed_point_behind_a_wall_is_measured_by_a_widening_bounded_search() -> None:
+    """A point entered next to a known cell without a field: the first radius (from the straight
+    line) misses the way round the wall, the widened one reaches it; the metres equal the plain
+    Dijkstra's and the search is not kept as a field (it did not cover the plan)."""
+    configure_tables()
+    occupied = np.zeros((8, 40), dtype=bool)
+    occupied[:7, 20] = True  # a wall with a gap in the last row only
+    maps = PlannerMaps({SINGLE_FLOOR: OccupancyGrid(occupied, RES_M)})
+    table = GeodesicTable(maps)
+    hub, left, right = (None, (1.25, 0.25)), (None, (9.75, 0.25)), (None, (10.75, 0.25))
+    table.add_points([hub])
+    table.matrix([hub, left])  # a look-up in the hub's field
+    assert table.fields_computed == 1
+    got = table.matrix([hub, left, right])
+    fields = table.floors[SINGLE_FLOOR].fields
+    assert table.fields_computed > 2  # the first radius fell short
+    assert fields.cached(table.cell(*right)) is None  # bounded searches, not a field
+    assert got == pytest.approx(plain_matrix({SINGLE_FLOOR: ~occupied}, [], [hub, left, right]))
+    assert got[1, 2] > 3.0  # round the wall, not through it
