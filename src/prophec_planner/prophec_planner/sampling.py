@@ -101,6 +101,11 @@ def completion_layout(config: PlannerConfig, floors: FloorLayout | None, known: 
 _MAP_PLACED = (HallucinationModel.FITTED, HallucinationModel.FITTED_FLOORS)
 
 
+def places_on_map(config: PlannerConfig) -> bool:
+    """Whether ``config``'s completions are placed on the map's unseen space (``fitted`` models)."""
+    return config.hallucination_model in _MAP_PLACED
+
+
 def decision_grid(maps: PlannerMaps | None, graph: SceneGraph, robot_node: str, config: PlannerConfig,
                   floors: FloorLayout | None) -> OccupancyGrid | None:
     """The grid the ``fitted`` model (and ``fitted_floors`` on a floor-less graph) places on: the

@@ -37,7 +37,7 @@ from prophec_msgs_py.scene_graph import NodeClass, Point, SceneGraph
 from prophec_planner.geodesic_fields import FieldGrid, coarsen, digest_of, field_grid, snap_cell
 
 __all__ = ["FrontierSpace", "KnownRoom", "Region", "UnseenSpace", "frontier_space", "known_rooms", "merge_factor",
-           "merged_free", "snap_cell", "unseen_space", "unseen_space_reference"]
+           "forget_spaces", "merged_free", "prepare_unseen_space", "snap_cell", "unseen_space", "unseen_space_reference"]
 
 #: Size (metres) of the merged cells imagined rooms and furniture are placed on: fine enough that
 #: every doorway of the data set stays open (the thin wall slivers beside some doorways close a few
@@ -257,6 +257,24 @@ def known_rooms(graph: SceneGraph) -> tuple[tuple[str, ...], tuple[KnownRoom, ..
     rooms = graph.of_class(NodeClass.ROOM)
     return (tuple(room.id for room in rooms),
             tuple(KnownRoom(room.stand_point, not graph.is_frontier_room(room.id)) for room in rooms))
+
+
+def forget_spaces() -> None:
+    """Forget every partition (a process that never saw a map: benchmarks and tests; the fields
+    are the provider's, ``geodesic_fields.forget_fields``)."""
+    _SPACES.clear()
+    _PARTITIONS.clear()
+
+
+def prepare_unseen_space(grid: OccupancyGrid, graph: SceneGraph) -> bool:
+    """Compute ahead the partition a ``fitted`` decision on ``graph`` reads (``frontier_space``: by
+    the known rooms, cached), so that the decision finds it (the planner node's table worker, when
+    a reveal arrives); False where a decision would compute none (no frontier room)."""
+    _, rooms = known_rooms(graph)
+    if all(room.seen for room in rooms):
+        return False
+    unseen_space(grid, rooms)
+    return True
 
 
 def frontier_space(grid: OccupancyGrid, graph: SceneGraph, frontier: Sequence[str]) -> FrontierSpace:

@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
+from prophec_msgs_py.scene_graph import NodeClass
 from prophec_planner.geodesic_tables import GeodesicTable, configure_tables, stand_points, tables_for
 from prophec_planner.planner_maps import SINGLE_FLOOR, PlannerMaps, Portal
 from test_grid_distances import plain_dijkstra
@@ -352,3 +353,40 @@ def test_a_revealed_point_behind_a_wall_is_measured_by_a_widening_bounded_search
     assert fields.cached(table.cell(*right)) is None  # bounded searches, not a field
     assert got == pytest.approx(plain_matrix({SINGLE_FLOOR: ~occupied}, [], [hub, left, right]))
     assert got[1, 2] > 3.0  # round the wall, not through it
+
+
+def test_the_table_worker_computes_the_unseen_space_a_fitted_decision_reads() -> None:
+    """With ``unseen`` the worker computes the partition of the graph's known rooms; the decision's
+    ``frontier_space`` then runs no search, and gives what it computes without the worker."""
+    from prophec_msgs_py.scene_graph import LeafRule
+    from prophec_msgs_py.search import Scenario
+    from prophec_planner.geodesic_fields import field_grid
+    from prophec_planner.nodes.table_worker import TableWorker
+    from prophec_planner.unseen_space import forget_spaces, frontier_space, merge_factor
+    from prophec_sim.world.generator import generate_house
+    from prophec_sim.world.household import World
+
+    configure_tables()
+    forget_spaces()
+    house = generate_house(6)
+    maps = PlannerMaps.from_house(house)
+    assert maps is not None and house.grid is not None
+    graph = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop").observed
+    frontier = [r.id for r in graph.of_class(NodeClass.ROOM) if graph.is_frontier_room(r.id)]
+    assert frontier
+    worker = TableWorker()
+    try:
+        worker.prepare(maps, graph, None, LeafRule.PAPER, geodesics=False, unseen=True)
+        worker.wait()
+    finally:
+        worker.shutdown()
+    provider = field_grid(house.grid, merge_factor(house.grid))
+    searched = provider.runs
+    assert searched > 0
+    ahead = frontier_space(house.grid, graph, frontier)
+    assert provider.runs == searched
+    configure_tables()
+    forget_spaces()
+    alone = frontier_space(house.grid, graph, frontier)
+    assert np.array_equal(ahead.space.owner, alone.space.owner)
+    assert np.array_equal(ahead.space.distance_m, alone.space.distance_m)

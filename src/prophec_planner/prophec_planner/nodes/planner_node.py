@@ -103,6 +103,7 @@ from prophec_planner.nodes.config import (
 from prophec_planner.nodes.decision_worker import DecisionWorker, describe_exception
 from prophec_planner.nodes.map_intake import MapIntake
 from prophec_planner.nodes.table_worker import TableWorker
+from prophec_planner.sampling import places_on_map
 from prophec_planner.nodes.reporting import EpisodeReporting
 
 
@@ -237,16 +238,20 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
             self._prepare_tables(self.tracker.graph, None)
 
     def _prepare_tables(self, graph: SceneGraph | None, robot_node: str | None) -> None:
-        """Hand the episode's maps and ``graph``'s stand points to the table worker, when the current
-        request's planner measures on grid geodesics (``uses_geodesics``)."""
+        """Hand the episode's maps and ``graph`` to the table worker, when the current request's
+        planner measures on grid geodesics (``uses_geodesics``) or places its completions on the
+        map's unseen space (``places_on_map``)."""
         request, planner = self.request, self.planner
-        if request is None or planner is None or not getattr(planner, "uses_geodesics", False):
+        if request is None or planner is None:
             return
-        if self.tracker.source is None:
-            return  # the episode's sim instance is not known yet: no maps to prepare
+        geodesics = bool(getattr(planner, "uses_geodesics", False))
+        completes = method_spec(request.method).planner in (PlannerFamily.PROPHEC, PlannerFamily.PROPHEC_PLUS)
+        unseen = completes and places_on_map(request.planner)
+        if not (geodesics or unseen) or self.tracker.source is None:
+            return  # nothing to prepare, or the episode's sim instance is not known yet: no maps
         ready, maps, _ = self.episode_maps()
         if ready and maps is not None:
-            self.tables.prepare(maps, graph, robot_node, request.planner.leaf_rule)
+            self.tables.prepare(maps, graph, robot_node, request.planner.leaf_rule, geodesics, unseen)
 
     def goals_made(self) -> list[int]:
         return sorted(set(self.goals) | set(self.observations))

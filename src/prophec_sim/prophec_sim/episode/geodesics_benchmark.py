@@ -11,7 +11,8 @@ Two modes:
   case, and the planner node's when a decision comes before its table worker);
 - *worker*: the planner node's case once its worker had the time: when the map arrives and after
   every reveal the table is given the observed graph's stand points (``TableWorker``: full fields,
-  hubs) before the decision; that work is timed apart ("worker", off the decision path).
+  hubs), and a ``fitted`` planner's unseen-space partition is computed, before the decision; that
+  work is timed apart ("worker", off the decision path).
 
 The same episodes with the planner's own metric (no grid) are the reference. Then the table of a
 200-room, 5-floor office (``world.building_generator`` preset ``office200``): its portals (built when
@@ -39,9 +40,11 @@ from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchSta
 from prophec_planner.geodesic_tables import GeodesicTable, configure_tables, stand_points, tables_for
 from prophec_planner.geodesic_fields import MIN_CELL_M
 from prophec_planner.planner import ProphecPlanner
-from prophec_planner.planner_maps import PlannerMaps
+from prophec_planner.planner_maps import SINGLE_FLOOR, PlannerMaps
 from prophec_planner.priors import PriorKind, make_prior
 from prophec_planner.prophec_plus import Metric, PlusRule, ProphecPlusPlanner
+from prophec_planner.sampling import places_on_map
+from prophec_planner.unseen_space import forget_spaces, prepare_unseen_space
 
 #: Decisions per episode at most (an episode ends earlier when the target is found).
 DEFAULT_DECISIONS_PER_EPISODE = 12
@@ -113,6 +116,7 @@ def run_house(house: House, scenario: Scenario, planner: SearchPlanner, worker: 
     maps = PlannerMaps.from_house(house)
     assert maps is not None
     configure_tables(min_cell_m)  # a process that never saw the map
+    forget_spaces()
     rule = planner.config.leaf_rule  # type: ignore[attr-defined]
     tried: set[str] = set()
     known: frozenset[str] = frozenset()
@@ -124,6 +128,9 @@ def run_house(house: House, scenario: Scenario, planner: SearchPlanner, worker: 
         if worker and (index == 0 or revealed):
             started = time.perf_counter()
             tables_for(maps).add_points(stand_points(world.observed, world.robot_node, sorted(leaves)), batch=1)
+            grid = maps.grid(SINGLE_FLOOR)
+            if places_on_map(planner.config) and grid is not None:  # type: ignore[attr-defined]
+                prepare_unseen_space(grid, world.observed)
             timings.worker.append(time.perf_counter() - started)
         known = leaves
         state = SearchState(world.observed, world.robot_node, world.target, frozenset(tried), index, maps)
