@@ -22,7 +22,7 @@ from ros_harness import EXECUTOR, PLANNER, SIM, Probe, ProcessGroup, distinct_by
 
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
-from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig, Scenario
+from prophec_msgs_py.search import EpisodeState, Method, Metric, PlannerConfig, Scenario
 
 #: Generated house used by most tests, and an object type that is / is not in it.
 HOUSE_SEED = 7
@@ -209,6 +209,19 @@ def test_episode_found_over_dds_matches_runner(suite: Suite) -> None:
         assert node.stop(signal.SIGINT) == 0, node.output()[-2000:]
     print(f"\nepisode over DDS: {status.decisions} decisions, {elapsed:.2f} s from request to FOUND "
           f"(node start-up + discovery before that: {startup:.2f} s)")
+
+
+@pytest.mark.ros
+def test_an_episode_on_grid_metres_over_dds_matches_runner(suite: Suite) -> None:
+    """``PlannerConfig.metric`` = grid reaches the planner node in the request: its decisions (on the
+    geodesic tables its worker fills) equal the runner's with the same config."""
+    suite.start_all()
+    request = suite.request("grid-1", PRESENT_TARGET, Method.PROPHEC_PLUS_DOMAIN,
+                            config=PlannerConfig(seed=3, metric=Metric.GRID))
+    status = suite.wait_terminal("grid-1")
+    assert status.state is EpisodeState.FOUND, status.summary()
+    assert_same_as_runner(suite, request, status)
+    assert suite.errors() == []
 
 
 @pytest.mark.ros

@@ -67,3 +67,4 @@ def test_without_a_grid_the_paper_rule_measures_on_the_graph_and_says_so_once(
     said = [r for r in caplog.records if "without an occupancy grid" in r.getMessage()]
     assert len(said) == 1
     assert first.leaf == on_graph.leaf and first.best_values == on_graph.best_values
+

@@ -198,7 +198,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="merged cell the fields are computed on (m; default geodesic_fields.MIN_CELL_M)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--skip-office", action="store_true", help=f"skip the {OFFICE_PRESET} table build")
+    parser.add_argument("--office-only", action="store_true", help=f"only the {OFFICE_PRESET} table build")
     args = parser.parse_args(argv)
+    if args.office_only:
+        if args.skip_office:
+            parser.error("--office-only and --skip-office exclude each other")
+        print(office_build(args.min_cell_m, args.seed), flush=True)
+        return 0
     if not args.min_cell_m > 0:
         parser.error(f"--min-cell-m: {args.min_cell_m} must be > 0")
     if args.houses > 500:
