@@ -5,16 +5,18 @@ measures on the grid (PROPHE-C+ ``Metric.GRID``, or the paper's rule with ``grid
 house's maps unseen by the process (tables and fields forgotten), so every episode's first decision
 is "right after the map arrived". Decisions are reported in three groups: the first, those right
 after a reveal (the observed graph gained candidate leaves since the decision before), the others.
-Two modes:
+Three modes:
 
 - *cold*: nothing computed ahead; every decision enters the cells it lacks itself (the runner's
-  case, and the planner node's when a decision comes before its table worker);
-- *worker*: the planner node's case once its worker had the time: when the map arrives and after
-  every reveal the table is given the observed graph's stand points (``TableWorker``: full fields,
-  hubs), and a ``fitted`` planner's unseen-space partition is computed, before the decision; that
-  work is timed apart ("worker", off the decision path).
+  case);
+- *worker behind*: the planner node's case when a decision follows a reveal at once: its worker
+  prepared the graph of the decision before (during the drive: its stand points made hubs, a
+  ``fitted`` planner's unseen-space partition computed), not the leaves just revealed, which the
+  decision enters itself (look-ups and bounded searches); the first decision is cold;
+- *worker ahead*: the node's case once its worker had the time: when the map arrives and after
+  every reveal the graph is prepared (as above) before the decision.
 
-The same episodes with the planner's own metric (no grid) are the reference. Then the table of a
+The worker's work is timed apart ("worker", off the decision path). The same episodes with the planner's own metric (no grid) are the reference. Then the table of a
 200-room, 5-floor office (``world.building_generator`` preset ``office200``): its portals (built when
 the maps arrive), the first graph of an episode, and the rate of fields over its stand points.
 
@@ -35,6 +37,7 @@ from prophec_msgs_py.cli_errors import CliParser, bad_input_guard, positive_int
 from prophec_msgs_py.dataset import default_dataset_dir, load_dataset_house
 from prophec_msgs_py.house import House
 from prophec_msgs_py.household_tables import default_link_model
+from prophec_msgs_py.scene_graph import SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_planner.decision import NoCandidateLeaves, SearchPlanner, SearchState
 from prophec_planner.geodesic_tables import GeodesicTable, configure_tables, stand_points, tables_for
@@ -105,9 +108,23 @@ class Timings:
         return self.first + self.revealed + self.other
 
 
-def run_house(house: House, scenario: Scenario, planner: SearchPlanner, worker: bool, decisions: int,
-              min_cell_m: float, seed: int, timings: Timings) -> None:
-    """One episode into ``timings`` (``worker``: the table prepared at map arrival and every reveal)."""
+#: The modes of the module doc: (name, prepare the graph before each decision, prepare it after).
+MODES = (("cold (decision computes)", False, False), ("worker behind", False, True), ("worker ahead", True, False))
+
+
+def _prepare(maps: PlannerMaps, planner: SearchPlanner, graph: SceneGraph, robot_node: str) -> None:
+    """What the planner node's table worker computes for ``graph`` (``TableWorker``)."""
+    leaves = sorted(graph.candidate_leaves(planner.config.leaf_rule))  # type: ignore[attr-defined]
+    tables_for(maps).add_points(stand_points(graph, robot_node, leaves), batch=1)
+    grid = maps.grid(SINGLE_FLOOR)
+    if places_on_map(planner.config) and grid is not None:  # type: ignore[attr-defined]
+        prepare_unseen_space(grid, graph)
+
+
+def run_house(house: House, scenario: Scenario, planner: SearchPlanner, before: bool, after: bool,
+              decisions: int, min_cell_m: float, seed: int, timings: Timings) -> None:
+    """One episode into ``timings``: the graph prepared ``before`` each decision (when the map
+    arrives and after every reveal) or ``after`` it (for the next decision), or neither."""
     from prophec_sim.world.household import World
 
     rng = np.random.default_rng(seed)
@@ -125,12 +142,9 @@ def run_house(house: House, scenario: Scenario, planner: SearchPlanner, worker: 
             break
         leaves = frozenset(world.observed.candidate_leaves(rule))
         revealed = index > 0 and bool(leaves - known)
-        if worker and (index == 0 or revealed):
+        if before and (index == 0 or revealed):
             started = time.perf_counter()
-            tables_for(maps).add_points(stand_points(world.observed, world.robot_node, sorted(leaves)), batch=1)
-            grid = maps.grid(SINGLE_FLOOR)
-            if places_on_map(planner.config) and grid is not None:  # type: ignore[attr-defined]
-                prepare_unseen_space(grid, world.observed)
+            _prepare(maps, planner, world.observed, world.robot_node)
             timings.worker.append(time.perf_counter() - started)
         known = leaves
         state = SearchState(world.observed, world.robot_node, world.target, frozenset(tried), index, maps)
@@ -140,6 +154,10 @@ def run_house(house: House, scenario: Scenario, planner: SearchPlanner, worker: 
             break
         group = timings.first if index == 0 else timings.revealed if revealed else timings.other
         group.append(decision.planning_time_s)
+        if after:
+            started = time.perf_counter()
+            _prepare(maps, planner, state.graph, state.robot_node)
+            timings.worker.append(time.perf_counter() - started)
         world.check(decision.leaf)
         tried.add(decision.leaf)
 
@@ -221,13 +239,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     for scenario in Scenario:
         plain = Timings()
         for k, house in enumerate(houses):
-            run_house(house, scenario, reference, False, args.decisions, args.min_cell_m, args.seed + k, plain)
+            run_house(house, scenario, reference, False, False, args.decisions, args.min_cell_m, args.seed + k, plain)
         _report(scenario.value, "reference (no grid)", plain)
-        for worker in (False, True):
+        for mode, before, after in MODES:
             timings = Timings()
             for k, house in enumerate(houses):
-                run_house(house, scenario, planner, worker, args.decisions, args.min_cell_m, args.seed + k, timings)
-            _report(scenario.value, "worker ahead" if worker else "cold (decision computes)", timings)
+                run_house(house, scenario, planner, before, after, args.decisions, args.min_cell_m, args.seed + k,
+                          timings)
+            _report(scenario.value, mode, timings)
     if not args.skip_office:
         print(office_build(args.min_cell_m, args.seed), flush=True)
     return 0
