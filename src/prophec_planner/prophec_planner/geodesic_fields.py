@@ -79,17 +79,18 @@ def move_graph(free: np.ndarray, cell_m: float) -> object:
     height, width = free.shape
     padded = np.zeros((height + 2, width + 2), dtype=bool)
     padded[1:-1, 1:-1] = free
-    ok = np.empty((len(_MOVES), height, width), dtype=bool)
+    per_cell = np.empty((height, width, len(_MOVES)), dtype=bool)  # contiguous by cell, then by move
     for k, (dr, dc, _) in enumerate(_MOVES):
-        ok[k] = free & padded[1 + dr:1 + dr + height, 1 + dc:1 + dc + width]
+        ok = free & padded[1 + dr:1 + dr + height, 1 + dc:1 + dc + width]
         if dr and dc:
-            ok[k] &= padded[1 + dr:1 + dr + height, 1:1 + width] & padded[1:1 + height, 1 + dc:1 + dc + width]
-    per_cell = ok.reshape(len(_MOVES), -1).T  # (cells, 8) in move order
-    offsets = np.array([dr * width + dc for dr, dc, _ in _MOVES])
+            ok &= padded[1 + dr:1 + dr + height, 1:1 + width] & padded[1:1 + height, 1 + dc:1 + dc + width]
+        per_cell[:, :, k] = ok
+    offsets = np.array([dr * width + dc for dr, dc, _ in _MOVES], dtype=np.int64)
     costs = np.array([c * cell_m for _, _, c in _MOVES])
-    source, move = np.nonzero(per_cell)  # row-major: by cell, then by move (sorted columns)
+    found = np.flatnonzero(per_cell.ravel())  # cell * 8 + move, ascending: by cell, then by move (sorted columns)
+    source, move = np.divmod(found, len(_MOVES))
     indptr = np.zeros(free.size + 1, dtype=np.int64)
-    np.cumsum(per_cell.sum(axis=1), out=indptr[1:])
+    np.cumsum(per_cell.reshape(free.size, len(_MOVES)).sum(axis=1), out=indptr[1:])
     indices = (source + offsets[move]).astype(np.int32)
     return csr_matrix((costs[move], indices, indptr), shape=(free.size, free.size))
 

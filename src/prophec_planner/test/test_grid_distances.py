@@ -17,7 +17,7 @@ from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.search import Method, PlannerConfig, Scenario
 from prophec_planner.decision import SearchState
-from prophec_planner.grid_distances import GridGeodesics, coarsen, geodesics_for
+from prophec_planner.grid_distances import GridGeodesics, coarsen, geodesics_for, grid_edges
 from prophec_planner.planner import CompletionBuilder
 from prophec_planner.priors import PriorKind, make_prior
 from prophec_planner.prophec_plus import Metric, PlusRule, ProphecPlusPlanner, anchor_geodesics, grid_metric
@@ -202,3 +202,24 @@ def test_the_grid_metric_of_a_completion_equals_the_plain_formula() -> None:
         longer += expected > line + RES_M
     assert longer >= 5
     assert view.executable[-1] < count  # the last point is hallucinated, executed through its anchor
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), height=st.integers(1, 9), width=st.integers(1, 9), wall_share=st.floats(0.0, 0.6))
+def test_the_compressed_move_graph_is_the_plain_edge_list_both_ways(seed: int, height: int, width: int,
+                                                                    wall_share: float) -> None:
+    """``move_graph`` (built straight into compressed rows) holds exactly ``grid_edges``' moves, in
+    both directions, at their metres."""
+    from scipy.sparse import coo_matrix
+
+    from prophec_planner.geodesic_fields import move_graph
+
+    free = np.random.default_rng(seed).random((height, width)) >= wall_share
+    rows, cols, costs = grid_edges(free)
+    size = free.size
+    both_ways = (np.concatenate([rows, cols]), np.concatenate([cols, rows]))
+    plain = coo_matrix((np.concatenate([costs, costs]) * RES_M, both_ways), shape=(size, size)).tocsr()
+    plain.sort_indices()
+    fast = move_graph(free, RES_M)
+    assert np.array_equal(fast.indptr, plain.indptr) and np.array_equal(fast.indices, plain.indices)
+    assert np.allclose(fast.data, plain.data, rtol=0, atol=0)
