@@ -72,27 +72,36 @@ _MOVES = ((-1, -1, _SQRT2), (-1, 0, 1.0), (-1, 1, _SQRT2), (0, -1, 1.0),
 
 
 def move_graph(free: np.ndarray, cell_m: float) -> object:
-    """The scipy CSR matrix of every move between free cells of ``free``, both directions, in metres
-    (one vectorised pass: no coordinate sort)."""
+    """The scipy CSR matrix of every move between free cells of ``free``, both directions, in metres:
+    each move's entries written straight to their place in the rows (a cell's moves in ``_MOVES``
+    order, so columns come out sorted), no coordinate sort."""
     from scipy.sparse import csr_matrix
 
     height, width = free.shape
+    size = free.size
     padded = np.zeros((height + 2, width + 2), dtype=bool)
     padded[1:-1, 1:-1] = free
-    per_cell = np.empty((height, width, len(_MOVES)), dtype=bool)  # contiguous by cell, then by move
-    for k, (dr, dc, _) in enumerate(_MOVES):
+    masks = []
+    for dr, dc, _ in _MOVES:
         ok = free & padded[1 + dr:1 + dr + height, 1 + dc:1 + dc + width]
-        if dr and dc:
+        if dr and dc:  # no corner cutting: both orthogonal neighbours free
             ok &= padded[1 + dr:1 + dr + height, 1:1 + width] & padded[1:1 + height, 1 + dc:1 + dc + width]
-        per_cell[:, :, k] = ok
-    offsets = np.array([dr * width + dc for dr, dc, _ in _MOVES], dtype=np.int64)
-    costs = np.array([c * cell_m for _, _, c in _MOVES])
-    found = np.flatnonzero(per_cell.ravel())  # cell * 8 + move, ascending: by cell, then by move (sorted columns)
-    source, move = np.divmod(found, len(_MOVES))
-    indptr = np.zeros(free.size + 1, dtype=np.int64)
-    np.cumsum(per_cell.reshape(free.size, len(_MOVES)).sum(axis=1), out=indptr[1:])
-    indices = (source + offsets[move]).astype(np.int32)
-    return csr_matrix((costs[move], indices, indptr), shape=(free.size, free.size))
+        masks.append(ok.ravel())
+    degree = np.zeros(size, dtype=np.int64)
+    earlier = []  # per move: how many of a cell's moves come before it in its row
+    for mask in masks:
+        earlier.append(degree.copy())
+        degree += mask
+    indptr = np.zeros(size + 1, dtype=np.int64)
+    np.cumsum(degree, out=indptr[1:])
+    indices = np.empty(int(indptr[-1]), dtype=np.int32)
+    data = np.empty(int(indptr[-1]))
+    for mask, before, (dr, dc, cost) in zip(masks, earlier, _MOVES):
+        cells = np.flatnonzero(mask)
+        place = indptr[cells] + before[cells]
+        indices[place] = cells + (dr * width + dc)
+        data[place] = cost * cell_m
+    return csr_matrix((data, indices, indptr), shape=(size, size))
 
 
 def coarsen(occupied: np.ndarray, factor: int) -> np.ndarray:
