@@ -179,9 +179,9 @@ def office_build(min_cell_m: float, seed: int) -> str:
     maps = PlannerMaps.from_house(house)
     assert maps is not None
     configure_tables(min_cell_m)  # no plan or field of the office in memory
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     table = GeodesicTable(maps, min_cell_m)
-    portals_s = time.perf_counter() - started
+    portals_s, portals_cpu_s = time.perf_counter() - started, time.process_time() - cpu
     portal_fields = table.fields_computed
     start_room = house.rooms()[0]
     world = World(house, Scenario.PARTIALLY_OBSERVED, start_room, house.object_types()[0])
@@ -197,7 +197,8 @@ def office_build(min_cell_m: float, seed: int) -> str:
     per_field_s = sample_s / max(1, sampled)
     cells = sum(int(t.fields.free.sum()) for t in table.floors.values())
     return (f"{OFFICE_PRESET} seed {seed}: {len(maps.grids)} floors, {len(maps.portals)} portals, {cells} free cells "
-            f"(merged {min_cell_m:g} m); portal table ({portal_fields} fields) {portals_s:.2f} s; first graph of a "
+            f"(merged {min_cell_m:g} m); portal table ({portal_fields} fields) {portals_s:.2f} s "
+            f"(CPU {portals_cpu_s:.2f} s: less sensitive to a loaded host); first graph of a "
             f"partially observed episode: {first} fields {first_s:.2f} s; {per_field_s * MS_PER_S:.0f} ms per field "
             f"({sampled} sampled): all {len(everything)} stand points would take about "
             f"{per_field_s * len(everything):.0f} s")
