@@ -25,6 +25,7 @@ Run: ``python -m prophec_sim.episode.geodesics_benchmark [--houses 10] [--rule p
 
 from __future__ import annotations
 
+import importlib
 import logging
 import sys
 import time
@@ -178,7 +179,7 @@ def office_build(min_cell_m: float, seed: int) -> str:
     house = generate_preset(OFFICE_PRESET, seed)
     maps = PlannerMaps.from_house(house)
     assert maps is not None
-    import scipy.sparse.csgraph  # noqa: F401 (the process's one-time import, not the map's cost)
+    importlib.import_module("scipy.sparse.csgraph")  # the process's one-time import, not the map's cost
 
     configure_tables(min_cell_m)  # no plan or field of the office in memory
     started, cpu = time.perf_counter(), time.process_time()
