@@ -7,11 +7,12 @@ decides exactly as its zero-shot twin).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 from prophec_msgs_py.household_tables import default_link_model
 from prophec_msgs_py.link_model import LinkModel
-from prophec_msgs_py.search import Method, PlannerConfig
+from prophec_msgs_py.search import ConfigError, Method, Metric, PlannerConfig
 
 from prophec_planner import baselines, priors
 from prophec_planner.decision import SearchPlanner
@@ -21,7 +22,10 @@ from prophec_planner.experience.store import ExperienceStore
 from prophec_planner.hallucination import HallucinationGeometry
 from prophec_planner.methods import PlannerFamily, method_spec
 from prophec_planner.planner import ProphecPlanner
-from prophec_planner.prophec_plus import ProphecPlusPlanner
+from prophec_planner.prophec_plus import PROPHEC_PLUS_RULE, ProphecPlusPlanner
+
+#: The metrics PROPHE-C (the paper's rule) can measure on: its scene-graph Dijkstra, or grid metres.
+PAPER_RULE_METRICS = (Metric.GRAPH, Metric.GRID)
 
 LOGGER = logging.getLogger(__name__)
 
@@ -45,6 +49,8 @@ def make_planner(
     hallucination distances of PROPHE-C and PROPHE-C+ (default: the tuned ones; ``prophec_tune``
     sweeps them). ``store``, ``experience`` (default ``ExperienceConfig()``) and ``home_id`` (whose
     memory applies; ``ExperiencePrior.start_episode`` changes it) are read by experience methods only.
+    ``config.metric`` (None: each method's own) chooses what PROPHE-C and PROPHE-C+ measure travel
+    on; a metric PROPHE-C cannot use is a ``ConfigError`` naming it.
     """
     method = Method(method)
     spec = method_spec(method)
@@ -60,10 +66,14 @@ def make_planner(
         prior = experience_prior(prior, config, store, experience, home_id)
     if spec.planner is PlannerFamily.PROPHEC:
         assert link_model is not None
-        return ProphecPlanner(method, config, prior, link_model, geometry)
+        if config.metric is not None and config.metric not in PAPER_RULE_METRICS:
+            raise ConfigError(f"metric: {config.metric.value!r} is not one {method.value} measures on "
+                              f"({', '.join(m.value for m in PAPER_RULE_METRICS)})")
+        return ProphecPlanner(method, config, prior, link_model, geometry, grid_metric=config.metric is Metric.GRID)
     if spec.planner is PlannerFamily.PROPHEC_PLUS:
         assert link_model is not None
-        return ProphecPlusPlanner(method, config, prior, link_model, geometry=geometry)
+        rule = PROPHEC_PLUS_RULE if config.metric is None else dataclasses.replace(PROPHEC_PLUS_RULE, metric=config.metric)
+        return ProphecPlusPlanner(method, config, prior, link_model, rule, geometry=geometry)
     return baselines.GreedyPlanner(method, config, prior)
 
 

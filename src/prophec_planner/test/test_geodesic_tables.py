@@ -12,7 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
-from prophec_planner.geodesic_tables import GeodesicTable, stand_points, tables_for
+from prophec_msgs_py.scene_graph import NodeClass
+from prophec_planner.geodesic_tables import GeodesicTable, configure_tables, stand_points, tables_for
 from prophec_planner.planner_maps import SINGLE_FLOOR, PlannerMaps, Portal
 from test_grid_distances import plain_dijkstra
 
@@ -110,6 +111,9 @@ def test_tables_equal_a_plain_dijkstra_over_every_floor(seed: int, floors: int, 
     frees = {f: ~o for f, o in occupied.items()}
     assert table.matrix(first) == pytest.approx(plain_matrix(frees, portals, first), nan_ok=True)
     assert table.matrix(later) == pytest.approx(plain_matrix(frees, portals, later), nan_ok=True)
+    table.add_points(later)  # the worker's hubs, then a reveal measured by look-ups
+    revealed = later + [(ids[int(rng.integers(len(ids)))], random_point(rng, occupied[ids[0]])) for _ in range(2)]
+    assert table.matrix(revealed) == pytest.approx(plain_matrix(frees, portals, revealed), nan_ok=True)
 
 
 def two_floors() -> tuple[PlannerMaps, dict[str, np.ndarray]]:
@@ -130,19 +134,28 @@ def test_across_a_wall_the_way_runs_over_the_other_floor() -> None:
     assert got[0, 1] > 4.0 + 2.0 + 4.5  # both transitions and the drive upstairs: no way through the wall
 
 
-def test_a_point_is_one_field_ever_and_the_cache_is_by_digest() -> None:
-    maps, _ = two_floors()
+def test_a_point_costs_one_search_at_most_and_after_the_worker_none() -> None:
+    """The portal graph costs one field per floor (the other ends are looked up in it); a decision's
+    point costs at most one search, once; once the worker made the known cells hubs, a revealed
+    point costs none (its metres are look-ups); the cache is by digest."""
+    configure_tables()  # no field of these grids in memory
+    maps, frees = two_floors()
     table = tables_for(maps)
     again, _ = two_floors()  # another PlannerMaps of the same grids and portals: the same digest
     assert tables_for(again) is table
-    portal_fields = table.fields_computed
-    assert portal_fields == 4  # every portal end once
+    assert table.fields_computed == 2  # one per floor with portal ends
     a, b, c = ("f0", (1.25, 2.25)), ("f0", (2.25, 0.25)), ("f1", (3.0, 2.25))
     table.matrix([a, b])
-    assert table.fields_computed == portal_fields + 2
+    assert table.fields_computed == 2 + 2
     table.matrix([a, b, c])
     table.matrix([c, a])
-    assert table.fields_computed == portal_fields + 3
+    assert table.fields_computed == 2 + 3
+    table.add_points([a, b, c])  # the worker: every known cell a hub
+    searched = table.fields_computed
+    revealed = [("f0", (0.75, 2.75)), ("f1", (4.25, 1.25))]
+    got = table.matrix([a, b, c, *revealed])
+    assert table.fields_computed == searched
+    assert got == pytest.approx(plain_matrix(frees, list(maps.portals), [a, b, c, *revealed]))
 
 
 def test_fields_added_from_a_worker_thread_are_the_ones_a_decision_reads() -> None:
@@ -224,7 +237,7 @@ def test_the_paper_rule_on_the_grid_equals_the_plain_formula_and_falls_back_to_t
     anchors = candidate_anchors(maps, state.graph, inputs.candidates, state.robot_node)
     distance = anchored_grid_distance(view, anchors, view.points.pair_distance)
     table = tables_for(maps)
-    geodesics = table.floors[None].geodesics
+    geodesics = table.floors[None].fields
     free, res = ~coarsen(house.grid.occupied, geodesics.factor), geodesics.resolution_m
     nodes = state.graph.nodes
     stand = [nodes[c].stand_point for c in inputs.candidates] + [nodes[state.robot_node].stand_point]
@@ -319,3 +332,61 @@ def test_across_floors_the_table_equals_the_simulator_s_routes() -> None:
         assert route.ok
         assert metres[2 * k, 2 * k + 1] == pytest.approx(route.cost_m, rel=1e-6), (a, b)
     assert graph.floor_of(pairs[0][0]) != graph.floor_of(pairs[0][1])
+
+
+def test_a_revealed_point_behind_a_wall_is_measured_by_a_widening_bounded_search() -> None:
+    """A point entered next to a known cell without a field: the first radius (from the straight
+    line) misses the way round the wall, the widened one reaches it; the metres equal the plain
+    Dijkstra's and the search is not kept as a field (it did not cover the plan)."""
+    configure_tables()
+    occupied = np.zeros((8, 40), dtype=bool)
+    occupied[:7, 20] = True  # a wall with a gap in the last row only
+    maps = PlannerMaps({SINGLE_FLOOR: OccupancyGrid(occupied, RES_M)})
+    table = GeodesicTable(maps)
+    hub, left, right = (None, (1.25, 0.25)), (None, (9.75, 0.25)), (None, (10.75, 0.25))
+    table.add_points([hub])
+    table.matrix([hub, left])  # a look-up in the hub's field
+    assert table.fields_computed == 1
+    got = table.matrix([hub, left, right])
+    fields = table.floors[SINGLE_FLOOR].fields
+    assert table.fields_computed > 2  # the first radius fell short
+    assert fields.cached(table.cell(*right)) is None  # bounded searches, not a field
+    assert got == pytest.approx(plain_matrix({SINGLE_FLOOR: ~occupied}, [], [hub, left, right]))
+    assert got[1, 2] > 3.0  # round the wall, not through it
+
+
+def test_the_table_worker_computes_the_unseen_space_a_fitted_decision_reads() -> None:
+    """With ``unseen`` the worker computes the partition of the graph's known rooms; the decision's
+    ``frontier_space`` then runs no search, and gives what it computes without the worker."""
+    from prophec_msgs_py.scene_graph import LeafRule
+    from prophec_msgs_py.search import Scenario
+    from prophec_planner.geodesic_fields import field_grid
+    from prophec_planner.nodes.table_worker import TableWorker
+    from prophec_planner.unseen_space import forget_spaces, frontier_space, merge_factor
+    from prophec_sim.world.generator import generate_house
+    from prophec_sim.world.household import World
+
+    configure_tables()
+    forget_spaces()
+    house = generate_house(6)
+    maps = PlannerMaps.from_house(house)
+    assert maps is not None and house.grid is not None
+    graph = World(house, Scenario.PARTIALLY_OBSERVED, house.rooms()[0], "laptop").observed
+    frontier = [r.id for r in graph.of_class(NodeClass.ROOM) if graph.is_frontier_room(r.id)]
+    assert frontier
+    worker = TableWorker()
+    try:
+        worker.prepare(maps, graph, None, LeafRule.PAPER, geodesics=False, unseen=True)
+        worker.wait()
+    finally:
+        worker.shutdown()
+    provider = field_grid(house.grid, merge_factor(house.grid))
+    searched = provider.runs
+    assert searched > 0
+    ahead = frontier_space(house.grid, graph, frontier)
+    assert provider.runs == searched
+    configure_tables()
+    forget_spaces()
+    alone = frontier_space(house.grid, graph, frontier)
+    assert np.array_equal(ahead.space.owner, alone.space.owner)
+    assert np.array_equal(ahead.space.distance_m, alone.space.distance_m)
