@@ -18,6 +18,11 @@ draws whole sets:
   to its furniture: the room's extent as the furniture occupies it.
 - ``room_distance_m``: quantiles of the distance (metres) between the positions of two adjacent rooms:
   how far behind a doorway the next room's position lies.
+- ``adjacent_given_types`` (optional; empty: not fitted): per room type s and room type u, the share
+  of (room of type s, another room of type u of the same house) pairs that share a doorway. Why: a
+  room not yet known is not a neighbour of any explored room (entering a room shows its doorways),
+  so a type that usually sits next to the explored room's type (a bathroom next to a bedroom) is
+  less likely among the unseen rooms than the room sets alone say.
 
 A multiset is written as its labels sorted and joined by ``SET_SEPARATOR`` (``""``: the empty set),
 so the JSON stays a table of probabilities like the link model's. Quantile lists have
@@ -28,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 #: Joins the sorted labels of a multiset into one JSON key.
@@ -62,6 +67,7 @@ class CompletionTables:
     furniture_sets: Mapping[str, Mapping[str, float]]
     furniture_distance_m: Mapping[str, Sequence[float]]
     room_distance_m: Sequence[float]
+    adjacent_given_types: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         _check_row("room_sets", self.room_sets)
@@ -74,6 +80,10 @@ class CompletionTables:
         for room, quantiles in self.furniture_distance_m.items():
             _check_quantiles(f"furniture_distance_m[{room!r}]", quantiles)
         _check_quantiles("room_distance_m", self.room_distance_m)
+        for room, row in self.adjacent_given_types.items():
+            for other, p in row.items():
+                if not isinstance(p, (int, float)) or isinstance(p, bool) or not 0.0 <= p <= 1.0:
+                    raise CompletionModelError(f"adjacent_given_types[{room!r}][{other!r}]: {p!r} is not a share in [0, 1]")
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -82,6 +92,8 @@ class CompletionTables:
             "furniture_sets": {k: dict(v) for k, v in self.furniture_sets.items()},
             "furniture_distance_m": {k: list(v) for k, v in self.furniture_distance_m.items()},
             "room_distance_m": list(self.room_distance_m),
+            **({"adjacent_given_types": {k: dict(v) for k, v in self.adjacent_given_types.items()}}
+               if self.adjacent_given_types else {}),
         }
 
     @classmethod
@@ -93,6 +105,7 @@ class CompletionTables:
                 furniture_sets={k: dict(v) for k, v in data["furniture_sets"].items()},
                 furniture_distance_m={k: [float(q) for q in v] for k, v in data["furniture_distance_m"].items()},
                 room_distance_m=[float(q) for q in data["room_distance_m"]],
+                adjacent_given_types={k: dict(v) for k, v in data.get("adjacent_given_types", {}).items()},
             )
         except KeyError as err:
             raise CompletionModelError(f"completion: missing table {err.args[0]!r}") from None

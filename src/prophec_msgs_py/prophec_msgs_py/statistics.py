@@ -19,8 +19,17 @@ Counting rules:
   its neighbours: what the partially observed start knows), each house's rooms weighing 1 in all
   (a problem draws a house, then a start room in it);
   per room the multiset of its furniture types (by room type); per furniture piece its distance to
-  its room's position (by room type); per ``adjacent`` edge the distance between its two rooms.
-  These joint tables are not smoothed: the ``fitted`` hallucination draws only sets the data holds.
+  its room's position (by room type); per ``adjacent`` edge the distance between its two rooms; per
+  ordered pair of two rooms of one house, by their types, whether they share a doorway.
+  The furniture sets are not smoothed (a room never holds two pieces of one type in the data, and
+  the ``fitted`` hallucination draws only furniture sets the data holds). ``room_sets`` is smoothed
+  toward a base measure, ``ROOM_SET_PSEUDO_HOUSES`` pseudo-houses of it (Dirichlet smoothing):
+  ``p(C) = (n(C) + a b(C)) / (N + a)``, with ``b(C) = P(|C| rooms) * multinomial(C | |C|, room-type
+  shares)`` over every multiset of the observed room types whose size the houses hold (the type
+  shares and size shares of the same houses). Why: 500 houses hold a few hundred distinct room sets,
+  so a house whose set the fit never saw would get probability 0 and its rare types (a basement) too
+  little; the strength is the one with the best held-out log-likelihood on the tuning split
+  (``prophec_sim.evaluation.room_set_smoothing``), so the data decide how far to trust the counts.
 
 Smoothing (decided here, documented once): the data come from a procedural generator whose zeros
 are structural (milk is only ever put in a fridge), so maximum-likelihood tables are already the
@@ -40,6 +49,7 @@ Pass ``smoothing=0`` for the plain maximum-likelihood tables.
 from __future__ import annotations
 
 import functools
+import itertools
 import logging
 import math
 import sys
@@ -52,12 +62,17 @@ from prophec_msgs_py.cli_errors import CliParser, bad_input_guard, report_bad_in
 from prophec_msgs_py.completion_model import CompletionTables, quantiles, set_key
 from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel, load_resource_json
-from prophec_msgs_py.scene_graph import NodeClass, Relation, SceneGraph
+from prophec_msgs_py.scene_graph import Node, NodeClass, Relation, SceneGraph
 
 LOG = logging.getLogger(__name__)
 
 #: Add-k pseudo-count (in observations) for the categorical type tables; see the module docstring.
 DEFAULT_PSEUDO_COUNT = 0.01
+#: Dirichlet pseudo-count (in houses) of ``room_sets`` toward its base measure (module doc); chosen by
+#: held-out log-likelihood on the tuning split: ``python -m prophec_sim.evaluation.room_set_smoothing``.
+ROOM_SET_PSEUDO_HOUSES = 30.0
+#: Pseudo-pairs of the Jeffreys Beta(1/2, 1/2) prior on each ``adjacent_given_types`` share.
+ADJACENT_PRIOR_PAIRS = 1.0
 
 
 class StatisticsError(ValueError):
@@ -65,11 +80,14 @@ class StatisticsError(ValueError):
 
 
 def fit_link_model(
-    houses: Iterable[House], smoothing: float = DEFAULT_PSEUDO_COUNT, source: str = "fitted"
+    houses: Iterable[House], smoothing: float = DEFAULT_PSEUDO_COUNT, source: str = "fitted",
+    room_set_smoothing: float = ROOM_SET_PSEUDO_HOUSES,
 ) -> LinkModel:
-    """Count the houses' structure and return a validated ``LinkModel``."""
-    if not (isinstance(smoothing, (int, float)) and math.isfinite(smoothing) and smoothing >= 0):
-        raise StatisticsError(f"smoothing: {smoothing!r} must be a finite number >= 0")
+    """Count the houses' structure and return a validated ``LinkModel`` (``room_set_smoothing``:
+    pseudo-houses of the ``room_sets`` base measure, module doc)."""
+    for name, value in (("smoothing", smoothing), ("room_set_smoothing", room_set_smoothing)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise StatisticsError(f"{name}: {value!r} must be a finite number >= 0")
     room_count: Counter[str] = Counter()
     room_type: Counter[str] = Counter()
     adjacency: defaultdict[str, Counter[str]] = defaultdict(Counter)
@@ -84,6 +102,8 @@ def fit_link_model(
     furniture_sets: defaultdict[str, Counter[str]] = defaultdict(Counter)
     furniture_distance: defaultdict[str, list[float]] = defaultdict(list)
     room_distance: list[float] = []
+    pairs_together: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    pairs_adjacent: defaultdict[str, Counter[str]] = defaultdict(Counter)
     houses_seen = 0
 
     for house in houses:
@@ -98,6 +118,7 @@ def fit_link_model(
             if edge.relation is Relation.ADJACENT and edge.source != edge.target:
                 neighbours[edge.source].add(edge.target)
                 neighbours[edge.target].add(edge.source)
+        _count_type_pairs(rooms, neighbours, pairs_together, pairs_adjacent)
         for room in rooms:  # each house weighs 1 in all: a random house, then a random start room
             known = 1 + len(neighbours[room.id])
             unseen_room_count[str(known)][str(len(rooms) - known)] += 1.0 / len(rooms)
@@ -149,26 +170,78 @@ def fit_link_model(
         object_given_room=_table(object_given_room, object_vocabulary, smoothing),
         direct_in_room={o: objects_direct[o] / objects_total[o] for o in object_vocabulary},
         source=source,
-        completion=_completion_tables(room_sets, unseen_room_count, furniture_sets, furniture_distance, room_distance),
+        completion=_completion_tables(smoothed_room_sets(room_sets, room_count, room_type, room_set_smoothing),
+                                      unseen_room_count, furniture_sets, furniture_distance, room_distance,
+                                      _adjacent_shares(pairs_together, pairs_adjacent)),
     )
     LOG.info("fitted link model from %d houses (pseudo-count %g): %s", houses_seen, smoothing, source)
     return model.validate()
 
 
+def smoothed_room_sets(room_sets: Mapping[str, int], room_count: Mapping[str, int], room_type: Mapping[str, int],
+                       pseudo_houses: float) -> dict[str, float]:
+    """``room_sets`` counts smoothed toward the base measure (module doc), as probabilities; keys
+    sorted. ``room_count``: houses per room count; ``room_type``: rooms per type (same houses)."""
+    houses = sum(room_sets.values())
+    if houses == 0:
+        return {}
+    if pseudo_houses <= 0:
+        return {key: room_sets[key] / houses for key in sorted(room_sets)}
+    rooms = sum(room_type.values())
+    shares = {name: count / rooms for name, count in sorted(room_type.items())}
+    weights = {key: float(count) for key, count in room_sets.items()}
+    for size_key, size_houses in room_count.items():
+        size = int(size_key)
+        for labels in itertools.combinations_with_replacement(sorted(shares), size):
+            ways = math.factorial(size)
+            p = size_houses / houses
+            for name, count in Counter(labels).items():
+                ways //= math.factorial(count)
+                p *= shares[name] ** count
+            key = set_key(labels)
+            weights[key] = weights.get(key, 0.0) + pseudo_houses * p * ways
+    total = houses + pseudo_houses
+    return {key: weights[key] / total for key in sorted(weights)}
+
+
+def _count_type_pairs(rooms: Sequence[Node], neighbours: Mapping[str, set[str]], together: defaultdict[str, Counter[str]],
+                      adjacent: defaultdict[str, Counter[str]]) -> None:
+    """Add one house's ordered (room, other room) pairs by type, and those sharing a doorway."""
+    for room in rooms:
+        for other in rooms:
+            if other.id != room.id:
+                together[room.label][other.label] += 1
+                if other.id in neighbours.get(room.id, ()):
+                    adjacent[room.label][other.label] += 1
+
+
+def _adjacent_shares(together: Mapping[str, Mapping[str, int]], adjacent: Mapping[str, Mapping[str, int]]
+                     ) -> dict[str, dict[str, float]]:
+    """``adjacent_given_types`` (``completion_model``) per type pair seen together: the posterior mean
+    share under a Jeffreys prior, (adjacent pairs + 1/2) / (pairs + 1). Why not the plain share: a
+    pair always adjacent in the fitted houses (share 1) would make that type impossible to be unseen
+    wherever the other is explored, and a held-out house then holds what the tables call impossible."""
+    return {room: {other: (adjacent.get(room, {}).get(other, 0) + ADJACENT_PRIOR_PAIRS / 2) / (count + ADJACENT_PRIOR_PAIRS)
+                   for other, count in sorted(row.items())}
+            for room, row in sorted(together.items())}
+
+
 def _completion_tables(
-    room_sets: Mapping[str, int], unseen_room_count: Mapping[str, Mapping[str, float]], furniture_sets: Mapping[str, Mapping[str, int]],
+    room_sets: Mapping[str, float], unseen_room_count: Mapping[str, Mapping[str, float]], furniture_sets: Mapping[str, Mapping[str, int]],
     furniture_distance: Mapping[str, Sequence[float]], room_distance: Sequence[float],
+    adjacent_given_types: Mapping[str, Mapping[str, float]] | None = None,
 ) -> CompletionTables | None:
     """The joint tables of the module doc (None when the houses hold no adjacent rooms: no distances)."""
     if not room_distance:
         LOG.info("no adjacent rooms in the fitted houses: no completion tables")
         return None
     return CompletionTables(
-        room_sets=_normalise(room_sets, sorted(room_sets), 0.0),
+        room_sets=_normalise(room_sets, sorted(room_sets), 0.0),  # already probabilities (renormalised)
         unseen_room_count={k: _normalise(v, sorted(v, key=int), 0.0) for k, v in sorted(unseen_room_count.items(), key=lambda kv: int(kv[0]))},
         furniture_sets={room: _normalise(row, sorted(row), 0.0) for room, row in sorted(furniture_sets.items())},
         furniture_distance_m={room: quantiles(values) for room, values in sorted(furniture_distance.items())},
         room_distance_m=quantiles(room_distance),
+        adjacent_given_types=dict(adjacent_given_types or {}),
     )
 
 
@@ -208,7 +281,10 @@ def fit_completion_tables(groups: Iterable[tuple[SceneGraph, Sequence[str]]]) ->
                     pieces.append(node.label)
                     furniture_distance[room.label].append(math.dist(node.position, room.position))
             furniture_sets[room.label][set_key(pieces)] += 1
-    return _completion_tables(room_sets, unseen_room_count, furniture_sets, furniture_distance, room_distance)
+    # Floors are not smoothed: their tables come from the building generator's own tables, with no
+    # held-out houses to choose a strength on.
+    return _completion_tables(smoothed_room_sets(room_sets, {}, {}, 0.0), unseen_room_count, furniture_sets,
+                              furniture_distance, room_distance)
 
 
 def _normalise(counts: Mapping[str, int], vocabulary: Sequence[str], smoothing: float) -> dict[str, float]:
@@ -262,7 +338,8 @@ def fit_split_link_model(dataset_dir: str | Path, split: str = "tuning", smoothi
     from prophec_msgs_py.dataset import Split, describe_split, load_house, split_houses
 
     files = split_houses(dataset_dir, Split(split))
-    source = f"fitted: data set {describe_split(Split(split))}, {len(files)} houses, pseudo-count {smoothing:g}"
+    source = (f"fitted: data set {describe_split(Split(split))}, {len(files)} houses, pseudo-count {smoothing:g}, "
+              f"room sets {ROOM_SET_PSEUDO_HOUSES:g} pseudo-houses")
     houses = (load_house(path, dataset_dir=dataset_dir) for path in files)
     return fit_link_model(houses, smoothing=smoothing, source=source)
 

@@ -16,6 +16,7 @@ from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.statistics import (
     DEFAULT_PSEUDO_COUNT,
+    ROOM_SET_PSEUDO_HOUSES,
     StatisticsError,
     fit_link_model,
     dataset_link_model,
@@ -197,7 +198,8 @@ def test_fit_from_dir_and_save_cli(dataset_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "model.json"
     assert main(["--dataset", str(folder), "--out", str(out)]) == 0  # both houses are in the tuning split
     written = LinkModel.load(out).to_dict()
-    assert written.pop("source") == "fitted: data set tuning (houses 0..499), 2 houses, pseudo-count 0.01"
+    assert written.pop("source") == ("fitted: data set tuning (houses 0..499), 2 houses, pseudo-count 0.01, room sets "
+                                     f"{ROOM_SET_PSEUDO_HOUSES:g} pseudo-houses")
     assert written == {k: v for k, v in from_dir.to_dict().items() if k != "source"}
     # the test split of this folder is empty: refused with the split named
     assert main(["--dataset", str(folder), "--split", "test", "--out", str(out)]) == 2

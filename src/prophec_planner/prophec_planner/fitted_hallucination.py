@@ -10,10 +10,16 @@ kitchen or a second kitchen, which the data never holds. Here one completion is 
    rooms unseen. Each candidate's prior ``p(C)`` (``room_sets``) is multiplied by the chance that
    |K| rooms picked at random from C have exactly the known types, ``H(K | C) = prod_t binom(c_t, k_t)
    / binom(|C|, |K|)`` (a house with two bedrooms shows "a bedroom" more often than one with one).
+   An unseen room is no neighbour of an explored room (entering a room shows its doorways), so each
+   candidate is also multiplied by ``A(E | C) = prod over unseen rooms u and explored rooms e of
+   (1 - adjacent_given_types[type e][type u])`` (doorways taken as independent; a pair the table
+   lacks, or tables without it, count 1): a bathroom is rarely unseen from a bedroom it usually
+   opens onto, often from a living room. Write ``w(C) = p(C) H(K | C) A(E | C)``; a candidate with
+   ``w(C) = 0`` is none.
    The number u is drawn from ``unseen_room_count[|K|]`` restricted to the u the candidates offer,
-   then C among the candidates of that u in proportion to ``p(C) H(K | C)``: weight
-   ``P(u | |K|) p(C) H(K | C) / sum of p H over the candidates of u``. (Without a row for |K|, or
-   when it offers none of those u: weight ``p(C) H(K | C)``.) The unseen rooms are C minus the known
+   then C among the candidates of that u in proportion to ``w(C)``: weight
+   ``P(u | |K|) w(C) / sum of w over the candidates of u``. (Without a row for |K|, or when it
+   offers none of those u: weight ``w(C)``.) The unseen rooms are C minus the known
    rooms. No candidate (a house unlike the data): no unseen room. No frontier room: none either
    (nothing to hang one off).
 2. *Where they hang.* In a random order, each unseen room picks its parent among the frontier rooms
@@ -126,20 +132,37 @@ class FittedTables:
         self.room_quantile_list: list[float] = list(completion.room_distance_m)
         self._adjacency_rows: list[list[float]] | None = None
         self._quantile_table: np.ndarray | None = None
-        self._unseen_cache: dict[tuple[tuple[int, ...], int], tuple[Sequence[list[int]], list[float]] | None] = {}
+        self._unseen_cache: dict[tuple[tuple[int, ...], int, tuple[int, ...]],
+                                 tuple[Sequence[list[int]], list[float]] | None] = {}
         self._furniture_cache: dict[tuple[int, int], tuple[list[np.ndarray], list[float]] | None] = {}
         self._distance_cache: dict[int, np.ndarray | None] = {}
         self._column = {name: j for j, name in enumerate(tables.furniture_labels)}
 
-    def unseen_rooms(self, known_rows: Sequence[int], max_rooms: int) -> tuple[Sequence[list[int]], list[float]] | None:
-        """(unseen-room row lists, CDF) over the room sets that contain ``known_rows`` (step 1)."""
+    def unseen_rooms(self, known_rows: Sequence[int], max_rooms: int,
+                     explored_rows: Sequence[int] = ()) -> tuple[Sequence[list[int]], list[float]] | None:
+        """(unseen-room row lists, CDF) over the room sets that contain ``known_rows`` (step 1;
+        ``explored_rows``: the explored ones among them, whose neighbours are all known)."""
         known = tuple(sorted(known_rows))
-        key = (known, max_rooms)
+        explored = tuple(sorted(explored_rows))
+        key = (known, max_rooms, explored)
         if key not in self._unseen_cache:
-            self._unseen_cache[key] = self._unseen(known, max_rooms)
+            self._unseen_cache[key] = self._unseen(known, max_rooms, explored)
         return self._unseen_cache[key]
 
-    def _unseen(self, known: tuple[int, ...], max_rooms: int) -> tuple[Sequence[list[int]], list[float]] | None:
+    def _not_adjacent_log(self, explored: tuple[int, ...]) -> np.ndarray:
+        """Per room row u: sum over ``explored`` rows e of log(1 - adjacent_given_types[e][u])."""
+        table = self.completion.adjacent_given_types
+        labels = self.tables.room_labels
+        out = np.zeros(self._set_rows)
+        for e in explored:
+            row = table.get(labels[e], {}) if e < len(labels) else {}
+            for u in range(self._set_rows):
+                share = row.get(labels[u], 0.0)
+                out[u] += math.log(1.0 - share) if share < 1.0 else -math.inf
+        return out
+
+    def _unseen(self, known: tuple[int, ...], max_rooms: int,
+                explored: tuple[int, ...] = ()) -> tuple[Sequence[list[int]], list[float]] | None:
         if any(r >= self._set_rows for r in known):
             return None
         need = np.bincount(np.array(known, dtype=int), minlength=self._set_rows)
@@ -149,6 +172,14 @@ class FittedTables:
             return None
         rest = self.room_set_counts[chosen] - need
         p = self.room_set_p[chosen] * self._ways(chosen, need, len(known))
+        if explored:
+            penalty = self._not_adjacent_log(explored)
+            with np.errstate(invalid="ignore"):
+                p = p * np.exp(np.where(rest > 0, rest * penalty, 0.0).sum(axis=1))
+            keep = p > 0  # a type that always opens onto an explored room's type cannot be unseen
+            if not keep.any():
+                return None
+            rest, p = rest[keep], p[keep]
         unseen = rest.sum(axis=1)
         row = self.completion.unseen_room_count.get(str(len(known)), {})
         given = np.array([row.get(str(u), 0.0) for u in unseen.tolist()])
@@ -264,10 +295,12 @@ def hallucinate_fitted(
     rng: np.random.Generator,
     seen_centre: tuple[float, float] | None = None,
     space: FrontierSpace | None = None,
+    explored_room_rows: Sequence[int] = (),
 ) -> Completion:
     """One fitted completion (module doc) hanging off the frontier rooms.
 
-    ``known_room_rows``: table rows of every room in the observed graph; ``seen_centre``: mean
+    ``known_room_rows``: table rows of every room in the observed graph (``explored_room_rows``:
+    those of its explored rooms, a sub-multiset; none: no ``A(E | C)`` factor); ``seen_centre``: mean
     position of the explored rooms (None: nothing explored, directions uniform); ``space``: the
     map's unseen space (None: no grid, positions as the module doc's steps 2-3 say; else as its
     *On a map* section says)."""
@@ -282,7 +315,7 @@ def hallucinate_fitted(
     slot_position = [tuple(p) for p in frontier_positions.tolist()]
     slot_origin: list[tuple[float, float] | None] = [seen_centre] * k
     if k:
-        distribution = compiled.unseen_rooms(known_room_rows, config.max_rooms)
+        distribution = compiled.unseen_rooms(known_room_rows, config.max_rooms, explored_room_rows)
         if distribution is not None:
             lists, cdf = distribution
             unseen = lists[bisect_right(cdf, rng.random())]

@@ -39,6 +39,7 @@ def hallucinate_fitted_reference(
     rng: np.random.Generator,
     seen_centre: tuple[float, float] | None = None,
     space: FrontierSpace | None = None,
+    explored_room_labels: Sequence[str] = (),
 ) -> dict[str, list]:
     """The fitted model written plainly (module doc, steps 1-3 and *On a map* with ``space``):
     loops over the JSON tables and over the map's cells.
@@ -53,7 +54,7 @@ def hallucinate_fitted_reference(
     origins: list[tuple[float, float] | None] = [seen_centre] * len(labels)
     anchors = list(range(len(labels)))
     if labels:
-        remaining = _unseen_reference(completion, known_room_labels, config.max_rooms, rng)
+        remaining = _unseen_reference(completion, known_room_labels, config.max_rooms, rng, explored_room_labels)
         claimed: list[tuple[float, float]] = []
         geodesic = [0.0] * len(labels)
         while remaining:
@@ -95,10 +96,11 @@ def hallucinate_fitted_reference(
 
 
 def _unseen_reference(completion: CompletionTables, known: Sequence[str], max_rooms: int | None,
-                      rng: np.random.Generator) -> list[str]:
+                      rng: np.random.Generator, explored: Sequence[str] = ()) -> list[str]:
     """Step 1's draw written plainly: every room set (of at most ``max_rooms`` rooms; None: any size)
-    containing ``known``, weight p(C) H(K | C), reweighted by ``unseen_room_count[|K|]`` per unseen
-    count; the unseen rooms of the drawn set (none without a candidate)."""
+    containing ``known``, weight p(C) H(K | C) A(E | C) (``explored``: the explored rooms' labels),
+    those of weight 0 left out, reweighted by ``unseen_room_count[|K|]`` per unseen count; the unseen
+    rooms of the drawn set (none without a candidate)."""
     need = Counter(known)
     candidates: list[list[str]] = []
     weights: list[float] = []
@@ -115,6 +117,11 @@ def _unseen_reference(completion: CompletionTables, known: Sequence[str], max_ro
         for name, count in need.items():
             ways *= math.comb(house[name], count)
         ways /= math.comb(sum(house.values()), len(known))
+        for room in explored:  # A(E | C): no unseen room opens onto an explored one
+            for name in unseen:
+                ways *= 1.0 - completion.adjacent_given_types.get(room, {}).get(name, 0.0)
+        if ways <= 0.0:
+            continue
         candidates.append(unseen)
         weights.append(probability * ways)
     if not candidates:

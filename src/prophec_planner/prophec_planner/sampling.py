@@ -48,7 +48,7 @@ def _centre(points: list[tuple[float, float]]) -> tuple[float, float] | None:
 @dataclass(frozen=True)
 class KnownRooms:
     """What the ``fitted`` model conditions on besides the frontier: the table rows of every known
-    room, the mean position (metres) of the explored rooms (None: none explored), the map's unseen
+    room (and of the explored ones), the mean position (metres) of the explored rooms (None: none explored), the map's unseen
     space behind the frontier rooms (``space``; None: no grid, ``unseen_space``) and, for
     ``fitted_floors``, the same per floor (``floors``; None: a floor-less graph, a link model without
     per-floor tables, or not asked for)."""
@@ -57,6 +57,7 @@ class KnownRooms:
     seen_centre: tuple[float, float] | None
     floors: KnownFloors | None = None
     space: FrontierSpace | None = None
+    explored_rows: tuple[int, ...] = ()  # the rows of the explored rooms among ``rows``
 
     @classmethod
     def of(cls, graph: SceneGraph, tables: HallucinationTables, frontier: Sequence[str] | None = None,
@@ -85,7 +86,8 @@ class KnownRooms:
                 centres = {level: c for level, points in explored.items() if (c := _centre(points)) is not None}
                 floors = KnownFloors(layout, FloorKnowledge(rows, levels, centres, centre))
         space = frontier_space(grid, graph, frontier) if grid is not None and frontier else None
-        return cls(rows, centre, floors, space)
+        explored_rows = tuple(row for row, room in zip(rows, rooms) if room.explored)
+        return cls(rows, centre, floors, space, explored_rows)
 
 
 def completion_layout(config: PlannerConfig, floors: FloorLayout | None, known: KnownRooms | None) -> FloorLayout | None:
@@ -154,7 +156,7 @@ def complete(
         compiled = fitted_tables(tables)
         if compiled is not None:
             return hallucinate_fitted(compiled, frontier_rows, frontier_positions, known.rows, config, rng,
-                                      known.seen_centre, known.space)
+                                      known.seen_centre, known.space, known.explored_rows)
         LOG.debug("link model %s has no completion tables: independent hallucination", tables.link_model.source)
     return hallucinate(tables, frontier_rows, frontier_positions, known_rooms, config, rng, floors)
 

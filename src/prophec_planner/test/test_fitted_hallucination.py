@@ -32,6 +32,7 @@ DRAWS_ON_MAP = 1_500
 
 FRONTIER = ("bedroom", "dining_room")
 KNOWN = ("living_room", "bedroom", "dining_room")
+EXPLORED = ("living_room",)
 POSITIONS = np.array([[6.0, 0.0], [0.0, -6.0]])
 SEEN_CENTRE = (0.0, 0.0)
 
@@ -56,6 +57,8 @@ def completion_tables() -> CompletionTables:
             room: quantiles([0.5 + 0.1 * i for i in range(30)]) for room in ("bedroom", "kitchen", "dining_room", "bathroom")
         },
         room_distance_m=quantiles([4.0 + 0.2 * i for i in range(20)]),
+        # An unseen kitchen or bathroom is less likely behind an explored living room they often open onto.
+        adjacent_given_types={"living_room": {"kitchen": 0.6, "bathroom": 0.3, "bedroom": 0.5}},
     )
 
 
@@ -88,10 +91,11 @@ def fast_summary(tables: HallucinationTables, config: PlannerConfig, seed: int, 
     assert compiled is not None
     rows = np.array([tables.row(r) for r in FRONTIER])
     known = [tables.row(r) for r in KNOWN]
+    explored = [tables.row(r) for r in EXPLORED]
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(draws):
-        c = hallucinate_fitted(compiled, rows, POSITIONS, known, config, rng, SEEN_CENTRE, space)
+        c = hallucinate_fitted(compiled, rows, POSITIONS, known, config, rng, SEEN_CENTRE, space, explored)
         labels = [tables.room_labels[r] for r in c.slot_row.tolist()]
         furniture = [[] for _ in labels]
         radius = [[] for _ in labels]
@@ -113,7 +117,7 @@ def reference_summary(tables: HallucinationTables, config: PlannerConfig, seed: 
     out = []
     for _ in range(draws):
         r = hallucinate_fitted_reference(tables, tables.link_model.completion, FRONTIER, POSITIONS.tolist(), KNOWN,
-                                         config, rng, SEEN_CENTRE, space)
+                                         config, rng, SEEN_CENTRE, space, EXPLORED)
         furniture = [[name for name, _, _ in pieces] for pieces in r["furniture"]]
         radius = [[offset - r["offset"][s] for _, _, offset in pieces] for s, pieces in enumerate(r["furniture"])]
         out.append(_summary(r["label"], r["parent"], [list(p) for p in r["position"]], r["offset"][len(FRONTIER):],
@@ -282,12 +286,26 @@ def test_without_an_unseen_count_row_the_sets_weigh_alone() -> None:
     tables = HallucinationTables(link_model(replace(completion_tables(), unseen_room_count={})))
     config = PlannerConfig(hallucination_model=HallucinationModel.FITTED)
     unseen = Counter(s["unseen"] for s in fast_summary(tables, config, seed=3, draws=700))
-    # p(C) H(K | C): (kitchen) 0.4 / binom(4, 3) = 0.1; (bathroom, bedroom, kitchen) 0.2 * 2 / binom(6, 3)
-    # = 0.02 (either bedroom can be the known one); () 0.1 * 1.
-    expected = {("kitchen",): 0.1 / 0.22, ("bathroom", "bedroom", "kitchen"): 0.02 / 0.22, (): 0.1 / 0.22}
+    # p(C) H(K | C) A(E | C): (kitchen) 0.4 / binom(4, 3) * (1 - 0.6) = 0.04; (bathroom, bedroom,
+    # kitchen) 0.2 * 2 / binom(6, 3) = 0.02 (either bedroom can be the known one), times
+    # (1 - 0.3) (1 - 0.5) (1 - 0.6) = 0.0028; () 0.1 * 1.
+    total = 0.04 + 0.0028 + 0.1
+    expected = {("kitchen",): 0.04 / total, ("bathroom", "bedroom", "kitchen"): 0.0028 / total, (): 0.1 / total}
     assert set(unseen) == set(expected)
     for key, p in expected.items():
         assert abs(unseen[key] / 700 - p) < 0.06, (key, unseen[key] / 700, p)
+
+
+def test_a_type_that_always_opens_onto_the_explored_room_is_never_unseen() -> None:
+    """Entering a room shows its doorways: with kitchens always next to living rooms, a set whose
+    kitchen would be unseen behind the explored living room is no candidate."""
+    completion = replace(completion_tables(), adjacent_given_types={"living_room": {"kitchen": 1.0}})
+    tables = HallucinationTables(link_model(completion))
+    config = PlannerConfig(hallucination_model=HallucinationModel.FITTED)
+    unseen = Counter(s["unseen"] for s in fast_summary(tables, config, seed=4, draws=300))
+    assert set(unseen) == {()}
+    slow = Counter(s["unseen"] for s in reference_summary(tables, config, seed=4, draws=100))
+    assert set(slow) == {()}
 
 
 def test_furniture_sets_keep_their_multiplicities_and_the_cap() -> None:

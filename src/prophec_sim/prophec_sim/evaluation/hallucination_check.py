@@ -136,6 +136,7 @@ class Hidden:
     true_container_m: float
     frontier_ids: tuple[str, ...] = ()
     true_container_grid_m: float = math.nan  # grid metres from the start room's stand point
+    explored_labels: list[str] = field(default_factory=list)
 
 
 def hidden_truth(house_graph: SceneGraph, observed: SceneGraph, start_room: str, target: str,
@@ -180,6 +181,7 @@ def hidden_truth(house_graph: SceneGraph, observed: SceneGraph, start_room: str,
         true_container_m=true_m,
         frontier_ids=tuple(n.id for n in frontier),
         true_container_grid_m=grid_m,
+        explored_labels=[n.label for n in known if n.explored],
     )
 
 
@@ -270,6 +272,12 @@ def _fitted_unseen_p(link: LinkModel, hidden: Hidden, config: PlannerConfig) -> 
         if p > 0 and sum(house.values()) <= config.max_rooms and all(house[n] >= c for n, c in known.items()):
             ways = math.prod(math.comb(house[n], c) for n, c in known.items())
             ways /= math.comb(sum(house.values()), len(hidden.known_labels))
+            unseen = house - known
+            for room in hidden.explored_labels:
+                for name, count in unseen.items():
+                    ways *= (1.0 - link.completion.adjacent_given_types.get(room, {}).get(name, 0.0)) ** count
+            if ways <= 0.0:
+                continue
             candidates.append((sum(house.values()) - len(hidden.known_labels), p * ways, house == truth))
     if not candidates:
         return 1.0 if not hidden.unseen_labels else 0.0
@@ -420,15 +428,17 @@ def run_check(source: HouseSource, problems: int, completions: int, seed: int, c
             rows = np.array([t.row(label) for label in hidden.frontier_labels], dtype=int)
             positions = np.array(hidden.frontier_positions, dtype=float).reshape(-1, 2)
             known_rows = [t.row(label) for label in hidden.known_labels]
+            explored_rows = [t.row(label) for label in hidden.explored_labels]
             all_rooms: list[tuple[str, list[str]]] = []
             all_unseen: list[str] = []
             repeated = 0
             for _ in range(completions):
                 if name == "fitted":
-                    c = hallucinate_fitted(compiled, rows, positions, known_rows, config, rng, hidden.seen_centre)
+                    c = hallucinate_fitted(compiled, rows, positions, known_rows, config, rng, hidden.seen_centre,
+                                           explored_room_rows=explored_rows)
                 elif name == "fitted_map":
                     c = hallucinate_fitted(compiled_on_map, rows, positions, known_rows, config, rng,
-                                           hidden.seen_centre, space)
+                                           hidden.seen_centre, space, explored_rows)
                 else:
                     c = hallucinate(t, rows, positions, len(known_rows), config, rng)
                 slot_labels = [t.room_labels[r] for r in c.slot_row.tolist()]

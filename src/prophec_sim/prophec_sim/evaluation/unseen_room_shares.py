@@ -29,7 +29,7 @@ from prophec_msgs_py.cli_errors import CliParser, report_bad_input
 from prophec_msgs_py.house import House
 from prophec_msgs_py.scene_graph import NodeClass, Relation
 from prophec_msgs_py.search import PlannerConfig
-from prophec_msgs_py.statistics import fit_link_model
+from prophec_msgs_py.statistics import ROOM_SET_PSEUDO_HOUSES, fit_link_model
 from prophec_planner.fitted_hallucination import fitted_tables
 from prophec_planner.hallucination import HallucinationTables
 
@@ -57,11 +57,42 @@ class Shares:
         return counts[room_type] / total if total else 0.0
 
 
-def pair_shares(fit_on: Sequence[House], measure_on: Sequence[House], config: PlannerConfig) -> Shares:
-    """Truth and fitted unseen-room counts per type (module doc) on ``measure_on``, tables from ``fit_on``."""
+@dataclass(frozen=True)
+class StartPair:
+    """One (house, start room) pair as the partially observed start has it: the known room labels
+    (the start room first, then its neighbours), the unseen ones, and the pair's weight (1 / rooms)."""
+
+    known: tuple[str, ...]
+    unseen: tuple[str, ...]
+    weight: float
+
+
+def start_pairs(house: House) -> list[StartPair]:
+    """Every start room of ``house`` (module doc): known = it and its ``adjacent`` neighbours."""
+    graph = house.graph
+    rooms = graph.of_class(NodeClass.ROOM)
+    neighbours: dict[str, set[str]] = {room.id: set() for room in rooms}
+    for edge in graph.edges:
+        if edge.relation is Relation.ADJACENT and edge.source != edge.target and edge.source in neighbours \
+                and edge.target in neighbours:
+            neighbours[edge.source].add(edge.target)
+            neighbours[edge.target].add(edge.source)
+    pairs = []
+    for start in rooms:
+        known = [start.id, *sorted(neighbours[start.id])]
+        pairs.append(StartPair(tuple(graph.nodes[r].label for r in known),
+                               tuple(room.label for room in rooms if room.id not in known), 1.0 / len(rooms)))
+    return pairs
+
+
+def pair_shares(fit_on: Sequence[House], measure_on: Sequence[House], config: PlannerConfig,
+                room_set_smoothing: float = ROOM_SET_PSEUDO_HOUSES) -> Shares:
+    """Truth and fitted unseen-room counts per type (module doc) on ``measure_on``, tables from
+    ``fit_on`` (``room_set_smoothing``: ``fit_link_model``'s)."""
     if not fit_on or not measure_on:
         raise EvaluationError("unseen room shares: no houses to fit on or to measure on")
-    tables = HallucinationTables(fit_link_model(fit_on, source="unseen_room_shares"))
+    tables = HallucinationTables(fit_link_model(fit_on, source="unseen_room_shares",
+                                                room_set_smoothing=room_set_smoothing))
     compiled = fitted_tables(tables)
     if compiled is None:
         raise EvaluationError("unseen room shares: the fitted houses give no completion tables")
@@ -70,23 +101,12 @@ def pair_shares(fit_on: Sequence[House], measure_on: Sequence[House], config: Pl
     no_candidate = 0
     holding = 0
     for house in measure_on:
-        graph = house.graph
-        rooms = graph.of_class(NodeClass.ROOM)
-        holding += any(room.label == WATCHED_TYPE for room in rooms)
-        neighbours: dict[str, set[str]] = {room.id: set() for room in rooms}
-        for edge in graph.edges:
-            if edge.relation is Relation.ADJACENT and edge.source != edge.target and edge.source in neighbours \
-                    and edge.target in neighbours:
-                neighbours[edge.source].add(edge.target)
-                neighbours[edge.target].add(edge.source)
-        weight = 1.0 / len(rooms)
-        for start in rooms:
-            known = {start.id} | neighbours[start.id]
-            for room in rooms:
-                if room.id not in known:
-                    truth[room.label] += weight
-            distribution = compiled.unseen_rooms([tables.row(graph.nodes[r].label) for r in sorted(known)],
-                                                 config.max_rooms)
+        holding += any(room.label == WATCHED_TYPE for room in house.graph.of_class(NodeClass.ROOM))
+        for pair in start_pairs(house):
+            for label in pair.unseen:
+                truth[label] += pair.weight
+            distribution = compiled.unseen_rooms([tables.row(label) for label in pair.known], config.max_rooms,
+                                                 [tables.row(pair.known[0])])
             if distribution is None:
                 no_candidate += 1
                 continue
@@ -95,7 +115,7 @@ def pair_shares(fit_on: Sequence[House], measure_on: Sequence[House], config: Pl
             for unseen, level in zip(lists, cdf):
                 p, previous = level - previous, level
                 for row in unseen:
-                    fitted[tables.room_labels[row]] += weight * p
+                    fitted[tables.room_labels[row]] += pair.weight * p
     return Shares(truth, fitted, len(measure_on), holding, no_candidate)
 
 
