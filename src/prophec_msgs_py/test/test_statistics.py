@@ -12,12 +12,14 @@ import pytest
 from prophec_msgs_py.dataset import iter_houses
 from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import ROW_SUM_TOLERANCE, LinkModel
+from prophec_msgs_py.completion_model import set_key
 from prophec_msgs_py.occupancy_grid import OccupancyGrid
 from prophec_msgs_py.scene_graph import Edge, Node, NodeClass, Relation, SceneGraph
 from prophec_msgs_py.statistics import (
     DEFAULT_PSEUDO_COUNT,
     ROOM_SET_PSEUDO_HOUSES,
     StatisticsError,
+    smoothed_room_sets,
     fit_link_model,
     dataset_link_model,
     dataset_link_model_path,
@@ -220,3 +222,39 @@ def test_shipped_dataset_model_is_the_tuning_split_fit(dataset_dir: Path, houses
         key = str(len(house.rooms()))
         counts[key] = counts.get(key, 0) + 1
     assert shipped.room_count == pytest.approx({k: v / 500 for k, v in counts.items()})
+
+
+def test_room_sets_are_smoothed_toward_the_type_shares() -> None:
+    """Dirichlet smoothing of ``room_sets``: none at 0; else every observed set keeps at least its
+    count over N + a, and a set no house holds gets a b(C) / (N + a) > 0 (module doc)."""
+    counts = {set_key(["kitchen", "bedroom"]): 3, set_key(["kitchen", "bathroom", "bedroom"]): 1}
+    sizes = {"2": 3, "3": 1}
+    types = {"kitchen": 4, "bedroom": 4, "bathroom": 1}
+    plain = smoothed_room_sets(counts, sizes, types, 0.0)
+    assert plain == {key: n / 4 for key, n in sorted(counts.items())}
+    smoothed = smoothed_room_sets(counts, sizes, types, 2.0)
+    assert abs(sum(smoothed.values()) - 1.0) < 1e-12
+    for key, n in counts.items():
+        assert smoothed[key] >= n / 6
+    # Two kitchens: size 2 (3 of 4 houses), multinomial 1 * (4/9)^2, times a / (N + a) = 2 / 6.
+    assert abs(smoothed[set_key(["kitchen", "kitchen"])] - 2 / 6 * 0.75 * (4 / 9) ** 2) < 1e-12
+    assert set_key(["bathroom"]) not in smoothed  # no house holds one room: size 1 has no mass
+
+
+def test_adjacent_given_types_counts_doorways_between_type_pairs() -> None:
+    """Kitchen-dining doorway in one of two houses, the bedroom next to nothing: shares under the
+    Jeffreys prior, (adjacent + 1/2) / (pairs + 1)."""
+    def house(name: str, adjacent: bool) -> House:
+        nodes = [Node("b", NodeClass.BUILDING, "building", (0.0, 0.0)),
+                 Node("k", NodeClass.ROOM, "kitchen", (0.0, 0.0)), Node("d", NodeClass.ROOM, "dining_room", (5.0, 0.0)),
+                 Node("r", NodeClass.ROOM, "bedroom", (0.0, 5.0)), Node("s", NodeClass.ROOM, "bathroom", (5.0, 5.0))]
+        edges = [Edge("b", room, Relation.CONTAINS) for room in ("k", "d", "r", "s")]
+        edges.append(Edge("r", "s", Relation.ADJACENT))  # every house needs one doorway for the distance tables
+        if adjacent:
+            edges.append(Edge("k", "d", Relation.ADJACENT))
+        return House(name, SceneGraph(nodes, edges), None, source="test")
+
+    shares = fit_link_model([house("a", True), house("c", False)]).completion.adjacent_given_types
+    assert shares["kitchen"]["dining_room"] == pytest.approx(1.5 / 3) == shares["dining_room"]["kitchen"]
+    assert shares["kitchen"]["bedroom"] == pytest.approx(0.5 / 3)
+    assert "kitchen" not in shares["kitchen"]  # no house holds two kitchens

@@ -88,39 +88,9 @@ class FloorKnowledge:
         return self.explored_centres.get(level, self.seen_centre)
 
 
-class _UnseenLists(Sequence[list[int]]):
-    """The unseen-room row lists of the candidate sets, built only for the set drawn."""
-
-    def __init__(self, rest: np.ndarray) -> None:
-        self._rest = rest
-        self._rows = np.arange(rest.shape[1])
-
-    def __len__(self) -> int:
-        return int(self._rest.shape[0])
-
-    def __getitem__(self, index):  # type: ignore[override]
-        return np.repeat(self._rows, self._rest[index]).tolist()
-
-
 class FloorFittedTables(FittedTables):
-    """``FittedTables`` of one floor group. Step 1's candidate weights are array operations and the
-    unseen-room lists are built for the drawn set only: an office floor table holds 1,000+ sets of
-    12-40 rooms, where the house tables' per-set loop would dominate a decision."""
-
-    def __init__(self, tables: HallucinationTables, completion: CompletionTables) -> None:
-        super().__init__(tables, completion)
-        largest = int(self.room_set_sizes.max(initial=0)) + 1
-        #: binomial[n, k] = C(n, k) as floats, n, k up to the largest set.
-        self._binomial = np.array([[math.comb(n, k) for k in range(largest)] for n in range(largest)], dtype=float)
-
-    def _ways(self, chosen: np.ndarray, need: np.ndarray, known: int) -> np.ndarray:
-        counts = self.room_set_counts[chosen]
-        present = np.flatnonzero(need)
-        return (np.prod(self._binomial[counts[:, present], need[present]], axis=1)
-                / self._binomial[self.room_set_sizes[chosen], known])
-
-    def _unseen_lists(self, rest: np.ndarray) -> Sequence[list[int]]:
-        return _UnseenLists(rest)
+    """``FittedTables`` of one floor group (its step 1 is the house tables' array weights and lazy
+    lists: an office floor table holds 1,000+ sets of 12-40 rooms)."""
 
 
 def floor_fitted_tables(tables: HallucinationTables) -> dict[str, FittedTables] | None:

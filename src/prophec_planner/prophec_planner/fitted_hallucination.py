@@ -127,6 +127,9 @@ class FittedTables:
                 matrix[i, tables.row(name)] += 1
         self.room_set_counts = matrix
         self.room_set_sizes = matrix.sum(axis=1)
+        largest = int(self.room_set_sizes.max(initial=0)) + 1
+        #: binomial[n, k] = C(n, k) as floats, n, k up to the largest set.
+        self._binomial = np.array([[math.comb(n, k) for k in range(largest)] for n in range(largest)], dtype=float)
         self.room_set_p = np.array(list(completion.room_sets.values()), dtype=float)
         self.room_quantiles = np.array(completion.room_distance_m, dtype=float)
         self.room_quantile_list: list[float] = list(completion.room_distance_m)
@@ -189,14 +192,17 @@ class FittedTables:
         return self._unseen_lists(rest), _cdf(p).tolist()
 
     def _ways(self, chosen: np.ndarray, need: np.ndarray, known: int) -> np.ndarray:
-        """``H(K | C)`` of the ``chosen`` sets for the known-room counts ``need`` (``known`` rooms)."""
+        """``H(K | C)`` of the ``chosen`` sets for the known-room counts ``need`` (``known`` rooms),
+        as array operations: the smoothed tables hold every multiset up to the largest house."""
+        counts = self.room_set_counts[chosen]
         present = np.flatnonzero(need)
-        return np.array([math.prod(math.comb(int(row[t]), int(need[t])) for t in present) / math.comb(int(size), known)
-                         for row, size in zip(self.room_set_counts[chosen], self.room_set_sizes[chosen])])
+        return (np.prod(self._binomial[counts[:, present], need[present]], axis=1)
+                / self._binomial[self.room_set_sizes[chosen], known])
 
     def _unseen_lists(self, rest: np.ndarray) -> Sequence[list[int]]:
-        """The unseen-room row list of every candidate set (``rest``: its unseen count per row)."""
-        return [np.repeat(np.arange(self._set_rows), row).tolist() for row in rest]
+        """The unseen-room row list of every candidate set (``rest``: its unseen count per row),
+        built only for the set drawn."""
+        return UnseenLists(rest)
 
     def furniture_sets(self, row: int, cap: int) -> tuple[list[np.ndarray], list[float]] | None:
         """(furniture column arrays, CDF) of ``furniture_sets[row type]`` with at most ``cap`` pieces."""
@@ -239,6 +245,20 @@ class FittedTables:
             values = self.completion.furniture_distance_m.get(self.tables.room_labels[row])
             self._distance_cache[row] = None if values is None else np.array(values, dtype=float)
         return self._distance_cache[row]
+
+
+class UnseenLists(Sequence[list[int]]):
+    """The unseen-room row lists of the candidate sets, each built when it is read."""
+
+    def __init__(self, rest: np.ndarray) -> None:
+        self._rest = rest
+        self._rows = np.arange(rest.shape[1])
+
+    def __len__(self) -> int:
+        return int(self._rest.shape[0])
+
+    def __getitem__(self, index):  # type: ignore[override]
+        return np.repeat(self._rows, self._rest[index]).tolist()
 
 
 def fitted_tables(tables: HallucinationTables) -> FittedTables | None:

@@ -5,6 +5,7 @@ planner, and floor-less houses planned exactly as under ``fitted``."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import Counter
 
 import numpy as np
@@ -226,15 +227,27 @@ def test_planner_scores_imagined_types_the_link_model_lacks(house_seed: int) -> 
     assert decision.leaf in world.observed.nodes
 
 
+class PlainFittedTables(FittedTables):
+    """Step 1's weights and lists as a per-set loop: the plain form the array operations must equal."""
+
+    def _ways(self, chosen: np.ndarray, need: np.ndarray, known: int) -> np.ndarray:
+        present = np.flatnonzero(need)
+        return np.array([math.prod(math.comb(int(row[t]), int(need[t])) for t in present) / math.comb(int(size), known)
+                         for row, size in zip(self.room_set_counts[chosen], self.room_set_sizes[chosen])])
+
+    def _unseen_lists(self, rest: np.ndarray) -> list[list[int]]:
+        return [np.repeat(np.arange(rest.shape[1]), row).tolist() for row in rest]
+
+
 @pytest.mark.parametrize("preset", ["office36", "home"])
 def test_floor_tables_draw_step_one_as_the_house_tables_do(preset: str) -> None:
-    """``FloorFittedTables``' array weights and lazy lists against ``FittedTables``' per-set loop."""
+    """``FloorFittedTables``' array weights and lazy lists against a per-set loop."""
     model = link_model_for(generate_preset(preset, 0))
     tables = HallucinationTables(model)
     rng = np.random.default_rng(5)
     for label, completion in model.floor_completion.items():
         fast = FloorFittedTables(tables, completion)
-        plain = FittedTables(tables, completion)
+        plain = PlainFittedTables(tables, completion)
         keys = list(completion.room_sets)
         for key in [keys[i] for i in rng.integers(len(keys), size=4)]:
             names = list(set_labels(key))

@@ -27,7 +27,7 @@ def hidden(unseen: list[str], frontier_furniture: list[list[str]],
         known_labels=["living_room", "bedroom", "dining_room"], frontier_labels=["bedroom", "dining_room"],
         frontier_positions=[(6.0, 0.0), (0.0, -6.0)], frontier_furniture=frontier_furniture,
         unseen_labels=unseen, unseen_furniture=unseen_furniture or [[] for _ in unseen], seen_centre=(0.0, 0.0), robot=(0.0, 0.0),
-        target="book", true_container_m=5.0,
+        target="book", true_container_m=5.0, explored_labels=["living_room"],
     )
 
 
@@ -53,7 +53,8 @@ def test_exact_likelihoods_match_the_samplers_frequencies(model: str) -> None:
     compiled = fitted_tables(tables) if model == "fitted" else None
     for _ in range(DRAWS):
         if compiled is not None:
-            c = hallucinate_fitted(compiled, rows, positions, known, config, rng, probe.seen_centre)
+            c = hallucinate_fitted(compiled, rows, positions, known, config, rng, probe.seen_centre,
+                                   explored_room_rows=[tables.row(r) for r in probe.explored_labels])
         else:
             c = hallucinate(tables, rows, positions, len(known), config, rng)
         labels = [tables.room_labels[r] for r in c.slot_row.tolist()]

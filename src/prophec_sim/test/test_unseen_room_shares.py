@@ -16,7 +16,7 @@ from prophec_sim.world.generator import generate_house
 def test_fitted_on_the_house_itself_the_expectation_is_the_truth(seed: int) -> None:
     """One fitted house: one room set, so every pair's unseen rooms are exactly the truth's."""
     house = generate_house(seed)
-    shares = pair_shares([house], [house], PlannerConfig(max_rooms=len(house.rooms())))
+    shares = pair_shares([house], [house], PlannerConfig(max_rooms=len(house.rooms())), room_set_smoothing=0.0)
     assert shares.no_candidate == 0 and sum(shares.truth.values()) > 0
     assert set(shares.truth) == set(shares.fitted)
     for room_type, count in shares.truth.items():
