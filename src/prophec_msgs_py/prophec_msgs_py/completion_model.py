@@ -5,8 +5,9 @@ can imagine houses the data never holds: a second kitchen, two fridges in one ki
 keep the joint structure instead, so the ``fitted`` hallucination (``prophec_planner.fitted_hallucination``)
 draws whole sets:
 
-- ``room_sets``: P(the multiset of room types of a house); the unseen rooms are a draw from the sets
-  that contain the known rooms, minus the known rooms.
+- ``room_sets``: P(the multiset of room types of a house), smoothed toward the type shares
+  (``statistics``); the unseen rooms are a draw from the sets that contain the known rooms, minus
+  the known rooms.
 - ``unseen_room_count``: per number of known rooms (keys decimal strings), P(number of rooms not
   yet known), counted over every (house, start room) pair, each house weighing 1: the start room and
   its neighbours are known, the rest is not. Why beside ``room_sets``: a large house contains a given set of known rooms

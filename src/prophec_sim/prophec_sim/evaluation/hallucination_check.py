@@ -88,7 +88,8 @@ percentile-bootstrap interval over problems; each model drew the given completio
 - *log-likelihood*: exact probability of the hidden structure (unseen room-type multiset given the
   known rooms, and every hidden room's furniture multiset given its type) under each model's own
   sampling rule, each factor floored at 1e-6; positions are not part of it. A floored `fitted`
-  factor is a room set or furniture set that houses 0..499 never hold.
+  factor is a furniture set that houses 0..499 never hold (their room sets are smoothed over every
+  multiset of the types and sizes they hold, `prophec_msgs_py/statistics.py`).
 - *target*: straight-line metres from the start room's position; an imagined container is a
   hallucinated furniture piece whose type holds the target with probability >= 0.01. *grid m*: the
   geodesic metres on the occupancy grid from the start room's stand point (a true container at its
