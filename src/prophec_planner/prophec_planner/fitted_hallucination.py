@@ -3,9 +3,10 @@
 
 Why not the ``independent`` model (``hallucination.hallucinate``): it draws a piece count, then each
 piece's type on its own, and room types one by one off their parent, so it imagines two fridges in a
-kitchen, which the data never holds, and a second kitchen in half its completions (``room_sets``
-gives every unseen multiset a little mass through its smoothing, a second kitchen as rarely as the
-type shares say). Here one completion is drawn so:
+kitchen, which the data never holds, and repeats a room type of the house in over half of its
+unseen rooms against a fifth in the data (a second kitchen; ``prophec_hallucination_check``). Here
+one completion is drawn so (``room_sets`` is smoothed, so a second kitchen keeps the small mass its
+type share gives it):
 
 1. *Unseen rooms.* Candidates: the sets of ``room_sets`` that contain every known room (explored or
    not) and hold at most ``PlannerConfig.max_rooms`` rooms; a candidate C leaves u(C) = |C| - |K|
