@@ -119,15 +119,11 @@ class FittedTables:
     def __init__(self, tables: HallucinationTables, completion: CompletionTables) -> None:
         self.tables = tables
         self.completion = completion
-        labels = [set_labels(key) for key in completion.room_sets]
-        for names in labels:
-            for name in names:
-                tables.row(name)  # rows for every room type of the sets (grows the table if needed)
+        names, counts = room_set_matrix(completion)
+        columns = [tables.row(name) for name in names]  # rows for every room type of the sets (grows the table)
         self._set_rows = len(tables.room_labels)
-        matrix = np.zeros((len(labels), self._set_rows), dtype=int)
-        for i, names in enumerate(labels):
-            for name in names:
-                matrix[i, tables.row(name)] += 1
+        matrix = np.zeros((counts.shape[0], self._set_rows), dtype=int)
+        matrix[:, columns] = counts
         self.room_set_counts = matrix
         self.room_set_sizes = matrix.sum(axis=1)
         largest = int(self.room_set_sizes.max(initial=0)) + 1
@@ -248,6 +244,25 @@ class FittedTables:
             values = self.completion.furniture_distance_m.get(self.tables.room_labels[row])
             self._distance_cache[row] = None if values is None else np.array(values, dtype=float)
         return self._distance_cache[row]
+
+
+def room_set_matrix(completion: CompletionTables) -> tuple[list[str], np.ndarray]:
+    """(room types, sets x types count matrix) of ``completion.room_sets``, in the table's key order;
+    parsed once per tables object and kept on it: the smoothed table holds thousands of sets, and
+    every planner compiles it against its own rows."""
+    parsed = getattr(completion, "_room_set_matrix", None)
+    if parsed is None:
+        labels = [set_labels(key) for key in completion.room_sets]
+        names = sorted({name for names in labels for name in names})
+        column = {name: j for j, name in enumerate(names)}
+        counts = np.zeros((len(labels), len(names)), dtype=int)
+        for i, row in enumerate(labels):
+            for name in row:
+                counts[i, column[name]] += 1
+        counts.setflags(write=False)
+        parsed = (names, counts)
+        object.__setattr__(completion, "_room_set_matrix", parsed)  # a cache, not a field of the tables
+    return parsed
 
 
 class UnseenLists(Sequence[list[int]]):
