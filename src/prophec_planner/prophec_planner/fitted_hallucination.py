@@ -3,17 +3,26 @@
 
 Why not the ``independent`` model (``hallucination.hallucinate``): it draws a piece count, then each
 piece's type on its own, and room types one by one off their parent, so it imagines two fridges in a
-kitchen or a second kitchen, which the data never holds. Here one completion is drawn so:
+kitchen, which the data never holds, and repeats a room type of the house in over half of its
+unseen rooms against a fifth in the data (a second kitchen; ``prophec_hallucination_check``). Here
+one completion is drawn so (``room_sets`` is smoothed, so a second kitchen keeps the small mass its
+type share gives it):
 
 1. *Unseen rooms.* Candidates: the sets of ``room_sets`` that contain every known room (explored or
    not) and hold at most ``PlannerConfig.max_rooms`` rooms; a candidate C leaves u(C) = |C| - |K|
    rooms unseen. Each candidate's prior ``p(C)`` (``room_sets``) is multiplied by the chance that
    |K| rooms picked at random from C have exactly the known types, ``H(K | C) = prod_t binom(c_t, k_t)
    / binom(|C|, |K|)`` (a house with two bedrooms shows "a bedroom" more often than one with one).
+   An unseen room is no neighbour of an explored room (entering a room shows its doorways), so each
+   candidate is also multiplied by ``A(E | C) = prod over unseen rooms u and explored rooms e of
+   (1 - adjacent_given_types[type e][type u])`` (doorways taken as independent; a pair the table
+   lacks, or tables without it, count 1): a bathroom is rarely unseen from a bedroom it usually
+   opens onto, often from a living room. Write ``w(C) = p(C) H(K | C) A(E | C)``; a candidate with
+   ``w(C) = 0`` is none.
    The number u is drawn from ``unseen_room_count[|K|]`` restricted to the u the candidates offer,
-   then C among the candidates of that u in proportion to ``p(C) H(K | C)``: weight
-   ``P(u | |K|) p(C) H(K | C) / sum of p H over the candidates of u``. (Without a row for |K|, or
-   when it offers none of those u: weight ``p(C) H(K | C)``.) The unseen rooms are C minus the known
+   then C among the candidates of that u in proportion to ``w(C)``: weight
+   ``P(u | |K|) w(C) / sum of w over the candidates of u``. (Without a row for |K|, or when it
+   offers none of those u: weight ``w(C)``.) The unseen rooms are C minus the known
    rooms. No candidate (a house unlike the data): no unseen room. No frontier room: none either
    (nothing to hang one off).
 2. *Where they hang.* In a random order, each unseen room picks its parent among the frontier rooms
@@ -110,36 +119,52 @@ class FittedTables:
     def __init__(self, tables: HallucinationTables, completion: CompletionTables) -> None:
         self.tables = tables
         self.completion = completion
-        labels = [set_labels(key) for key in completion.room_sets]
-        for names in labels:
-            for name in names:
-                tables.row(name)  # rows for every room type of the sets (grows the table if needed)
+        names, counts = room_set_matrix(completion)
+        columns = [tables.row(name) for name in names]  # rows for every room type of the sets (grows the table)
         self._set_rows = len(tables.room_labels)
-        matrix = np.zeros((len(labels), self._set_rows), dtype=int)
-        for i, names in enumerate(labels):
-            for name in names:
-                matrix[i, tables.row(name)] += 1
+        matrix = np.zeros((counts.shape[0], self._set_rows), dtype=int)
+        matrix[:, columns] = counts
         self.room_set_counts = matrix
         self.room_set_sizes = matrix.sum(axis=1)
+        largest = int(self.room_set_sizes.max(initial=0)) + 1
+        #: binomial[n, k] = C(n, k) as floats, n, k up to the largest set.
+        self._binomial = np.array([[math.comb(n, k) for k in range(largest)] for n in range(largest)], dtype=float)
         self.room_set_p = np.array(list(completion.room_sets.values()), dtype=float)
         self.room_quantiles = np.array(completion.room_distance_m, dtype=float)
         self.room_quantile_list: list[float] = list(completion.room_distance_m)
         self._adjacency_rows: list[list[float]] | None = None
         self._quantile_table: np.ndarray | None = None
-        self._unseen_cache: dict[tuple[tuple[int, ...], int], tuple[Sequence[list[int]], list[float]] | None] = {}
+        self._unseen_cache: dict[tuple[tuple[int, ...], int, tuple[int, ...]],
+                                 tuple[Sequence[list[int]], list[float]] | None] = {}
         self._furniture_cache: dict[tuple[int, int], tuple[list[np.ndarray], list[float]] | None] = {}
         self._distance_cache: dict[int, np.ndarray | None] = {}
         self._column = {name: j for j, name in enumerate(tables.furniture_labels)}
 
-    def unseen_rooms(self, known_rows: Sequence[int], max_rooms: int) -> tuple[Sequence[list[int]], list[float]] | None:
-        """(unseen-room row lists, CDF) over the room sets that contain ``known_rows`` (step 1)."""
+    def unseen_rooms(self, known_rows: Sequence[int], max_rooms: int,
+                     explored_rows: Sequence[int] = ()) -> tuple[Sequence[list[int]], list[float]] | None:
+        """(unseen-room row lists, CDF) over the room sets that contain ``known_rows`` (step 1;
+        ``explored_rows``: the explored ones among them, whose neighbours are all known)."""
         known = tuple(sorted(known_rows))
-        key = (known, max_rooms)
+        explored = tuple(sorted(explored_rows))
+        key = (known, max_rooms, explored)
         if key not in self._unseen_cache:
-            self._unseen_cache[key] = self._unseen(known, max_rooms)
+            self._unseen_cache[key] = self._unseen(known, max_rooms, explored)
         return self._unseen_cache[key]
 
-    def _unseen(self, known: tuple[int, ...], max_rooms: int) -> tuple[Sequence[list[int]], list[float]] | None:
+    def _not_adjacent_log(self, explored: tuple[int, ...]) -> np.ndarray:
+        """Per room row u: sum over ``explored`` rows e of log(1 - adjacent_given_types[e][u])."""
+        table = self.completion.adjacent_given_types
+        labels = self.tables.room_labels
+        out = np.zeros(self._set_rows)
+        for e in explored:
+            row = table.get(labels[e], {}) if e < len(labels) else {}
+            for u in range(self._set_rows):
+                share = row.get(labels[u], 0.0)
+                out[u] += math.log(1.0 - share) if share < 1.0 else -math.inf
+        return out
+
+    def _unseen(self, known: tuple[int, ...], max_rooms: int,
+                explored: tuple[int, ...] = ()) -> tuple[Sequence[list[int]], list[float]] | None:
         if any(r >= self._set_rows for r in known):
             return None
         need = np.bincount(np.array(known, dtype=int), minlength=self._set_rows)
@@ -149,6 +174,14 @@ class FittedTables:
             return None
         rest = self.room_set_counts[chosen] - need
         p = self.room_set_p[chosen] * self._ways(chosen, need, len(known))
+        if explored:
+            penalty = self._not_adjacent_log(explored)
+            with np.errstate(invalid="ignore"):
+                p = p * np.exp(np.where(rest > 0, rest * penalty, 0.0).sum(axis=1))
+            keep = p > 0  # a type that always opens onto an explored room's type cannot be unseen
+            if not keep.any():
+                return None
+            rest, p = rest[keep], p[keep]
         unseen = rest.sum(axis=1)
         row = self.completion.unseen_room_count.get(str(len(known)), {})
         given = np.array([row.get(str(u), 0.0) for u in unseen.tolist()])
@@ -158,14 +191,17 @@ class FittedTables:
         return self._unseen_lists(rest), _cdf(p).tolist()
 
     def _ways(self, chosen: np.ndarray, need: np.ndarray, known: int) -> np.ndarray:
-        """``H(K | C)`` of the ``chosen`` sets for the known-room counts ``need`` (``known`` rooms)."""
+        """``H(K | C)`` of the ``chosen`` sets for the known-room counts ``need`` (``known`` rooms),
+        as array operations: the smoothed tables hold every multiset up to the largest house."""
+        counts = self.room_set_counts[chosen]
         present = np.flatnonzero(need)
-        return np.array([math.prod(math.comb(int(row[t]), int(need[t])) for t in present) / math.comb(int(size), known)
-                         for row, size in zip(self.room_set_counts[chosen], self.room_set_sizes[chosen])])
+        return (np.prod(self._binomial[counts[:, present], need[present]], axis=1)
+                / self._binomial[self.room_set_sizes[chosen], known])
 
     def _unseen_lists(self, rest: np.ndarray) -> Sequence[list[int]]:
-        """The unseen-room row list of every candidate set (``rest``: its unseen count per row)."""
-        return [np.repeat(np.arange(self._set_rows), row).tolist() for row in rest]
+        """The unseen-room row list of every candidate set (``rest``: its unseen count per row),
+        built only for the set drawn."""
+        return UnseenLists(rest)
 
     def furniture_sets(self, row: int, cap: int) -> tuple[list[np.ndarray], list[float]] | None:
         """(furniture column arrays, CDF) of ``furniture_sets[row type]`` with at most ``cap`` pieces."""
@@ -208,6 +244,39 @@ class FittedTables:
             values = self.completion.furniture_distance_m.get(self.tables.room_labels[row])
             self._distance_cache[row] = None if values is None else np.array(values, dtype=float)
         return self._distance_cache[row]
+
+
+def room_set_matrix(completion: CompletionTables) -> tuple[list[str], np.ndarray]:
+    """(room types, sets x types count matrix) of ``completion.room_sets``, in the table's key order;
+    parsed once per tables object and kept on it: the smoothed table holds thousands of sets, and
+    every planner compiles it against its own rows."""
+    parsed = getattr(completion, "_room_set_matrix", None)
+    if parsed is None:
+        labels = [set_labels(key) for key in completion.room_sets]
+        names = sorted({name for names in labels for name in names})
+        column = {name: j for j, name in enumerate(names)}
+        counts = np.zeros((len(labels), len(names)), dtype=int)
+        for i, row in enumerate(labels):
+            for name in row:
+                counts[i, column[name]] += 1
+        counts.setflags(write=False)
+        parsed = (names, counts)
+        object.__setattr__(completion, "_room_set_matrix", parsed)  # a cache, not a field of the tables
+    return parsed
+
+
+class UnseenLists(Sequence[list[int]]):
+    """The unseen-room row lists of the candidate sets, each built when it is read."""
+
+    def __init__(self, rest: np.ndarray) -> None:
+        self._rest = rest
+        self._rows = np.arange(rest.shape[1])
+
+    def __len__(self) -> int:
+        return int(self._rest.shape[0])
+
+    def __getitem__(self, index):  # type: ignore[override]
+        return np.repeat(self._rows, self._rest[index]).tolist()
 
 
 def fitted_tables(tables: HallucinationTables) -> FittedTables | None:
@@ -264,10 +333,12 @@ def hallucinate_fitted(
     rng: np.random.Generator,
     seen_centre: tuple[float, float] | None = None,
     space: FrontierSpace | None = None,
+    explored_room_rows: Sequence[int] = (),
 ) -> Completion:
     """One fitted completion (module doc) hanging off the frontier rooms.
 
-    ``known_room_rows``: table rows of every room in the observed graph; ``seen_centre``: mean
+    ``known_room_rows``: table rows of every room in the observed graph (``explored_room_rows``:
+    those of its explored rooms, a sub-multiset; none: no ``A(E | C)`` factor); ``seen_centre``: mean
     position of the explored rooms (None: nothing explored, directions uniform); ``space``: the
     map's unseen space (None: no grid, positions as the module doc's steps 2-3 say; else as its
     *On a map* section says)."""
@@ -282,7 +353,7 @@ def hallucinate_fitted(
     slot_position = [tuple(p) for p in frontier_positions.tolist()]
     slot_origin: list[tuple[float, float] | None] = [seen_centre] * k
     if k:
-        distribution = compiled.unseen_rooms(known_room_rows, config.max_rooms)
+        distribution = compiled.unseen_rooms(known_room_rows, config.max_rooms, explored_room_rows)
         if distribution is not None:
             lists, cdf = distribution
             unseen = lists[bisect_right(cdf, rng.random())]

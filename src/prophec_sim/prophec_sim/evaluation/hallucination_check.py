@@ -88,7 +88,8 @@ percentile-bootstrap interval over problems; each model drew the given completio
 - *log-likelihood*: exact probability of the hidden structure (unseen room-type multiset given the
   known rooms, and every hidden room's furniture multiset given its type) under each model's own
   sampling rule, each factor floored at 1e-6; positions are not part of it. A floored `fitted`
-  factor is a room set or furniture set that houses 0..499 never hold.
+  factor is a furniture set that houses 0..499 never hold (their room sets are smoothed over every
+  multiset of the types and sizes they hold, `prophec_msgs_py/statistics.py`).
 - *target*: straight-line metres from the start room's position; an imagined container is a
   hallucinated furniture piece whose type holds the target with probability >= 0.01. *grid m*: the
   geodesic metres on the occupancy grid from the start room's stand point (a true container at its
@@ -136,6 +137,7 @@ class Hidden:
     true_container_m: float
     frontier_ids: tuple[str, ...] = ()
     true_container_grid_m: float = math.nan  # grid metres from the start room's stand point
+    explored_labels: list[str] = field(default_factory=list)
 
 
 def hidden_truth(house_graph: SceneGraph, observed: SceneGraph, start_room: str, target: str,
@@ -180,6 +182,7 @@ def hidden_truth(house_graph: SceneGraph, observed: SceneGraph, start_room: str,
         true_container_m=true_m,
         frontier_ids=tuple(n.id for n in frontier),
         true_container_grid_m=grid_m,
+        explored_labels=[n.label for n in known if n.explored],
     )
 
 
@@ -270,6 +273,12 @@ def _fitted_unseen_p(link: LinkModel, hidden: Hidden, config: PlannerConfig) -> 
         if p > 0 and sum(house.values()) <= config.max_rooms and all(house[n] >= c for n, c in known.items()):
             ways = math.prod(math.comb(house[n], c) for n, c in known.items())
             ways /= math.comb(sum(house.values()), len(hidden.known_labels))
+            unseen = house - known
+            for room in hidden.explored_labels:
+                for name, count in unseen.items():
+                    ways *= (1.0 - link.completion.adjacent_given_types.get(room, {}).get(name, 0.0)) ** count
+            if ways <= 0.0:
+                continue
             candidates.append((sum(house.values()) - len(hidden.known_labels), p * ways, house == truth))
     if not candidates:
         return 1.0 if not hidden.unseen_labels else 0.0
@@ -420,15 +429,17 @@ def run_check(source: HouseSource, problems: int, completions: int, seed: int, c
             rows = np.array([t.row(label) for label in hidden.frontier_labels], dtype=int)
             positions = np.array(hidden.frontier_positions, dtype=float).reshape(-1, 2)
             known_rows = [t.row(label) for label in hidden.known_labels]
+            explored_rows = [t.row(label) for label in hidden.explored_labels]
             all_rooms: list[tuple[str, list[str]]] = []
             all_unseen: list[str] = []
             repeated = 0
             for _ in range(completions):
                 if name == "fitted":
-                    c = hallucinate_fitted(compiled, rows, positions, known_rows, config, rng, hidden.seen_centre)
+                    c = hallucinate_fitted(compiled, rows, positions, known_rows, config, rng, hidden.seen_centre,
+                                           explored_room_rows=explored_rows)
                 elif name == "fitted_map":
                     c = hallucinate_fitted(compiled_on_map, rows, positions, known_rows, config, rng,
-                                           hidden.seen_centre, space)
+                                           hidden.seen_centre, space, explored_rows)
                 else:
                     c = hallucinate(t, rows, positions, len(known_rows), config, rng)
                 slot_labels = [t.room_labels[r] for r in c.slot_row.tolist()]
