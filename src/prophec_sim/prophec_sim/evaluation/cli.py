@@ -36,6 +36,7 @@ from prophec_sim.evaluation.problems import (
     HouseSource,
     sample_problems,
 )
+from prophec_sim.evaluation.metric_choice import PlannerMetric
 from prophec_sim.evaluation.building_set import BUILDING_TEST_SEED_BASE, DEFAULT_BUILDINGS, parse_buildings
 from prophec_sim.evaluation.results import EPISODES_CSV
 from prophec_sim.evaluation.summary import BOOTSTRAP_RESAMPLES, SUMMARY_MD
@@ -94,6 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="which model completes the unobserved graph (PlannerConfig.hallucination_model; default "
         f"{PlannerConfig().hallucination_model.value}); off: the observed graph is the only completion (the "
         "ablation: pair the runs with python -m prophec_sim.evaluation.setting_comparison)",
+    )
+    parser.add_argument(
+        "--metric", choices=[m.value for m in PlannerMetric], default=PlannerMetric.OWN.value,
+        help="what PROPHE-C and PROPHE-C+ measure travel with: own (default: scene-graph paths for the paper's "
+        "rule, straight lines for PROPHE-C+) or grid (geodesic metres on the house's map); the baselines do not "
+        "weigh distance (pair the runs with python -m prophec_sim.evaluation.metric_choice)",
     )
     parser.add_argument(
         "--unseen-floor-rooms", type=int, default=None, metavar="ROOMS",
@@ -162,6 +169,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise EvaluationError("--set buildings: the buildings are generated; --dataset and --household-tables do not apply")
         if buildings_set and args.via_ros:
             raise EvaluationError("--set buildings: --via-ros is not available (the nodes serving buildings are separate work)")
+        if args.via_ros and args.metric != PlannerMetric.OWN.value:
+            raise EvaluationError("--via-ros compares with the nodes, which plan on each planner's own metric: "
+                                  "use --metric own")
         if not buildings_set and args.building_seed_base != BUILDING_TEST_SEED_BASE:
             raise EvaluationError("--building-seed-base applies to --set buildings only")
         buildings = parse_buildings(args.buildings) if buildings_set else ()
@@ -182,6 +192,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                            floor_hallucination=FloorHallucination(args.floor_hallucination),
                            unseen_floor_rooms=args.unseen_floor_rooms,
                            hallucination_model=HallucinationModel(args.hallucination_model)),
+            metric=PlannerMetric(args.metric),
             progress=not args.no_progress,
             log_level=level,
         ).validate()

@@ -72,6 +72,7 @@ from prophec_sim.evaluation.building_summary import (
     summarise_buildings,
 )
 from prophec_sim.evaluation.figures import plot_figures
+from prophec_sim.evaluation.metric_choice import PlannerMetric
 from prophec_sim.evaluation.paired import paired_differences
 from prophec_sim.evaluation.problems import (
     EvaluationError,
@@ -144,6 +145,8 @@ class EvaluationOptions:
     bound_max_leaves: int = DEFAULT_MAX_LEAVES
     bootstrap_resamples: int = BOOTSTRAP_RESAMPLES
     config: PlannerConfig = PlannerConfig()
+    #: what PROPHE-C and PROPHE-C+ measure travel with (``evaluation.metric_choice``)
+    metric: PlannerMetric = PlannerMetric.OWN
     progress: bool = True
     log_level: int = logging.WARNING
 
@@ -164,6 +167,7 @@ class EvaluationOptions:
         """What a resumed run must share with the rows already written."""
         planner = asdict(self.config)
         planner.pop("seed")  # per problem
+        planner["metric"] = PlannerMetric(self.metric).value
         return {
             "format": RUN_FORMAT,
             "seed": self.seed,
@@ -255,7 +259,8 @@ def _execute(
     from tqdm import tqdm
 
     methods = [m.value for m in options.methods]
-    init_args = (options.source, options.config, options.bound_max_leaves, methods, options.log_level)
+    init_args = (options.source, options.config, options.bound_max_leaves, methods, options.log_level,
+                 options.metric)
     bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not options.progress, smoothing=0.05)
 
     def failed(task: Task, why: str) -> None:

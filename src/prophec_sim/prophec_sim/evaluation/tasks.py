@@ -33,6 +33,7 @@ from prophec_sim.evaluation.problems import (
     ProblemSpec,
     _HouseCache,
 )
+from prophec_sim.evaluation.metric_choice import PlannerMetric, metric_planner
 from prophec_sim.evaluation.results import LIST_SEPARATOR
 from prophec_sim.world.navigation import PathMemo
 
@@ -104,6 +105,7 @@ class _WorkerState:
     link_model: LinkModel
     priors: dict[tuple[str, str], Any]  # (link model source, prior kind) -> prior
     houses: _HouseCache
+    metric: PlannerMetric
     bounds: OrderedDict[tuple[str, str], LayoutBound] = field(default_factory=OrderedDict)
     paths: OrderedDict[str, PathMemo] = field(default_factory=OrderedDict)  # per house ref, LRU
 
@@ -121,9 +123,11 @@ def _warm_up(prior: Any, target: str) -> None:
 
 
 def init_worker(
-    source: HouseSource, base_config: PlannerConfig, bound_max_leaves: int, methods: Sequence[str], log_level: int
+    source: HouseSource, base_config: PlannerConfig, bound_max_leaves: int, methods: Sequence[str], log_level: int,
+    metric: PlannerMetric = PlannerMetric.OWN,
 ) -> None:
-    """Process initialiser: link model, the priors the methods need (models loaded once), caches."""
+    """Process initialiser: link model, the priors the methods need (models loaded once), caches;
+    ``metric``: what the hallucinating planners measure travel with (``evaluation.metric_choice``)."""
     global _STATE
     from prophec_planner.methods import prior_for_method
     from prophec_planner.priors import make_prior
@@ -140,7 +144,8 @@ def init_worker(
         if (link_model.source, kind.value) not in priors:
             prior = priors[(link_model.source, kind.value)] = make_prior(kind, link_model, base_config.similarity_scale)
             _warm_up(prior, sorted(link_model.object_types)[0])
-    _STATE = _WorkerState(source, base_config, bound_max_leaves, link_model, priors, _HouseCache(source))
+    _STATE = _WorkerState(source, base_config, bound_max_leaves, link_model, priors, _HouseCache(source),
+                          PlannerMetric(metric))
 
 
 def _prior_for(state: _WorkerState, link_model: LinkModel, kind: str) -> Any:
@@ -201,6 +206,7 @@ def run_task(spec: ProblemSpec, scenario: str, method: str) -> dict[str, Any]:
     config = replace(state.base_config, seed=spec.seed)
     result = run_episode(
         house, Problem(spec.start_room, spec.target, Scenario(scenario)), Method(method), config, link_model,
+        planner=metric_planner(Method(method), config, link_model, state.metric),
         paths=_paths_for(state, spec.house_ref, house),
     )
     episode_s = time.perf_counter() - started
