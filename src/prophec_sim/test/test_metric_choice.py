@@ -103,6 +103,9 @@ def test_runs_on_both_metrics_pair_on_the_same_problems_and_the_rule_reads_them(
     assert "## partially_observed" in printed and "Greedy baselines identical in every run: yes" in printed
     # the fully known cells were not run: the rule cannot decide and says which cells it lacks
     assert "undecided, the runs lack fully_known/prophec_minilm" in printed
+    assert metric_choice.main([str(own), str(grid), "--bootstrap-resamples", "200", "--tables-only"]) == 0
+    tables = capsys.readouterr().out
+    assert "## partially_observed" in tables and "verdict" not in tables
 
 
 def test_via_ros_is_refused_on_grid_metres(capsys: pytest.CaptureFixture[str]) -> None:

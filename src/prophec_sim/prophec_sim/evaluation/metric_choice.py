@@ -26,7 +26,7 @@ The rule (written before any run; applied by ``main`` to two tuning-split runs):
 
 The test split (houses 500..699, 250 problems per scenario) is only reported on, nothing is chosen
 there. ``python -m prophec_sim.evaluation.metric_choice OWN_DIR GRID_DIR`` prints the paired tables
-and the verdict per family.
+and the verdict per family (``--tables-only``: the tables alone, for the test split).
 """
 
 from __future__ import annotations
@@ -138,6 +138,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("grid", type=Path, help="evaluation output folder of the --metric grid run (same problems)")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
     parser.add_argument("--bootstrap-resamples", type=int, default=BOOTSTRAP_RESAMPLES)
+    parser.add_argument("--tables-only", action="store_true",
+                        help="the paired tables without the rule's verdict (the test split: reported on, nothing chosen)")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     paired: dict[tuple[str, str], Estimate] = {}
@@ -154,7 +156,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 paired[(scenario.value, method)] = comparison.paired[GRID_RUN][(group, method)]
     except (EvaluationError, OSError, ValueError, KeyError) as err:
         parser.exit(2, f"metric_choice: {err}\n")
-    sys.stdout.write("## The rule's verdict\n\n" + "\n".join(f"- {v.text()}" for v in decide(paired)) + "\n")
+    if not args.tables_only:
+        sys.stdout.write("## The rule's verdict\n\n" + "\n".join(f"- {v.text()}" for v in decide(paired)) + "\n")
     return 1 if mismatches else 0
 
 
