@@ -14,6 +14,13 @@
     # sqlite3 file of finished episodes, read at start before any request is admitted, so an id runs once
     # across restarts; '' = remembered by this process only.
     episode_record_file: ""
+    # SQLite file of the experience store (counts of what checked containers and entered rooms showed,
+    # and the memory of each home), opened at configure and updated as episodes run; '' = none.
+    experience_store: ""
+    # Use the store's counts without adding to them.
+    experience_read_only: false
+    # Empty the store when the node configures, then learn afresh.
+    experience_reset: false
     # Seconds to wait for the graph update an observation names before asking the sim for a snapshot.
     graph_wait_s: 5.0
     # Seconds the current goal may stay unanswered by an observation before it is re-sent (lossy links).

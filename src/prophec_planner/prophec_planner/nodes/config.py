@@ -94,6 +94,21 @@ class PlannerNodeConfig:
                                              "is admitted; every terminal status is written to it), so an id runs "
                                              "once across restarts; '' = remembered by this process only"}
     )
+    # Read-only: the store opens when the node configures and closes when it shuts down.
+    experience_store: str = field(
+        default="", metadata={"description": "SQLite file of the experience store (what every checked container "
+                                             "and entered room showed: the experience priors' counts and the "
+                                             "memory of each home), updated as each episode runs; '' = none "
+                                             "(experience methods then learn in memory, for this process only)"}
+    )
+    experience_read_only: bool = field(
+        default=False, metadata={"description": "open experience_store read-only: the experience priors use its "
+                                                "counts, no episode adds to them"}
+    )
+    experience_reset: bool = field(
+        default=False, metadata={"description": "empty experience_store when the node configures (every count "
+                                                "and sighting is deleted), then learn afresh"}
+    )
     graph_wait_s: float = field(
         default=5.0,
         metadata={"description": "seconds to wait for the graph update an observation names before asking "
@@ -169,6 +184,10 @@ class PlannerNodeConfig:
         if self.link_model_file and not Path(self.link_model_file).is_file():
             raise ValueError(f"link_model_file: {self.link_model_file!r} is not a readable file")
         preload_kinds(self.preload_priors)
+        if (self.experience_read_only or self.experience_reset) and not self.experience_store:
+            raise ValueError("experience_read_only and experience_reset need an experience_store file")
+        if self.experience_read_only and self.experience_reset:
+            raise ValueError("experience_read_only and experience_reset are exclusive: a read-only store is not reset")
         if self.link_model_file and self.household_tables:
             raise ValueError("link_model_file and household_tables are exclusive: set one")
         return self

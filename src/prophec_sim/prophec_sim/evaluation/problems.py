@@ -314,13 +314,39 @@ def candidate_targets(
     return tuple(t for t in placed_types(house, placement) if t not in visible)
 
 
+def draw_in_house(
+    house: House, rng: np.random.Generator, placement: TargetPlacement = TargetPlacement.FURNITURE,
+    exclude: frozenset[str] = frozenset(),
+) -> tuple[str, str] | None:
+    """One draw of (start room, target type) in ``house`` from ``rng``, the paper's draw; None when the
+    draw is invalid (no room, no candidate target, the nearest container unreachable): draw again.
+
+    Why apart: ``sample_problems`` draws a house first, the learning evaluation draws in a given house
+    (one search per house, or several in a row); both consume ``rng`` the same way. ``exclude``: target
+    types that may not be drawn (targets already searched in the home); empty for ``sample_problems``.
+    """
+    from prophec_sim.episode.runner import oracle_distances
+
+    rooms = house.rooms()
+    if not rooms:
+        return None
+    start = rooms[int(rng.integers(len(rooms)))]
+    targets = tuple(t for t in candidate_targets(house, start, placement) if t not in exclude)
+    if not targets:
+        return None
+    target = targets[int(rng.integers(len(targets)))]
+    _, astar_m = oracle_distances(house, start, target_containers(house.graph, target))
+    if not math.isfinite(astar_m):
+        LOG.debug("%s in %s unreachable from %s; drawing again", target, house.id, start)
+        return None
+    return start, target
+
+
 def sample_problems(
     source: HouseSource, count: int, seed: int, placement: TargetPlacement = TargetPlacement.FURNITURE
 ) -> list[ProblemSpec]:
     """The first ``count`` problems of master ``seed`` and ``placement`` (problem i depends on
     (seed, placement, i) only)."""
-    from prophec_sim.episode.runner import oracle_distances
-
     if not isinstance(count, int) or count < 0:
         raise EvaluationError(f"problems: {count!r} must be a whole number >= 0")
     refs = source.refs()
@@ -335,18 +361,10 @@ def sample_problems(
         for _ in range(MAX_PROBLEM_DRAWS):
             ref = refs[int(rng.integers(len(refs)))]
             house = houses.get(ref)
-            rooms = house.rooms()
-            if not rooms:
+            drawn = draw_in_house(house, rng, placement)
+            if drawn is None:
                 continue
-            start = rooms[int(rng.integers(len(rooms)))]
-            targets = candidate_targets(house, start, placement)
-            if not targets:
-                continue
-            target = targets[int(rng.integers(len(targets)))]
-            _, astar_m = oracle_distances(house, start, target_containers(house.graph, target))
-            if not math.isfinite(astar_m):
-                LOG.debug("problem %d: %s in %s unreachable from %s; drawing again", index, target, ref, start)
-                continue
+            start, target = drawn
             problems.append(
                 ProblemSpec(problem_id(index, placement), index, ref, house.id, start, target, planner_seed, placement.value)
             )
