@@ -40,6 +40,7 @@ setup(
             "prophec_hallucination_check = prophec_sim.evaluation.hallucination_check:main",
             "prophec_context_choice = prophec_sim.evaluation.context_choice:main",
             "prophec_tune = prophec_sim.evaluation.tune:main",
+            "prophec_learning_eval = prophec_sim.evaluation.learning_cli:main",
             "planner_benchmark = prophec_sim.episode.planner_benchmark:main",
             "geodesics_benchmark = prophec_sim.episode.geodesics_benchmark:main",
             "prophec_bag = prophec_sim.bags.cli:main",

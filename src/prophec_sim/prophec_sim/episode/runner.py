@@ -12,6 +12,12 @@ Maps: every decision gets the floor plans the sim publishes for the house (``Sea
 ``PlannerMaps.from_house``: the grid, or one grid per floor of a building), the maps the planner node
 assembles from the map topics; a house without a grid gets none, and the planners measure on the
 scene graph (said once per house in the log).
+
+Experience: with an ``experience`` store the episode is recorded as it runs (``ExperienceRecorder``:
+the start's explored containers, then every check's, each committed at once; the episode counts once
+it finishes), whatever the method; an experience method's prior reads the same store, for this house
+(its memory) at ``now_s`` (seconds on the store's clock; None: no time decay, records at 0 s).
+The planner node does the same from the observed graph, so the same store gives the same decisions.
 """
 
 from __future__ import annotations
@@ -24,6 +30,9 @@ from collections.abc import Sequence
 from prophec_msgs_py.house import House
 from prophec_msgs_py.link_model import LinkModel
 from prophec_msgs_py.search import EpisodeState, Method, PlannerConfig
+from prophec_planner.experience.prior import ExperiencePrior
+from prophec_planner.experience.recorder import ExperienceRecorder
+from prophec_planner.experience.store import ExperienceStore
 from prophec_planner.decision import (
     NoCandidateLeaves,
     SearchPlanner,
@@ -84,12 +93,26 @@ def run_episode(
     planner: SearchPlanner | None = None,
     on_step: StepCallback | None = None,
     paths: PathMemo | None = None,
+    experience: ExperienceStore | None = None,
+    now_s: float | None = None,
+    episode_id: str = "",
 ) -> EpisodeResult:
     """Search for ``problem.target`` until found, exhausted, or ``config.max_decisions`` decisions.
 
-    ``paths``: a ``PathMemo`` of ``house.grid`` shared between episodes of the house (A* once per pair)."""
+    ``paths``: a ``PathMemo`` of ``house.grid`` shared between episodes of the house (A* once per pair).
+    ``experience``, ``now_s``, ``episode_id`` (its name in the store; default house:target:seed): the
+    module docstring."""
     world = World(house, problem.scenario, problem.start_room, problem.target)
-    planner = planner or make_planner(method, config, link_model)
+    planner = planner or make_planner(method, config, link_model, store=experience, home_id=house.id)
+    prior = getattr(planner, "prior", None)
+    if isinstance(prior, ExperiencePrior):
+        prior.start_episode(house.id, now_s)
+    recorder = None
+    record_s = 0.0 if now_s is None else float(now_s)
+    if experience is not None and not experience.read_only:
+        recorder = ExperienceRecorder(experience, house.id)
+        recorder.begin(episode_id or f"{house.id}:{problem.target}:{config.seed}", problem.target, record_s)
+        recorder.observe(world.observed, record_s)
     if paths is not None and paths.grid is not house.grid:
         raise ValueError(f"paths: a memo of another grid than house {house.id}'s")
     if paths is None and house.grid is not None and not house.is_multi_floor:
@@ -117,6 +140,8 @@ def run_episode(
         if path.ok:
             reveal = world.check(decision.leaf)
             robot_node = decision.leaf
+            if recorder is not None:
+                recorder.observe(world.observed, record_s)
             step = Step(
                 index=index,
                 leaf=decision.leaf,
@@ -141,6 +166,8 @@ def run_episode(
             break
     if visible_at:
         outcome, reason = EpisodeState.FOUND, f"{problem.target} found at {visible_at} (visible at the start)"
+    if recorder is not None:
+        recorder.finish(outcome.value, record_s)
     return EpisodeResult(
         house_id=house.id,
         house_source=house.source,

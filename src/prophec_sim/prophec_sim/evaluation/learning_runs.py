@@ -112,19 +112,19 @@ def init_worker(setup: RunSetup) -> None:
 
 
 def _is_experience(method: str) -> bool:
-    from prophec_planner.methods import is_experience_method
+    from prophec_planner.methods import method_spec
 
-    return is_experience_method(Method(method))
+    return method_spec(method).experience
 
 
 def _fresh_store(path: Path) -> Any:
     """A new, empty SQLite experience store at ``path`` (an earlier file of the sequence is replaced)."""
-    from prophec_planner.experience import SqliteExperienceStore
+    from prophec_planner.experience.sqlite_store import open_store
 
     for suffix in ("", "-wal", "-shm"):
         Path(f"{path}{suffix}").unlink(missing_ok=True)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return SqliteExperienceStore(path)
+    return open_store(path)
 
 
 def _episode_row(seq: Sequence_, position: int, spec: ProblemSpec, result: Any, store_episodes: int,
@@ -173,7 +173,7 @@ def run_sequence(seq: Sequence_) -> list[dict[str, Any]]:
             for position, ref in enumerate(visits):
                 house = houses.get(ref)
                 spec = house_problem(house, ref, setup.seed)
-                episodes = store.episode_count() if store is not None else 0
+                episodes = store.info().finished_episodes if store is not None else 0
                 result, seconds = _run_one(house, spec, seq.scenario, seq.method, setup.config, store,
                                            position * ACROSS_INTERVAL_S)
                 rows.append(_episode_row(seq, position if learns else -1, spec, result, episodes, 0, False, seconds))
@@ -186,7 +186,7 @@ def run_sequence(seq: Sequence_) -> list[dict[str, Any]]:
                 if k > 0:
                     house, moves = move_objects(house, link_model, seq.move_p, setup.seed, ref, k)
                 target_moved = any(m.label == spec.target for m in moves)
-                episodes = store.episode_count() if store is not None else 0
+                episodes = store.info().finished_episodes if store is not None else 0
                 now = k * WITHIN_INTERVAL_S
                 for method, learning_store in ((seq.method, store), (seq.reference, None)):
                     result, seconds = _run_one(house, spec, seq.scenario, method, setup.config, learning_store, now)
