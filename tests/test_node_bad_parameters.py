@@ -18,6 +18,8 @@ NODE_EXIT_TIMEOUT_S = 120
 CASES = [
     ("prophec_sim.nodes.sim_node", "dataset_file:=/nonexistent/house.json", ("household_sim", "dataset_file")),
     ("prophec_planner.nodes.planner_node", "link_model_file:=/nonexistent/model.json", ("planner", "link_model_file")),
+    ("prophec_planner.nodes.planner_node", "experience_store:=/nonexistent/dir/experience.sqlite",
+     ("planner", "experience_store", "/nonexistent/dir/experience.sqlite")),
     ("prophec_sim.nodes.executor_node", "speed_mps:=-1.0", ("speed_mps",)),
     ("prophec_sim.nodes.dsg_bridge_node", "dsg_file:=/nonexistent/graph.json", ("dsg_bridge", "dsg_file")),
     ("prophec_sim.hardening.lossy_relay", "drop_share:=2.0", ("lossy_relay", "drop_share")),
@@ -25,7 +27,8 @@ CASES = [
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize(("module", "parameter", "words"), CASES, ids=[c[0].rsplit(".", 1)[1] for c in CASES])
+@pytest.mark.parametrize(("module", "parameter", "words"), CASES,
+                         ids=[f"{c[0].rsplit('.', 1)[1]}-{c[1].split(':=')[0]}" for c in CASES])
 def test_a_bad_parameter_is_one_line_and_exit_2(module: str, parameter: str, words: tuple[str, ...],
                                                  ros_environment: None) -> None:
     result = subprocess.run([sys.executable, "-m", module, "--ros-args", "-p", parameter],

@@ -99,7 +99,8 @@ class PlannerNodeConfig:
         default="", metadata={"description": "SQLite file of the experience store (what every checked container "
                                              "and entered room showed: the experience priors' counts and the "
                                              "memory of each home), updated as each episode runs; '' = none "
-                                             "(experience methods then learn in memory, for this process only)"}
+                                             "(experience methods then decide as their zero-shot twins and nothing "
+                                             "is recorded); a file that cannot open fails configure"}
     )
     experience_read_only: bool = field(
         default=False, metadata={"description": "open experience_store read-only: the experience priors use its "

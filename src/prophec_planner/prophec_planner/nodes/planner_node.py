@@ -101,12 +101,13 @@ from prophec_planner.nodes.config import (
     preload_kinds,
 )
 from prophec_planner.nodes.decision_worker import DecisionWorker, describe_exception
+from prophec_planner.nodes.experience_wiring import ExperienceWiring
 from prophec_planner.nodes.map_intake import MapIntake
 from prophec_planner.nodes.table_worker import TableWorker
 from prophec_planner.nodes.reporting import EpisodeReporting
 
 
-class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
+class PlannerNode(RequestAdmission, EpisodeReporting, ExperienceWiring, MapIntake, ManagedNode):
     """``context``: the rclpy context to live in (None = the process default; in-process tests and
     composition pass their own)."""
 
@@ -118,6 +119,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
         self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, self._apply_config)
         self.link_model: LinkModel | None = load_link_model(self.config.link_model_file)
         self.errors = ErrorReporter(self, topics.ERRORS)
+        self._open_experience(self.config.experience_store, self.config.experience_read_only,
+                              self.config.experience_reset)
         self.tracker = GraphTracker(self, self.errors, self.config.graph_wait_s, self._on_map_info,
                                     max_seq_gap=self.config.max_seq_gap)
         self._start_map_intake()
@@ -198,10 +201,11 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
 
     def _checked_planner(self, request: messages.SearchRequest) -> SearchPlanner:
         """The planner for ``request``; raises what the factory raises for a request it refuses."""
-        return make_planner(request.method, request.planner, self._admission_model())
+        return make_planner(request.method, request.planner, self._admission_model(), store=self.experience)
 
     def _start_episode(self, request: messages.SearchRequest, planner: SearchPlanner) -> None:
         """Make ``request`` (accepted by the ledger) the current episode, with a fresh state."""
+        self._experience_close()  # the previous episode's record, finished with what arrived
         self.request, self.planner, self.planner_link_model = request, planner, self._admission_model()
         self.tracker.reset(request.episode_id)
         self.observations, self.goals, self.final, self.acks = {}, {}, None, {}
@@ -223,7 +227,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
         chosen = choose_link_model(graph, self.tracker.house_id, self.config.household_tables)
         if chosen is self.planner_link_model:
             return
-        self.planner = make_planner(request.method, request.planner, chosen)
+        self.planner = make_planner(request.method, request.planner, chosen, store=self.experience)
         self.planner_link_model = chosen
         self.get_logger().info(f"episode {request.episode_id}: link model {chosen.source!r} for house "
                                f"{self.tracker.house_id or '?'}")
@@ -233,6 +237,7 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
         self.graph_traffic_s = clock_s(self)  # after the decode: time spent digesting is no silence
         self._note_traffic(topics.SCENE_GRAPH.name, self.tracker.last_update_episode)
         if changed and self.tracker.graph is not None:
+            self._experience_track()
             self.graph_markers_pub.publish(scene_graph_markers(self.tracker.graph, self.get_clock().now().to_msg()))
             self._prepare_tables(self.tracker.graph, None)
 
@@ -269,6 +274,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
         self._closing = True
         self.worker.shutdown()
         self.tables.shutdown()
+        if hasattr(self, "experience"):
+            self._shutdown_experience()
         record = getattr(self, "record", None)
         if record is not None:
             record.close()
@@ -390,6 +397,8 @@ class PlannerNode(RequestAdmission, EpisodeReporting, MapIntake, ManagedNode):
             return self._closing or self.request is not request or self.final is not None
 
         state = SearchState(graph, robot_node, request.target, tried, k, maps)
+        self._experience_track()
+        self._experience_prior_start(planner)
         self._prepare_tables(graph, robot_node)
         future = self.worker.decision(request.episode_id, k, planner, state, self.config.max_planning_s, unwanted)
         if future is None:

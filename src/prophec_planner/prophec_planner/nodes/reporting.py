@@ -64,6 +64,8 @@ class EpisodeReporting:
         if state.terminal:
             self.final = status
         self._publish_status(status)
+        if state.terminal:
+            self._experience_ended(status)  # type: ignore[attr-defined]  (nodes.experience_wiring)
 
     def _end_superseded(self, request: messages.SearchRequest, newer: str, why: str) -> None:
         """A request issued before the newest one seen never runs; its terminal status (PREEMPTED,

@@ -83,11 +83,11 @@ def across_report(rows: Sequence[Mapping[str, Any]], header: Mapping[str, Any], 
                                              HEADLINE_EXPERIENCE, resamples))
     lines = ["# Learning across homes", ""] + _header_lines(header)
     lines += [
-        f"One robot visits every house of the split once, in a seeded order, one search each; an experience "
-        f"method's store grows episode by episode (a fresh SQLite file per order). Metres = A* path length of "
-        f"found episodes. Cells: mean over orders of the mean over the positions in range [95% bootstrap over "
-        f"orders]. Zero-shot methods: mean over all houses [95% bootstrap over houses] (they do not depend on "
-        f"the order).", "",
+        "One robot visits every house of the split once, in a seeded order, one search each; an experience "
+        "method's store grows episode by episode (a fresh SQLite file per order). Metres = A* path length of "
+        "found episodes. Cells: mean over orders of the mean over the positions in range [95% bootstrap over "
+        "orders]. Zero-shot methods: mean over all houses [95% bootstrap over houses] (they do not depend on "
+        "the order).", "",
     ]
     for si, scenario in enumerate(scenarios):
         cols = [f"{lo}..{hi}" for lo, hi in TABLE_BINS]
