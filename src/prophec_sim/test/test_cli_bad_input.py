@@ -29,6 +29,8 @@ CASES: list[tuple[str, str, list[str], tuple[str, ...]]] = [
     ("prophec_context_choice", "prophec_sim.evaluation.context_choice",
      ["--dataset", "{tmp}", "--also", "nosuch"], ("nosuch",)),
     ("prophec_tune", "prophec_sim.evaluation.tune", ["--dataset", "{tmp}", "--methods", ","], ("method",)),
+    ("prophec_learning_eval", "prophec_sim.evaluation.learning_cli", ["--study", "across", "--orders", "0"],
+     ("--orders", ">= 1")),
     ("planner_benchmark", "prophec_sim.episode.planner_benchmark", ["--decisions", "0"], ("--decisions",)),
     ("geodesics_benchmark", "prophec_sim.episode.geodesics_benchmark", ["--min-cell-m", "0"], ("--min-cell-m",)),
     ("prophec_bag", "prophec_sim.bags.cli", ["info", "{tmp}/no_bag"], ("no_bag",)),
