@@ -126,3 +126,20 @@ def test_a_small_within_home_run_pairs_each_search_with_nothing_learnt(tmp_path:
     assert all(a["problem_id"] == b["problem_id"] for a, b in zip(rows[::2], rows[1::2]))
     assert rows[0]["moved"] == 0 and [r["store_episodes"] for r in rows[::2]] == [0, 1, 2]
     assert (out / "learning_within_home.png").read_bytes().startswith(PNG_MAGIC)
+
+
+def test_the_episode_cli_records_into_its_store_and_a_bad_store_is_one_line(tmp_path: Path, capsys) -> None:
+    from prophec_planner.experience.sqlite_store import open_store
+    from prophec_sim.episode import cli
+
+    store = tmp_path / "robot.sqlite"
+    argv = ["--house-seed", "7", "--target", "book", "--method", "prophec_plus_exp_uniform",
+            "--experience-store", str(store)]
+    assert cli.main(argv) == 0 and cli.main(argv) == 0
+    with open_store(store, read_only=True) as opened:
+        info = opened.info()
+    assert info.finished_episodes == 2 and info.homes == ("gen-7",)
+    capsys.readouterr()
+    assert cli.main(argv[:-1] + [str(tmp_path / "nowhere" / "robot.sqlite")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "nowhere" in lines[0], lines

@@ -96,6 +96,10 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what the robot knows at the start (default %(default)s)")
     parser.add_argument("--method", default=DEFAULT_METHOD.value, choices=[m.value for m in Method],
                         help="search method (default %(default)s)")
+    parser.add_argument("--experience-store", default=None, metavar="PATH",
+                        help="SQLite experience store: the episode is recorded into it (created if missing) and "
+                        "the experience methods (prophec_exp_*, prophec_plus_exp_*) learn from it; the memory's "
+                        "clock is the wall clock (default: none, experience methods decide as their zero-shot twins)")
     defaults = PlannerConfig()
     for f in fields(PlannerConfig):
         parser.add_argument(
@@ -155,7 +159,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     # the planner node's rule (``link_model_choice``): buildings their own tables, data-set houses the
     # model fitted on the tuning split, other houses the household tables
     link_model = choose_link_model(house.graph, house.id)
-    result = run_episode(house, problem, Method(args.method), config, link_model, on_step=report)
+    if args.experience_store:
+        from prophec_planner.experience.sqlite_store import open_store
+
+        with open_store(args.experience_store) as store:
+            log.info("experience store %s: %d finished episodes", args.experience_store, store.info().finished_episodes)
+            result = run_episode(house, problem, Method(args.method), config, link_model, on_step=report,
+                                 experience=store, now_s=time.time())
+    else:
+        result = run_episode(house, problem, Method(args.method), config, link_model, on_step=report)
     log.info(
         "%s: %s after %s, %s %s (oracle %s), %.2f s",
         result.outcome.value, result.reason, counted(result.leaf_steps, "leaf step"), metres(result.astar_distance_m),

@@ -31,6 +31,7 @@ from prophec_sim.evaluation.learning_runs import (
     Sequence_,
     plan_sequences,
     run_sequences,
+    stored_rows,
 )
 from prophec_sim.evaluation.learning_summary import HEADLINE_MOVE_P
 from prophec_sim.evaluation.problems import DEFAULT_HOUSE_POOL, EvaluationError, HouseSource
@@ -101,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, help=f"output folder (default {DEFAULT_OUT_DIR})")
     parser.add_argument("--report-dir", type=Path, default=None,
                         help="where the tables and figure go (default --out; docs/evaluation for the published ones)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="run nothing: report the sequences already in --out (a run cut short says how many "
+                        "are missing)")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     return parser
@@ -137,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                          replace(PlannerConfig(), max_decisions=args.max_decisions), args.out, level)
         zero_shot = tuple(dict.fromkeys(args.zero_shot + (args.headline[1],)))
         sequences = plan_sequences(args.study, source, args.seed, args.orders, args.homes, args.searches, scenarios, args.learners,
-                                   zero_shot, args.move_p, *args.within)
+                                   zero_shot, args.move_p, *args.within, out_dir=args.out)
     except (EvaluationError, ValueError, OSError) as err:
         parser.exit(2, f"prophec_learning_eval: {err}\n")
     started = time.perf_counter()
@@ -146,8 +150,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     def done(_: Sequence_, new: list[dict[str, Any]]) -> None:
         rows.extend(new)
 
+    missing = 0
     try:
-        errors = run_sequences(setup, sequences, args.workers, not args.no_progress, done)
+        if args.report_only:
+            rows, missing = stored_rows(args.out, sequences)
+            errors: list[str] = []
+        else:
+            errors = run_sequences(setup, sequences, args.workers, not args.no_progress, done)
     except KeyboardInterrupt:
         sys.stderr.write(f"interrupted: finished sequences are in {args.out}; run again to resume\n")
         return 130
@@ -156,7 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     header = {
         "houses": source.split_label, "master seed": args.seed, "scenarios": ", ".join(scenarios),
         "planner": f"PlannerConfig defaults, max_decisions {args.max_decisions}",
-        "episodes": f"{len(rows)} in {len(sequences)} sequences ({len(errors)} failed)",
+        "episodes": f"{len(rows)} in {len(sequences) - missing} sequences ({len(errors)} failed"
+                    + (f"; {missing} planned sequences not run" if missing else "") + ")",
         "wall time this invocation": f"{time.perf_counter() - started:.0f} s with {args.workers} worker(s)",
         "command": "prophec_learning_eval " + " ".join(argv if argv is not None else sys.argv[1:]),
     }

@@ -287,11 +287,33 @@ def run_sequences(setup: RunSetup, sequences: Sequence[Sequence_], workers: int,
     return errors
 
 
+def _eligible(source: HouseSource, searches: int, seed: int, cache: Path | None) -> tuple[str, ...]:
+    """``learning_problems.eligible_homes`` of the split, kept in ``cache`` (a JSON file naming what it
+    was computed for): the draw loads every house, a resumed run need not."""
+    import json
+
+    key = {"source": source.describe(), "searches": searches, "seed": seed}
+    if cache is not None and cache.exists():
+        held = json.loads(cache.read_text(encoding="utf-8"))
+        if held.get("key") == key:
+            return tuple(held["homes"])
+    homes = eligible_homes(source, split_refs(source), searches, seed)
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps({"key": key, "homes": list(homes)}, indent=1) + "\n", encoding="utf-8")
+    return homes
+
+
+ELIGIBLE_JSON = "eligible_homes.json"
+
+
 def plan_sequences(study: str, source: HouseSource, seed: int, orders: int, homes: int, searches: int,
-                   scenarios: Sequence[str],
-                   learners: Sequence[str], zero_shot: Sequence[str], move_ps: Sequence[float],
-                   within_method: str, within_reference: str) -> list[Sequence_]:
-    """The sequences of a study, in a fixed order (longest-running first: the learners)."""
+                   scenarios: Sequence[str], learners: Sequence[str], zero_shot: Sequence[str],
+                   move_ps: Sequence[float], within_method: str, within_reference: str,
+                   out_dir: Path | None = None) -> list[Sequence_]:
+    """The sequences of a study, in a fixed order: the zero-shot ones first, then order by order (home
+    by home), every scenario and method of one before the next, so that a run cut short holds whole
+    orders (homes) of every scenario."""
     out: list[Sequence_] = []
     if study == STUDY_ACROSS:
         for scenario in scenarios:
@@ -300,11 +322,25 @@ def plan_sequences(study: str, source: HouseSource, seed: int, orders: int, home
             for scenario in scenarios:
                 out += [Sequence_(STUDY_ACROSS, str(o), scenario, m) for m in learners]
     elif study == STUDY_WITHIN:
-        chosen = within_homes(eligible_homes(source, split_refs(source), searches, seed), homes, seed)
-        for p in move_ps:
-            for scenario in scenarios:
-                out += [Sequence_(STUDY_WITHIN, ref, scenario, within_method, float(p), within_reference)
-                        for ref in chosen]
+        cache = None if out_dir is None else out_dir / ELIGIBLE_JSON
+        chosen = within_homes(_eligible(source, searches, seed, cache), homes, seed)
+        for ref in chosen:
+            for p in move_ps:
+                for scenario in scenarios:
+                    out.append(Sequence_(STUDY_WITHIN, ref, scenario, within_method, float(p), within_reference))
     else:
         raise EvaluationError(f"study: {study!r} is not one of {[STUDY_ACROSS, STUDY_WITHIN]}")
     return out
+
+
+def stored_rows(out_dir: Path, sequences: Sequence[Sequence_]) -> tuple[list[dict[str, Any]], int]:
+    """The rows of the sequences already written (a report of a run cut short) and how many are missing."""
+    rows: list[dict[str, Any]] = []
+    missing = 0
+    for seq in sequences:
+        path = out_dir / SEQUENCES_DIR / f"{seq.name}.csv"
+        if path.exists():
+            rows += read_rows(path)
+        else:
+            missing += 1
+    return rows, missing

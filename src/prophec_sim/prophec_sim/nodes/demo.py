@@ -14,6 +14,10 @@ With ``--secure`` it makes a keystore (a throwaway temporary one, or ``--keystor
 enclave per node and one for the demo's monitor, and runs every node with ``secure:=true``: each
 prophec message is signed by its sender's enclave key and verified by its receivers
 (``prophec_msgs_py.ros.message_security``; authentication, not encryption).
+
+With ``--experience-store PATH`` the planner node opens that SQLite experience store (its
+``experience_store`` parameter): the episode is recorded into it as it runs, and the experience methods
+(``prophec_exp_*``, ``prophec_plus_exp_*``) learn from every episode recorded there before.
 """
 
 from __future__ import annotations
@@ -171,6 +175,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         house_params = {"dataset_file": str(Path(args.dataset_file).resolve())}
     else:
         house_params = {"house_seed": house.meta.get("seed", args.house_seed)}
+    if args.experience_store:  # a store the planner cannot open is bad input, said before any node starts
+        from prophec_planner.experience.sqlite_store import open_store
+
+        open_store(args.experience_store).close()
     group = ProcessGroup(out_dir / "node_logs")
     monitor: SuiteMonitor | None = None
     started = time.monotonic()
@@ -182,6 +190,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             recorder = start_recorder(group, args.record)
         # data-set houses: the link model fitted on the tuning split (as prophec_episode and the evaluation)
         planner_params = {"link_model_file": str(dataset_link_model_path())} if args.dataset_file else {}
+        if args.experience_store:
+            planner_params["experience_store"] = str(Path(args.experience_store).resolve())
         group.start_suite(with_files=False, params={  # the nodes of launch/search.launch.py
             topics.SIM_NODE: {**house_params, "scenario": args.scenario, "start_room": start_room, **secure_params},
             topics.PLANNER_NODE: {**planner_params, **secure_params},
