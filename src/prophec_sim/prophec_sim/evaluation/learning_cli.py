@@ -11,6 +11,7 @@ robot visits every house of the split in seeded orders, its store growing) and *
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import time
@@ -29,7 +30,9 @@ from prophec_sim.evaluation.learning_runs import (
     STUDY_ACROSS,
     RunSetup,
     Sequence_,
+    manifest,
     plan_sequences,
+    prepare_out,
     run_sequences,
     stored_rows,
 )
@@ -102,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, help=f"output folder (default {DEFAULT_OUT_DIR})")
     parser.add_argument("--report-dir", type=Path, default=None,
                         help="where the tables and figure go (default --out; docs/evaluation for the published ones)")
+    parser.add_argument("--fresh", action="store_true", help="delete the sequences and stores in --out first")
     parser.add_argument("--report-only", action="store_true",
                         help="run nothing: report the sequences already in --out (a run cut short says how many "
                         "are missing)")
@@ -142,6 +146,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         zero_shot = tuple(dict.fromkeys(args.zero_shot + (args.headline[1],)))
         sequences = plan_sequences(args.study, source, args.seed, args.orders, args.homes, args.searches, scenarios, args.learners,
                                    zero_shot, args.move_p, *args.within, out_dir=args.out)
+        prepare_out(setup, args.fresh and not args.report_only)
     except (EvaluationError, ValueError, OSError) as err:
         parser.exit(2, f"prophec_learning_eval: {err}\n")
     started = time.perf_counter()
@@ -165,6 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     header = {
         "houses": source.split_label, "master seed": args.seed, "scenarios": ", ".join(scenarios),
         "planner": f"PlannerConfig defaults, max_decisions {args.max_decisions}",
+        "experience prior": json.dumps(manifest(setup)["experience"]),
         "episodes": f"{len(rows)} in {len(sequences) - missing} sequences ({len(errors)} failed"
                     + (f"; {missing} planned sequences not run" if missing else "") + ")",
         "wall time this invocation": f"{time.perf_counter() - started:.0f} s with {args.workers} worker(s)",

@@ -200,6 +200,48 @@ def run_sequence(seq: Sequence_) -> list[dict[str, Any]]:
 # -- the sequence files and the pool ------------------------------------------------------------------
 
 
+MANIFEST_JSON = "run.json"
+
+#: Version of the sequence CSVs and the manifest (a resume refuses other versions).
+RUN_FORMAT = "prophec-learning/1"
+
+
+def manifest(setup: RunSetup) -> dict[str, Any]:
+    """What the sequences already written must share with this run: the draws, the planner and the
+    experience prior's parameters (a changed pseudo-count strength makes every learner row stale)."""
+    from dataclasses import asdict
+
+    from prophec_planner.experience.prior import ExperienceConfig
+
+    planner = asdict(setup.config)
+    planner.pop("seed")  # per problem
+    return {"format": RUN_FORMAT, "seed": setup.seed, "source": setup.source.describe(), "planner": planner,
+            "searches": setup.searches, "experience": asdict(ExperienceConfig()),
+            "intervals_s": {"across": ACROSS_INTERVAL_S, "within": WITHIN_INTERVAL_S}}
+
+
+def prepare_out(setup: RunSetup, fresh: bool) -> None:
+    """Check (or, ``fresh``, clear) ``out_dir`` against this run's manifest, then write it."""
+    import json
+    import shutil
+
+    out = setup.out_dir
+    path = out / MANIFEST_JSON
+    wanted = json.loads(json.dumps(manifest(setup)))
+    if fresh:
+        for name in (SEQUENCES_DIR, STORES_DIR):
+            shutil.rmtree(out / name, ignore_errors=True)
+        path.unlink(missing_ok=True)
+    if (out / SEQUENCES_DIR).exists() and any((out / SEQUENCES_DIR).iterdir()):
+        if not path.exists():
+            raise EvaluationError(f"{out} holds sequences without {MANIFEST_JSON}: cannot tell what they are; use --fresh")
+        held = json.loads(path.read_text(encoding="utf-8"))
+        if held != wanted:
+            raise EvaluationError(f"{out} holds another run ({held}); this run is {wanted}: use --fresh or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(wanted, indent=1) + "\n", encoding="utf-8")
+
+
 def _cell(value: Any) -> str:
     if isinstance(value, bool):
         return "1" if value else "0"

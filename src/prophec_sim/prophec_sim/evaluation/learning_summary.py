@@ -36,7 +36,7 @@ from prophec_sim.evaluation.bootstrap import BOOTSTRAP_RESAMPLES, CONFIDENCE_LEV
 #: Positions per point of the across-homes curve (episodes of experience).
 EXPERIENCE_BIN = 10
 
-#: Episodes of experience after which the across-homes headline compares (the issue's 50 houses).
+#: Episodes of experience after which the across-homes headline compares (50 houses: the target's point).
 HEADLINE_EXPERIENCE = 50
 
 #: Searches of a home (1-based, inclusive) the within-home headline sums.
