@@ -59,7 +59,8 @@ class ExperienceWiring:
                 store.reset()
             info = store.info()
         except (ExperienceStoreError, OSError, sqlite3.Error) as exc:
-            raise NodeConfigError(f"experience_store {path!r}: {exc}") from exc
+            name = self.get_name()  # type: ignore[attr-defined]
+            raise NodeConfigError(f"{name}: experience_store {path!r} cannot be opened: {exc}") from exc
         self.experience = store
         self.get_logger().info(  # type: ignore[attr-defined]
             f"experience store {path}{' (read-only)' if read_only else ''}{' (reset)' if reset else ''}: "
