@@ -85,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="data-set houses: test = 500..699 (default), tuning = 0..499 (for choices)")
     parser.add_argument("--house-pool", type=int, default=DEFAULT_HOUSE_POOL, help="generated houses: seeds 0..N-1")
     parser.add_argument("--orders", type=int, default=DEFAULT_ORDERS, help=f"visiting orders (default {DEFAULT_ORDERS})")
+    parser.add_argument("--orders-from", type=int, default=0,
+                        help="across: run only orders N..(--orders)-1 and no zero-shot sequence (share one run's work "
+                        "between processes with their own --out; copy the sequences together and --report-only)")
     parser.add_argument("--homes", type=int, default=DEFAULT_HOMES, help=f"within: homes (default {DEFAULT_HOMES})")
     parser.add_argument("--searches", type=int, default=DEFAULT_SEARCHES,
                         help=f"within: searches per home (default {DEFAULT_SEARCHES})")
@@ -145,7 +148,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                          replace(PlannerConfig(), max_decisions=args.max_decisions), args.out, level)
         zero_shot = tuple(dict.fromkeys(args.zero_shot + (args.headline[1],)))
         sequences = plan_sequences(args.study, source, args.seed, args.orders, args.homes, args.searches, scenarios, args.learners,
-                                   zero_shot, args.move_p, *args.within, out_dir=args.out)
+                                   zero_shot, args.move_p, *args.within, out_dir=args.out,
+                                   orders_from=args.orders_from)
         prepare_out(setup, args.fresh and not args.report_only)
     except (EvaluationError, ValueError, OSError) as err:
         parser.exit(2, f"prophec_learning_eval: {err}\n")

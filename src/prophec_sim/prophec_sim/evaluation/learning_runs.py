@@ -352,15 +352,18 @@ ELIGIBLE_JSON = "eligible_homes.json"
 def plan_sequences(study: str, source: HouseSource, seed: int, orders: int, homes: int, searches: int,
                    scenarios: Sequence[str], learners: Sequence[str], zero_shot: Sequence[str],
                    move_ps: Sequence[float], within_method: str, within_reference: str,
-                   out_dir: Path | None = None) -> list[Sequence_]:
+                   out_dir: Path | None = None, orders_from: int = 0) -> list[Sequence_]:
     """The sequences of a study, in a fixed order: the zero-shot ones first, then order by order (home
     by home), every scenario and method of one before the next, so that a run cut short holds whole
-    orders (homes) of every scenario."""
+    orders (homes) of every scenario. ``orders_from`` > 0: only orders ``orders_from..orders-1`` and no
+    zero-shot sequence (a second process sharing the work of one run, in another folder)."""
     out: list[Sequence_] = []
     if study == STUDY_ACROSS:
-        for scenario in scenarios:
+        if not 0 <= orders_from < orders:
+            raise EvaluationError(f"orders from: {orders_from!r} must be in 0..{orders - 1}")
+        for scenario in scenarios if orders_from == 0 else ():
             out += [Sequence_(STUDY_ACROSS, "-1", scenario, m) for m in zero_shot]
-        for o in range(orders):
+        for o in range(orders_from, orders):
             for scenario in scenarios:
                 out += [Sequence_(STUDY_ACROSS, str(o), scenario, m) for m in learners]
     elif study == STUDY_WITHIN:
