@@ -136,18 +136,19 @@ def within_report(rows: Sequence[Mapping[str, Any]], header: Mapping[str, Any], 
         f"between searches each object held by furniture moves with probability p to a furniture piece drawn "
         f"from the fitted domain prior's score for its type. Every search is paired with {reference} on the SAME "
         f"problem (target, start room, object placement) with nothing learnt: what a first search gives. "
-        f"Cells: mean A* metres over homes [95% bootstrap over homes].", "",
+        f"Cells: mean A* metres over homes [95% bootstrap over homes]; ratio: summed metres of the "
+        f"method over the reference's on the same problems (both found) [95% bootstrap over homes].", "",
     ]
     for scenario in scenarios:
         lines += [f"## {scenario}", "", "| search k | " + " | ".join(
-            f"{method} p={p:g} | {reference} p={p:g}" for p in move_ps) + " |",
-            "|---|" + "---|---|" * len(move_ps)]
-        searches = sorted({k for p in move_ps for k, _, _ in curves[(scenario, p)]})
+            f"{method} p={p:g} | {reference} p={p:g} | ratio p={p:g}" for p in move_ps) + " |",
+            "|---|" + "---|---|---|" * len(move_ps)]
+        searches = sorted({pt[0] for p in move_ps for pt in curves[(scenario, p)]})
         for k in searches:
             cells = []
             for p in move_ps:
                 point = next((pt for pt in curves[(scenario, p)] if pt[0] == k), None)
-                cells += [point[1].text(), point[2].text()] if point else ["n/a", "n/a"]
+                cells += [point[1].text(), point[2].text(), point[3].text(3)] if point else ["n/a"] * 3
             lines.append(f"| {k} | " + " | ".join(cells) + " |")
         lines.append("")
     lines += [f"## Headline: searches {first}..{last} against the same problems searched with nothing learnt", "",
@@ -163,7 +164,8 @@ def within_report(rows: Sequence[Mapping[str, Any]], header: Mapping[str, Any], 
     lines.append("")
     (out_dir / WITHIN_MD).write_text("\n".join(lines) + "\n", encoding="utf-8")
     plot_within(curves, scenarios, method, reference, out_dir / WITHIN_PNG, houses)
-    return {"curves": {f"{s}/p={p:g}": [{"k": k, "method": asdict(a), "reference": asdict(b)} for k, a, b in pts]
+    return {"curves": {f"{s}/p={p:g}": [{"k": k, "method": asdict(a), "reference": asdict(b), "ratio": asdict(r)}
+                                         for k, a, b, r in pts]
                        for (s, p), pts in curves.items()},
             "headline": [dict(_headline_dict(h), move_p=p) for p, h in headlines]}
 

@@ -149,14 +149,17 @@ def within_pairs(rows: Sequence[Mapping[str, Any]], scenario: str, p: float, met
 
 
 def within_curve(pairs: Mapping[tuple[str, int], tuple[float, float]], rng: np.random.Generator,
-                 resamples: int = BOOTSTRAP_RESAMPLES) -> list[tuple[int, Estimate, Estimate]]:
-    """Per search k: (k, method's mean over homes, reference's mean over homes)."""
+                 resamples: int = BOOTSTRAP_RESAMPLES) -> list[tuple[int, Estimate, Estimate, Estimate]]:
+    """Per search k: (k, method's mean over homes, reference's mean over homes, the paired ratio of
+    their sums over the homes where both found the target, bootstrap over homes)."""
     searches = sorted({k for _, k in pairs})
     out = []
     for k in searches:
         values = [v for (_, kk), v in pairs.items() if kk == k]
+        both = np.array([v for v in values if math.isfinite(v[0]) and math.isfinite(v[1])], dtype=float).reshape(-1, 2)
+        ratio = _paired_ratio("", "", "", both[:, 0], both[:, 1], rng, resamples).ratio
         out.append((k, bootstrap_mean([v[0] for v in values], rng, resamples),
-                    bootstrap_mean([v[1] for v in values], rng, resamples)))
+                    bootstrap_mean([v[1] for v in values], rng, resamples), ratio))
     return out
 
 
@@ -225,12 +228,23 @@ def plot_across(curves: Mapping[tuple[str, str], list[CurvePoint]], flats: Mappi
     return path
 
 
-def plot_within(curves: Mapping[tuple[str, float], list[tuple[int, Estimate, Estimate]]], scenarios: Sequence[str],
-                method: str, reference: str, path: Path, houses: str) -> Path:
-    """Metres of search k against k, per move probability, one panel per scenario."""
+def plot_within(curves: Mapping[tuple[str, float], list[tuple[int, Estimate, Estimate, Estimate]]],
+                scenarios: Sequence[str], method: str, reference: str, path: Path, houses: str) -> Path:
+    """Metres of search k against k (top) and their paired ratio to the reference (bottom), per move
+    probability, one column per scenario."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(scenarios), figsize=(6.0 * len(scenarios), 4.6), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(2, len(scenarios), figsize=(6.0 * len(scenarios), 8.4), squeeze=False, sharey="row")
     colours = plt.get_cmap("tab10")
+    for ax, scenario in zip(axes[1], scenarios):
+        for i, p in enumerate(sorted(p for s, p in curves if s == scenario)):
+            points = [pt for pt in curves[(scenario, p)] if pt[3].n]
+            k = [pt[0] for pt in points]
+            ax.plot(k, [pt[3].mean for pt in points], color=colours(i), marker="o", label=f"p = {p:g}")
+            ax.fill_between(k, [pt[3].low for pt in points], [pt[3].high for pt in points], color=colours(i), alpha=0.15)
+        ax.axhline(1.0, color="grey", linewidth=0.8)
+        ax.set_xlabel("search k in the same home")
+        ax.legend(fontsize=7)
+    axes[1][0].set_ylabel(f"metres: {method} / {reference}\n(same problems, ratio of sums over homes)")
     for ax, scenario in zip(axes[0], scenarios):
         for i, p in enumerate(sorted(p for s, p in curves if s == scenario)):
             points = [pt for pt in curves[(scenario, p)] if pt[1].n]
@@ -239,7 +253,6 @@ def plot_within(curves: Mapping[tuple[str, float], list[tuple[int, Estimate, Est
             ax.fill_between(k, [pt[1].low for pt in points], [pt[1].high for pt in points], color=colours(i), alpha=0.15)
             ax.plot(k, [pt[2].mean for pt in points], color=colours(i), linestyle="--", linewidth=1,
                     label=f"{reference} (empty store), p = {p:g}")
-        ax.set_xlabel("search k in the same home")
         ax.set_title(scenario, fontsize=10)
         ax.legend(fontsize=7)
     axes[0][0].set_ylabel("A* metres of search k (mean over homes)")
