@@ -91,15 +91,16 @@ def across_report(rows: Sequence[Mapping[str, Any]], header: Mapping[str, Any], 
     ]
     for si, scenario in enumerate(scenarios):
         cols = [f"{lo}..{hi}" for lo, hi in TABLE_BINS]
-        lines += [f"## {scenario}", "", "| method | " + " | ".join(f"experience {c}" for c in cols) + " |",
-                  "|---|" + "---|" * len(cols)]
+        lines += [f"## {scenario}", "", "| method | orders | " + " | ".join(f"experience {c}" for c in cols) + " |",
+                  "|---|---|" + "---|" * len(cols)]
         for mi, method in enumerate(learners):
             cells = [_range_mean(rows, scenario, method, lo, hi, _rng(seed, 4, si, mi, lo), resamples)
                      for lo, hi in TABLE_BINS]
-            lines.append(f"| {method} | " + " | ".join(cells) + " |")
+            orders = len({int(r["order"]) for r in rows if r["scenario"] == scenario and r["method"] == method})
+            lines.append(f"| {method} | {orders} | " + " | ".join(cells) + " |")
         for method in zero_shot:
             est = flats[(scenario, method)]
-            lines.append(f"| {method} (zero-shot) | " + " | ".join([est.text()] * len(cols)) + " |")
+            lines.append(f"| {method} (zero-shot) | - | " + " | ".join([est.text()] * len(cols)) + " |")
         lines.append("")
     lines += [f"## Headline: after {HEADLINE_EXPERIENCE} houses of experience", "",
               f"Per house: the mean over the orders that visit it after {HEADLINE_EXPERIENCE} or more episodes of "

@@ -183,8 +183,9 @@ def within_headline(pairs: Mapping[tuple[str, int], tuple[float, float]], method
 
 
 def headline_line(h: PairedRatio, unit: str) -> str:
-    return (f"| {h.scenario} | {h.method} | {h.reference} | {h.units} {unit} | {h.method_m:.2f} | "
-            f"{h.reference_m:.2f} | {h.difference.text()} | {h.ratio.text(3)} |")
+    means = [f"{v:.2f}" if math.isfinite(v) else "n/a" for v in (h.method_m, h.reference_m)]
+    return (f"| {h.scenario} | {h.method} | {h.reference} | {h.units} {unit} | {means[0]} | "
+            f"{means[1]} | {h.difference.text()} | {h.ratio.text(3)} |")
 
 
 HEADLINE_HEADER = ("| scenario | method | against | paired units | method m | reference m | "
