@@ -372,7 +372,9 @@ def _play_into_live_planner(recorded: Recorded, tmp_path: Path, *play_args: str,
     try:
         planner = group.start(PLANNER, "planner", namespace=namespace)
         request_topic = topics.SEARCH_REQUEST.resolved(namespace)
-        assert probe.spin_until(lambda: probe.node.count_subscribers(request_topic) >= 1,
+        # Up (active, start-up loads done: a decision queued behind a model load would outlast the
+        # player's lock-step wait) and subscribed to the requests.
+        assert probe.spin_until(lambda: probe.node.count_subscribers(request_topic) >= 1 and not planner.starting,
                                 STARTUP_TIMEOUT_S), planner.output()
         argv = [sys.executable, "-m", "prophec_sim.bags.cli", "play", str(recorded.bag), "--topics", *PLAYED_INPUTS,
                 "--lockstep", "--wait-subscribers", "1", "--linger", "0.5", *play_args]

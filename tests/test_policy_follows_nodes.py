@@ -9,7 +9,9 @@ building (no cross-talk with the sim; its names resolve under the namespace, as 
 and the ``prophec_search`` client's node (``SearchFollower``, in this process, in a namespace of its
 own so it only waits for a suite and sends nothing). A floor-less house uses the same endpoints
 without ``map/<floor_id>``. Endpoints a node creates later in an episode would not be seen: the
-nodes create all of theirs when configured, except the floor maps, which the wait below covers.
+nodes create all of theirs when configured, except the floor maps, which each creates when the sim's
+MapInfo of that floor arrives: the test waits for those announcements first, then for the graph to
+show the subscriptions they cause.
 
 Why the graph and not the code: the graph is what DDS Security checks a grant against, after
 namespaces, remaps and helpers such as ``CancelWatch`` have added their endpoints.
@@ -24,7 +26,7 @@ from pathlib import Path
 import pytest
 from ros_harness import Probe, ProcessGroup
 
-from prophec_msgs_py import topics
+from prophec_msgs_py import messages, topics
 from prophec_msgs_py.security import policy
 from prophec_msgs_py.security.topic_expression import matches
 
@@ -147,6 +149,14 @@ def test_every_role_grants_exactly_the_topics_its_node_uses(group: ProcessGroup,
         # Active: the three lifecycle nodes read requests and the planner's goal writer is up.
         assert probe.wait_for_suite(ROOT_SUITE_SIZE, STARTUP_TIMEOUT_S), group.logs()
         floor_maps = {topics.floor_map_topic(f).resolved() for f in house.floors()}
+
+        def announced() -> set[str]:
+            """The floors whose MapInfo the sim published (as this probe received them)."""
+            return {i.floor.floor_id for i in probe.of(topics.MAP_INFO, messages.MapInfo) if i.floor is not None}
+
+        # The event that creates the floor subscriptions: the sim's announcements (latched, so the
+        # planner and executor receive them as this probe does; each then logs "following floor map").
+        assert probe.spin_until(lambda: announced() >= set(house.floors()), STARTUP_TIMEOUT_S), group.logs()
 
         def floors_followed() -> list[str]:
             """The floor maps the sim publishes that the planner or executor does not read yet (they

@@ -274,6 +274,9 @@ USER_TOPICS: tuple[TopicSpec, ...] = (SEARCH_REQUEST, CANCEL_REQUEST)
 SIM_NODE = "household_sim"
 EXECUTOR_NODE = "executor"
 PLANNER_NODE = "planner"
+#: Log line (start) with which the planner ends its start-up loads (``preload_priors``), whatever it
+#: preloaded: its decisions queue behind them, so a launcher waits for this line (``prophec_sim.processes``).
+PLANNER_READY_TEXT = "ready to decide"
 DSG_BRIDGE_NODE = "dsg_bridge"
 
 

@@ -15,7 +15,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
 
-from prophec_msgs_py import messages
+from prophec_msgs_py import messages, topics
 from prophec_planner.decision import Decision, PlanningBudget, SearchPlanner, SearchState
 from prophec_planner.factory import load_planner_models
 from prophec_planner.planner import ProphecPlanner
@@ -117,6 +117,8 @@ def _preload(kinds: tuple[PriorKind, ...], logger: Logger) -> dict[PriorKind, fl
             logger.error(f"preload_priors: the {kind.value} prior cannot be loaded: {describe_exception(exc)}")
             continue
         logger.info(f"preloaded the {kind.value} prior (model loaded and self-checked) in {seconds[kind]:.2f} s")
+    loaded = ", ".join(kind.value for kind in seconds) or "no language model"
+    logger.info(f"{topics.PLANNER_READY_TEXT} (preloaded: {loaded})")
     return seconds
 
 

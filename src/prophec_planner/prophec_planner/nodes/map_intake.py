@@ -63,6 +63,9 @@ class MapIntake:
                                f"at most {MAX_FLOOR_SUBSCRIPTIONS} floor map topics")
             return
         self.floor_subs[spec.name] = make_subscription(self, spec, lambda msg, name=spec.name: self._on_map(msg, name))
+        self.get_logger().info(  # type: ignore[attr-defined]
+            f"following floor map {spec.name} (floor {info.floor.index + 1} of {info.floor.count} announced by sim "
+            f"instance {info.sim_instance})")
 
     def _map_instance(self) -> str | None:
         """The sim instance whose floor plans serve the episode: its scene graph's (graphs that name no

@@ -19,11 +19,15 @@ from std_msgs.msg import String
 from prophec_msgs_py import messages, topics
 from prophec_msgs_py.ros.adapter import configure_security, make_publisher, make_subscription, string_msg
 from prophec_msgs_py.scene_graph import Point
+from prophec_sim.processes.group import starting_nodes
 
 #: How long goals and observations may trail an episode's terminal status (s).
 TRAILING_MESSAGE_TIMEOUT_S = 5.0
 #: Probe spin granularity (s).
 SPIN_STEP_S = 0.05
+#: Longest start-up of the started nodes a wait does not count (s): a guard for a node that hangs
+#: while starting; a start-up on a 2-core host shared by 8 test runs took up to about 60 s.
+START_UP_LIMIT_S = 300.0
 
 
 class SuiteMonitor:
@@ -90,14 +94,26 @@ class SuiteMonitor:
             self.executor.spin_once(timeout_sec=SPIN_STEP_S)
 
     def spin_until(self, predicate: Callable[[], Any], timeout_s: float) -> Any:
-        """Spin until ``predicate()`` is truthy (returned) or the timeout passes (returns None)."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
+        """Spin until ``predicate()`` is truthy (returned) or the timeout passes (returns None).
+
+        The timeout counts only while no node of an open ``ProcessGroup`` is starting
+        (``processes.group.starting_nodes``, at most ``START_UP_LIMIT_S`` more): a loaded host may
+        spend longer importing and configuring a node than any discovery deadline, and the wait is
+        for the node's traffic, which can only begin once it is up."""
+        left_s = timeout_s
+        last = time.monotonic()
+        limit = last + timeout_s + START_UP_LIMIT_S
+        while True:
             value = predicate()
             if value:
                 return value
+            now = time.monotonic()
+            if not starting_nodes():
+                left_s -= now - last
+            last = now
+            if left_s <= 0 or now >= limit:
+                return predicate() or None
             self.executor.spin_once(timeout_sec=SPIN_STEP_S)
-        return predicate() or None
 
     def wait_for_publishers(self, topic: topics.TopicSpec, count: int, timeout_s: float) -> bool:
         """Whether at least ``count`` writers have matched this monitor's reader of ``topic`` (spinning
@@ -107,12 +123,13 @@ class SuiteMonitor:
         return bool(self.spin_until(lambda: sub.get_publisher_count() >= count, timeout_s))
 
     def wait_for_suite(self, subscribers: int, timeout_s: float) -> bool:
-        """Whether ``subscribers`` nodes subscribe to the request and the planner's goal writer has
-        matched this monitor (spinning at most ``timeout_s``): what a monitor that reports every goal
-        of an episode needs before it sends the request."""
-        end = time.monotonic() + timeout_s
-        return (self.wait_for_subscribers(topics.SEARCH_REQUEST, subscribers, timeout_s)
-                and self.wait_for_publishers(topics.LEAF_GOAL, 1, max(0.0, end - time.monotonic())))
+        """Whether ``subscribers`` nodes subscribe to the request, the planner's goal writer has
+        matched this monitor and no started node is still starting (spinning at most ``timeout_s``):
+        what a monitor that reports every goal of an episode needs before it sends the request (a
+        planner still loading its ``preload_priors`` would queue the first decision behind them)."""
+        requests, goals = self.publisher(topics.SEARCH_REQUEST), self._subscriptions[topics.LEAF_GOAL.name]
+        return bool(self.spin_until(lambda: requests.get_subscription_count() >= subscribers
+                                    and goals.get_publisher_count() >= 1 and not starting_nodes(), timeout_s))
 
     def wait_for_subscribers(self, topic: topics.TopicSpec, count: int, timeout_s: float) -> bool:
         pub = self.publisher(topic)

@@ -5,12 +5,20 @@ Why here, below ``nodes`` and ``bags``: the demo, the topic-level tests, the eva
 ``--via-ros``, the hardening tools and the bag recorder all start processes the same way, and none of
 this needs rclpy. ``fastdds shm clean`` runs after kills (killed Fast DDS participants leave
 /dev/shm files).
+
+Start-up as an event: a suite node is up once its log holds its ``READY_LINES`` (a lifecycle node's
+``active``; the planner's end of its start-up loads, which its decisions queue behind). Until then it
+is ``starting``; ``starting_nodes`` lists such nodes of every open group, so a wait on the nodes'
+traffic (``prophec_sim.nodes.suite.SuiteMonitor.spin_until``) does not count the time a loaded host
+spends importing and configuring them against a discovery deadline.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import signal
+import weakref
 import subprocess
 import sys
 from collections.abc import Mapping
@@ -19,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from prophec_msgs_py import topics
-from prophec_sim.processes.node_specs import SUITE_NODES
+from prophec_sim.processes.node_specs import EXECUTOR, PLANNER, SIM, SUITE_NODES
 
 FASTDDS = Path(sys.executable).with_name("fastdds")
 #: ``src/`` of the checkout this module runs from (where the shipped parameter files are).
@@ -34,6 +42,16 @@ def shm_clean() -> None:
 
 #: Seconds a node gets to exit after SIGINT/SIGTERM before it is killed.
 STOP_TIMEOUT_S = 10.0
+#: Log line of a lifecycle node (``ManagedNode``) once it is configured and active.
+ACTIVE_LINE = r"\]: active$"
+#: Log lines (regular expressions, each must match a line) that end a node's start-up, by module.
+READY_LINES: dict[str, tuple[str, ...]] = {
+    SIM.module: (ACTIVE_LINE,),
+    EXECUTOR.module: (ACTIVE_LINE,),
+    PLANNER.module: (ACTIVE_LINE, rf"\]: {topics.PLANNER_READY_TEXT}"),
+}
+#: Parameter that keeps a lifecycle node unconfigured at start (it then logs no start-up lines).
+AUTOSTART_PARAMETER = "autostart"
 
 
 def _param_text(value: Any) -> str:
@@ -56,7 +74,10 @@ class NodeProcess:
     #: ROS namespace of the node (``-r __ns:=...``); its relative ``prophec/...`` topics resolve under it.
     namespace: str = topics.ROOT_NAMESPACE
     process: subprocess.Popen | None = None
+    #: Log lines that end this node's start-up (``READY_LINES``; empty: up once started).
+    ready_lines: tuple[str, ...] = ()
     _log: Any = None
+    _ready: bool = False
 
     def start(self) -> NodeProcess:
         args = [sys.executable, "-m", self.module, "--ros-args"]
@@ -78,6 +99,16 @@ class NodeProcess:
     @property
     def running(self) -> bool:
         return self.process is not None and self.process.poll() is None
+
+    @property
+    def starting(self) -> bool:
+        """Whether the node is alive and its log lacks one of its ``ready_lines`` (an exited node is
+        not starting: the wait on its traffic then runs out and the test shows its log)."""
+        if self._ready or not self.ready_lines or not self.running:
+            return False
+        text = self.output()
+        self._ready = all(re.search(line, text, re.MULTILINE) for line in self.ready_lines)
+        return not self._ready
 
     def stop(self, sig: int = signal.SIGINT, timeout_s: float = STOP_TIMEOUT_S) -> int | None:
         """Signal the node and wait; kill it on timeout. Returns the exit code (None if never started)."""
@@ -126,9 +157,12 @@ class ProcessGroup:
         self.log_dir = log_dir
         self.nodes: list[NodeProcess] = []
         self.killed = False
+        _open_groups.add(self)
 
     def start(self, module: str, name: str, **kwargs: Any) -> NodeProcess:
         index = sum(1 for n in self.nodes if n.log_path.stem.startswith(name))
+        if kwargs.get("params", {}).get(AUTOSTART_PARAMETER, True) is not False:
+            kwargs.setdefault("ready_lines", READY_LINES.get(module, ()))
         node = NodeProcess(module, self.log_dir / f"{name}-{index}.log", **kwargs).start()
         self.nodes.append(node)
         return node
@@ -154,6 +188,7 @@ class ProcessGroup:
 
     def close(self) -> dict[str, int | None]:
         """Stop every node still running (signal, then kill on timeout); exit codes by log name."""
+        _open_groups.discard(self)
         codes: dict[str, int | None] = {}
         for node in self.nodes:
             code = node.stop() if node.running else (node.process.returncode if node.process else None)
@@ -166,3 +201,12 @@ class ProcessGroup:
 
     def logs(self) -> str:
         return "\n".join(f"===== {n.log_path.name} =====\n{n.output()[-4000:]}" for n in self.nodes)
+
+
+#: The groups not closed yet (weakly held: a group dropped without ``close`` is forgotten).
+_open_groups: weakref.WeakSet[ProcessGroup] = weakref.WeakSet()
+
+
+def starting_nodes() -> list[NodeProcess]:
+    """The nodes of every open group that are still starting (``NodeProcess.starting``)."""
+    return [node for group in list(_open_groups) for node in group.nodes if node.starting]
