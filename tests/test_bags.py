@@ -361,6 +361,15 @@ def test_verify_rebuilds_the_maps_from_the_recorded_grids_and_detects_other_maps
 # -- (3) play into a live planner ----------------------------------------------------------------------
 
 
+def _player_bound_s(recorded: Recorded) -> float:
+    """Longest a lock-step player of ``recorded`` may take (s): start-up and discovery, the recorded
+    span at rate 1, and a full lock-step wait for the request's acknowledgement and for each goal."""
+    from prophec_sim.bags.ros_nodes import DEFAULT_LOCKSTEP_TIMEOUT_S
+
+    pauses = len(recorded.goals) + 1
+    return PLAYER_TIMEOUT_S + storage.read_bag(recorded.bag).duration_s + pauses * DEFAULT_LOCKSTEP_TIMEOUT_S
+
+
 def _play_into_live_planner(recorded: Recorded, tmp_path: Path, *play_args: str,
                             namespace: str = topics.ROOT_NAMESPACE) -> str:
     """Play the recorded inputs lock-step into a live planner (in ``namespace``); the player's output
@@ -380,8 +389,11 @@ def _play_into_live_planner(recorded: Recorded, tmp_path: Path, *play_args: str,
                 "--lockstep", "--wait-subscribers", "1", "--linger", "0.5", *play_args]
         player = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
-            status = probe.wait_for_episode(episode_id, PLAYER_TIMEOUT_S)
+            # The player's exit, then the status its last input causes: the player keeps the recorded
+            # spacing (a bag recorded on a loaded host spans long) and pauses for each live goal.
+            assert probe.spin_until(lambda: player.poll() is not None, _player_bound_s(recorded)), planner.output()
             output, _ = player.communicate(timeout=PLAYER_TIMEOUT_S)
+            status = probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S)
         finally:
             if player.poll() is None:
                 player.kill()
