@@ -18,9 +18,9 @@ from __future__ import annotations
 import os
 import re
 import signal
-import weakref
 import subprocess
 import sys
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
