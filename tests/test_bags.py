@@ -363,11 +363,13 @@ def test_verify_rebuilds_the_maps_from_the_recorded_grids_and_detects_other_maps
 
 def _player_bound_s(recorded: Recorded) -> float:
     """Longest a lock-step player of ``recorded`` may take (s): start-up and discovery, the recorded
-    span at rate 1, and a full lock-step wait for the request's acknowledgement and for each goal."""
-    from prophec_sim.bags.ros_nodes import DEFAULT_LOCKSTEP_TIMEOUT_S
+    span at rate 1, the request's delivery, and a full lock-step wait for its acknowledgement and for
+    each goal."""
+    from prophec_sim.bags.ros_nodes import DEFAULT_DELIVERY_TIMEOUT_S, DEFAULT_LOCKSTEP_TIMEOUT_S
 
     pauses = len(recorded.goals) + 1
-    return PLAYER_TIMEOUT_S + storage.read_bag(recorded.bag).duration_s + pauses * DEFAULT_LOCKSTEP_TIMEOUT_S
+    return (PLAYER_TIMEOUT_S + storage.read_bag(recorded.bag).duration_s + DEFAULT_DELIVERY_TIMEOUT_S
+            + pauses * DEFAULT_LOCKSTEP_TIMEOUT_S)
 
 
 def _play_into_live_planner(recorded: Recorded, tmp_path: Path, *play_args: str,

@@ -38,6 +38,7 @@ import rclpy
 from prophec_msgs_py.ros.adapter import MESSAGE_TYPES, qos_profile
 from prophec_msgs_py.topics import EPISODE_HISTORY_DEPTH, QosSpec, TopicSpec
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
@@ -64,6 +65,9 @@ SPIN_STEP_S = 0.05
 DEFAULT_PLAY_QOS = QosSpec(10)
 #: How long lock-step play waits for the live planner's goal before giving up on lock-step (s).
 DEFAULT_LOCKSTEP_TIMEOUT_S = 15.0
+#: How long lock-step play waits for the matched readers to acknowledge a played request (s): discovery's
+#: bound, as ``--wait-subscribers`` (the planner's side of the match can lag the player's).
+DEFAULT_DELIVERY_TIMEOUT_S = 30.0
 #: How long the player keeps its publishers after the last message (late subscribers of latched topics).
 DEFAULT_LINGER_S = 1.0
 #: Log line (start) of a recorder whose subscriptions exist and whose stop signals are handled.
@@ -312,7 +316,7 @@ class BagPlayer:
         return lacking()
 
     def play(self, schedule: Sequence[ScheduledMessage], stop: StopFlag, lockstep_timeout_s: float | None,
-             linger_s: float) -> PlayReport:
+             linger_s: float, delivery_timeout_s: float = DEFAULT_DELIVERY_TIMEOUT_S) -> PlayReport:
         report = self.report
         plan = (lockstep_plan(schedule, self.contents.messages) if lockstep_timeout_s is not None
                 else [(item, None) for item in schedule])
@@ -337,16 +341,23 @@ class BagPlayer:
             self.publishers[item.message.topic].publish(item.message.data)
             report.published += 1
             if lockstep_timeout_s is not None and not report.lockstep_gave_up:
-                self._wait_for_acknowledgement(item.message, lockstep_timeout_s, stop)
+                self._wait_for_acknowledgement(item.message, lockstep_timeout_s, stop, delivery_timeout_s)
         self.spin_until(lambda: False, time.monotonic() + linger_s, stop)
         return report
 
-    def _wait_for_acknowledgement(self, message: BagMessage, timeout_s: float, stop: StopFlag) -> None:
+    def _wait_for_acknowledgement(self, message: BagMessage, timeout_s: float, stop: StopFlag,
+                                  delivery_timeout_s: float = DEFAULT_DELIVERY_TIMEOUT_S) -> None:
         """After a played search request, wait until the live planner acknowledges it (a status of its
         episode). Why: DDS discovery is matched from both sides separately, so a request writer can see
         the planner's reader before the planner's reader sees the writer; the snapshot played next would
         then reach the planner first, and an episode whose request comes ``request_wait_s`` after its
-        graph fails. Waiting for the acknowledgement is the event that the request arrived."""
+        graph fails. Waiting for the acknowledgement is the event that the request arrived.
+
+        Two events, two bounds: first every matched reader acknowledges the request sample (the
+        reliable writer's acks: the planner's side of discovery is done and the sample is there;
+        ``delivery_timeout_s``, discovery's bound), then the planner's status (``timeout_s``, the
+        lock-step bound on the planner's own work). On a loaded host the planner's side of discovery
+        can take longer than a lock-step wait."""
         report = self.report
         if message.topic != topics.SEARCH_REQUEST.resolved():
             return
@@ -355,7 +366,14 @@ class BagPlayer:
         except messages.MessageError:
             return
         waited_from = time.monotonic()
-        ok = self.spin_until(lambda: episode_id in report.live_requests, waited_from + timeout_s, stop)
+        publisher = self.publishers[message.topic]
+        delivered = self.spin_until(lambda: publisher.wait_for_all_acked(Duration(seconds=0)),
+                                    waited_from + delivery_timeout_s, stop)
+        if not delivered and not stop:
+            self.node.get_logger().warning(f"request {episode_id}: not every matched reader acknowledged it within "
+                                           f"{delivery_timeout_s:.0f} s; waiting for the planner's status anyway")
+        acked_at = time.monotonic()
+        ok = self.spin_until(lambda: episode_id in report.live_requests, acked_at + timeout_s, stop)
         report.paused_s += time.monotonic() - waited_from
         if not ok and not stop:
             report.lockstep_gave_up = (f"no live planner acknowledged request {episode_id} within {timeout_s:.0f} s; "
@@ -368,7 +386,8 @@ class BagPlayer:
 
 
 def play(contents: BagContents, schedule: Sequence[ScheduledMessage], played: Sequence[str],
-         wait_subscribers: int = 0, wait_timeout_s: float = 30.0, lockstep_timeout_s: float | None = None,
+         wait_subscribers: int = 0, wait_timeout_s: float = DEFAULT_DELIVERY_TIMEOUT_S,
+         lockstep_timeout_s: float | None = None,
          linger_s: float = DEFAULT_LINGER_S, report: Callable[[str], None] = print,
          namespace: str | None = None) -> int:
     """Publish ``schedule``; exit code 0, or 1 when lock-step play saw live goals differ from the bag.
@@ -387,7 +406,7 @@ def play(contents: BagContents, schedule: Sequence[ScheduledMessage], played: Se
                 report(f"warning: fewer than {wait_subscribers} subscriber(s) after {wait_timeout_s:.0f} s on "
                        f"{', '.join(lacking)}; playing anyway")
         started = time.monotonic()
-        result = player.play(schedule, stop, lockstep_timeout_s, linger_s)
+        result = player.play(schedule, stop, lockstep_timeout_s, linger_s, delivery_timeout_s=wait_timeout_s)
     finally:
         if player is not None:
             player.close()
