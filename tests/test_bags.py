@@ -424,16 +424,15 @@ def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Reco
 #: Playback speed-up that makes every recorded scene-graph delta due before the live planner's goal
 #: that caused it (the recorded episode ran with a zero-delay executor, a few ms per decision).
 RACE_RATE = 200.0
-#: Lock-step limit in the race test (s): far above a domain-prior decision, far below the default.
-RACE_LOCKSTEP_TIMEOUT_S = 5.0
 
 
 @pytest.mark.ros
 def test_lockstep_holds_every_input_a_recorded_goal_caused(recorded: Recorded, tmp_path: Path) -> None:
     """The fresh-clone race made certain: at a high rate each delta is due before its live goal. Lock-step
-    must hold the delta (not only the observation) until the live planner published that goal."""
-    _play_into_live_planner(recorded, tmp_path, "--rate", str(RACE_RATE),
-                            "--lockstep-timeout", str(RACE_LOCKSTEP_TIMEOUT_S))
+    must hold the delta (not only the observation) until the live planner published that goal. The
+    player's default lock-step limit: one decision may take the planner's ``map_announce_wait_s`` (a
+    replay plays no MapInfo) plus ``max_planning_s``, 7 s by default before any load."""
+    _play_into_live_planner(recorded, tmp_path, "--rate", str(RACE_RATE))
 
 
 def test_lockstep_gates_follow_the_recorded_causal_order() -> None:
