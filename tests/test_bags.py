@@ -361,6 +361,17 @@ def test_verify_rebuilds_the_maps_from_the_recorded_grids_and_detects_other_maps
 # -- (3) play into a live planner ----------------------------------------------------------------------
 
 
+def _player_bound_s(recorded: Recorded) -> float:
+    """Longest a lock-step player of ``recorded`` may take (s): start-up and discovery, the recorded
+    span at rate 1, the request's delivery, and a full lock-step wait for its acknowledgement and for
+    each goal."""
+    from prophec_sim.bags.ros_nodes import DEFAULT_DELIVERY_TIMEOUT_S, DEFAULT_LOCKSTEP_TIMEOUT_S
+
+    pauses = len(recorded.goals) + 1
+    return (PLAYER_TIMEOUT_S + storage.read_bag(recorded.bag).duration_s + DEFAULT_DELIVERY_TIMEOUT_S
+            + pauses * DEFAULT_LOCKSTEP_TIMEOUT_S)
+
+
 def _play_into_live_planner(recorded: Recorded, tmp_path: Path, *play_args: str,
                             namespace: str = topics.ROOT_NAMESPACE) -> str:
     """Play the recorded inputs lock-step into a live planner (in ``namespace``); the player's output
@@ -372,14 +383,19 @@ def _play_into_live_planner(recorded: Recorded, tmp_path: Path, *play_args: str,
     try:
         planner = group.start(PLANNER, "planner", namespace=namespace)
         request_topic = topics.SEARCH_REQUEST.resolved(namespace)
-        assert probe.spin_until(lambda: probe.node.count_subscribers(request_topic) >= 1,
+        # Up (active, start-up loads done: a decision queued behind a model load would outlast the
+        # player's lock-step wait) and subscribed to the requests.
+        assert probe.spin_until(lambda: probe.node.count_subscribers(request_topic) >= 1 and not planner.starting,
                                 STARTUP_TIMEOUT_S), planner.output()
         argv = [sys.executable, "-m", "prophec_sim.bags.cli", "play", str(recorded.bag), "--topics", *PLAYED_INPUTS,
                 "--lockstep", "--wait-subscribers", "1", "--linger", "0.5", *play_args]
         player = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
-            status = probe.wait_for_episode(episode_id, PLAYER_TIMEOUT_S)
+            # The player's exit, then the status its last input causes: the player keeps the recorded
+            # spacing (a bag recorded on a loaded host spans long) and pauses for each live goal.
+            assert probe.spin_until(lambda: player.poll() is not None, _player_bound_s(recorded)), planner.output()
             output, _ = player.communicate(timeout=PLAYER_TIMEOUT_S)
+            status = probe.wait_for_episode(episode_id, EPISODE_TIMEOUT_S)
         finally:
             if player.poll() is None:
                 player.kill()
@@ -408,16 +424,15 @@ def test_played_inputs_drive_a_live_planner_to_the_same_decisions(recorded: Reco
 #: Playback speed-up that makes every recorded scene-graph delta due before the live planner's goal
 #: that caused it (the recorded episode ran with a zero-delay executor, a few ms per decision).
 RACE_RATE = 200.0
-#: Lock-step limit in the race test (s): far above a domain-prior decision, far below the default.
-RACE_LOCKSTEP_TIMEOUT_S = 5.0
 
 
 @pytest.mark.ros
 def test_lockstep_holds_every_input_a_recorded_goal_caused(recorded: Recorded, tmp_path: Path) -> None:
     """The fresh-clone race made certain: at a high rate each delta is due before its live goal. Lock-step
-    must hold the delta (not only the observation) until the live planner published that goal."""
-    _play_into_live_planner(recorded, tmp_path, "--rate", str(RACE_RATE),
-                            "--lockstep-timeout", str(RACE_LOCKSTEP_TIMEOUT_S))
+    must hold the delta (not only the observation) until the live planner published that goal. The
+    player's default lock-step limit: one decision may take the planner's ``map_announce_wait_s`` (a
+    replay plays no MapInfo) plus ``max_planning_s``, 7 s by default before any load."""
+    _play_into_live_planner(recorded, tmp_path, "--rate", str(RACE_RATE))
 
 
 def test_lockstep_gates_follow_the_recorded_causal_order() -> None:
