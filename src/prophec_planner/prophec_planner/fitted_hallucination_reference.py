@@ -122,14 +122,12 @@ def _unseen_reference(completion: CompletionTables, known: Sequence[str], max_ro
     count_row = completion.unseen_room_count.get(str(len(known)), {})
     given = [count_row.get(str(len(c)), 0.0) for c in candidates]
     if sum(given) > 0:
-        reweighted = []
-        for i, c in enumerate(candidates):
-            mass = 0.0
-            for other, w in zip(candidates, weights):
-                if len(other) == len(c):
-                    mass += w
-            reweighted.append(given[i] * weights[i] / mass)
-        weights = reweighted
+        # The mass of each unseen count, summed in candidate order (one pass, not one per candidate:
+        # a building floor has about a thousand room sets).
+        mass: dict[int, float] = {}
+        for c, w in zip(candidates, weights):
+            mass[len(c)] = mass.get(len(c), 0.0) + w
+        weights = [given[i] * weights[i] / mass[len(c)] for i, c in enumerate(candidates)]
     return list(candidates[_draw_index(weights, float(rng.random()))])
 
 
