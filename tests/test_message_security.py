@@ -58,7 +58,7 @@ REQUEST_SUBSCRIBERS = 4
 
 #: The forged messages' topics, and the suite nodes that subscribe to each.
 FORGED_TOPICS: dict[str, tuple[topics.TopicSpec, tuple[str, ...]]] = {
-    "goal": (topics.LEAF_GOAL, (topics.EXECUTOR_NODE,)),
+    "goal": (topics.LEAF_GOAL, (topics.SIM_NODE, topics.EXECUTOR_NODE)),  # the sim checks arrivals at goals
     "map": (topics.MAP_INFO, (topics.PLANNER_NODE, topics.EXECUTOR_NODE)),
     "observation": (topics.OBSERVATION, (topics.PLANNER_NODE, topics.EXECUTOR_NODE)),
     "snapshot": (topics.SCENE_GRAPH, (topics.PLANNER_NODE, topics.EXECUTOR_NODE)),

@@ -86,11 +86,11 @@ def raising_factory(monkeypatch: pytest.MonkeyPatch) -> list[RaisingPlanner]:
     real = planner_node.make_planner
     handed_out: list[RaisingPlanner] = []
 
-    def factory(method: Method | str, config: PlannerConfig, link_model: Any = None) -> Any:
+    def factory(method: Method | str, config: PlannerConfig, link_model: Any = None, **options: Any) -> Any:
         if config.seed == RAISING_SEED:
             handed_out.append(RaisingPlanner(Method(method)))
             return handed_out[-1]
-        return real(method, config, link_model)
+        return real(method, config, link_model, **options)
 
     monkeypatch.setattr(planner_node, "make_planner", factory)
     return handed_out

@@ -126,10 +126,19 @@ def test_every_node_lets_the_later_issued_of_two_requests_win(harness, first: st
     assert not _errors(probe, DISAGREEMENT), [r.reason for r in _errors(probe, DISAGREEMENT)]
     assert not probe.of(topics.LEAF_GOAL, messages.LeafGoal, first), "the planner planned the older request"
     assert not probe.of(topics.ARRIVAL, messages.Arrival, first), "the executor drove for the older request"
-    acked = {a.decision_index for a in probe.of(topics.GOAL_ACK, messages.GoalAck, second)}
-    assert acked == set(range(winner.decisions)), (acked, winner.decisions)
-    observed = distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, second))
-    assert len(observed) == winner.decisions and observed[winner.decisions - 1].found  # the sim revealed it
+
+    # The status comes from the planner, the acknowledgements from the executor and the observations
+    # from the sim: three writers, so the probe may hear the status first. Wait for the others.
+    def acked() -> set[int]:
+        return {a.decision_index for a in probe.of(topics.GOAL_ACK, messages.GoalAck, second)}
+
+    def observed() -> list[messages.Observation]:
+        return distinct_by_index(probe.of(topics.OBSERVATION, messages.Observation, second))
+
+    probe.spin_until(lambda: acked() >= set(range(winner.decisions)) and len(observed()) >= winner.decisions,
+                     EPISODE_TIMEOUT_S)
+    assert acked() == set(range(winner.decisions)), (acked(), winner.decisions)
+    assert len(observed()) == winner.decisions and observed()[winner.decisions - 1].found  # the sim revealed it
     assert not probe.of(topics.OBSERVATION, messages.Observation, first)
     graphs = probe.of(topics.SCENE_GRAPH, messages.SceneGraphUpdate)
     assert graphs and graphs[-1].episode_id == second, "the sim's current episode is not the newer request"
