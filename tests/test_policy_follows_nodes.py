@@ -83,6 +83,15 @@ def _graph(probe: Probe, node: Watched) -> tuple[Endpoints, Endpoints]:
     return dict(publishers), dict(subscriptions)
 
 
+def _shared_names(probe: Probe, nodes: list[Watched]) -> list[str]:
+    """The watched nodes whose name and namespace more than one node of the graph has: rmw's by-node
+    queries answer with one of them (a stale in-process node of an earlier test would be read instead)."""
+    listed = probe.node.get_node_names_and_namespaces()
+    return [f"{node.namespace.rstrip('/')}/{node.role.node_name}: {listed.count((node.role.node_name, node.namespace))} "
+            "nodes of this name in the graph" for node in nodes
+            if listed.count((node.role.node_name, node.namespace)) > 1]
+
+
 def _not_granted(used: set[str], grant: tuple[str, ...]) -> list[str]:
     """The topics in ``used`` that no expression of the DDS grant (``rt/...``) matches."""
     return sorted(name for name in used
@@ -123,6 +132,16 @@ def _wait_all(probe: Probe, check: Callable[[], list[str]]) -> list[str]:
     return [] if found else check()
 
 
+def _graph_report(probe: Probe, floor_topics: list[str]) -> str:
+    """What the probe's graph holds for each floor topic and which nodes it knows (for a failure)."""
+    lines = [f"nodes: {sorted(probe.node.get_node_names_and_namespaces_with_enclaves())}"]
+    for name in floor_topics:
+        readers = probe.node.get_subscriptions_info_by_topic(name)
+        lines.append(f"{name} readers: " + ", ".join(f"{i.node_namespace}/{i.node_name} gid="
+                                                     f"{bytes(i.endpoint_gid).hex()}" for i in readers))
+    return "\n".join(lines) + "\n"
+
+
 @pytest.mark.ros
 def test_every_role_grants_exactly_the_topics_its_node_uses(group: ProcessGroup, tmp_path: Path) -> None:
     from prophec_msgs_py.spark_dsg_convert import save_dsg, to_spark_dsg
@@ -161,15 +180,16 @@ def test_every_role_grants_exactly_the_topics_its_node_uses(group: ProcessGroup,
         def floors_followed() -> list[str]:
             """The floor maps the sim publishes that the planner or executor does not read yet (they
             subscribe to a floor once its MapInfo arrives)."""
-            missing = []
+            missing = _shared_names(probe, watched)
             for node in watched[1:3]:
                 _, subscriptions = _graph(probe, node)
                 missing += [f"{node.role.name}: {t}" for t in sorted(floor_maps - set(subscriptions))]
             return missing
 
         unread = _wait_all(probe, floors_followed)
-        assert not unread, "\n".join(unread) + "\n" + group.logs()
-        problems = _wait_all(probe, lambda: [p for node in watched for p in _drift(probe, node)])
+        assert not unread, "\n".join(unread) + "\n" + _graph_report(probe, sorted(floor_maps)) + group.logs()
+        problems = _wait_all(probe, lambda: _shared_names(probe, watched)
+                             + [p for node in watched for p in _drift(probe, node)])
         assert not problems, "\n".join(problems) + "\n" + group.logs()
         assert all(node.running for node in group.nodes), group.logs()
     finally:

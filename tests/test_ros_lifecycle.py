@@ -24,6 +24,8 @@ INACTIVE_LISTEN_S = 2.0
 #: Node-graph updates (a destroyed publisher disappearing) take about 1.7 s here.
 GRAPH_UPDATE_TIMEOUT_S = 15.0
 HOUSE_SEED = 7
+#: Name of the in-process managed node whose destruction is checked (no suite node has it).
+DESTROYED_NODE = "destroy_check"
 
 
 class Lifecycle:
@@ -118,3 +120,33 @@ def test_configure_with_a_bad_parameter_fails_and_the_node_stays_up(group: Proce
         assert "speed_mps" in process.output()
     finally:
         probe.close()
+
+
+@pytest.mark.ros
+def test_a_destroyed_managed_node_leaves_the_graph() -> None:
+    """An in-process managed node (tests, composition) is gone from the graph once destroyed: a stale
+    node of a suite node's name would answer the graph queries by that name."""
+    import rclpy
+    from rclpy.context import Context
+    from std_msgs.msg import String
+
+    from prophec_msgs_py.ros.managed_node import ManagedNode
+
+    class Publishing(ManagedNode):
+        def configure(self) -> None:
+            self.create_publisher(String, DESTROYED_NODE, 1)
+
+    def listed() -> bool:
+        return (DESTROYED_NODE, topics.ROOT_NAMESPACE) in probe.node.get_node_names_and_namespaces()
+
+    context = Context()
+    rclpy.init(context=context)
+    probe = Probe("probe_destroyed")
+    try:
+        node = Publishing(DESTROYED_NODE, context=context)
+        assert probe.spin_until(listed, STARTUP_TIMEOUT_S), "the probe never saw the managed node"
+        node.destroy_node()  # ``node`` stays referenced: leaving the graph must not wait for the collector
+        assert probe.spin_until(lambda: not listed(), GRAPH_UPDATE_TIMEOUT_S), "a destroyed node stays in the graph"
+    finally:
+        probe.close()
+        rclpy.try_shutdown(context=context)

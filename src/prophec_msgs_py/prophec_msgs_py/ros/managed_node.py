@@ -156,6 +156,16 @@ class ManagedNode(LifecycleNode):
         self._entities.append(("timer", timer))
         return timer
 
+    def destroy_node(self) -> None:
+        """Destroy the node's entities, then its lifecycle state machine, so the node leaves the ROS graph.
+
+        Why: rclpy 7.1.5's ``LifecycleNode.destroy_node`` keeps the state machine, which holds the node
+        handle: an in-process node (a test's, a composed one) would stay in the graph until the garbage
+        collector finds it, and a later node of the same name in the same domain would share its name,
+        so graph queries by node name could answer with the destroyed node's endpoints."""
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
+
     def _destroy_entities(self) -> None:
         destroy = {"publisher": self.destroy_publisher, "subscription": self.destroy_subscription,
                    "timer": self.destroy_timer}
